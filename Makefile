@@ -1,0 +1,58 @@
+# Workspace commands. `make test` and `make demo` install what is missing first; every step
+# is a stamp, so a second run does nothing that is already up to date.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+VENV_STAMP := $(VENV)/.requirements-installed
+BUILD_STAMP := install/.built
+SRC := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
+SCENE ?= omni
+PYTEST_ARGS ?=
+ENV := source ./env.sh &&
+
+.PHONY: setup build test demo bench bench-quick clean system-deps
+
+setup: $(BUILD_STAMP)
+
+# Debian packages the build needs (cmake, a C/C++ compiler, make), installed only when missing.
+system-deps:
+	@missing=""; \
+	for tool in cmake:cmake gcc:gcc g++:g++ make:make; do \
+	  command -v $${tool%%:*} >/dev/null 2>&1 || missing="$$missing $${tool##*:}"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "setup: installing Debian packages:$$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+$(VENV_STAMP): requirements.txt | system-deps
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --disable-pip-version-check -q -r requirements.txt
+	@# The wheels put ~80 package.xml files under the venv's share/: keep colcon out of it.
+	@touch $(VENV)/COLCON_IGNORE
+	@touch $@
+
+$(BUILD_STAMP): $(VENV_STAMP) $(SRC)
+	$(ENV) colcon --log-base log build --base-paths src --build-base build --install-base install \
+	  --event-handlers console_direct- console_stderr- \
+	  --cmake-args -DPython3_EXECUTABLE=$(abspath $(VENV))/bin/python -DBUILD_TESTING=OFF
+	@touch $@
+
+build: $(BUILD_STAMP)
+
+test: $(BUILD_STAMP)
+	$(ENV) python -m pytest tests $(PYTEST_ARGS)
+
+demo: $(BUILD_STAMP)
+	$(ENV) python -m jam_controller.demo --scene config/scenes/$(SCENE).yaml
+
+bench: $(BUILD_STAMP)
+	$(ENV) python bench/run_all.py
+
+bench-quick: $(BUILD_STAMP)
+	$(ENV) python bench/run_all.py --quick --out out/bench-quick
+
+clean:
+	rm -rf build install log out

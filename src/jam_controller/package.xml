@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>jam_controller</name>
+  <version>0.1.0</version>
+  <description>Planner (target direction or pose to valve pattern and pressure) and simulated valve driver.</description>
+  <maintainer email="dev@jam-stack.invalid">jam stack developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>jam_model</exec_depend>
+  <exec_depend>jam_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = 'jam_controller'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='jam stack developers',
+    maintainer_email='dev@jam-stack.invalid',
+    description='Planner (target direction or pose to valve pattern and pressure) and simulated valve driver.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'planner = jam_controller.planner_node:main',
+            'valve_driver = jam_controller.valve_driver_node:main',
+            'demo = jam_controller.demo:main',
+        ],
+    },
+)

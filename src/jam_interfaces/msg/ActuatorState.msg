@@ -1,0 +1,5 @@
+# Predicted state of every chain of the scene, from the measured valve state.
+std_msgs/Header header          # frame_id: the base frame; stamp: of the ValveState used
+SegmentState[] segments         # every segment of the scene, in chain order
+geometry_msgs/Pose tip          # tip of the (first) chain in the base frame, m
+geometry_msgs/Pose[] chain_tips # tip of every chain (gripper: every fingertip), m

@@ -1,0 +1,13 @@
+# A complete command to the valve/pressure board. Applied whole or not at all.
+std_msgs/Header header          # stamp: when the command was issued; frame_id unused
+uint32 sequence                 # increasing per sender; echoed as ValveState.last_sequence
+
+# Fiber vacuum valves, JointState style: parallel arrays, names "<segment>/f<j>".
+# A fiber not named keeps its current state. true = connect the sleeve to the vacuum supply.
+string[] fiber_names
+bool[] fiber_jammed
+float64 vacuum_pressure         # Pa gauge, vacuum level requested for jammed fibers, in [-E, 0)
+
+# Chamber pressure setpoints, names "<segment>" (seg0, seg1, ...). A chamber not named keeps its setpoint.
+string[] chamber_names
+float64[] chamber_pressure      # Pa gauge, >= 0 and <= the board's safe maximum
