@@ -1,0 +1,223 @@
+"""model: the measured valve state in, predicted fiber stiffness and actuator shape out.
+
+Subscribes ``valve_state``; on every new valid state publishes, for what the scene names:
+
+- ``fiber_stiffness`` (FiberStiffnessArray): every fiber, from its measured vacuum;
+- ``actuator_state`` (ActuatorState), ``actuator_poses`` (PoseArray of segment tips),
+  ``actuator_path`` (nav_msgs/Path, the first chain's centreline) and ``markers``
+  (MarkerArray for RViz) for the ``actuator`` component;
+- ``membrane_state`` (MembraneState) and ``membrane_surface`` (PointCloud2) for ``membrane``.
+
+A fiber counts as jammed when its vacuum magnitude exceeds ``jam_threshold``; the kinematics
+is binary (docs/model.md). Invalid or stale states are ignored with a throttled warning.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from rclpy.node import Node
+
+from .errors import ModelError
+from .measurement import StateError, chamber_inputs, measured_inputs
+from .node_tools import declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
+from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS, Scene
+
+_WARN_PERIOD = 2.0  # s, throttle of repeated warnings
+
+
+class ModelNode(Node):
+    def __init__(self, argv):
+        super().__init__("model", namespace="/jam")
+        self.scene = scene = declare_scene(self, argv)
+        self.samples = declare(self, "samples_per_segment", 16,
+                               "1; centreline samples per segment in actuator_path and markers",
+                               low=1, high=1000, integer=True)
+        self.curve_points = declare(self, "curve_points", 61,
+                                    "1; points of the force-displacement curve (fiber component)",
+                                    low=2, high=10000, integer=True)
+        self.curve_extension = declare(self, "curve_max_extension", 0.012,
+                                       "m; the force-displacement curve spans [0, this] (Fig 2A: 12 mm)",
+                                       low=1e-6, high=1.0)
+        self.last_stamp = -math.inf
+        self._warned: dict[str, float] = {}
+        from jam_interfaces.msg import FiberStiffnessArray
+
+        self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", 10)
+        topics = ["fiber_stiffness"]
+        if scene.has("actuator"):
+            from geometry_msgs.msg import PoseArray
+            from jam_interfaces.msg import ActuatorState
+            from nav_msgs.msg import Path
+            from visualization_msgs.msg import MarkerArray
+
+            self.state_pub = self.create_publisher(ActuatorState, "actuator_state", 10)
+            self.poses_pub = self.create_publisher(PoseArray, "actuator_poses", 10)
+            self.path_pub = self.create_publisher(Path, "actuator_path", 10)
+            self.marker_pub = self.create_publisher(MarkerArray, "markers", 10)
+            topics += ["actuator_state", "actuator_poses", "actuator_path", "markers"]
+            self.chains = [(c, scene.chain_segments(c), c.base) for c in scene.chains]
+        if scene.has("membrane"):
+            from jam_interfaces.msg import MembraneState
+            from sensor_msgs.msg import PointCloud2
+
+            self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", 10)
+            self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", 10)
+            topics += ["membrane_state", "membrane_surface"]
+        from jam_interfaces.msg import ValveState
+
+        self.create_subscription(ValveState, "valve_state", self.on_state, 10)
+        self.get_logger().info(f"scene '{scene.name}' components {sorted(scene.components)}: "
+                               f"publishing {', '.join(topics)} in frame '{scene.frame_id}'")
+
+    def warn(self, key: str, text: str) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now - self._warned.get(key, -math.inf) >= _WARN_PERIOD:
+            self._warned[key] = now
+            self.get_logger().warn(text)
+
+    # ------------------------------------------------------------------ input
+    def on_state(self, msg) -> None:
+        try:
+            stamp = stamp_to_seconds(msg.header.stamp)
+            if stamp < self.last_stamp:
+                self.warn("stale", f"ignoring a valve_state stamped {stamp:.6f} s, older than the last "
+                                   f"({self.last_stamp:.6f} s)")
+                return
+            fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
+                                     self.scene.jam_threshold)
+            chambers = chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
+            outputs = self.predict(msg, fibers, chambers)
+        except (StateError, ModelError) as exc:
+            self.warn("invalid", f"ignoring a valve_state: {exc}")
+            return
+        except Exception as exc:  # never die on a message
+            self.warn("error", f"ignoring a valve_state: {type(exc).__name__}: {exc}")
+            return
+        self.last_stamp = stamp
+        for publisher, message in outputs:
+            publisher.publish(message)
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, msg, fibers, chambers) -> list:
+        """Every message to publish for this state; nothing is published if any part fails."""
+        out = [(self.fiber_pub, self.fiber_message(msg, fibers))]
+        if self.scene.has("actuator"):
+            out.extend(self.actuator_messages(msg, fibers, chambers))
+        if self.scene.has("membrane"):
+            out.extend(self.membrane_messages(msg, fibers, chambers))
+        return out
+
+    def fiber_message(self, msg, fibers):
+        from jam_interfaces.msg import FiberStiffness, FiberStiffnessArray
+
+        from .fiber import fiber_force, fiber_stiffness
+
+        array = FiberStiffnessArray()
+        array.header = msg.header
+        params = self.scene.fiber
+        first_vacuum = None
+        for name, (jammed, vacuum) in fibers.items():
+            k = fiber_stiffness(params, vacuum_pa=vacuum)
+            item = FiberStiffness(name=name, jammed=jammed, vacuum_pressure=-vacuum,
+                                  jammed_stiffness=k.jammed, unjammed_stiffness=k.unjammed,
+                                  slip_force=k.slip_force, post_slip_stiffness=k.post_slip,
+                                  stiffness=k.jammed if jammed else k.unjammed)
+            array.fibers.append(item)
+            if first_vacuum is None:
+                first_vacuum = vacuum if jammed else 0.0
+        if self.scene.has("fiber") and first_vacuum is not None:
+            x = np.linspace(0.0, self.curve_extension, self.curve_points)
+            array.curve_extension = x.tolist()
+            array.curve_force = np.asarray(fiber_force(params, vacuum_pa=first_vacuum, extension_m=x)).tolist()
+        return array
+
+    def actuator_messages(self, msg, fibers, chambers) -> list:
+        from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
+        from jam_interfaces.msg import ActuatorState, SegmentState
+        from nav_msgs.msg import Path
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        from .kinematics import forward_kinematics
+
+        header = msg.header
+        header.frame_id = self.scene.frame_id
+        state = ActuatorState(header=header)
+        poses = PoseArray(header=header)
+        path = Path(header=header)
+        markers = MarkerArray()
+        for index, (chain, segments, base) in enumerate(self.chains):
+            patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))])
+                        for s in segments]
+            pressures = np.array([chambers[s.name] for s in segments])
+            fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=base,
+                                    samples_per_segment=self.samples)
+            for i, seg in enumerate(segments):
+                item = SegmentState(name=seg.name, mode=int(fk.mode[i]), chamber_pressure=float(pressures[i]),
+                                    stretch=float(fk.stretch[i]), curvature=float(fk.curvature[i]),
+                                    bend_direction=float(fk.direction[i]), bend_angle=float(fk.bend_angle[i]),
+                                    arc_length=float(fk.arc_length[i]))
+                pose_from_matrix(fk.tips[i], item.tip)
+                state.segments.append(item)
+                tip_pose = Pose()
+                pose_from_matrix(fk.tips[i], tip_pose)
+                poses.poses.append(tip_pose)
+            chain_tip = Pose()
+            pose_from_matrix(fk.tips[-1], chain_tip)
+            state.chain_tips.append(chain_tip)
+            if index == 0:
+                state.tip = chain_tip
+                for point in fk.centreline:
+                    ps = PoseStamped(header=header)
+                    ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in point)
+                    ps.pose.orientation.w = 1.0
+                    path.poses.append(ps)
+            line = Marker(header=header, ns="centreline", id=index, type=Marker.LINE_STRIP,
+                          action=Marker.ADD)
+            line.scale.x = 2 * segments[0].fiber_radius
+            line.color.r, line.color.g, line.color.b, line.color.a = 0.9, 0.5, 0.1, 0.8
+            line.pose.orientation.w = 1.0
+            line.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in fk.centreline]
+            tip = Marker(header=header, ns="tip", id=index, type=Marker.SPHERE, action=Marker.ADD)
+            pose_from_matrix(fk.tips[-1], tip.pose)
+            tip.scale.x = tip.scale.y = tip.scale.z = 0.01
+            tip.color.g, tip.color.a = 0.8, 1.0
+            markers.markers.extend([line, tip])
+        return [(self.state_pub, state), (self.poses_pub, poses), (self.path_pub, path),
+                (self.marker_pub, markers)]
+
+    def membrane_messages(self, msg, fibers, chambers) -> list:
+        from jam_interfaces.msg import MembraneState
+        from sensor_msgs.msg import PointCloud2, PointField
+
+        from .membrane import membrane_shape
+        from .membrane_patterns import shape_class
+
+        spec = self.scene.membrane
+        jammed = {name: fibers[name][0] for name in MEMBRANE_FIBERS}
+        case = shape_class(jammed)
+        stretch = 1.0 + spec.stretch_per_pressure * chambers[MEMBRANE_CHAMBER]
+        shape = membrane_shape(case, stretch, spec.thickness, radius=spec.radius, n=spec.samples)
+        header = msg.header
+        header.frame_id = self.scene.frame_id
+        k1, k2 = shape.principal_curvatures
+        state = MembraneState(header=header, shape_class=case, stretch=float(stretch),
+                              principal_curvature_1=float(k1), principal_curvature_2=float(k2),
+                              gaussian_curvature=float(shape.gaussian), mean_curvature=float(shape.mean))
+        points = np.ascontiguousarray(shape.points, dtype=np.float32)
+        cloud = PointCloud2(header=header, height=1, width=int(points.shape[0]), is_dense=True,
+                            is_bigendian=False, point_step=12, row_step=12 * int(points.shape[0]))
+        cloud.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                        for i, n in enumerate("xyz")]
+        cloud.data = points.tobytes()
+        return [(self.membrane_pub, state), (self.surface_pub, cloud)]
+
+
+def main(args=None) -> int:
+    return run_node(ModelNode, args, name="model")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,407 @@
+"""Scene files: one ROS 2 parameter file per scene, read and validated by one loader.
+
+A scene file is an ordinary ROS 2 parameter file. Its ``/**`` section holds the scene
+(every node reads it); a section named after a node (``valve_driver:`` or
+``/jam/valve_driver:``) holds that node's own parameters. The loader here is pure (PyYAML
+and the parameter classes only) so that nodes, demos, benchmarks and notebooks build the
+same typed :class:`Scene` from the same file, and refuse the same mistakes: an unknown key,
+a missing component, an inconsistent count. See ``docs/scenes.md``.
+
+Parameters are flat, dotted names as ROS 2 sees them (``seg0.length``); nested YAML maps
+are flattened on load.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .errors import ModelError
+from .params import FiberParams, OgdenParams, SegmentParams
+
+__all__ = [
+    "COMPONENTS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
+    "read_parameter_file", "scene_from_parameters", "flatten",
+]
+
+#: What a scene can name. Nodes build only the named ones.
+COMPONENTS = ("fiber", "actuator", "membrane")
+
+_SEGMENT_KEYS = {
+    "fiber_count": int, "fiber_angles": list, "length": float, "inner_radius": float,
+    "wall_thickness": float, "fiber_radius": float,
+}
+_CHAIN_KEYS = {"segments": list, "base_xyz": list, "base_rpy": list}
+_FIBER_MODEL_KEYS = {name: (int if name == "n_fibrils" else float) for name in (
+    "E", "nu", "L", "t0", "A_c", "A_m", "A_pp", "A_ps", "A_pm", "alpha", "e", "mu",
+    "n_fibrils", "gamma")}
+_OGDEN_KEYS = {"alphas": list, "coefficients": list, "unit": float}
+_MEMBRANE_KEYS = {"radius": float, "thickness": float, "stretch_per_pressure": float,
+                  "samples": int}
+_TOP_KEYS = {
+    "scene": str, "components": list, "frame_id": str, "segments": list, "chains": list,
+    "fibers": list, "pressure_max": float, "limit_margin": float, "nominal_pressure": float,
+    "vacuum_pressure": float, "jam_threshold": float,
+}
+#: Membrane scene channel names: fiber sets on the top and bottom faces at 0 and 90 deg.
+MEMBRANE_FIBERS = ("top/f0", "top/f1", "bottom/f0", "bottom/f1")
+MEMBRANE_CHAMBER = "membrane"
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mapping -> dotted names, as ROS 2 flattens a parameter file."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_parameter_file(path: str | os.PathLike, node_names: Iterable[str] = ()) -> tuple[dict, dict]:
+    """Read a ROS 2 parameter file: (scene parameters of ``/**``, parameters of the node).
+
+    ``node_names`` are the names under which the node's own section may appear
+    (``valve_driver``, ``/jam/valve_driver``). Other sections are left for their nodes.
+    """
+    import yaml  # only where a file is read
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ModelError(f"scene file {path!r} does not exist")
+    try:
+        with open(path, encoding="utf-8") as stream:
+            tree = yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise ModelError(f"scene file {path!r} is not valid YAML: {exc}".splitlines()[0]) from exc
+    if not isinstance(tree, Mapping):
+        raise ModelError(f"scene file {path!r} must be a mapping of node sections, got {type(tree).__name__}")
+    scene: dict[str, Any] = {}
+    node: dict[str, Any] = {}
+    wanted = {n.lstrip("/") for n in node_names}
+    for section, body in tree.items():
+        if not isinstance(body, Mapping) or set(body) != {"ros__parameters"}:
+            raise ModelError(
+                f"scene file {path!r}: section {section!r} must hold exactly one key 'ros__parameters'")
+        params = body["ros__parameters"] or {}
+        if not isinstance(params, Mapping):
+            raise ModelError(f"scene file {path!r}: {section}.ros__parameters must be a mapping")
+        if section == "/**":
+            scene.update(flatten(params))
+        elif str(section).lstrip("/") in wanted:
+            node.update(flatten(params))
+    return scene, node
+
+
+@dataclass(frozen=True)
+class ChainSpec:
+    """Segments in series from a base pose in the scene's base frame."""
+
+    name: str
+    segments: tuple[str, ...]
+    base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)   # m
+    base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)   # rad, roll-pitch-yaw (x-y-z fixed axes)
+
+    @property
+    def base(self) -> np.ndarray:
+        """4x4 homogeneous transform of the chain base in the scene base frame."""
+        from scipy.spatial.transform import Rotation
+
+        out = np.eye(4)
+        out[:3, :3] = Rotation.from_euler("xyz", self.base_rpy).as_matrix()
+        out[:3, 3] = self.base_xyz
+        return out
+
+
+@dataclass(frozen=True)
+class MembraneSpec:
+    """A circular membrane with fiber sets at 0 and 90 deg on both faces (Note S4)."""
+
+    radius: float = 0.05                 # m
+    thickness: float = 2e-3              # m, total bilayer thickness h
+    stretch_per_pressure: float = 2e-5   # 1/Pa: layer stretch lambda = 1 + c * P (documented choice)
+    samples: int = 15                    # points per side of the sampled surface
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene: what hardware there is and what the nodes must build."""
+
+    name: str = "omni"
+    components: frozenset = frozenset({"actuator"})
+    frame_id: str = "jam_base"
+    segments: tuple[SegmentParams, ...] = (SegmentParams(),)
+    chains: tuple[ChainSpec, ...] = (ChainSpec("chain0", ("seg0",)),)
+    fibers: tuple[str, ...] = ()          # standalone fiber channels (fiber scene)
+    fiber: FiberParams = FiberParams()
+    ogden: OgdenParams = OgdenParams()
+    pressure_max: float = 15e3            # Pa gauge, safe maximum chamber pressure
+    limit_margin: float = 0.1             # pressure_max <= (1 - margin) * P_max of every segment
+    nominal_pressure: float = 10e3        # Pa gauge, pressure for direction targets without a bend angle
+    vacuum_pressure: float = -10e3        # Pa gauge, vacuum level used for jammed fibers
+    jam_threshold: float = 5e3            # Pa, |sleeve pressure| above which a fiber counts as jammed
+    membrane: MembraneSpec | None = None
+
+    # ---------------------------------------------------------------- derived names
+    def has(self, component: str) -> bool:
+        return component in self.components
+
+    def segment(self, name: str) -> SegmentParams:
+        for seg in self.segments:
+            if seg.name == name:
+                return seg
+        raise ModelError(f"unknown segment {name!r}; the scene has {[s.name for s in self.segments]}")
+
+    def chain_segments(self, chain: ChainSpec) -> list[SegmentParams]:
+        return [self.segment(n) for n in chain.segments]
+
+    @property
+    def fiber_names(self) -> tuple[str, ...]:
+        """Every vacuum channel, in a fixed order: segment fibers, standalone, membrane."""
+        names = [f"{seg.name}/f{j}" for seg in self.segments for j in range(len(seg.fiber_angles))]
+        names.extend(self.fibers)
+        if self.membrane is not None:
+            names.extend(MEMBRANE_FIBERS)
+        return tuple(names)
+
+    @property
+    def chamber_names(self) -> tuple[str, ...]:
+        names = [seg.name for seg in self.segments]
+        if self.membrane is not None:
+            names.append(MEMBRANE_CHAMBER)
+        return tuple(names)
+
+    def to_parameters(self) -> dict[str, Any]:
+        """The flat ROS parameter dict that :func:`scene_from_parameters` reads back."""
+        p: dict[str, Any] = {
+            "scene": self.name, "components": sorted(self.components), "frame_id": self.frame_id,
+            "segments": [s.name for s in self.segments], "chains": [c.name for c in self.chains],
+            "fibers": list(self.fibers), "pressure_max": self.pressure_max,
+            "limit_margin": self.limit_margin, "nominal_pressure": self.nominal_pressure,
+            "vacuum_pressure": self.vacuum_pressure, "jam_threshold": self.jam_threshold,
+        }
+        for s in self.segments:
+            p.update({f"{s.name}.fiber_count": len(s.fiber_angles),
+                      f"{s.name}.fiber_angles": list(s.fiber_angles), f"{s.name}.length": s.length,
+                      f"{s.name}.inner_radius": s.inner_radius,
+                      f"{s.name}.wall_thickness": s.wall_thickness,
+                      f"{s.name}.fiber_radius": s.fiber_radius})
+        for c in self.chains:
+            p.update({f"{c.name}.segments": list(c.segments), f"{c.name}.base_xyz": list(c.base_xyz),
+                      f"{c.name}.base_rpy": list(c.base_rpy)})
+        for key in _FIBER_MODEL_KEYS:
+            p[f"fiber_model.{key}"] = getattr(self.fiber, key)
+        p["ogden.alphas"] = list(self.ogden.alphas)
+        p["ogden.coefficients"] = list(self.ogden.coefficients)
+        p["ogden.unit"] = self.ogden.unit
+        if self.membrane is not None:
+            for key in _MEMBRANE_KEYS:
+                p[f"membrane.{key}"] = getattr(self.membrane, key)
+        return p
+
+
+def _typed(name: str, value: Any, kind: type) -> Any:
+    if kind is str:
+        if not isinstance(value, str):
+            raise ModelError(f"{name} must be a string, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+            raise ModelError(f"{name} must be an integer, got {value!r}")
+        return int(value)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ModelError(f"{name} must be a finite number, got {value!r}")
+        return float(value)
+    if kind is list:
+        if not isinstance(value, (list, tuple)):
+            raise ModelError(f"{name} must be a list, got {value!r}")
+        return list(value)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _names(name: str, value: list) -> tuple[str, ...]:
+    for item in value:
+        if not isinstance(item, str) or not item or "/" in item or "." in item:
+            raise ModelError(f"{name} must list names without '/' or '.', got {item!r}")
+    if len(set(value)) != len(value):
+        raise ModelError(f"{name} lists a name twice: {value!r}")
+    return tuple(value)
+
+
+def _floats(name: str, value: list, count: int | None = None) -> tuple[float, ...]:
+    out = tuple(_typed(f"{name}[{i}]", v, float) for i, v in enumerate(value))
+    if count is not None and len(out) != count:
+        raise ModelError(f"{name} must have {count} entries, got {len(out)}")
+    return out
+
+
+def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> Scene:
+    """Build and validate a :class:`Scene` from flat ROS parameters.
+
+    Refuses unknown keys, missing components, inconsistent counts and out-of-range values
+    with one :class:`ModelError` whose message names the key and says what is expected.
+    """
+    params = dict(params)
+    used: set[str] = set()
+
+    def take(key: str, kind: type, default: Any = None, required: bool = False) -> Any:
+        if key not in params:
+            if required:
+                raise ModelError(f"{source}: missing key {key!r}")
+            return default
+        used.add(key)
+        return _typed(f"{source}: {key}", params[key], kind)
+
+    name = take("scene", str, "unnamed")
+    components = take("components", list, None, required=True)
+    for comp in components:
+        if comp not in COMPONENTS:
+            raise ModelError(f"{source}: unknown component {comp!r} in 'components'; known: {list(COMPONENTS)}")
+    if not components:
+        raise ModelError(f"{source}: 'components' is empty; name at least one of {list(COMPONENTS)}")
+    components = frozenset(components)
+    kwargs: dict[str, Any] = {"name": name, "components": components}
+    kwargs["frame_id"] = take("frame_id", str, "jam_base")
+    if not kwargs["frame_id"]:
+        raise ModelError(f"{source}: frame_id must not be empty")
+
+    segment_names = _names(f"{source}: segments", take("segments", list, []))
+    if "actuator" in components and not segment_names:
+        raise ModelError(f"{source}: component 'actuator' needs at least one segment in 'segments'")
+    if segment_names and "actuator" not in components:
+        raise ModelError(f"{source}: 'segments' are listed but component 'actuator' is not named")
+    segments = []
+    for seg in segment_names:
+        count = take(f"{seg}.fiber_count", int, None)
+        angles = take(f"{seg}.fiber_angles", list, None)
+        if angles is None and count is None:
+            raise ModelError(f"{source}: segment {seg!r} needs 'fiber_angles' (rad) or 'fiber_count'")
+        if angles is None:
+            angles = [2.0 * math.pi * j / count for j in range(count)]
+        angles = _floats(f"{source}: {seg}.fiber_angles", angles)
+        if count is not None and count != len(angles):
+            raise ModelError(f"{source}: {seg}.fiber_angles lists {len(angles)} angles for "
+                             f"{seg}.fiber_count = {count} fibers")
+        geometry = {k: take(f"{seg}.{k}", float) for k in ("length", "inner_radius",
+                                                             "wall_thickness", "fiber_radius")}
+        segments.append(SegmentParams(name=seg, fiber_angles=angles,
+                                      **{k: v for k, v in geometry.items() if v is not None}))
+    if segments:
+        kwargs["segments"] = tuple(segments)
+    else:
+        kwargs["segments"] = ()
+
+    chain_names = _names(f"{source}: chains", take("chains", list, []))
+    chains = []
+    if chain_names:
+        placed: list[str] = []
+        for chain in chain_names:
+            members = _names(f"{source}: {chain}.segments", take(f"{chain}.segments", list, None, required=True))
+            for m in members:
+                if m not in segment_names:
+                    raise ModelError(f"{source}: chain {chain!r} names unknown segment {m!r}")
+            placed.extend(members)
+            xyz = _floats(f"{source}: {chain}.base_xyz", take(f"{chain}.base_xyz", list, [0, 0, 0]), 3)
+            rpy = _floats(f"{source}: {chain}.base_rpy", take(f"{chain}.base_rpy", list, [0, 0, 0]), 3)
+            chains.append(ChainSpec(chain, members, xyz, rpy))
+        if sorted(placed) != sorted(segment_names):
+            raise ModelError(f"{source}: every segment must be in exactly one chain; chains hold "
+                             f"{placed}, segments are {list(segment_names)}")
+    elif segment_names:
+        chains.append(ChainSpec("chain0", segment_names))
+    kwargs["chains"] = tuple(chains)
+
+    fibers = _names(f"{source}: fibers", take("fibers", list, []))
+    if "fiber" in components and not fibers and not segment_names:
+        raise ModelError(f"{source}: component 'fiber' needs a fiber channel in 'fibers' or a segment")
+    if fibers and "fiber" not in components:
+        raise ModelError(f"{source}: 'fibers' are listed but component 'fiber' is not named")
+    kwargs["fibers"] = fibers
+
+    fiber_kw = {k: take(f"fiber_model.{k}", kind) for k, kind in _FIBER_MODEL_KEYS.items()}
+    kwargs["fiber"] = FiberParams(**{k: v for k, v in fiber_kw.items() if v is not None})
+    ogden_kw = {k: take(f"ogden.{k}", kind) for k, kind in _OGDEN_KEYS.items()}
+    if ogden_kw["alphas"] is not None:
+        ogden_kw["alphas"] = _floats(f"{source}: ogden.alphas", ogden_kw["alphas"])
+    if ogden_kw["coefficients"] is not None:
+        ogden_kw["coefficients"] = _floats(f"{source}: ogden.coefficients", ogden_kw["coefficients"])
+    kwargs["ogden"] = OgdenParams(**{k: v for k, v in ogden_kw.items() if v is not None})
+
+    for key in ("pressure_max", "limit_margin", "nominal_pressure", "vacuum_pressure", "jam_threshold"):
+        value = take(key, float)
+        if value is not None:
+            kwargs[key] = value
+
+    if "membrane" in components:
+        mem_kw = {k: take(f"membrane.{k}", kind) for k, kind in _MEMBRANE_KEYS.items()}
+        kwargs["membrane"] = MembraneSpec(**{k: v for k, v in mem_kw.items() if v is not None})
+        m = kwargs["membrane"]
+        for key in ("radius", "thickness", "stretch_per_pressure"):
+            if not getattr(m, key) > 0:
+                raise ModelError(f"{source}: membrane.{key} must be > 0, got {getattr(m, key)}")
+        if m.samples < 3:
+            raise ModelError(f"{source}: membrane.samples must be >= 3, got {m.samples}")
+    else:
+        stray = sorted(k for k in params if k.startswith("membrane."))
+        if stray:
+            raise ModelError(f"{source}: {stray[0]!r} is set but component 'membrane' is not named")
+
+    unknown = sorted(set(params) - used)
+    if unknown:
+        raise ModelError(f"{source}: unknown key {unknown[0]!r}" +
+                         (f" (and {len(unknown) - 1} more)" if len(unknown) > 1 else "") +
+                         "; see docs/scenes.md for the keys a scene takes")
+
+    scene = Scene(**kwargs)
+    _check_limits(scene, source)
+    return scene
+
+
+def _check_limits(scene: Scene, source: str) -> None:
+    """Pressures of the scene against each other and against the physics' limits."""
+    if not 0.0 <= scene.limit_margin < 1.0:
+        raise ModelError(f"{source}: limit_margin must be in [0, 1), got {scene.limit_margin}")
+    if not scene.pressure_max > 0.0:
+        raise ModelError(f"{source}: pressure_max must be > 0 Pa (a safe maximum chamber pressure), "
+                         f"got {scene.pressure_max:.6g} Pa")
+    if not 0.0 <= scene.nominal_pressure <= scene.pressure_max:
+        raise ModelError(f"{source}: nominal_pressure must be in [0, pressure_max = "
+                         f"{scene.pressure_max:.6g}] Pa, got {scene.nominal_pressure:.6g} Pa")
+    E = scene.fiber.E
+    if not -E < scene.vacuum_pressure < 0.0:
+        raise ModelError(f"{source}: vacuum_pressure must be in (-E, 0) = ({-E:.6g}, 0) Pa gauge, "
+                         f"got {scene.vacuum_pressure:.6g} Pa")
+    if not 0.0 < scene.jam_threshold < -scene.vacuum_pressure:
+        raise ModelError(f"{source}: jam_threshold must be in (0, |vacuum_pressure| = "
+                         f"{-scene.vacuum_pressure:.6g}) Pa, got {scene.jam_threshold:.6g} Pa")
+    if scene.segments:
+        from .actuator import limit_point
+
+        for seg in scene.segments:
+            _, p_limit = limit_point(scene.ogden, seg.inner_radius, seg.wall_thickness)
+            allowed = (1.0 - scene.limit_margin) * p_limit
+            if scene.pressure_max > allowed:
+                raise ModelError(
+                    f"{source}: pressure_max = {scene.pressure_max:.6g} Pa exceeds the safe limit "
+                    f"{allowed:.6g} Pa of segment {seg.name!r} (limit-point pressure {p_limit:.6g} Pa "
+                    f"less a margin of {scene.limit_margin:.0%}); lower it by "
+                    f"{scene.pressure_max - allowed:.6g} Pa")
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read and validate the ``/**`` section of a scene file."""
+    flat, _ = read_parameter_file(path)
+    return scene_from_parameters(flat, source=os.path.basename(os.fspath(path)))
+
+
+def default_scene() -> Scene:
+    """One segment with 8 fibers at j x 45 deg, the defaults of docs/model.md (the omni scene)."""
+    return scene_from_parameters({"scene": "omni", "components": ["actuator"], "segments": ["seg0"],
+                                  "seg0.fiber_count": 8}, source="default scene")
