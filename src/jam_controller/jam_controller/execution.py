@@ -80,7 +80,7 @@ class ExecutionTracker:
             return TrackerUpdate(self.phase, "waiting for the board to apply the command")
         if vented:
             return self._fail("the board is vented (fail-safe)")
-        hard = [f for f in faults if f.startswith(("stuck", "leak"))]
+        hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
         settled = self._settled(now, measured)

@@ -150,7 +150,7 @@ class ValveDriver(Node):
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: valve board"
         status.hardware_id = "simulated valve board"
-        error = self.vented or self.rejected_since_diag > 0 or any(f.startswith("stuck") for f in faults)
+        error = self.vented or self.rejected_since_diag > 0 or any("stuck" in f for f in faults)
         warn = any(f.startswith(("slow", "leak")) for f in faults)
         if error:
             status.level = DiagnosticStatus.ERROR

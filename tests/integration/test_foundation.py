@@ -1,0 +1,95 @@
+"""The workspace as a ROS user meets it: executables found as `ros2 run` finds them, started,
+stopped with SIGINT, refusing bad parameters with one clear line."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import pytest
+
+from harness import SCENES, resolve_executable, wait_for
+
+pytestmark = pytest.mark.integration
+
+EXECUTABLES = [("jam_model", "model"), ("jam_controller", "planner"), ("jam_controller", "valve_driver")]
+
+
+def test_generated_types_import():
+    from jam_interfaces.msg import (ActuatorState, FiberStiffness, FiberStiffnessArray, Plan, SegmentState,
+                                    ValveCommand, ValveState)
+    from jam_interfaces.srv import Solve
+
+    assert Plan.OK == 0 and Plan.APPROXIMATE == 1 and Plan.UNREACHABLE == 2 and Plan.INVALID == 3
+    assert ValveCommand().vacuum_pressure == 0.0
+    assert ValveState().fiber_names == []
+    assert isinstance(Plan().command, ValveCommand)
+    assert Solve.Response().plan.status == Plan.OK
+    assert SegmentState.MODE_LOCKED == 2
+    assert FiberStiffnessArray().fibers == [] and FiberStiffness().name == ""
+    assert ActuatorState().segments == []
+
+
+@pytest.mark.parametrize("package, executable", EXECUTABLES)
+def test_executable_resolves_like_ros2_run(package, executable):
+    path = resolve_executable(package, executable)
+    prefix = path.parents[2]
+    assert path.parent == prefix / "lib" / package
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
+    assert (prefix / "share" / package / "package.xml").read_text().count('format="3"') == 1
+    assert os.access(path, os.X_OK)
+
+
+@pytest.mark.parametrize("package, executable", EXECUTABLES)
+@pytest.mark.parametrize("scene", ["default", "omni", "arm"])
+def test_starts_and_stops_cleanly_on_sigint(launch, package, executable, scene):
+    args = [] if scene == "default" else ["--ros-args", "--params-file", str(SCENES / f"{scene}.yaml")]
+    proc = launch(package, executable, *args)
+    proc.wait_for_log("[INFO]", timeout=30)
+    assert proc.proc.poll() is None, proc.log()
+    assert proc.stop() == 0, proc.log()
+    assert "Traceback" not in proc.log()
+
+
+@pytest.mark.parametrize("package, executable", EXECUTABLES)
+@pytest.mark.parametrize("args, words", [
+    (["-p", "pressure_max:=-5000.0"], ["pressure_max", "> 0"]),
+    (["--params-file", "/nonexistent/scene.yaml"], ["/nonexistent/scene.yaml", "does not exist"]),
+    (["-p", "vacuum_pressure:=-90000.0"], ["vacuum_pressure"]),
+])
+def test_bad_parameters_stop_with_one_clear_line(launch, package, executable, args, words):
+    proc = launch(package, executable, "--ros-args", *args)
+    code = proc.wait_exit(timeout=30)
+    log = proc.log()
+    assert code != 0, log
+    assert "Traceback" not in log, log
+    fatal = [line for line in log.splitlines() if "FATAL" in line]
+    assert len(fatal) == 1, log
+    for word in words:
+        assert word in fatal[0], log
+
+
+def test_valve_driver_bad_rate_is_refused(launch):
+    proc = launch("jam_controller", "valve_driver", "--ros-args", "-p", "publish_rate:=-1.0")
+    assert proc.wait_exit(timeout=30) != 0
+    assert re.search(r"FATAL.*publish_rate", proc.log()), proc.log()
+
+
+def test_valve_driver_echoes_the_command_sequence(launch, client):
+    from jam_interfaces.msg import ValveCommand, ValveState
+
+    launch("jam_controller", "valve_driver")
+    states = client.collect(ValveState, "valve_state")
+    first = wait_for(lambda: states[:1], 30, "a ValveState from start-up, before any command")[0]
+    assert first.last_sequence == 0
+    assert list(first.fiber_names) == [f"seg0/f{j}" for j in range(8)]
+    assert list(first.chamber_names) == ["seg0"]
+    pub = client.publisher(ValveCommand, "valve_command")
+    client.wait_for_subscribers(pub)
+    msg = ValveCommand(sequence=42, fiber_names=["seg0/f2"], fiber_jammed=[True], vacuum_pressure=-10e3,
+                       chamber_names=["seg0"], chamber_pressure=[5e3])
+    pub.publish(msg)
+    echoed = wait_for(lambda: [s for s in list(states) if s.last_sequence == 42], 10,
+                      "a ValveState with last_sequence 42")
+    assert echoed[0].fiber_valve_open[2] is True or echoed[-1].fiber_valve_open[2] is True
+    assert echoed[-1].chamber_setpoint[0] == 5e3
