@@ -1,0 +1,620 @@
+"""Constant-curvature kinematics of jamming-fiber actuators (Note S3) and their chains.
+
+Conventions (``docs/model.md``): each segment's z axis runs along its backbone at the
+base; fiber angles and the bend direction phi are measured in the base xy-plane from x,
+counterclockwise about z.  A segment's tip frame is its base frame carried along the arc
+without twist, ``T = Rz(phi) Bend_y(theta) Rz(-phi)``, tip at
+``(rho (1 - cos th) cos phi, rho (1 - cos th) sin phi, rho sin th)``, ``rho = 1/kappa``,
+``theta = kappa s``; the next segment's base is the previous segment's tip frame.
+
+Direction rule: jammed fibers are inextensible but go slack in compression, so the
+segment bends toward the midpoint of the shortest arc of the circumference that covers
+all jammed fibers; the fibers at the two ends of that arc (at phi +- delta) are taut.
+If that arc is pi or more the segment neither extends nor bends (LOCKED); with no fiber
+jammed it extends freely (EXTEND).  The kinematics is binary: a fiber is jammed
+(inextensible) or not.
+
+Directions are returned in [-pi, pi).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Sequence
+
+import numpy as np
+
+from .actuator import _check_ogden, _stretch_scalar, stretch_from_pressure
+from .errors import ModelError
+from .params import OgdenParams, SegmentParams, _as_float_array, _check_int, _check_real, _fmt
+
+__all__ = ["Mode", "PatternGeometry", "bend_direction", "pattern_geometry", "classify_patterns",
+           "curvature_and_arc_length", "arc_transform", "SegmentState", "segment_state", "ChainPose",
+           "forward_kinematics", "LOCK_TOLERANCE"]
+
+TWO_PI = 2.0 * math.pi
+#: A covering arc within this many radians of pi counts as pi (LOCKED): rounding of
+#: symmetric fiber sets leaves ~1e-16.
+LOCK_TOLERANCE = 1e-9
+#: Segments with at most this many fibers classify batches through a table of all 2^q
+#: patterns (built once per fiber layout); larger ones are classified directly.
+TABLE_MAX_FIBERS = 16
+
+
+class Mode(IntEnum):
+    EXTEND = 0
+    BEND = 1
+    LOCKED = 2
+
+
+@dataclass(frozen=True)
+class PatternGeometry:
+    mode: Mode
+    direction: float     # rad, bend direction phi in [-pi, pi) (0.0 unless BEND)
+    half_angle: float    # rad, delta: taut fibers at phi +- delta (0.0 unless BEND), in [0, pi/2)
+
+
+def _wrap(a: float) -> float:
+    w = (a + math.pi) % TWO_PI - math.pi
+    return 0.0 if w == 0.0 else w   # no -0.0
+
+
+# --------------------------------------------------------------------------- validation
+@functools.lru_cache(maxsize=256)
+def _angles_info(angles: tuple) -> tuple:
+    """Validated fiber layout: (angles, normalized sorted angles, sort order)."""
+    vals = tuple(_check_real(f"fiber_angles[{i}]", a) for i, a in enumerate(angles))
+    norm = np.mod(np.asarray(vals, dtype=float), TWO_PI) if vals else np.zeros(0)
+    order = np.argsort(norm, kind="stable")
+    srt = norm[order]
+    if len(vals) > 1:
+        gaps = np.diff(np.concatenate([srt, [srt[0] + TWO_PI]]))
+        if gaps.min() < 1e-9:
+            raise ModelError(f"fiber_angles must be distinct modulo 2*pi (>= 1e-9 rad apart), got {vals!r}")
+    return vals, srt, order
+
+
+def _layout(fiber_angles) -> tuple:
+    if isinstance(fiber_angles, tuple):
+        key = fiber_angles
+    else:
+        try:
+            key = tuple(float(a) for a in np.asarray(fiber_angles, dtype=float).ravel())
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"fiber_angles must be a sequence of finite angles (rad), got {fiber_angles!r}") from exc
+    try:
+        return _angles_info(key)
+    except TypeError as exc:  # unhashable entries
+        raise ModelError(f"fiber_angles must be a sequence of finite angles (rad), got {fiber_angles!r}") from exc
+
+
+def _pattern_array(name: str, pattern, q: int) -> np.ndarray:
+    """A bool array (..., q); integer 0/1 arrays are accepted."""
+    arr = np.asarray(pattern)
+    if arr.dtype != np.bool_:
+        if arr.size == 0 and arr.dtype == np.float64:
+            arr = arr.astype(bool)
+        elif np.issubdtype(arr.dtype, np.integer) and ((arr == 0) | (arr == 1)).all():
+            arr = arr.astype(bool)
+        else:
+            raise ModelError(f"{name} must be a bool array (True = jammed) of shape (..., {q}), got dtype "
+                             f"{arr.dtype}")
+    if arr.ndim == 0 or arr.shape[-1] != q:
+        raise ModelError(f"{name} must have one entry per fiber: shape (..., {q}), got shape {arr.shape}")
+    return arr
+
+
+# --------------------------------------------------------------------------- direction rule
+def _covering_arc(sorted_angles: Sequence[float]) -> PatternGeometry:
+    """Shortest arc covering the given angles (sorted, in [0, 2pi))."""
+    n = len(sorted_angles)
+    if n == 0:
+        return PatternGeometry(Mode.EXTEND, 0.0, 0.0)
+    if n == 1:
+        return PatternGeometry(Mode.BEND, _wrap(sorted_angles[0]), 0.0)
+    best_gap = -1.0
+    best_i = 0
+    for i in range(n):
+        nxt = sorted_angles[i + 1] if i + 1 < n else sorted_angles[0] + TWO_PI
+        gap = nxt - sorted_angles[i]
+        if gap > best_gap:
+            best_gap, best_i = gap, i
+    arc = TWO_PI - best_gap
+    if arc >= math.pi - LOCK_TOLERANCE:
+        return PatternGeometry(Mode.LOCKED, 0.0, 0.0)
+    # the arc runs from the fiber after the largest gap round to sorted_angles[best_i]
+    return PatternGeometry(Mode.BEND, _wrap(sorted_angles[best_i] + 0.5 * best_gap + math.pi), 0.5 * arc)
+
+
+def pattern_geometry(fiber_angles, jammed) -> PatternGeometry:
+    """Mode, bend direction phi and half-angle delta of one jamming pattern."""
+    vals, srt, order = _layout(fiber_angles)
+    mask = _pattern_array("jammed", jammed, len(vals))
+    if mask.ndim != 1:
+        raise ModelError(f"jammed must be one pattern of shape ({len(vals)},) here (use classify_patterns for "
+                         f"batches), got shape {mask.shape}")
+    sel = [float(srt[k]) for k, j in enumerate(order) if mask[j]]
+    return _covering_arc(sel)
+
+
+def bend_direction(fiber_angles, jammed) -> float | None:
+    """Bend direction phi (rad, [-pi, pi)) of a pattern, or None if it does not bend
+    (no fiber jammed: pure extension; covering arc >= pi: locked)."""
+    g = pattern_geometry(fiber_angles, jammed)
+    return g.direction if g.mode == Mode.BEND else None
+
+
+def _classify_direct(srt: np.ndarray, masks_sorted: np.ndarray):
+    """Vectorized covering arc. srt (q,) sorted angles, masks_sorted (B, q) in that order."""
+    B, q = masks_sorted.shape
+    mode = np.zeros(B, dtype=np.int8)
+    phi = np.zeros(B)
+    delta = np.zeros(B)
+    if q == 0 or B == 0:
+        return mode, phi, delta
+    a2 = np.concatenate([srt, srt + TWO_PI])
+    m2 = np.concatenate([masks_sorted, masks_sorted], axis=1)
+    big = 4 * q
+    pos = np.where(m2, np.arange(2 * q), big)
+    suffix = np.minimum.accumulate(pos[:, ::-1], axis=1)[:, ::-1]      # min over pos[j:]
+    nxt = np.minimum(suffix[:, 1:q + 1], 2 * q - 1)                     # next jammed after j
+    gap = np.where(masks_sorted, a2[nxt] - srt, -1.0)
+    i = np.argmax(gap, axis=1)
+    rows = np.arange(B)
+    G = gap[rows, i]
+    count = masks_sorted.sum(axis=1)
+    arc = TWO_PI - G
+    bend = (count > 0) & (arc < math.pi - LOCK_TOLERANCE)
+    locked = (count > 0) & ~bend
+    mode[bend] = int(Mode.BEND)
+    mode[locked] = int(Mode.LOCKED)
+    ph = np.mod(srt[i] + 0.5 * G + 2.0 * math.pi, TWO_PI) - math.pi
+    phi[bend] = ph[bend]
+    delta[bend] = 0.5 * arc[bend]
+    phi[phi == 0.0] = 0.0
+    return mode, phi, delta
+
+
+@functools.lru_cache(maxsize=64)
+def _pattern_table(angles: tuple):
+    """(mode, phi, delta, weights) for all 2^q patterns; index = sum_j jammed_j << j."""
+    vals, srt, order = _angles_info(angles)
+    q = len(vals)
+    codes = np.arange(1 << q, dtype=np.int64)
+    masks = ((codes[:, None] >> np.arange(q)) & 1).astype(bool)
+    mode, phi, delta = _classify_direct(srt, masks[:, order])
+    for a in (mode, phi, delta):
+        a.setflags(write=False)
+    weights = (1 << np.arange(q, dtype=np.int64))
+    return mode, phi, delta, weights
+
+
+def classify_patterns(fiber_angles, patterns):
+    """Vectorized pattern_geometry: patterns (..., q) bool -> (mode int8, phi, delta), each (...)."""
+    vals, srt, order = _layout(fiber_angles)
+    q = len(vals)
+    masks = _pattern_array("patterns", patterns, q)
+    batch = masks.shape[:-1]
+    if q <= TABLE_MAX_FIBERS:
+        tmode, tphi, tdelta, weights = _pattern_table(vals)
+        if q == 0:
+            code = np.zeros(batch, dtype=np.intp)
+        elif q <= 8:
+            code = np.packbits(masks, axis=-1, bitorder="little")[..., 0]
+        else:
+            code = masks.astype(np.int64) @ weights
+        return tmode[code], tphi[code], tdelta[code]
+    flat = masks.reshape(-1, q)[:, order]
+    mode, phi, delta = _classify_direct(srt, flat)
+    return mode.reshape(batch), phi.reshape(batch), delta.reshape(batch)
+
+
+# --------------------------------------------------------------------------- curvature
+def curvature_and_arc_length(stretch, mode, half_angle, length, fiber_radius):
+    """Curvature kappa (1/m) and centreline arc length s (m), vectorized (broadcasting).
+
+    EXTEND: (0, lam L); LOCKED: (0, L);
+    BEND: kappa = (lam - 1) / (r (1 + lam cos delta)), s = lam L / (1 + kappa r).
+    ``stretch`` >= 1 is the free stretch lam of eq 28; delta in [0, pi/2) for BEND.
+    """
+    lam = _as_float_array("stretch", stretch)
+    if lam.size and lam.min() < 1.0:
+        raise ModelError(f"stretch must be >= 1 (inflation; 1 = rest), got {_fmt(lam.min())}")
+    md = np.asarray(mode)
+    if md.dtype == np.bool_ or not np.issubdtype(md.dtype, np.integer):
+        raise ModelError(f"mode must be Mode values (0 EXTEND, 1 BEND, 2 LOCKED), got dtype {md.dtype}")
+    if md.size and (md.min() < 0 or md.max() > 2):
+        raise ModelError(f"mode must be in {{0 EXTEND, 1 BEND, 2 LOCKED}}, got {md.min()}..{md.max()}")
+    delta = _as_float_array("half_angle", half_angle)
+    L = _as_float_array("length", length)
+    r = _as_float_array("fiber_radius", fiber_radius)
+    if L.size and not (L > 0).all():
+        raise ModelError(f"length must be > 0 m, got {_fmt(L.min())}")
+    if r.size and not (r > 0).all():
+        raise ModelError(f"fiber_radius must be > 0 m, got {_fmt(r.min())}")
+    bad = (delta < 0) | ((delta >= 0.5 * math.pi) & (md == int(Mode.BEND)))
+    if np.any(bad):
+        raise ModelError(f"half_angle must be in [0, pi/2) rad for BEND (>= 0 otherwise), got "
+                         f"{_fmt(np.broadcast_to(delta, bad.shape)[bad].ravel()[0])}")
+    return _curvature_core(lam, md, delta, L, r)
+
+
+def _curvature_core(lam, md, delta, L, r):
+    bend = md == int(Mode.BEND)
+    cosd = np.cos(np.where(bend, delta, 0.0))
+    kappa = np.where(bend, (lam - 1.0) / (r * (1.0 + lam * cosd)), 0.0)
+    s_bend = lam * L / (1.0 + kappa * r)
+    s = np.where(bend, s_bend, np.where(md == int(Mode.EXTEND), lam * L, L * np.ones_like(lam)))
+    return kappa, s
+
+
+# --------------------------------------------------------------------------- transforms
+def _sinc(x):
+    """sin(x)/x, exact at 0 (series below 1e-4, where it is exact to rounding)."""
+    x = np.asarray(x, dtype=float)
+    small = np.abs(x) < 1e-4
+    safe = np.where(small, 1.0, x)
+    x2 = x * x
+    return np.where(small, 1.0 - x2 / 6.0 + x2 * x2 / 120.0, np.sin(safe) / safe)
+
+
+def _arc_point(kappa, s):
+    """(a, b) = (rho (1 - cos th), rho sin th), th = kappa s, exact as kappa -> 0."""
+    half = 0.5 * kappa * s
+    sh = _sinc(half)
+    return s * half * sh * sh, s * _sinc(2.0 * half)
+
+
+def _arc_parts(kappa, phi, s):
+    """Rotation (..., 3, 3) and translation (..., 3) of the constant-curvature arc."""
+    th = kappa * s
+    c, sn = np.cos(phi), np.sin(phi)
+    C, S = np.cos(th), np.sin(th)
+    h = np.sin(0.5 * th)
+    v = 2.0 * h * h                              # 1 - cos th without cancellation
+    a, b = _arc_point(kappa, s)                  # rho (1 - cos th), rho sin th
+    shape = np.broadcast_shapes(np.shape(th), np.shape(c))
+    R = np.empty(shape + (3, 3))
+    vc = v * c
+    R[..., 0, 0] = 1.0 - vc * c
+    R[..., 0, 1] = -vc * sn
+    R[..., 0, 2] = S * c
+    R[..., 1, 0] = R[..., 0, 1]
+    R[..., 1, 1] = 1.0 - v * sn * sn
+    R[..., 1, 2] = S * sn
+    R[..., 2, 0] = -S * c
+    R[..., 2, 1] = -S * sn
+    R[..., 2, 2] = C
+    p = np.empty(shape + (3,))
+    p[..., 0] = a * c
+    p[..., 1] = a * sn
+    p[..., 2] = b
+    return R, p
+
+
+def _arc_scalar(kappa: float, phi: float, s: float):
+    """Pure-Python version of _arc_parts for one segment: (R rows, p)."""
+    th = kappa * s
+    c, sn = math.cos(phi), math.sin(phi)
+    C, S = math.cos(th), math.sin(th)
+    h = math.sin(0.5 * th)
+    v = 2.0 * h * h
+    if kappa == 0.0:
+        a, b = 0.0, s
+    else:
+        a, b = v / kappa, S / kappa      # no cancellation in either form
+    R = ((1.0 - v * c * c, -v * c * sn, S * c),
+         (-v * c * sn, 1.0 - v * sn * sn, S * sn),
+         (-S * c, -S * sn, C))
+    return R, (a * c, a * sn, b)
+
+
+def arc_transform(curvature, direction, arc_length):
+    """Homogeneous transform (..., 4, 4) from a segment's base to its tip (broadcasting).
+
+    T = Rz(phi) Bend_y(theta) Rz(-phi), theta = kappa s; exact (no division) as kappa -> 0.
+    """
+    k = _as_float_array("curvature", curvature)
+    phi = _as_float_array("direction", direction)
+    s = _as_float_array("arc_length", arc_length)
+    if s.size and s.min() < 0:
+        raise ModelError(f"arc_length must be >= 0 m, got {_fmt(s.min())}")
+    k, phi, s = np.broadcast_arrays(k, phi, s)
+    R, p = _arc_parts(k, phi, s)
+    T = np.zeros(k.shape + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = p
+    T[..., 3, 3] = 1.0
+    return T
+
+
+# --------------------------------------------------------------------------- one segment
+@dataclass(frozen=True)
+class SegmentState:
+    name: str
+    mode: Mode
+    stretch: float       # free stretch lam of eq 28 at this pressure
+    curvature: float     # 1/m
+    direction: float     # rad, [-pi, pi) (0 unless BEND)
+    bend_angle: float    # rad, theta = kappa s
+    arc_length: float    # m
+    pressure: float      # Pa gauge
+    half_angle: float = 0.0   # rad, delta (0 unless BEND)
+
+
+def _stretch(segment: SegmentParams, ogden: OgdenParams, pressure):
+    try:
+        return stretch_from_pressure(pressure, ogden, segment.inner_radius, segment.wall_thickness)
+    except ModelError as exc:
+        raise ModelError(f"segment {segment.name!r}: {exc}") from None
+
+
+def segment_state(segment: SegmentParams, ogden: OgdenParams | None, jammed, pressure) -> SegmentState:
+    """Quasi-static state of one segment for one pattern and one pressure."""
+    if not isinstance(segment, SegmentParams):
+        raise ModelError(f"segment must be a SegmentParams, got {type(segment).__name__}")
+    ogden = _check_ogden(ogden)
+    g = pattern_geometry(segment.fiber_angles, jammed)
+    p = _check_real(f"pressure (segment {segment.name!r})", pressure)
+    lam = float(_stretch(segment, ogden, p))
+    kappa, s = _curvature_core(np.float64(lam), np.int8(g.mode), np.float64(g.half_angle),
+                               segment.length, segment.fiber_radius)
+    kappa, s = float(kappa), float(s)
+    return SegmentState(name=segment.name, mode=g.mode, stretch=lam, curvature=kappa, direction=g.direction,
+                        bend_angle=kappa * s, arc_length=s, pressure=p, half_angle=g.half_angle)
+
+
+# --------------------------------------------------------------------------- chains
+@dataclass(frozen=True)
+class ChainPose:
+    tips: np.ndarray          # (..., n_seg, 4, 4) each segment's tip in the chain base frame
+    centreline: np.ndarray    # (..., n_seg * samples_per_segment + 1, 3)
+    stretch: np.ndarray       # (..., n_seg) free stretch of eq 28
+    curvature: np.ndarray     # (..., n_seg) 1/m
+    direction: np.ndarray     # (..., n_seg) rad
+    bend_angle: np.ndarray    # (..., n_seg) rad
+    arc_length: np.ndarray    # (..., n_seg) m
+    mode: np.ndarray | None = None        # (..., n_seg) int8 Mode values
+    half_angle: np.ndarray | None = None  # (..., n_seg) rad
+
+    @property
+    def tip(self) -> np.ndarray:
+        """(..., 4, 4) the last segment's tip."""
+        return self.tips[..., -1, :, :]
+
+
+def _check_base(base):
+    if base is None:
+        return None
+    B = _as_float_array("base", base)
+    if B.ndim < 2 or B.shape[-2:] != (4, 4):
+        raise ModelError(f"base must be a (..., 4, 4) homogeneous transform, got shape {B.shape}")
+    if B.size == 0:
+        return B
+    R = B[..., :3, :3]
+    err = float(np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max())
+    if err > 1e-9 or (np.linalg.det(R) <= 0).any():
+        raise ModelError(f"base rotation must be orthonormal with det +1 (|R^T R - I| <= 1e-9), got error {err:.3g}")
+    if np.abs(B[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max() > 0:
+        raise ModelError("base last row must be [0, 0, 0, 1]")
+    return B
+
+
+def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, ogden: OgdenParams | None = None,
+                       base=None, samples_per_segment: int = 16) -> ChainPose:
+    """Pose of a chain of constant-curvature segments, vectorized over batch dims.
+
+    patterns: one bool array per segment, shape (..., q_i); pressures: (..., n_seg) Pa gauge;
+    all batch shapes broadcast.  base: optional (4, 4) (or (..., 4, 4)) transform of the
+    chain base.  Returns a ChainPose whose arrays carry the broadcast batch shape.
+    """
+    segs = [segments] if isinstance(segments, SegmentParams) else list(segments)
+    n = len(segs)
+    if n == 0:
+        raise ModelError("segments must contain at least one SegmentParams")
+    for i, sg in enumerate(segs):
+        if not isinstance(sg, SegmentParams):
+            raise ModelError(f"segments[{i}] must be a SegmentParams, got {type(sg).__name__}")
+    ogden = _check_ogden(ogden)
+    S = _check_int("samples_per_segment", samples_per_segment, 1)
+    if isinstance(patterns, np.ndarray) and patterns.dtype != object:
+        raise ModelError("patterns must be a sequence with one bool array per segment (segments may have "
+                         "different fiber counts), not a single array")
+    try:
+        pats = list(patterns)
+    except TypeError:
+        raise ModelError("patterns must be a sequence with one bool array per segment") from None
+    if len(pats) != n:
+        raise ModelError(f"patterns must have one entry per segment: expected {n}, got {len(pats)}")
+    if type(pressures) is np.ndarray and pressures.dtype == np.float64 and pressures.ndim == 1 \
+            and all(math.isfinite(v) for v in pressures.tolist()):
+        P = pressures
+    else:
+        P = _as_float_array("pressures", pressures)
+    if P.ndim == 0 or P.shape[-1] != n:
+        raise ModelError(f"pressures must have shape (..., {n}) (one per segment), got shape {P.shape}")
+    B = _check_base(base)
+
+    if P.ndim == 1 and (B is None or B.ndim == 2) and all(np.ndim(p_) == 1 for p_ in pats):
+        return _fk_single(segs, pats, P, ogden, B, S)
+
+    modes, phis, deltas = [], [], []
+    for i, sg in enumerate(segs):
+        try:
+            m, ph, de = classify_patterns(sg.fiber_angles, pats[i])
+        except ModelError as exc:
+            raise ModelError(f"patterns[{i}] (segment {sg.name!r}): {exc}") from None
+        modes.append(m)
+        phis.append(ph)
+        deltas.append(de)
+    batch = np.broadcast_shapes(P.shape[:-1], *[m.shape for m in modes])
+    if B is not None:
+        batch = np.broadcast_shapes(batch, B.shape[:-2])
+
+    # stretch per segment (segments sharing R, T share one call)
+    lam = np.empty(P.shape)
+    groups: dict = {}
+    for i, sg in enumerate(segs):
+        groups.setdefault((sg.inner_radius, sg.wall_thickness), []).append(i)
+    for (R_in, T_w), idx in groups.items():
+        try:
+            lam[..., idx] = stretch_from_pressure(P[..., idx], ogden, R_in, T_w)
+        except ModelError as exc:
+            names = ", ".join(repr(segs[i].name) for i in idx)
+            raise ModelError(f"pressures for segment(s) {names}: {exc}") from None
+
+    mode = np.stack([np.broadcast_to(m, batch) for m in modes], axis=-1)
+    phi = np.stack([np.broadcast_to(p_, batch) for p_ in phis], axis=-1)
+    delta = np.stack([np.broadcast_to(d, batch) for d in deltas], axis=-1)
+    lam = np.broadcast_to(lam, batch + (n,))
+    Ls = np.array([sg.length for sg in segs])
+    rs = np.array([sg.fiber_radius for sg in segs])
+    kappa, s = _curvature_core(lam, mode, delta, Ls, rs)
+    Rl, pl = _arc_parts(kappa, phi, s)            # (..., n, 3, 3), (..., n, 3)
+
+    # chain: base_i = tip_{i-1}
+    Rb = np.empty(batch + (n, 3, 3))
+    pb = np.empty(batch + (n, 3))
+    if B is None:
+        Rc = np.broadcast_to(np.eye(3), batch + (3, 3))
+        pc = np.zeros(batch + (3,))
+    else:
+        Rc = np.broadcast_to(B[..., :3, :3], batch + (3, 3))
+        pc = np.broadcast_to(B[..., :3, 3], batch + (3,))
+    tips = np.zeros(batch + (n, 4, 4))
+    for i in range(n):
+        Rb[..., i, :, :] = Rc
+        pb[..., i, :] = pc
+        pc = pc + (Rc @ pl[..., i, :, None])[..., 0]
+        Rc = Rc @ Rl[..., i, :, :]
+        tips[..., i, :3, :3] = Rc
+        tips[..., i, :3, 3] = pc
+    tips[..., 3, 3] = 1.0
+
+    # centreline samples u = k/S, k = 1..S, in each segment's base frame:
+    # point = a (cos phi Rb e_x + sin phi Rb e_y) + b Rb e_z + pb
+    u = np.arange(1, S + 1) / S
+    a, b = _arc_point(kappa[..., None], s[..., None] * u)          # (..., n, S)
+    d = Rb[..., :, 0] * np.cos(phi)[..., None] + Rb[..., :, 1] * np.sin(phi)[..., None]   # (..., n, 3)
+    pts = a[..., :, None] * d[..., None, :] + b[..., :, None] * Rb[..., None, :, 2] + pb[..., None, :]
+    origin = (np.zeros(batch + (1, 3)) if B is None else np.broadcast_to(B[..., None, :3, 3], batch + (1, 3)))
+    centre = np.concatenate([origin, pts.reshape(batch + (n * S, 3))], axis=-2)
+    return ChainPose(tips=tips, centreline=centre, stretch=np.array(lam), curvature=kappa, direction=phi.copy(),
+                     bend_angle=kappa * s, arc_length=s, mode=mode, half_angle=delta.copy())
+
+
+_SINGLE_CACHE: dict = {}
+
+
+def _single_geometry(sg: SegmentParams, i: int, pattern):
+    """(mode, phi, delta) of one 1-D pattern, memoized per (layout, pattern bytes)."""
+    vals = sg.fiber_angles
+    arr = np.asarray(pattern)
+    key = (vals, arr.dtype.str, arr.shape, arr.tobytes())
+    hit = _SINGLE_CACHE.get(key)
+    if hit is not None:
+        return hit
+    try:
+        mask = _pattern_array("pattern", arr, len(vals))
+        g = pattern_geometry(vals, mask)
+    except ModelError as exc:
+        raise ModelError(f"patterns[{i}] (segment {sg.name!r}): {exc}") from None
+    hit = (int(g.mode), g.direction, g.half_angle)
+    if len(_SINGLE_CACHE) > 100_000:
+        _SINGLE_CACHE.clear()
+    _SINGLE_CACHE[key] = hit
+    return hit
+
+
+def _fk_single(segs, pats, P, ogden, B, S):
+    """forward_kinematics for one chain (no batch dims): scalar math, one numpy pass for
+    the centreline.  Same formulas as the batched path."""
+    n = len(segs)
+    lam, kap, arc, phi, dl, md = [], [], [], [], [], []
+    for i, (sg, pv) in enumerate(zip(segs, P.tolist())):
+        m, ph, de = _single_geometry(sg, i, pats[i])
+        try:
+            lm = _stretch_scalar(pv, ogden, sg.inner_radius, sg.wall_thickness)
+        except ModelError as exc:
+            raise ModelError(f"segment {sg.name!r}: {exc}") from None
+        if m == 1:
+            k = (lm - 1.0) / (sg.fiber_radius * (1.0 + lm * math.cos(de)))
+            s = lm * sg.length / (1.0 + k * sg.fiber_radius)
+        elif m == 0:
+            k, s = 0.0, lm * sg.length
+        else:
+            k, s = 0.0, sg.length
+        lam.append(lm)
+        kap.append(k)
+        arc.append(s)
+        phi.append(ph)
+        dl.append(de)
+        md.append(m)
+    if B is None:
+        Rc = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        pc = (0.0, 0.0, 0.0)
+    else:
+        Rc = tuple(tuple(r) for r in B[:3, :3].tolist())
+        pc = tuple(B[:3, 3].tolist())
+    # everything goes into one flat list -> one array conversion, then views
+    buf = []
+    ext = buf.extend
+    for i in range(n):
+        c, sn = math.cos(phi[i]), math.sin(phi[i])
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = Rc
+        # centreline frame of segment i: point = a d + b e + p0 (rows d, e, p0)
+        ext((a0 * c + a1 * sn, b0 * c + b1 * sn, c0 * c + c1 * sn, a2, b2, c2) + pc)
+        k = kap[i]
+        Rl, pl = _arc_scalar(k, phi[i], arc[i])
+        pc = (pc[0] + a0 * pl[0] + a1 * pl[1] + a2 * pl[2],
+              pc[1] + b0 * pl[0] + b1 * pl[1] + b2 * pl[2],
+              pc[2] + c0 * pl[0] + c1 * pl[1] + c2 * pl[2])
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = Rl
+        Rc = ((a0 * r00 + a1 * r10 + a2 * r20, a0 * r01 + a1 * r11 + a2 * r21, a0 * r02 + a1 * r12 + a2 * r22),
+              (b0 * r00 + b1 * r10 + b2 * r20, b0 * r01 + b1 * r11 + b2 * r21, b0 * r02 + b1 * r12 + b2 * r22),
+              (c0 * r00 + c1 * r10 + c2 * r20, c0 * r01 + c1 * r11 + c2 * r21, c0 * r02 + c1 * r12 + c2 * r22))
+        ext(Rc[0] + (pc[0],) + Rc[1] + (pc[1],) + Rc[2] + (pc[2], 0.0, 0.0, 0.0, 1.0))
+    # per-segment scalars for the centreline: half bend angle, 2/k, 1/k (0 if straight),
+    # s if straight (else 0); then the ChainPose arrays
+    for k, sv in zip(kap, arc):
+        if k != 0.0:
+            ext((0.5 * k * sv, 2.0 / k, 1.0 / k, 0.0))
+        else:
+            ext((0.0, 0.0, 0.0, sv))
+    ext(kap)
+    ext(arc)
+    ext(lam)
+    ext(phi)
+    ext(dl)
+    ext([k * sv for k, sv in zip(kap, arc)])
+    ext(md)
+    flat = np.array(buf)
+    per = flat[:25 * n].reshape(n, 25)
+    tips = per[:, 9:].reshape(n, 4, 4)
+    cs = flat[25 * n:29 * n].reshape(n, 4)
+    sc = flat[29 * n:].reshape(7, n)
+    # centreline: (a, b) = (rho (1 - cos th_u), rho sin th_u) = (2 sin^2(th_u/2)/k, sin(th_u)/k),
+    # forms without cancellation; kappa == 0 exactly gives a = 0, b = s u
+    u = _unit_samples(S)
+    hth = cs[:, 0:1] * u                                             # (n, S) half angles
+    h = np.sin(hth)
+    ab = np.empty((n, S, 3))
+    np.multiply(h * h, cs[:, 1:2], out=ab[:, :, 0])
+    np.multiply(np.sin(hth + hth), cs[:, 2:3], out=ab[:, :, 1])
+    ab[:, :, 1] += cs[:, 3:4] * u
+    ab[:, :, 2] = 1.0
+    centre = np.empty((n * S + 1, 3))
+    centre[0] = (0.0, 0.0, 0.0) if B is None else B[:3, 3]
+    np.matmul(ab, per[:, :9].reshape(n, 3, 3), out=centre[1:].reshape(n, S, 3))
+    return ChainPose(tips=tips, centreline=centre, stretch=sc[2], curvature=sc[0], direction=sc[3],
+                     bend_angle=sc[5], arc_length=sc[1], mode=sc[6].astype(np.int8), half_angle=sc[4])
+
+
+@functools.lru_cache(maxsize=32)
+def _unit_samples(S: int) -> np.ndarray:
+    u = np.arange(1, S + 1) / S
+    u.setflags(write=False)
+    return u
