@@ -523,12 +523,13 @@ class ChainSolver:
         the returned ``tip`` are in the planning frame.
     position_tolerance: m, pose targets within it are OK.
     orientation_tolerance: rad, direction targets (and weighted orientations) within it are OK.
-    nominal_pressure: Pa, used by ``solve_direction(..., use_nominal_pressure=True)``.
+    nominal_pressure: Pa in [0, pressure_max], used by ``solve_direction(...,
+        use_nominal_pressure=True)``; None: min(10 kPa, pressure_max).
     grid_points: default coarse grid size per segment (in stretch) of the pose search.
     """
 
     def __init__(self, segments, ogden=None, pressure_max=15e3, base=None, position_tolerance=1e-3,
-                 orientation_tolerance=0.05, nominal_pressure=10e3, grid_points=16):
+                 orientation_tolerance=0.05, nominal_pressure=None, grid_points=16):
         self.segments = _check_segments(segments)
         if ogden is None:
             ogden = OgdenParams()
@@ -544,6 +545,8 @@ class ChainSolver:
                 raise ModelError(f"{name} must be finite and > 0, got {v!r}")
         self.position_tolerance = float(position_tolerance)
         self.orientation_tolerance = float(orientation_tolerance)
+        if nominal_pressure is None:
+            nominal_pressure = min(10e3, self.pressure_max)
         try:
             nominal = float(nominal_pressure)
         except (TypeError, ValueError) as exc:
@@ -584,6 +587,10 @@ class ChainSolver:
                           self._rest_tip.copy(), math.inf, math.inf, time.perf_counter() - t0, 0,
                           f"INVALID: {why}; nothing to execute (no fiber jammed, zero pressures)",
                           stretches=np.ones(self.n_seg))
+
+    def invalid(self, reason: str) -> PlanResult:
+        """An INVALID result (empty plan) for a target refused before solving (e.g. by a node)."""
+        return self._invalid(str(reason), time.perf_counter())
 
     def _fk(self, patterns, pressures):
         """forward_kinematics in the chain base frame (base applied by the caller)."""
