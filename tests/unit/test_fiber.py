@@ -94,10 +94,29 @@ def test_jammed_uses_eq10_for_two_fibrils_and_eq12_otherwise():
         assert st.jammed == pytest.approx(_eq10_printed(st.k_pm, s, st.k_pp) + st.k_m, rel=1e-14)
         assert st.jammed_eq12 == pytest.approx(_eq12(st.k_pm, st.k_pp, 1) + st.k_m, rel=1e-14)
         assert st.jammed > st.jammed_eq12          # eq 10 keeps the fibril springs
-        for N in (1, 3, 8, 50):
+        for N in (3, 8, 50):
             st = fiber_stiffness(P, n_fibrils=N, vacuum_pa=dp)
             assert st.jammed == st.jammed_eq12 == pytest.approx(_eq12(st.k_pm, st.k_pp, N - 1) + st.k_m)
-    assert fiber_stiffness(P, n_fibrils=1, vacuum_pa=1e3).jammed == pytest.approx(P.E * P.A_m / P.L)
+
+
+def test_single_fibril_has_nothing_to_jam():
+    # N = 1: no polyester-polyester interface; eq 12 would give k_m (below unjammed), the
+    # library returns the unjammed stiffness and never slips
+    for dp in (0.0, 1e3, 60e3):
+        st = fiber_stiffness(P, n_fibrils=1, vacuum_pa=dp)
+        assert st.jammed_eq12 == pytest.approx(P.E * P.A_m / P.L, rel=1e-14)
+        assert st.jammed == st.unjammed == st.post_slip == pytest.approx(st.k_s + st.k_m, rel=1e-15)
+        assert st.k_interface == 0.0
+    x = np.linspace(0, 0.5, 5)
+    np.testing.assert_allclose(fiber_force(P, n_fibrils=1, vacuum_pa=30e3, extension_m=x),
+                               fiber_stiffness(P, n_fibrils=1).unjammed * x, rtol=1e-15)
+
+
+def test_documented_step_between_eq10_and_eq12():
+    # eq 10 (N = 2) keeps the fibril springs that eq 12 (N >= 3) drops, so at the Table S2
+    # defaults the N = 2 value exceeds the N = 3 value (docs/model.md, known limits)
+    assert fiber_stiffness(P, n_fibrils=2).jammed > fiber_stiffness(P, n_fibrils=3).jammed
+    assert fiber_stiffness(P, n_fibrils=2).jammed_eq12 < fiber_stiffness(P, n_fibrils=3).jammed_eq12
 
 
 def bridge(k_pm, s, k_pp):
@@ -276,5 +295,7 @@ def test_vacuum_for_stiffness_refuses_unreachable_targets_with_range():
         assert "reachable" in str(exc.value) and f"{k0:.6g}" in str(exc.value)
     with pytest.raises(ModelError, match="N = 1"):
         vacuum_for_stiffness(P, 100.0, n_fibrils=1)
+    k1 = fiber_stiffness(P, n_fibrils=1).jammed
+    assert vacuum_for_stiffness(P, k1, n_fibrils=1) == 0.0
     with pytest.raises(ModelError):
         vacuum_for_stiffness(P, math.nan)

@@ -16,9 +16,11 @@ Jammed, pre-slip (what ``FiberStiffness.jammed`` holds):
         ((2 s + k_pp) k_pm + s k_pp) / (k_pm + s + 2 k_pp) + k_m
   * any other N: eq 12, z = N - 1 polyester-polyester interfaces in parallel, k_s and
     k_ps neglected:  k_pm^2 z k_pp / (2 k_pm z k_pp + k_pm^2) + k_m
-    (evaluated as k_pm z k_pp / (2 z k_pp + k_pm) + k_m).  N = 1 has no such interface and
-    eq 12 gives k_m alone.
-  ``jammed_eq12`` holds eq 12 for every N (including N = 2) for comparison.
+    (evaluated as k_pm z k_pp / (2 z k_pp + k_pm) + k_m).
+  * N = 1: there is no polyester-polyester interface, nothing in the minimal model jams,
+    and eq 12 (which drops k_s) would give k_m alone, below the unjammed value: the library
+    returns the unjammed stiffness k_s + k_m (and post_slip = jammed, no slip).
+  ``jammed_eq12`` holds eq 12 for every N (k_m alone at N = 1) for comparison.
 
 Slip (eq 17): F_max = mu dp A_pp per polyester-polyester interface.  Post-slip: eq 10 with
 k_pp = 0, i.e. 2 k_pm s / (k_pm + s) + k_m (the printed eq 18, k_pm in series with 2 s,
@@ -46,7 +48,7 @@ VACUUM_MARGIN = 1e-6
 @dataclass(frozen=True)
 class FiberStiffness:
     unjammed: float      # N/m, eq 9
-    jammed: float        # N/m, pre-slip: eq 10 (N = 2) / eq 12 (other N), + k_m
+    jammed: float        # N/m, pre-slip: eq 10 (N = 2) / eq 12 (N >= 3), + k_m; N = 1: k_s + k_m
     slip_force: float    # N, eq 17, per polyester-polyester interface
     post_slip: float     # N/m, eq 10 with k_pp = 0
     k_s: float           # N/m, one fibril's silicone spring, eq 3
@@ -140,7 +142,10 @@ def _post_slip(k_pm, s):
     return 2.0 * k_pm * s / (k_pm + s)
 
 
-def _jammed(N: int, k_pm, s, k_pp):
+def _jammed(N: int, k_pm, s, k_pp, k_s):
+    """Jammed stiffness without k_m (see the module docstring for the choice per N)."""
+    if N == 1:
+        return k_s + 0.0 * k_pp
     return _eq10(k_pm, s, k_pp) if N == 2 else _eq12(k_pm, k_pp, N - 1)
 
 
@@ -170,9 +175,9 @@ def fiber_stiffness(params: FiberParams | None = None, n_fibrils=None, gamma=Non
     s = k_s + k_ps
     return FiberStiffness(
         unjammed=N * k_s + k_m,
-        jammed=float(_jammed(N, k_pm, s, k_pp)) + k_m,
+        jammed=float(_jammed(N, k_pm, s, k_pp, k_s)) + k_m,
         slip_force=p.mu * dp * p.A_pp,
-        post_slip=float(_post_slip(k_pm, s)) + k_m,
+        post_slip=(k_s if N == 1 else float(_post_slip(k_pm, s))) + k_m,
         k_s=k_s, k_m=k_m, k_pp=k_pp, k_ps=k_ps, k_pm=k_pm,
         jammed_eq12=float(_eq12(k_pm, k_pp, N - 1)) + k_m,
         k_interface=float(_interface(N, k_pm, s, k_pp)),
@@ -185,7 +190,7 @@ def jammed_stiffness(params: FiberParams | None = None, vacuum_pa=0.0, n_fibrils
     N, g = _n_gamma(p, n_fibrils, gamma)
     dp = _check_vacuum_array(vacuum_pa, p.E)
     k_s, k_m, k_pp, k_ps, k_pm, _ = _terms(p, g, dp)
-    out = np.asarray(_jammed(N, k_pm, k_s + k_ps, k_pp) + k_m, dtype=float)
+    out = np.asarray(_jammed(N, k_pm, k_s + k_ps, k_pp, k_s) + k_m, dtype=float)
     return out[()] if out.ndim == 0 else out
 
 
@@ -226,13 +231,13 @@ def vacuum_for_stiffness(params: FiberParams | None, target_stiffness, n_fibrils
 
     def k_of(dp):
         k_s, k_m, k_pp, k_ps, k_pm, _ = _terms(p, g, dp)
-        return float(_jammed(N, k_pm, k_s + k_ps, k_pp)) + k_m
+        return float(_jammed(N, k_pm, k_s + k_ps, k_pp, k_s)) + k_m
 
     k0, k1 = k_of(0.0), k_of(dp_hi)
     if k_t == k0:
         return 0.0
     if not (k0 < k_t < k1):
-        extra = " (for N = 1 eq 12 has no interface term: the jammed stiffness is k_m at every vacuum)" \
+        extra = " (N = 1 has no polyester-polyester interface: the jammed stiffness is k_s + k_m at every vacuum)" \
             if N == 1 else ""
         raise ModelError(f"target_stiffness = {_fmt(k_t)} N/m is outside the reachable jammed range "
                          f"[{_fmt(k0)}, {_fmt(k1)}) N/m for N = {N}, gamma = {g:g} "
