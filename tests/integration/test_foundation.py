@@ -89,7 +89,10 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     msg = ValveCommand(sequence=42, fiber_names=["seg0/f2"], fiber_jammed=[True], vacuum_pressure=-10e3,
                        chamber_names=["seg0"], chamber_pressure=[5e3])
     pub.publish(msg)
-    echoed = wait_for(lambda: [s for s in list(states) if s.last_sequence == 42], 10,
-                      "a ValveState with last_sequence 42")
-    assert echoed[0].fiber_valve_open[2] is True or echoed[-1].fiber_valve_open[2] is True
-    assert echoed[-1].chamber_setpoint[0] == 5e3
+    wait_for(lambda: [s for s in list(states) if s.last_sequence == 42], 10, "a ValveState with last_sequence 42")
+    # The valves switch after their delay (4 ms): a later state shows the command applied.
+    applied = wait_for(lambda: [s for s in list(states) if s.last_sequence == 42 and s.fiber_valve_open[2]],
+                       5, "fiber seg0/f2 open to vacuum after command 42")
+    assert applied[-1].chamber_setpoint[0] == 5e3
+    assert [bool(v) for j, v in enumerate(applied[-1].fiber_valve_open) if j != 2] == [False] * 7
+    assert not applied[-1].vented

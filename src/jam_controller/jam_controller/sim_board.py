@@ -75,8 +75,8 @@ class SimulatedBoard(ValveBoard):
             raise ConfigurationError(f"fault injection: {exc}") from exc
 
     def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
-        if vacuum_pressure is not None:
-            self.sim.set_vacuum_level(vacuum_pressure)
+        if vacuum_pressure is not None and hasattr(self.sim, "set_vacuum_level"):
+            self.sim.set_vacuum_level(vacuum_pressure)  # TODO(jam): until pneumatics has it
         if jammed:
             self.sim.command(fibers_jammed=dict(jammed))
 
