@@ -306,6 +306,16 @@ def segment_candidates(segment: SegmentParams, index: int = 0) -> list:
     return out
 
 
+_POW_INDEX = np.array([[0, 1, 2, 3], [1, 2, 3, 3], [2, 3, 3, 3]])
+_POW_MULT = np.array([[1.0, 1.0, 1.0, 1.0], [3.0, 2.0, 1.0, 0.0], [6.0, 2.0, 0.0, 0.0]])
+
+
+def _power_rows(t: np.ndarray) -> np.ndarray:
+    """(B, 3, 4): rows [t^3, t^2, t, 1], d/dt of it, d2/dt2 of it (for cubic coefficients)."""
+    tp = np.stack([t * t * t, t * t, t, np.ones_like(t)], axis=1)
+    return tp[:, _POW_INDEX] * _POW_MULT
+
+
 # --------------------------------------------------------------------------- per-segment tables
 class _SegmentModel:
     """Candidates and spline tables of one segment (built with the kinematics module)."""
@@ -397,10 +407,21 @@ class _SegmentModel:
         """Spline-interpolated local transforms (B, 3, 4) for candidate indices ci at stretches lam."""
         j = ((lam - 1.0) * self._inv_dl).astype(np.intp)
         np.minimum(np.maximum(j, 0, out=j), _TABLE_NODES - 2, out=j)
-        t = (lam - self.nodes[j])[:, None]
+        t = lam - self.nodes[j]
         c = self._coef_flat.take(ci * (_TABLE_NODES - 1) + j, axis=0)     # (B, 4, 12)
-        v = ((c[:, 0] * t + c[:, 1]) * t + c[:, 2]) * t + c[:, 3]
-        return v.reshape(-1, 3, 4)
+        P = np.empty((lam.shape[0], 1, 4))
+        t2 = t * t
+        P[:, 0, 0], P[:, 0, 1], P[:, 0, 2], P[:, 0, 3] = t2 * t, t2, t, 1.0
+        return (P @ c).reshape(-1, 3, 4)
+
+    def local_derivatives(self, ci: np.ndarray, lam: np.ndarray):
+        """Spline local transforms and their first and second stretch derivatives, (B, 3, 4) each."""
+        j = ((lam - 1.0) * self._inv_dl).astype(np.intp)
+        np.minimum(np.maximum(j, 0, out=j), _TABLE_NODES - 2, out=j)
+        t = lam - self.nodes[j]
+        c = self._coef_flat.take(ci * (_TABLE_NODES - 1) + j, axis=0)     # (B, 4, 12)
+        out = (_power_rows(t) @ c).reshape(-1, 3, 3, 4)
+        return out[:, 0], out[:, 1], out[:, 2]
 
     def grid(self, G: int):
         """(lam grid (G,), R (Cp, G, 3, 3), t (Cp, G, 3)) over the pose candidates, exact."""
@@ -559,6 +580,7 @@ class ChainSolver:
                 or int(grid_points) < 2:
             raise ModelError(f"grid_points must be an integer >= 2, got {grid_points!r}")
         self.grid_points = int(grid_points)
+        self.first_batch = 10 ** 6
         self._seg = [_SegmentModel(i, s, ogden, self.pressure_max, nominal) for i, s in enumerate(self.segments)]
         self.candidates = [m.candidates for m in self._seg]
         self.n_seg = len(self.segments)
@@ -770,6 +792,70 @@ class ChainSolver:
             R = R @ M[:, :, :3]
         return R, p
 
+    def _position_derivatives(self, target: np.ndarray, cidx: np.ndarray, X: np.ndarray):
+        """|p - target|^2, its half-gradient J^T r and the Hessian of |r|^2 / 2, from the
+        analytic stretch derivatives of the spline tables (position-only targets)."""
+        k, n = X.shape
+        if n == 2:
+            return self._position_derivatives_2(target, cidx, X)
+        loc = [self._seg[i].local_derivatives(cidx[:, i], X[:, i]) for i in range(n)]
+        # suffix points: x[i] = tip position in segment i's base frame
+        xs = [None] * (n + 1)
+        xs[n] = np.zeros((k, 3))
+        for i in range(n - 1, -1, -1):
+            V = loc[i][0]
+            xs[i] = (V[:, :, :3] @ xs[i + 1][:, :, None])[:, :, 0] + V[:, :, 3]
+        # prefix rotations: RP[i] = R_0 ... R_{i-1}
+        RP = [None] * n
+        RP[0] = None
+        for i in range(1, n):
+            Ri = loc[i - 1][0][:, :, :3]
+            RP[i] = Ri if RP[i - 1] is None else RP[i - 1] @ Ri
+
+        def apply(Rpre, v):
+            return v if Rpre is None else (Rpre @ v[:, :, None])[:, :, 0]
+
+        r0 = xs[0] - target
+        J = np.empty((k, n, 3))
+        H = np.empty((k, n, n))
+        for a in range(n):
+            _, D1, D2 = loc[a]
+            J[:, a] = apply(RP[a], (D1[:, :, :3] @ xs[a + 1][:, :, None])[:, :, 0] + D1[:, :, 3])
+            paa = apply(RP[a], (D2[:, :, :3] @ xs[a + 1][:, :, None])[:, :, 0] + D2[:, :, 3])
+            H[:, a, a] = np.einsum("km,km->k", paa, r0)
+            M = loc[a][1][:, :, :3]                   # R_a' then the rotations between a and b
+            for b in range(a + 1, n):
+                Db = loc[b][1]
+                v = (Db[:, :, :3] @ xs[b + 1][:, :, None])[:, :, 0] + Db[:, :, 3]
+                pab = apply(RP[a], (M @ v[:, :, None])[:, :, 0])
+                c = np.einsum("km,km->k", pab, r0)
+                H[:, a, b] = c
+                H[:, b, a] = c
+                M = M @ loc[b][0][:, :, :3]
+        H += J @ np.swapaxes(J, 1, 2)
+        g = np.einsum("knm,km->kn", J, r0)
+        return np.einsum("km,km->k", r0, r0), g, H
+
+    def _position_derivatives_2(self, target, cidx, X):
+        """Two-segment special case of _position_derivatives (same formulas, fewer numpy calls)."""
+        A, A1, A2 = self._seg[0].local_derivatives(cidx[:, 0], X[:, 0])
+        B, B1, B2 = self._seg[1].local_derivatives(cidx[:, 1], X[:, 1])
+        t2 = B[:, :, 3:4]
+        Rs = np.concatenate([A[:, :, :3], A1[:, :, :3], A2[:, :, :3]], axis=1)      # (k, 9, 3)
+        u = (Rs @ t2)[:, :, 0]                                                     # R1 t2, R1' t2, R1'' t2
+        w = A[:, :, :3] @ np.concatenate([B1[:, :, 3:4], B2[:, :, 3:4]], axis=2)    # R1 t2', R1 t2''
+        v12 = (A1[:, :, :3] @ B1[:, :, 3:4])[:, :, 0]                               # R1' t2'
+        r0 = A[:, :, 3] + u[:, 0:3] - target
+        J = np.stack([A1[:, :, 3] + u[:, 3:6], w[:, :, 0]], axis=1)                 # (k, 2, 3)
+        H = J @ np.swapaxes(J, 1, 2)
+        H[:, 0, 0] += np.sum((A2[:, :, 3] + u[:, 6:9]) * r0, axis=1)
+        H[:, 1, 1] += np.sum(w[:, :, 1] * r0, axis=1)
+        c = np.sum(v12 * r0, axis=1)
+        H[:, 0, 1] += c
+        H[:, 1, 0] += c
+        g = np.sum(J * r0[:, None, :], axis=2)
+        return np.sum(r0 * r0, axis=1), g, H
+
     @staticmethod
     def _residual(R, p, tgt: _PoseTarget):
         rp = p - tgt.position
@@ -823,49 +909,56 @@ class ChainSolver:
             g = np.einsum("knm,km->kn", J, r0)
             return np.einsum("km,km->k", r0, r0), g, H
 
+        if tgt.weight == 0.0:
+            evaluate = functools.partial(self._position_derivatives, tgt.position)
         x = np.minimum(np.maximum(x0, lo), hi)
         f, g, H = evaluate(cidx, x)
         mu = np.full(K, 1e-6)
-        act = np.arange(K)
+        stop = np.zeros(K, dtype=bool)
         self._last_iterations = 0
         for _ in range(max_iter):
-            if act.size == 0:
-                break
             self._last_iterations += 1
             if deadline is not None and self._last_iterations > 1 and time.perf_counter() >= deadline:
                 break
-            xa, fa, ga, Ha, mua = x[act], f[act], g[act], H[act], mu[act]
-            fixed = ((xa <= lo + 1e-14) & (ga > 0.0)) | ((xa >= hi - 1e-14) & (ga < 0.0))
+            fixed = ((x <= lo + 1e-14) & (g > 0.0)) | ((x >= hi - 1e-14) & (g < 0.0))
             free = ~fixed
-            Hf = Ha * (free[:, :, None] & free[:, None, :]) + fixed[:, :, None] * eye[None]
+            gf = g * free
+            Hf = H * (free[:, :, None] & free[:, None, :]) + fixed[:, :, None] * eye[None]
             if n == 1:
-                lam_min = Hf[:, 0, 0]
+                lhs = Hf[:, 0, 0]
+                tau = np.maximum(0.0, -1.5 * lhs) + mu * np.maximum(np.abs(lhs), 1e-30)
+                step = -gf / (lhs + tau)[:, None]
             elif n == 2:
                 a_, b_, d_ = Hf[:, 0, 0], Hf[:, 0, 1], Hf[:, 1, 1]
                 lam_min = 0.5 * (a_ + d_) - np.sqrt(0.25 * (a_ - d_) ** 2 + b_ * b_)
+                tau = np.maximum(0.0, -1.5 * lam_min) + mu * np.maximum(np.maximum(np.abs(a_), np.abs(d_)), 1e-30)
+                a_ = a_ + tau
+                d_ = d_ + tau
+                det = a_ * d_ - b_ * b_
+                step = np.stack([-(d_ * gf[:, 0] - b_ * gf[:, 1]), -(a_ * gf[:, 1] - b_ * gf[:, 0])], 1) / det[:, None]
             else:
                 lam_min = np.linalg.eigvalsh(Hf)[:, 0]
-            scale = np.maximum(np.abs(np.diagonal(Hf, axis1=1, axis2=2)).max(axis=1), 1e-30)
-            tau = np.maximum(0.0, -1.5 * lam_min) + mua * scale
-            lhs = Hf + tau[:, None, None] * eye[None]
-            step = np.linalg.solve(lhs, -(ga * free)[:, :, None])[:, :, 0]
-            # predicted decrease of f = |r|^2 / 2 (x 2 for |r|^2): converged when negligible
-            pred = -2.0 * np.einsum("kn,kn->k", ga, step) - np.einsum("kn,knm,km->k", step, Hf, step)
-            conv = pred <= 1e-14 * fa + 1e-30
-            if conv.all():
+                scale = np.maximum(np.abs(np.diagonal(Hf, axis1=1, axis2=2)).max(axis=1), 1e-30)
+                tau = np.maximum(0.0, -1.5 * lam_min) + mu * scale
+                step = np.linalg.solve(Hf + tau[:, None, None] * eye[None], -gf[:, :, None])[:, :, 0]
+            # predicted decrease of |r|^2 (= 2 f_half): converged when negligible
+            pred = -2.0 * np.sum(gf * step, axis=1) - np.einsum("kn,knm,km->k", step, Hf, step)
+            stop |= pred <= 1e-14 * f + 1e-30
+            if stop.all():
                 break
-            act, xa, fa, ga, Ha, mua, Hf, step = (act[~conv], xa[~conv], fa[~conv], ga[~conv], Ha[~conv],
-                                                  mua[~conv], Hf[~conv], step[~conv])
-            xn = np.minimum(np.maximum(xa + step, lo), hi)
-            fn, gn, Hn = evaluate(cidx[act], xn)
-            acc = fn < fa
-            moved = np.abs(xn - xa).max(axis=1)
-            ia = act[acc]
-            x[ia], f[ia], g[ia], H[ia] = xn[acc], fn[acc], gn[acc], Hn[acc]
-            mu[act] = np.where(acc, np.maximum(mua * 0.1, 1e-9), np.maximum(mua * 10.0, 1e-4))
-            done = (acc & (fa - fn <= 1e-13 * fa + 1e-30)) | (moved <= 1e-12) | (np.minimum(fa, fn) <= 1e-26) \
-                | (mu[act] > 1e8)
-            act = act[~done]
+            xn = np.minimum(np.maximum(x + step, lo), hi)
+            fn, gn, Hn = evaluate(cidx, xn)
+            acc = (fn < f) & ~stop
+            moved = np.abs(xn - x).max(axis=1)
+            small = acc & (f - fn <= 1e-13 * f + 1e-30)
+            x = np.where(acc[:, None], xn, x)
+            g = np.where(acc[:, None], gn, g)
+            H = np.where(acc[:, None, None], Hn, H)
+            f = np.where(acc, fn, f)
+            mu = np.where(acc, np.maximum(mu * 0.1, 1e-9), np.maximum(mu * 10.0, 1e-4))
+            stop |= small | (moved <= 1e-12) | (f <= 1e-26) | (mu > 1e8)
+            if stop.all():
+                break
         return x, np.sqrt(f)
 
     def _combo_data(self, G: int):
@@ -973,7 +1066,7 @@ class ChainSolver:
         limit = len(combos) if max_candidates is None else int(max_candidates)
         # the first round polishes every combination the bound cannot exclude against the best
         # grid value (the polished best is never worse than it), so one round usually settles it
-        batch = max(1, int(np.count_nonzero(lb < float(gmin.min()) + TIE_TOLERANCE)))
+        batch = max(1, min(self.first_batch, int(np.count_nonzero(lb < float(gmin.min()) + TIE_TOLERANCE))))
         deadline = None if max_time is None else t0 + float(max_time)
         rounds = 0
         budget_hit = ""
