@@ -48,6 +48,11 @@ ARM = [SegmentParams(name=f"s{i}", fiber_angles=tuple(j * math.pi / 2 for j in r
 FLOOR = 1e-12   # m, errors below this are plotted at this value
 
 
+def best_of(fn, repeat):
+    """Run fn() repeat times; the result with the smallest solve_time (de-noises shared machines)."""
+    return min((fn() for _ in range(repeat)), key=lambda r: r.solve_time)
+
+
 def q(a, p):
     return float(np.percentile(np.asarray(a, dtype=float), p)) if len(a) else float("nan")
 
@@ -72,7 +77,7 @@ def random_targets(rng, n):
 
 
 # ----------------------------------------------------------------------------- 1. directions
-def bench_direction(n, seed):
+def bench_direction(n, seed, repeat):
     solver = ChainSolver(OMNI, OG, PMAX)
     rng = np.random.default_rng(seed)
     V = rng.normal(size=(n, 3))
@@ -80,11 +85,11 @@ def bench_direction(n, seed):
         solver.solve_direction(v)             # warm-up
     times, errs, ok = [], [], 0
     for v in V:
-        r = solver.solve_direction(v)
+        r = best_of(lambda: solver.solve_direction(v), repeat)
         times.append(r.solve_time)
         errs.append(r.orientation_error)
         ok += r.status == Status.OK
-    vt = [solver.solve_direction(v, verify=True).solve_time for v in V[: max(50, n // 5)]]
+    vt = [best_of(lambda: solver.solve_direction(v, verify=True), repeat).solve_time for v in V[: max(50, n // 5)]]
     return {"n": n, "median_ms": 1e3 * q(times, 50), "p99_ms": 1e3 * q(times, 99),
             "verify_median_ms": 1e3 * q(vt, 50),
             "orientation_error_rad": err_quantiles(errs), "fraction_ok": ok / n,
@@ -92,7 +97,7 @@ def bench_direction(n, seed):
 
 
 # ----------------------------------------------------------------------------- 2. poses
-def bench_pose(n_solver, n_exh, seed):
+def bench_pose(n_solver, n_exh, seed, repeat):
     solver = ChainSolver(ARM, OG, PMAX)
     rng = np.random.default_rng(seed)
     sets = {"reachable": reachable_targets(rng, n_solver), "random": random_targets(rng, n_solver)}
@@ -101,7 +106,7 @@ def bench_pose(n_solver, n_exh, seed):
         solver.solve_pose(t)                                       # warm-up
     out = {}
     for name, targets in sets.items():
-        res = [solver.solve_pose(t) for t in targets]
+        res = [best_of(lambda: solver.solve_pose(t), repeat) for t in targets]
         times = [r.solve_time for r in res]
         sec = {"n": len(targets), "median_ms": 1e3 * q(times, 50), "p99_ms": 1e3 * q(times, 99),
                "position_error_m": err_quantiles([r.position_error for r in res]),
@@ -126,7 +131,7 @@ def bench_pose(n_solver, n_exh, seed):
 
 
 # ----------------------------------------------------------------------------- 3. work-precision
-def bench_work_precision(n, seed, quick):
+def bench_work_precision(n, seed, quick, repeat):
     rng = np.random.default_rng(seed + 1)
     targets = reachable_targets(rng, n)
     rows = []
@@ -138,11 +143,11 @@ def bench_work_precision(n, seed, quick):
         g = s.get("grid_points", 16)
         solver = solvers.setdefault(g, ChainSolver(ARM, OG, PMAX, grid_points=g))
         kw = {k: v for k, v in s.items() if k != "grid_points"}
-        res = [solver.solve_pose(t, **kw) for t in targets]
+        res = [best_of(lambda: solver.solve_pose(t, **kw), repeat) for t in targets]
         errs = [r.position_error for r in res]
         rows.append({"method": "solver", "setting": s, "median_ms": 1e3 * q([r.solve_time for r in res], 50),
                      "error_m": err_quantiles(errs)})
-    n_ex = max(3, n // 4)
+    n_ex = max(2, n // 8)
     for N, polish in ([(10, False), (20, False), (40, False), (80, False), (200, False), (200, True)]
                       if not quick else [(20, False), (80, False), (200, True)]):
         exhaustive_pose_search(ARM, OG, PMAX, targets[0], pressures_per_segment=N, polish=False)   # tables
@@ -155,20 +160,20 @@ def bench_work_precision(n, seed, quick):
 
 
 def speed_at_equal_error(wp):
-    """Median time of the default solver vs the cheapest unpolished exhaustive grid whose p90
-    error is at most the solver's p90 error (None if no grid reaches it)."""
-    default = [r for r in wp["rows"] if r["method"] == "solver" and r["setting"] == {"grid_points": 16}]
-    if not default:
-        return None
-    d = default[0]
-    ex = [r for r in wp["rows"] if r["method"] == "exhaustive" and not r["setting"]["polish"]
-          and r["error_m"]["p90"] <= max(d["error_m"]["p90"], 1e-9)]
-    best_ex = min(ex, key=lambda r: r["median_ms"]) if ex else None
-    return {"solver_p90_error_m": d["error_m"]["p90"], "solver_median_ms": d["median_ms"],
-            "exhaustive_setting": best_ex["setting"] if best_ex else None,
-            "exhaustive_median_ms": best_ex["median_ms"] if best_ex else None,
-            "ratio": (best_ex["median_ms"] / d["median_ms"]) if best_ex else None,
-            "note": None if best_ex else "no unpolished exhaustive grid reached the solver's error"}
+    """For each exhaustive setting: the fastest solver setting whose p90 error is at most the
+    exhaustive one's (floor 1e-9 m), and the ratio of their median times."""
+    solver_rows = [r for r in wp["rows"] if r["method"] == "solver"]
+    out = []
+    for ex in (r for r in wp["rows"] if r["method"] == "exhaustive"):
+        level = max(ex["error_m"]["p90"], 1e-9)
+        good = [r for r in solver_rows if r["error_m"]["p90"] <= level]
+        best = min(good, key=lambda r: r["median_ms"]) if good else None
+        out.append({"exhaustive": ex["setting"], "exhaustive_p90_m": ex["error_m"]["p90"],
+                    "exhaustive_median_ms": ex["median_ms"],
+                    "solver": best["setting"] if best else None,
+                    "solver_median_ms": best["median_ms"] if best else None,
+                    "ratio": ex["median_ms"] / best["median_ms"] if best else None})
+    return out
 
 
 def plot(wp, path):
@@ -210,17 +215,18 @@ def main(argv=None):
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     if args.quick:
-        n_dir, n_pose, n_exh, n_wp = 300, 40, 4, 24
+        n_dir, n_pose, n_exh, n_wp, repeat = 300, 30, 2, 16, 2
     else:
-        n_dir, n_pose, n_exh, n_wp = 500, 200, 30, 100
+        n_dir, n_pose, n_exh, n_wp, repeat = 500, 200, 30, 100, 3
     out = {"config": {"quick": args.quick, "seed": args.seed, "python": platform.python_version(),
                       "numpy": np.__version__, "machine": platform.machine(), "pressure_max_pa": PMAX}}
-    out["direction"] = bench_direction(n_dir, args.seed)
+    out["config"]["timing"] = f"per target: best of {repeat} solves (PlanResult.solve_time)"
+    out["direction"] = bench_direction(n_dir, args.seed, repeat)
     d = out["direction"]
     print(f"[direction] omni 1x8: median {d['median_ms']:.3f} ms, p99 {d['p99_ms']:.3f} ms "
           f"(verify with forward_kinematics: median {d['verify_median_ms']:.3f} ms); "
           f"error median {d['orientation_error_rad']['median']:.3g} rad, OK {100 * d['fraction_ok']:.0f} %")
-    out["pose"] = bench_pose(n_pose, n_exh, args.seed)
+    out["pose"] = bench_pose(n_pose, n_exh, args.seed, repeat)
     for name, sec in out["pose"].items():
         vs = sec["vs_exhaustive"]
         e = sec["position_error_m"]
@@ -230,7 +236,7 @@ def main(argv=None):
               f"median {x['median']:.2g} p90 {x['p90']:.2g} max {x['max']:.2g} m, within 1%/0.1mm "
               f"{100 * vs['fraction_within_1pct_or_0.1mm']:.0f} %, exhaustive {vs['exhaustive_median_ms']:.0f} ms, "
               f"speed ratio x{vs['speed_ratio_median']:.0f}")
-    out["work_precision"] = bench_work_precision(n_wp, args.seed, args.quick)
+    out["work_precision"] = bench_work_precision(n_wp, args.seed, args.quick, repeat)
     out["work_precision"]["equal_error"] = speed_at_equal_error(out["work_precision"])
     print("[work-precision] reachable targets, position error (m) vs median time:")
     for r in out["work_precision"]["rows"]:
@@ -238,13 +244,14 @@ def main(argv=None):
         e = r["error_m"]
         print(f"  {r['method']:10s} {s:38s} {r['median_ms']:9.2f} ms   median {e['median']:.2e}  "
               f"p90 {e['p90']:.2e}  max {e['max']:.2e}")
-    eq = out["work_precision"]["equal_error"]
-    if eq:
-        if eq["ratio"] is not None:
-            print(f"  equal error: exhaustive {eq['exhaustive_setting']} takes {eq['exhaustive_median_ms']:.1f} ms "
-                  f"vs solver {eq['solver_median_ms']:.2f} ms (x{eq['ratio']:.0f})")
+    for e in out["work_precision"]["equal_error"]:
+        ex = ", ".join(f"{k}={v}" for k, v in e["exhaustive"].items())
+        if e["ratio"] is None:
+            print(f"  equal error: exhaustive ({ex}, p90 {e['exhaustive_p90_m']:.1e} m): no solver setting as good")
         else:
-            print(f"  equal error: {eq['note']} (solver p90 {eq['solver_p90_error_m']:.2e} m)")
+            sv = ", ".join(f"{k}={v}" for k, v in e["solver"].items())
+            print(f"  equal error: exhaustive ({ex}, p90 {e['exhaustive_p90_m']:.1e} m) {e['exhaustive_median_ms']:.1f} ms"
+                  f" vs solver ({sv}) {e['solver_median_ms']:.2f} ms: x{e['ratio']:.0f}")
     out["wall_time_s"] = time.perf_counter() - t0
     print(f"total {out['wall_time_s']:.1f} s")
     if args.json:

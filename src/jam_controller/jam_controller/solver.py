@@ -50,6 +50,8 @@ _TWO_PI = 2.0 * math.pi
 CLASS_TOLERANCE = 1e-9
 #: Two plans whose pose cost differs by less than this (m) are a tie (fibers, then pressure).
 TIE_TOLERANCE = 1e-7
+#: m, a polished cost below this is converged (far below TIE_TOLERANCE)
+_COST_FLOOR = 1e-10
 #: Largest number of fibers per segment (2^q patterns are enumerated at construction).
 MAX_FIBERS = 16
 _TABLE_NODES = 257           # spline knots per candidate over [1, lam_max]
@@ -580,7 +582,7 @@ class ChainSolver:
                 or int(grid_points) < 2:
             raise ModelError(f"grid_points must be an integer >= 2, got {grid_points!r}")
         self.grid_points = int(grid_points)
-        self.first_batch = 10 ** 6
+        self._first_batch = 10 ** 6       # first polish round size (all that the bound keeps)
         self._seg = [_SegmentModel(i, s, ogden, self.pressure_max, nominal) for i, s in enumerate(self.segments)]
         self.candidates = [m.candidates for m in self._seg]
         self.n_seg = len(self.segments)
@@ -946,7 +948,15 @@ class ChainSolver:
             stop |= pred <= 1e-14 * f + 1e-30
             if stop.all():
                 break
-            xn = np.minimum(np.maximum(x + step, lo), hi)
+            # truncate the step at the first bound it meets (per-coordinate clipping would bend a
+            # Newton step along a narrow valley and stall), snapping that coordinate onto it
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(step > 0.0, (hi - x) / step, np.where(step < 0.0, (lo - x) / step, np.inf))
+            alpha = np.minimum(room.min(axis=1), 1.0)
+            xn = x + alpha[:, None] * step
+            hit = room <= alpha[:, None] * (1.0 + 1e-12)
+            xn = np.where(hit & (step > 0.0), hi, np.where(hit & (step < 0.0), lo, xn))
+            xn = np.minimum(np.maximum(xn, lo), hi)
             fn, gn, Hn = evaluate(cidx, xn)
             acc = (fn < f) & ~stop
             moved = np.abs(xn - x).max(axis=1)
@@ -956,7 +966,7 @@ class ChainSolver:
             H = np.where(acc[:, None, None], Hn, H)
             f = np.where(acc, fn, f)
             mu = np.where(acc, np.maximum(mu * 0.1, 1e-9), np.maximum(mu * 10.0, 1e-4))
-            stop |= small | (moved <= 1e-12) | (f <= 1e-26) | (mu > 1e8)
+            stop |= small | (moved <= 1e-12) | (f <= _COST_FLOOR ** 2) | (mu > 1e8)
             if stop.all():
                 break
         return x, np.sqrt(f)
@@ -1066,7 +1076,7 @@ class ChainSolver:
         limit = len(combos) if max_candidates is None else int(max_candidates)
         # the first round polishes every combination the bound cannot exclude against the best
         # grid value (the polished best is never worse than it), so one round usually settles it
-        batch = max(1, min(self.first_batch, int(np.count_nonzero(lb < float(gmin.min()) + TIE_TOLERANCE))))
+        batch = max(1, min(self._first_batch, int(np.count_nonzero(lb < float(gmin.min()) + TIE_TOLERANCE))))
         deadline = None if max_time is None else t0 + float(max_time)
         rounds = 0
         budget_hit = ""
