@@ -441,7 +441,7 @@ def test_forward_kinematics_validation():
     with pytest.raises(ModelError):
         forward_kinematics(["seg"], [pat(8)], [0])
     with pytest.raises(ModelError):
-        forward_kinematics(segs, ok, [0, 0], samples_per_segment=0)
+        forward_kinematics(segs, ok, [0, 0], samples_per_segment=-1)
     with pytest.raises(ModelError):
         forward_kinematics(segs, ok, [0, 0], base=np.eye(3))
     with pytest.raises(ModelError):
@@ -464,3 +464,36 @@ def test_segment_without_fibers_extends():
     assert cp.mode[0] == Mode.EXTEND
     cp = forward_kinematics([seg], [np.zeros((4, 0), bool)], np.full((4, 1), 5e3))
     assert np.all(cp.mode == Mode.EXTEND)
+
+
+def test_zero_samples_gives_base_point_only():
+    segs = two_segments()
+    cp = forward_kinematics(segs, [pat(8, 0), pat(8, 3)], [1e4, 1e4], samples_per_segment=0)
+    assert cp.centreline.shape == (1, 3) and np.all(cp.centreline == 0)
+    full = forward_kinematics(segs, [pat(8, 0), pat(8, 3)], [1e4, 1e4])
+    np.testing.assert_array_equal(cp.tips, full.tips)
+    cb = forward_kinematics(segs, [np.eye(8, dtype=bool)[:3]] * 2, np.full((3, 2), 1e4), samples_per_segment=0)
+    assert cb.centreline.shape == (3, 1, 3) and cb.tips.shape == (3, 2, 4, 4)
+
+
+def test_large_batches_are_chunked_consistently():
+    from jam_model.kinematics import CHUNK
+    rng = np.random.default_rng(12)
+    segs = [SegmentParams(name="a"), SegmentParams(name="b", fiber_angles=(0.0, 2.0, 4.0), length=0.05)]
+    n = 2 * CHUNK + 123
+    pats = [rng.random((n, 8)) < 0.3, rng.random((1, 3)) < 0.5]       # second broadcasts
+    P = rng.uniform(0, 25e3, (n, 2))
+    base = np.eye(4)
+    base[:3, 3] = (0.1, -0.2, 0.3)
+    big = forward_kinematics(segs, pats, P, base=base, samples_per_segment=3)
+    assert big.tips.shape == (n, 2, 4, 4) and big.centreline.shape == (n, 7, 3)
+    idx = [0, CHUNK - 1, CHUNK, 2 * CHUNK + 5, n - 1]
+    small = forward_kinematics(segs, [pats[0][idx], np.broadcast_to(pats[1], (5, 3))], P[idx], base=base,
+                               samples_per_segment=3)
+    for f in ("tips", "centreline", "stretch", "curvature", "direction", "bend_angle", "arc_length", "mode",
+              "half_angle"):
+        np.testing.assert_allclose(getattr(big, f)[idx], getattr(small, f), atol=1e-15, err_msg=f)
+    with pytest.raises(ModelError, match="patterns\\[1\\]"):
+        forward_kinematics(segs, [pats[0], np.zeros((n, 4), bool)], P)
+    with pytest.raises(ModelError, match="broadcast"):
+        forward_kinematics(segs, [pats[0], np.zeros((n + 1, 3), bool)], P)

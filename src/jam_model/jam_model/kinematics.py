@@ -42,6 +42,8 @@ LOCK_TOLERANCE = 1e-9
 #: Segments with at most this many fibers classify batches through a table of all 2^q
 #: patterns (built once per fiber layout); larger ones are classified directly.
 TABLE_MAX_FIBERS = 16
+#: Batched chains are evaluated in blocks of this many chains (temporaries stay in cache).
+CHUNK = 8192
 
 
 class Mode(IntEnum):
@@ -178,38 +180,52 @@ def _classify_direct(srt: np.ndarray, masks_sorted: np.ndarray):
     return mode, phi, delta
 
 
+def _geo_columns(mode, phi, delta):
+    """Float columns used by the batched kinematics: phi, delta, cos phi, sin phi, cos delta,
+    BEND flag, LOCKED flag."""
+    return np.stack([phi, delta, np.cos(phi), np.sin(phi), np.cos(delta),
+                     (mode == int(Mode.BEND)).astype(float), (mode == int(Mode.LOCKED)).astype(float)], axis=-1)
+
+
 @functools.lru_cache(maxsize=64)
 def _pattern_table(angles: tuple):
-    """(mode, phi, delta, weights) for all 2^q patterns; index = sum_j jammed_j << j."""
+    """(mode, geo, weights) for all 2^q patterns; index = sum_j jammed_j << j."""
     vals, srt, order = _angles_info(angles)
     q = len(vals)
     codes = np.arange(1 << q, dtype=np.int64)
     masks = ((codes[:, None] >> np.arange(q)) & 1).astype(bool)
     mode, phi, delta = _classify_direct(srt, masks[:, order])
-    for a in (mode, phi, delta):
+    geo = _geo_columns(mode, phi, delta)
+    for a in (mode, geo):
         a.setflags(write=False)
     weights = (1 << np.arange(q, dtype=np.int64))
-    return mode, phi, delta, weights
+    return mode, geo, weights
 
 
-def classify_patterns(fiber_angles, patterns):
-    """Vectorized pattern_geometry: patterns (..., q) bool -> (mode int8, phi, delta), each (...)."""
+def _classify_full(fiber_angles, patterns):
+    """mode (...) int8 and geo (..., 7) (see _geo_columns) for a batch of patterns."""
     vals, srt, order = _layout(fiber_angles)
     q = len(vals)
     masks = _pattern_array("patterns", patterns, q)
     batch = masks.shape[:-1]
     if q <= TABLE_MAX_FIBERS:
-        tmode, tphi, tdelta, weights = _pattern_table(vals)
+        tmode, tgeo, weights = _pattern_table(vals)
         if q == 0:
             code = np.zeros(batch, dtype=np.intp)
         elif q <= 8:
             code = np.packbits(masks, axis=-1, bitorder="little")[..., 0]
         else:
             code = masks.astype(np.int64) @ weights
-        return tmode[code], tphi[code], tdelta[code]
+        return tmode[code], tgeo[code]
     flat = masks.reshape(-1, q)[:, order]
     mode, phi, delta = _classify_direct(srt, flat)
-    return mode.reshape(batch), phi.reshape(batch), delta.reshape(batch)
+    return mode.reshape(batch), _geo_columns(mode, phi, delta).reshape(batch + (7,))
+
+
+def classify_patterns(fiber_angles, patterns):
+    """Vectorized pattern_geometry: patterns (..., q) bool -> (mode int8, phi, delta), each (...)."""
+    mode, geo = _classify_full(fiber_angles, patterns)
+    return mode, geo[..., 0], geo[..., 1]
 
 
 # --------------------------------------------------------------------------- curvature
@@ -252,57 +268,14 @@ def _curvature_core(lam, md, delta, L, r):
 
 
 # --------------------------------------------------------------------------- transforms
-def _sinc(x):
-    """sin(x)/x, exact at 0 (series below 1e-4, where it is exact to rounding)."""
-    x = np.asarray(x, dtype=float)
-    small = np.abs(x) < 1e-4
-    safe = np.where(small, 1.0, x)
-    x2 = x * x
-    return np.where(small, 1.0 - x2 / 6.0 + x2 * x2 / 120.0, np.sin(safe) / safe)
-
-
-def _arc_point(kappa, s):
-    """(a, b) = (rho (1 - cos th), rho sin th), th = kappa s, exact as kappa -> 0."""
-    half = 0.5 * kappa * s
-    sh = _sinc(half)
-    return s * half * sh * sh, s * _sinc(2.0 * half)
-
-
-def _arc_parts(kappa, phi, s):
-    """Rotation (..., 3, 3) and translation (..., 3) of the constant-curvature arc."""
-    th = kappa * s
-    c, sn = np.cos(phi), np.sin(phi)
-    C, S = np.cos(th), np.sin(th)
-    h = np.sin(0.5 * th)
-    v = 2.0 * h * h                              # 1 - cos th without cancellation
-    a, b = _arc_point(kappa, s)                  # rho (1 - cos th), rho sin th
-    shape = np.broadcast_shapes(np.shape(th), np.shape(c))
-    R = np.empty(shape + (3, 3))
-    vc = v * c
-    R[..., 0, 0] = 1.0 - vc * c
-    R[..., 0, 1] = -vc * sn
-    R[..., 0, 2] = S * c
-    R[..., 1, 0] = R[..., 0, 1]
-    R[..., 1, 1] = 1.0 - v * sn * sn
-    R[..., 1, 2] = S * sn
-    R[..., 2, 0] = -S * c
-    R[..., 2, 1] = -S * sn
-    R[..., 2, 2] = C
-    p = np.empty(shape + (3,))
-    p[..., 0] = a * c
-    p[..., 1] = a * sn
-    p[..., 2] = b
-    return R, p
-
-
 def _arc_scalar(kappa: float, phi: float, s: float):
-    """Pure-Python version of _arc_parts for one segment: (R rows, p)."""
+    """Pure-Python version of _arc_soa for one segment: (R rows, p)."""
     th = kappa * s
     c, sn = math.cos(phi), math.sin(phi)
     C, S = math.cos(th), math.sin(th)
     h = math.sin(0.5 * th)
     v = 2.0 * h * h
-    if kappa == 0.0:
+    if abs(th) < 1e-100:                 # straight (kappa == 0 included)
         a, b = 0.0, s
     else:
         a, b = v / kappa, S / kappa      # no cancellation in either form
@@ -323,10 +296,12 @@ def arc_transform(curvature, direction, arc_length):
     if s.size and s.min() < 0:
         raise ModelError(f"arc_length must be >= 0 m, got {_fmt(s.min())}")
     k, phi, s = np.broadcast_arrays(k, phi, s)
-    R, p = _arc_parts(k, phi, s)
+    R, p = _arc_soa(k, s, np.cos(phi), np.sin(phi))
     T = np.zeros(k.shape + (4, 4))
-    T[..., :3, :3] = R
-    T[..., :3, 3] = p
+    for j in range(9):
+        T[..., j // 3, j % 3] = R[j]
+    for j in range(3):
+        T[..., j, 3] = p[j]
     T[..., 3, 3] = 1.0
     return T
 
@@ -419,7 +394,7 @@ def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, o
         if not isinstance(sg, SegmentParams):
             raise ModelError(f"segments[{i}] must be a SegmentParams, got {type(sg).__name__}")
     ogden = _check_ogden(ogden)
-    S = _check_int("samples_per_segment", samples_per_segment, 1)
+    S = _check_int("samples_per_segment", samples_per_segment, 0)
     if isinstance(patterns, np.ndarray) and patterns.dtype != object:
         raise ModelError("patterns must be a sequence with one bool array per segment (segments may have "
                          "different fiber counts), not a single array")
@@ -440,70 +415,163 @@ def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, o
 
     if P.ndim == 1 and (B is None or B.ndim == 2) and all(np.ndim(p_) == 1 for p_ in pats):
         return _fk_single(segs, pats, P, ogden, B, S)
+    try:
+        shapes = [np.shape(p_)[:-1] for p_ in pats] + [P.shape[:-1]] + ([B.shape[:-2]] if B is not None else [])
+        batch = np.broadcast_shapes(*shapes)
+    except ValueError:
+        raise ModelError(f"batch shapes of patterns, pressures and base do not broadcast: {shapes}") from None
+    total = math.prod(batch)
+    if total <= 2 * CHUNK:
+        return _fk_batched(segs, pats, P, ogden, B, S)
+    # Large batches: flatten and evaluate in chunks that keep temporaries in cache.
+    flat_pats = []
+    for i, (sg, p_) in enumerate(zip(segs, pats)):
+        arr = np.asarray(p_)
+        if arr.ndim == 0 or arr.shape[-1] != sg.n_fibers:
+            _pattern_array(f"patterns[{i}] (segment {sg.name!r})", arr, sg.n_fibers)   # raises
+        flat_pats.append(np.broadcast_to(arr, batch + arr.shape[-1:]).reshape(total, arr.shape[-1]))
+    Pf = np.broadcast_to(P, batch + (n,)).reshape(total, n)
+    Bf = None if B is None else np.broadcast_to(B, batch + (4, 4)).reshape(total, 4, 4)
+    parts = [_fk_batched(segs, [fp[a:a + CHUNK] for fp in flat_pats], Pf[a:a + CHUNK], ogden,
+                         None if Bf is None else Bf[a:a + CHUNK], S) for a in range(0, total, CHUNK)]
+    fields = ("tips", "centreline", "stretch", "curvature", "direction", "bend_angle", "arc_length", "mode",
+              "half_angle")
+    merged = {}
+    for f in fields:
+        x = np.concatenate([getattr(pt, f) for pt in parts], axis=0)
+        merged[f] = x.reshape(batch + x.shape[1:])
+    return ChainPose(**merged)
 
-    modes, phis, deltas = [], [], []
+
+def _fk_batched(segs, pats, P, ogden, B, S) -> ChainPose:
+    n = len(segs)
+    modes, geos = [], []
     for i, sg in enumerate(segs):
         try:
-            m, ph, de = classify_patterns(sg.fiber_angles, pats[i])
+            m, geo = _classify_full(sg.fiber_angles, pats[i])
         except ModelError as exc:
             raise ModelError(f"patterns[{i}] (segment {sg.name!r}): {exc}") from None
         modes.append(m)
-        phis.append(ph)
-        deltas.append(de)
+        geos.append(geo)
     batch = np.broadcast_shapes(P.shape[:-1], *[m.shape for m in modes])
     if B is not None:
         batch = np.broadcast_shapes(batch, B.shape[:-2])
 
     # stretch per segment (segments sharing R, T share one call)
-    lam = np.empty(P.shape)
+    lam = np.empty((n,) + P.shape[:-1])
     groups: dict = {}
     for i, sg in enumerate(segs):
         groups.setdefault((sg.inner_radius, sg.wall_thickness), []).append(i)
     for (R_in, T_w), idx in groups.items():
         try:
-            lam[..., idx] = stretch_from_pressure(P[..., idx], ogden, R_in, T_w)
+            if len(idx) == 1:
+                lam[idx[0]] = stretch_from_pressure(P[..., idx[0]], ogden, R_in, T_w)
+            else:
+                lam[idx] = np.moveaxis(stretch_from_pressure(P[..., idx], ogden, R_in, T_w), -1, 0)
         except ModelError as exc:
             names = ", ".join(repr(segs[i].name) for i in idx)
             raise ModelError(f"pressures for segment(s) {names}: {exc}") from None
 
-    mode = np.stack([np.broadcast_to(m, batch) for m in modes], axis=-1)
-    phi = np.stack([np.broadcast_to(p_, batch) for p_ in phis], axis=-1)
-    delta = np.stack([np.broadcast_to(d, batch) for d in deltas], axis=-1)
-    lam = np.broadcast_to(lam, batch + (n,))
-    Ls = np.array([sg.length for sg in segs])
-    rs = np.array([sg.fiber_radius for sg in segs])
-    kappa, s = _curvature_core(lam, mode, delta, Ls, rs)
-    Rl, pl = _arc_parts(kappa, phi, s)            # (..., n, 3, 3), (..., n, 3)
-
-    # chain: base_i = tip_{i-1}
-    Rb = np.empty(batch + (n, 3, 3))
-    pb = np.empty(batch + (n, 3))
-    if B is None:
-        Rc = np.broadcast_to(np.eye(3), batch + (3, 3))
-        pc = np.zeros(batch + (3,))
-    else:
-        Rc = np.broadcast_to(B[..., :3, :3], batch + (3, 3))
-        pc = np.broadcast_to(B[..., :3, 3], batch + (3,))
-    tips = np.zeros(batch + (n, 4, 4))
+    # segment-major (n, *batch) contiguous arrays: each segment's data is one block
+    full = (n,) + batch
+    mode = np.empty(full, dtype=np.int8)
+    geo = np.empty(full + (7,))
     for i in range(n):
-        Rb[..., i, :, :] = Rc
-        pb[..., i, :] = pc
-        pc = pc + (Rc @ pl[..., i, :, None])[..., 0]
-        Rc = Rc @ Rl[..., i, :, :]
-        tips[..., i, :3, :3] = Rc
-        tips[..., i, :3, 3] = pc
-    tips[..., 3, 3] = 1.0
+        mode[i] = modes[i]
+        geo[i] = geos[i]
+    lam_sm = np.empty(full)
+    lam_sm[...] = lam
+    kappa = np.empty(full)
+    s = np.empty(full)
+    for i, sg in enumerate(segs):
+        g = geo[i]
+        lam_e = np.where(g[..., 6] > 0, 1.0, lam_sm[i])              # LOCKED: no extension
+        kappa[i] = g[..., 5] * (lam_e - 1.0) / (sg.fiber_radius * (1.0 + lam_e * g[..., 4]))
+        s[i] = lam_e * sg.length / (1.0 + kappa[i] * sg.fiber_radius)
 
-    # centreline samples u = k/S, k = 1..S, in each segment's base frame:
-    # point = a (cos phi Rb e_x + sin phi Rb e_y) + b Rb e_z + pb
-    u = np.arange(1, S + 1) / S
-    a, b = _arc_point(kappa[..., None], s[..., None] * u)          # (..., n, S)
-    d = Rb[..., :, 0] * np.cos(phi)[..., None] + Rb[..., :, 1] * np.sin(phi)[..., None]   # (..., n, 3)
-    pts = a[..., :, None] * d[..., None, :] + b[..., :, None] * Rb[..., None, :, 2] + pb[..., None, :]
-    origin = (np.zeros(batch + (1, 3)) if B is None else np.broadcast_to(B[..., None, :3, 3], batch + (1, 3)))
-    centre = np.concatenate([origin, pts.reshape(batch + (n * S, 3))], axis=-2)
-    return ChainPose(tips=tips, centreline=centre, stretch=np.array(lam), curvature=kappa, direction=phi.copy(),
-                     bend_angle=kappa * s, arc_length=s, mode=mode, half_angle=delta.copy())
+    tips = np.zeros(batch + (n, 4, 4))
+    tips[..., 3, 3] = 1.0
+    centre = np.empty(batch + (n * S + 1, 3))
+    if B is None:
+        Rc = None
+        pc = (0.0, 0.0, 0.0)
+        centre[..., 0, :] = 0.0
+    else:
+        Bb = np.broadcast_to(B, batch + (4, 4))
+        Rc = [[Bb[..., r, c] for c in range(3)] for r in range(3)]
+        pc = tuple(Bb[..., r, 3] for r in range(3))
+        centre[..., 0, :] = Bb[..., :3, 3]
+    u = _unit_samples(S) if S else None
+    for i in range(n):
+        c, sn = geo[i, ..., 2], geo[i, ..., 3]
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), (px, py, pz) = _arc_soa(kappa[i], s[i], c, sn)
+        Rl = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+        # centreline of segment i in the chain frame: a (c Rc e_x + sn Rc e_y) + b Rc e_z + pc
+        blk = centre[..., 1 + i * S:1 + (i + 1) * S, :]
+        if S:
+            th = (kappa[i] * s[i])[..., None] * u                     # (*batch, S)
+            au, bu = _ab(kappa[i][..., None], th, s[i][..., None] * u)
+        if not S:
+            pass
+        elif Rc is None:
+            blk[..., 0] = au * c[..., None]
+            blk[..., 1] = au * sn[..., None]
+            blk[..., 2] = bu
+        else:
+            for r in range(3):
+                dr = (c * Rc[r][0] + sn * Rc[r][1])[..., None]
+                blk[..., r] = au * dr + bu * Rc[r][2][..., None] + pc[r][..., None]
+        # compose: p <- pc + Rc pl, R <- Rc Rl
+        if Rc is None:
+            pc = (px, py, pz)
+            Rc = [list(row) for row in Rl]
+        else:
+            pl = (px, py, pz)
+            pc = tuple(pc[r] + Rc[r][0] * pl[0] + Rc[r][1] * pl[1] + Rc[r][2] * pl[2] for r in range(3))
+            Rc = [[Rc[r][0] * Rl[0][k] + Rc[r][1] * Rl[1][k] + Rc[r][2] * Rl[2][k] for k in range(3)]
+                  for r in range(3)]
+        for r in range(3):
+            for k in range(3):
+                tips[..., i, r, k] = Rc[r][k]
+            tips[..., i, r, 3] = pc[r]
+
+    def out(x):
+        return np.ascontiguousarray(np.moveaxis(x, 0, -1))
+    return ChainPose(tips=tips, centreline=centre, stretch=out(lam_sm), curvature=out(kappa),
+                     direction=out(geo[..., 0]), bend_angle=out(kappa * s), arc_length=out(s), mode=out(mode),
+                     half_angle=out(geo[..., 1]))
+
+
+def _ab(kappa, th, s):
+    """(rho (1 - cos th), rho sin th) as (2 sin^2(th/2)/kappa, sin(th)/kappa): no cancellation;
+    |th| < 1e-100 (kappa == 0 included) gives exactly (0, s)."""
+    tiny = np.abs(th) < 1e-100
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(tiny, 0.0, 1.0 / kappa)
+    h = np.sin(0.5 * th)
+    return 2.0 * h * h * inv, np.where(tiny, s, np.sin(th) * inv)
+
+
+def _arc_soa(kappa, s, c, sn):
+    """Components of the arc transform for cos/sin of phi given: 9 rotation entries
+    (row-major) and the translation."""
+    th = kappa * s
+    hh = 0.5 * th
+    h = np.sin(hh)
+    v = 2.0 * h * h                              # 1 - cos th without cancellation
+    S_ = 2.0 * h * np.cos(hh)                    # sin th
+    C = 1.0 - v
+    tiny = np.abs(th) < 1e-100
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(tiny, 0.0, 1.0 / kappa)
+    a = v * inv                                  # rho (1 - cos th)
+    b = np.where(tiny, s, S_ * inv)              # rho sin th
+    vc = v * c
+    r01 = -vc * sn
+    r02 = S_ * c
+    r12 = S_ * sn
+    R = (1.0 - vc * c, r01, r02, r01, 1.0 - v * sn * sn, r12, -r02, -r12, C)
+    return R, (a * c, a * sn, b)
 
 
 _SINGLE_CACHE: dict = {}
@@ -580,7 +648,7 @@ def _fk_single(segs, pats, P, ogden, B, S):
     # per-segment scalars for the centreline: half bend angle, 2/k, 1/k (0 if straight),
     # s if straight (else 0); then the ChainPose arrays
     for k, sv in zip(kap, arc):
-        if k != 0.0:
+        if abs(k * sv) >= 1e-100:
             ext((0.5 * k * sv, 2.0 / k, 1.0 / k, 0.0))
         else:
             ext((0.0, 0.0, 0.0, sv))
