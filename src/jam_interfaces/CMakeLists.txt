@@ -45,6 +45,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ActuatorState.msg"
   "msg/MembraneState.msg"
   "msg/Plan.msg"
+  "msg/ShapeTarget.msg"
   "srv/Solve.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
 )

@@ -25,6 +25,13 @@ class Phase(enum.Enum):
     FAILED = "failed"              # cannot reach: vented, valve fault, pressure not reached
 
 
+def _points(tips) -> np.ndarray:
+    arr = np.asarray(tips, dtype=float)
+    if arr.shape == (4, 4):
+        arr = arr[None]
+    return arr[..., :3, 3]
+
+
 @dataclass
 class TrackerUpdate:
     phase: Phase
@@ -46,18 +53,19 @@ class ExecutionTracker:
     sequence: int = 0
     planned_pressures: dict[str, float] = field(default_factory=dict)
     setpoints: dict[str, float] = field(default_factory=dict)
-    planned_tip: np.ndarray | None = None
+    planned_points: np.ndarray | None = None   # (k, 3) m: every planned chain tip
     started: float = 0.0
     trims: int = 0
     _filtered: dict[str, float] = field(default_factory=dict)
     _changed: float = 0.0
 
-    def start(self, sequence: int, pressures: Mapping[str, float], planned_tip: np.ndarray, now: float) -> None:
+    def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float) -> None:
+        """planned_tips: one (4, 4) tip or a sequence of them (one per chain planned)."""
         self.phase = Phase.SETTLING
         self.sequence = sequence
         self.planned_pressures = dict(pressures)
         self.setpoints = dict(pressures)
-        self.planned_tip = np.asarray(planned_tip, dtype=float)
+        self.planned_points = _points(planned_tips)
         self.started = now
         self.trims = 0
         self._filtered = {}
@@ -70,8 +78,8 @@ class ExecutionTracker:
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
                measured: Mapping[str, float], predicted_tip: Callable[[], np.ndarray]) -> TrackerUpdate:
-        """One measured state. ``predicted_tip`` computes the model's tip from the measured
-        state (called only when needed)."""
+        """One measured state. ``predicted_tip`` computes the model's tip(s) from the measured
+        state (called only when needed), in the same order as the planned tips."""
         if self.phase not in (Phase.SETTLING,):
             return TrackerUpdate(self.phase)
         if last_sequence != self.sequence:
@@ -84,7 +92,7 @@ class ExecutionTracker:
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
         settled = self._settled(now, measured)
-        error = float(np.linalg.norm(predicted_tip()[:3, 3] - self.planned_tip[:3, 3]))
+        error = float(np.max(np.linalg.norm(_points(predicted_tip()) - self.planned_points, axis=-1)))
         if error <= self.position_tolerance:
             self.phase = Phase.REACHED
             return TrackerUpdate(Phase.REACHED, f"predicted pose within {error * 1e3:.3f} mm of the plan",

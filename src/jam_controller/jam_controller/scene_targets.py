@@ -29,7 +29,8 @@ class ScenePlan:
     fibers: dict[str, bool] = field(default_factory=dict)       # channel -> jammed
     chambers: dict[str, float] = field(default_factory=dict)    # chamber -> Pa gauge
     vacuum_pressure: float = 0.0                                 # Pa gauge (0: no fiber jammed)
-    chain_tips: list = field(default_factory=list)               # (4, 4) per chain, scene base frame
+    chain_tips: list = field(default_factory=list)               # (4, 4) per chain planned, scene base frame
+    chain_indices: list = field(default_factory=list)            # which scene chains chain_tips belong to
     position_error: float = 0.0                                  # m
     orientation_error: float = 0.0                               # rad
     value_error: float = 0.0                                     # target's own unit (N/m, 1/m)
@@ -128,7 +129,8 @@ def plan_grasp(scene: Scene, solvers, mode: str) -> ScenePlan:
             for j, jam in enumerate(pattern):
                 plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
             plan.chambers[seg.name] = float(pressure)
-        plan.chain_tips.append(chain.base @ result.tip)
+        plan.chain_tips.append(np.asarray(result.tip, dtype=float))   # solver tips are in the scene frame
+        plan.chain_indices.append(len(plan.chain_indices))
         plan.orientation_error = max(plan.orientation_error, float(result.orientation_error))
         plan.candidates += int(result.candidates)
     plan.status = worst

@@ -11,6 +11,7 @@ geometry_msgs/Pose predicted_tip  # m, predicted tip pose in the base frame
 geometry_msgs/Pose[] predicted_chain_tips  # m, every chain's predicted tip (gripper fingers)
 float64 position_error          # m, distance from predicted tip to the target position (0 if none)
 float64 orientation_error       # rad, angle between predicted and target tip orientation/direction
+float64 target_error            # in the target's own unit: N/m (stiffness), 1/m (curvature); 0 otherwise
 float64 solve_time              # s, wall time spent in the solver
 uint32 candidates               # number of candidates evaluated
 string message                  # human-readable summary or the reason for INVALID

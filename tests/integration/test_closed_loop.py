@@ -1,0 +1,151 @@
+"""The loop without hardware, over real topics: valve_driver and model as separate processes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness import SCENES, wait_for
+
+pytestmark = pytest.mark.integration
+
+OMNI = ["--ros-args", "--params-file", str(SCENES / "omni.yaml")]
+SETTLE_TIME = 2.0   # s, documented in README: chamber within 1% and sleeves within 500 Pa of their targets
+
+
+def command(sequence, jammed=(), pressure=10e3, n=8, vacuum=-10e3):
+    from jam_interfaces.msg import ValveCommand
+
+    return ValveCommand(sequence=sequence, fiber_names=[f"seg0/f{j}" for j in range(n)],
+                        fiber_jammed=[j in jammed for j in range(n)], vacuum_pressure=vacuum,
+                        chamber_names=["seg0"], chamber_pressure=[pressure])
+
+
+def tip_of(pose) -> np.ndarray:
+    return np.array([pose.position.x, pose.position.y, pose.position.z])
+
+
+def test_command_settles_and_is_echoed(launch, client):
+    from jam_interfaces.msg import ValveState
+
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "sim.noise_std:=0.0", "-p", "command_timeout:=30.0")
+    states = client.collect(ValveState, "valve_state")
+    wait_for(lambda: states, 30, "valve_state from the driver")
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    pub.publish(command(5, jammed=(1,), pressure=8e3))
+    first = wait_for(lambda: [s for s in list(states) if s.last_sequence == 5], 5, "last_sequence 5")[0]
+    t0 = first.header.stamp.sec + 1e-9 * first.header.stamp.nanosec
+
+    def settled():
+        for s in list(states)[-5:]:
+            t = s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
+            if s.last_sequence == 5 and abs(s.chamber_pressure[0] - 8e3) < 80 and \
+                    abs(s.fiber_pressure[1] - (-10e3)) < 500 and all(abs(p) < 500 for j, p in enumerate(s.fiber_pressure) if j != 1):
+                return t
+        return None
+
+    t_settled = wait_for(settled, 10, "chamber at 8 kPa and fiber 1 at -10 kPa")
+    assert t_settled - t0 < SETTLE_TIME
+
+
+def test_jamming_fiber_k_bends_toward_it_and_matches_the_library(launch, client):
+    from jam_interfaces.msg import ActuatorState, ValveState
+
+    from jam_model import forward_kinematics
+    from jam_model.measurement import chamber_inputs, measured_inputs
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "omni.yaml")
+    launch("jam_controller", "valve_driver", *OMNI)
+    launch("jam_model", "model", *OMNI)
+    states = client.collect(ValveState, "valve_state", qos=500)
+    poses = client.collect(ActuatorState, "actuator_state", qos=500)
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: poses, 30, "actuator_state from the model")
+    for sequence, k in enumerate((0, 3, 6), start=1):
+        deadline_msg = f"a settled bent pose for fiber {k}"
+
+        def bent():
+            pub.publish(command(sequence, jammed=(k,)))   # keep the watchdog fed
+            for s in reversed(list(states)):
+                if s.last_sequence == sequence and s.fiber_pressure[k] < -9e3 and s.chamber_pressure[0] > 9.5e3:
+                    return s
+            return None
+
+        state = wait_for(bent, 10, deadline_msg, poll=0.05)
+        stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
+        match = wait_for(lambda: [p for p in list(poses) if (p.header.stamp.sec, p.header.stamp.nanosec) == stamp],
+                         5, "the actuator_state computed from that valve_state")[0]
+        fibers = measured_inputs(scene, list(state.fiber_names), list(state.fiber_pressure), scene.jam_threshold)
+        chambers = chamber_inputs(scene, list(state.chamber_names), list(state.chamber_pressure))
+        pattern = np.array([fibers[f"seg0/f{j}"][0] for j in range(8)])
+        assert pattern.tolist() == [j == k for j in range(8)]
+        expected = forward_kinematics(scene.segments, [pattern], np.array([chambers["seg0"]]), scene.ogden).tip
+        assert np.abs(tip_of(match.tip) - expected[:3, 3]).max() < 1e-9
+        assert match.header.frame_id == "jam_base"
+        azimuth = math.atan2(match.tip.position.y, match.tip.position.x)
+        assert abs(math.remainder(azimuth - k * math.pi / 4, 2 * math.pi)) < 1e-6
+        assert math.hypot(match.tip.position.x, match.tip.position.y) > 0.03   # clearly bent
+
+
+def test_watchdog_vents_and_the_pose_returns_to_straight(launch, client):
+    from jam_interfaces.msg import ActuatorState, ValveState
+
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=0.5")
+    launch("jam_model", "model", *OMNI)
+    states = client.collect(ValveState, "valve_state", qos=500)
+    poses = client.collect(ActuatorState, "actuator_state", qos=500)
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: poses, 30, "actuator_state from the model")
+    pub.publish(command(9, jammed=(2,)))
+    wait_for(lambda: any(s.last_sequence == 9 and not s.vented and s.chamber_pressure[0] > 5e3 for s in list(states)),
+             5, "the command applied")
+    last_valid = max(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in list(states) if s.last_sequence == 9)
+    vented = wait_for(lambda: [s for s in list(states) if s.vented], 5, "the driver to vent")[0]
+    t_vent = vented.header.stamp.sec + 1e-9 * vented.header.stamp.nanosec
+    # The first vented state follows the last command by at most timeout + one publish period (+ slack
+    # for the time between the command's arrival and the first state that echoed it).
+    assert t_vent - last_valid <= 0.5 + 0.01 + 0.05
+    assert any("vented" in f for f in vented.faults)
+    straight = wait_for(lambda: [p for p in list(poses)[-3:]
+                                 if math.hypot(p.tip.position.x, p.tip.position.y) < 1e-4 and p.tip.position.z < 0.125],
+                        10, "the model's pose back to straight")
+    assert straight[-1].segments[0].curvature < 1.0
+
+
+@pytest.mark.parametrize("bad, reason", [
+    (dict(fiber_names=["seg0/f0"], fiber_jammed=[True, False]), "fiber_names has 1"),
+    (dict(vacuum_pressure=float("nan")), "finite"),
+    (dict(chamber_pressure=[20e3]), "safe maximum"),
+    (dict(chamber_names=["seg4"]), "unknown chamber"),
+    (dict(fiber_names=["arm/f0"], fiber_jammed=[True]), "unknown fiber"),
+])
+def test_bad_commands_are_rejected_whole(launch, client, bad, reason):
+    from jam_interfaces.msg import ValveState
+
+    driver = launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0")
+    states = client.collect(ValveState, "valve_state", qos=500)
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    pub.publish(command(1, jammed=(4,), pressure=5e3))
+    wait_for(lambda: any(s.last_sequence == 1 and s.fiber_valve_open[4] for s in list(states)), 5, "command 1 applied")
+    msg = command(2, jammed=(0, 1), pressure=12e3)
+    for key, value in bad.items():
+        setattr(msg, key, value)
+    pub.publish(msg)
+    rejected = wait_for(lambda: [s for s in list(states) if any("command 2 rejected" in f for f in s.faults)], 5,
+                        "the rejection reported in faults")
+    assert any(reason in f for f in rejected[-1].faults), rejected[-1].faults
+    later = list(states)[-1]
+    assert later.last_sequence == 1
+    assert later.chamber_setpoint[0] == 5e3
+    assert [bool(v) for v in later.fiber_valve_open] == [j == 4 for j in range(8)]
+    assert driver.proc.poll() is None
+    pub.publish(command(3, jammed=(5,), pressure=6e3))
+    wait_for(lambda: any(s.last_sequence == 3 and not any("rejected" in f for f in s.faults) for s in list(states)), 5,
+             "a valid command accepted after the bad one")
