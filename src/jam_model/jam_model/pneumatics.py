@@ -157,6 +157,10 @@ def _flow_and_partials(C, pa, pb, b, r_lam, k):
     g = C * RHO_REF * k
     s = np.where(a_up, 1.0, -1.0)
     q = np.where(pos, s * g * pu * psi, 0.0)
+    if r_lam < 1.0:  # laminar branch in difference form (no cancellation in 1 - r)
+        xl = (r_lam - b) / (1.0 - b)
+        gl = g * math.sqrt(1.0 - xl * xl) / (1.0 - r_lam)
+        q = np.where(pos & (r > r_lam), gl * (pa - pb), q)
     dq_dpu = np.where(pos, s * g * (psi - r * slope), 0.0)
     dq_dpd = np.where(pos & (pd > 0.0), s * g * slope, 0.0)
     dq_dpa = np.where(a_up, dq_dpu, dq_dpd)
@@ -167,7 +171,7 @@ def _flow_and_partials(C, pa, pb, b, r_lam, k):
 def iso6358_flow(conductance, p_a, p_b, critical_ratio=0.3, laminar_ratio=0.999, temperature=T_REF):
     """ISO 6358 mass flow (kg/s) through a restriction, positive from a to b.
 
-    conductance: sonic conductance C (m^3/(s Pa)); p_a, p_b: ABSOLUTE pressures (Pa, > 0);
+    conductance: sonic conductance C (m^3/(s Pa)); p_a, p_b: ABSOLUTE pressures (Pa, >= 0);
     temperature: upstream gas temperature (K). Vectorized (numpy broadcasting).
     qm = C * p_up * rho0 * sqrt(T0/T) * psi(p_down/p_up), rho0 = 1.185 kg/m^3, T0 = 293.15 K.
     """
@@ -180,8 +184,8 @@ def iso6358_flow(conductance, p_a, p_b, critical_ratio=0.3, laminar_ratio=0.999,
     if not np.all(np.isfinite(C)) or np.any(C < 0.0):
         raise ModelError(f"conductance = {conductance!r} must be finite, in [0, inf) m^3/(s Pa)")
     for nm, p, raw in (("p_a", pa, p_a), ("p_b", pb, p_b)):
-        if not np.all(np.isfinite(p)) or np.any(p <= 0.0):
-            raise ModelError(f"{nm} = {raw!r} must be a finite absolute pressure in (0, inf) Pa")
+        if not np.all(np.isfinite(p)) or np.any(p < 0.0):
+            raise ModelError(f"{nm} = {raw!r} must be a finite absolute pressure in [0, inf) Pa")
     q, _, _ = _flow_and_partials(C, pa, pb, b, r_lam, math.sqrt(T_REF / T))
     return q if q.ndim else float(q)
 
@@ -297,7 +301,7 @@ class PneumaticConfig:
     pump_speed: float = 1e-4  # m^3/s volumetric speed at the inlet (6 L/min); 0: no pump
     pump_ultimate: float = -80e3  # Pa gauge, initial vacuum level the reservoir is regulated to
     pump_on: bool = True  # initial pump state
-    vacuum_bleed_conductance: float = 1e-9  # m^3/(s Pa): the vacuum regulator's relief from atmosphere
+    vacuum_bleed_conductance: float = 5e-9  # m^3/(s Pa): the vacuum regulator's relief from atmosphere
     vacuum_band: float = 2e3  # Pa, proportional band of the relief (fully open at level - band)
     valve_delay: float = 4e-3  # s, a commanded change takes effect after this
     critical_ratio: float = 0.3  # b of ISO 6358, all restrictions
@@ -447,8 +451,7 @@ class _Implicit:
         h = t1 - t0
         s = (T - t0) / h
         s1 = 1.0 - s
-        return ((1.0 + 2.0 * s) * s1 * s1) * y0 + (s * s1 * s1 * h) * f0 \
-            + (s * s * (3.0 - 2.0 * s)) * y1 - (s * s * s1 * h) * f1
+        return y0 + (s * s * (3.0 - 2.0 * s)) * (y1 - y0) + (s * s1 * h) * (s1 * f0 - s * f1)
 
     # ---- adaptive RODAS3
 
@@ -670,7 +673,7 @@ class PneumaticSim:
     atol = 1 Pa asks for ~1 Pa per step.
     """
 
-    def __init__(self, config: PneumaticConfig, seed: int = 0, *, method: str = "implicit",
+    def __init__(self, config: PneumaticConfig, seed: int = 0, *, method: str = "LSODA",
                  rtol: float = 1e-5, atol: float = 1.0, step: float | None = None):
         if not isinstance(config, PneumaticConfig):
             raise ModelError(f"config = {config!r} must be a PneumaticConfig")
@@ -906,8 +909,8 @@ class PneumaticSim:
             return
         y = self._stepper.value_at(t_target)
         lo, hi = self._bounds
-        finite = bool(np.all(np.isfinite(y)))
-        if not finite or y.min() < lo - self._margin or y.max() > hi + self._margin:
+        if not (y.min() >= lo - self._margin and y.max() <= hi + self._margin):  # False for NaN too
+            finite = bool(np.all(np.isfinite(y)))
             k = int(np.argmax(np.maximum(lo - y, y - hi))) if finite else int(np.argmin(np.isfinite(y)))
             raise ModelError(
                 f"method {self.method!r} went unstable at t = {t_target:g} s: {self._node_name(k)} "
@@ -952,7 +955,8 @@ class PneumaticSim:
     def advance(self, dt: float) -> None:
         """Advance the true state by ``dt`` seconds. The integration restarts at every switching
         instant (a command taking effect); sensor samples are taken at their own instants."""
-        dt = _check_real("dt", dt, 0.0, 1e6, True, False, "s")
+        if not (type(dt) is float and 0.0 < dt <= 1e6):
+            dt = _check_real("dt", dt, 0.0, 1e6, True, False, "s")
         t_end = self._t + dt
         tol = 1e-12 * max(1.0, abs(t_end))
         while True:
@@ -1097,42 +1101,57 @@ class PneumaticSim:
         """Steps taken by the integrator so far (for benchmarks)."""
         return int(self._stepper.n_steps)
 
-    def _state(self, t, y, noise, truth):
+    def _snapshot(self, truth):
+        """Valve state for a Reading: as driven (commanded) or as it physically is (truth)."""
+        jam = self._fiber_effective() if truth else list(self._fiber_cmd)
+        fixed = [r[4] if truth else None for r in self._regs]
+        return (jam, list(self._setpoint), fixed, self._pump_on, self._p_ult)
+
+    def _reading(self, t, y, noise, snap):
         nc = self._nc
-        g = y - self._atm
+        jam, setpoint, fixed, pump_on, level = snap
+        atm = self._atm
+        g = y - atm
         if noise is not None:
             g = g + noise
         gl = g.tolist()
+        yl = y.tolist()
         opening = {}
-        for i, _, _, inv_band, fixed in self._regs:
-            pg = float(y[i]) - self._atm
-            opening[self.chamber_names[i]] = float(
-                self._opening_scalar(i, pg, inv_band, fixed if truth else None)[0])
-        jam = self._fiber_effective() if truth else self._fiber_cmd
+        for (i, _, _, inv_band, _), fx in zip(self._regs, fixed):
+            if fx is not None:
+                u = fx
+            else:
+                e = (setpoint[i] - (yl[i] - atm)) * inv_band
+                u = min(1.0, max(-1.0, e))
+            opening[self.chamber_names[i]] = float(u)
         return Reading(
             time=float(t),
             fiber_pressure={n: gl[nc + j] for j, n in enumerate(self.fiber_names)},
             chamber_pressure={n: gl[i] for i, n in enumerate(self.chamber_names)},
             reservoir_pressure=gl[self._ires],
             fiber_jammed={n: bool(jam[j]) for j, n in enumerate(self.fiber_names)},
-            chamber_setpoint={n: self._setpoint[i] for i, n in enumerate(self.chamber_names)},
+            chamber_setpoint={n: float(setpoint[i]) for i, n in enumerate(self.chamber_names)},
             regulator_opening=opening,
-            pump_on=bool(self._pump_on),
-            vacuum_level=self._p_ult - self._atm,
+            pump_on=bool(pump_on),
+            vacuum_level=level - atm,
         )
 
     def _sample(self, t):
+        """Take a sensor sample now (noise drawn now, in a fixed order); build the Reading lazily."""
         std = self.config.noise_std
         noise = self._rng.normal(0.0, std, self._n) if std > 0 else None
-        return self._state(t, self._y, noise, truth=False)
+        return (t, self._y, noise, self._snapshot(truth=False))
 
     def read(self) -> Reading:
         """The latest sensor sample (taken at a multiple of 1/sensor_rate, at or before now)."""
-        return self._last_sample
+        s = self._last_sample
+        if not isinstance(s, Reading):
+            s = self._last_sample = self._reading(*s)
+        return s
 
     def true_state(self) -> Reading:
         """The noiseless state now, with the physical valve positions (stuck valves included)."""
-        return self._state(self._t, self._y, None, truth=True)
+        return self._reading(self._t, self._y, None, self._snapshot(truth=True))
 
     def state_vector(self) -> np.ndarray:
         """Absolute pressures (Pa): chambers, then fibers (config order), then the reservoir."""
