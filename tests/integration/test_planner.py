@@ -1,0 +1,168 @@
+"""The planner over real topics: target in, plan and valve command out, the loop settles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness import SCENES, wait_for
+
+pytestmark = pytest.mark.integration
+
+
+def scene_args(name, *extra):
+    return ["--ros-args", "--params-file", str(SCENES / f"{name}.yaml"), *extra]
+
+
+def position(pose) -> np.ndarray:
+    return np.array([pose.position.x, pose.position.y, pose.position.z])
+
+
+def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
+    """Publish a reachable tip pose; receive plan and command; driver + model settle to it."""
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
+    from std_msgs.msg import String
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "arm.yaml")
+    # A target generated from a known plan, so that it is reachable.
+    patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
+    target = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
+    args = scene_args("arm")
+    launch("jam_controller", "valve_driver", *args)
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args)
+    plans = client.collect(Plan, "plan")
+    commands = client.collect(ValveCommand, "valve_command")
+    states = client.collect(ActuatorState, "actuator_state", qos=500)
+    status = client.collect(String, "execution_status")
+    pub = client.publisher(PoseStamped, "target_pose")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: states, 30, "actuator_state from the model")
+    msg = PoseStamped()
+    msg.header.frame_id = "jam_base"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+    msg.pose.orientation.w = 1.0
+    pub.publish(msg)
+    plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.OK, plan.message
+    assert plan.position_error <= 1e-3
+    assert np.linalg.norm(position(plan.predicted_tip) - target) == pytest.approx(plan.position_error, abs=1e-9)
+    command = wait_for(lambda: commands[:1], 5, "the ValveCommand")[0]
+    assert command.sequence >= 1
+    assert command.sequence == plan.command.sequence
+    assert all(0.0 <= p <= scene.pressure_max for p in command.chamber_pressure)
+    assert len(command.fiber_names) == 8
+    # The loop: the model's pose from the measured state reaches the target within tolerance.
+    settled = wait_for(lambda: [s for s in list(states)[-3:] if np.linalg.norm(position(s.tip) - target) <= 1.5e-3],
+                       15, "the measured pose within 1.5 mm of the target", poll=0.05)
+    assert settled
+    reached = wait_for(lambda: [m for m in status if m.data.startswith("reached")], 15, "execution_status reached")
+    assert "within" in reached[0].data
+
+
+def test_direction_target_on_omni_bends_that_way(launch, client):
+    from geometry_msgs.msg import Vector3Stamped
+    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
+
+    args = scene_args("omni")
+    launch("jam_controller", "valve_driver", *args)
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args)
+    plans = client.collect(Plan, "plan")
+    commands = client.collect(ValveCommand, "valve_command")
+    states = client.collect(ActuatorState, "actuator_state", qos=500)
+    pub = client.publisher(Vector3Stamped, "target_direction")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: states, 30, "actuator_state from the model")
+    phi = math.radians(135.0)
+    theta = math.radians(60.0)
+    msg = Vector3Stamped()
+    msg.vector.x, msg.vector.y, msg.vector.z = (math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
+                                                math.cos(theta))
+    pub.publish(msg)
+    plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.OK, plan.message
+    command = wait_for(lambda: commands[:1], 5, "the ValveCommand")[0]
+    assert [n for n, j in zip(command.fiber_names, command.fiber_jammed) if j] == ["seg0/f3"]
+
+    def pointing():
+        for s in list(states)[-3:]:
+            R = s.segments[0]
+            if abs(math.remainder(R.bend_direction - phi, 2 * math.pi)) < 1e-6 and abs(R.bend_angle - theta) < 0.02:
+                return s
+        return None
+
+    wait_for(pointing, 15, "the measured bend at 135 deg, 60 deg", poll=0.05)
+
+
+@pytest.mark.parametrize("kind, fill, reason", [
+    ("direction", dict(x=0.0, y=0.0, z=0.0), "zero"),
+    ("direction", dict(x=float("nan"), y=0.0, z=1.0), "finite"),
+    ("direction", dict(x=1.0, y=0.0, z=0.0, frame="world"), "frame"),
+    ("pose", dict(x=float("inf"), y=0.0, z=0.1), "finite"),
+    ("mode", dict(mode="pinch"), "no named modes"),
+])
+def test_bad_targets_are_invalid_and_send_nothing(launch, client, kind, fill, reason):
+    from geometry_msgs.msg import PoseStamped, Vector3Stamped
+    from jam_interfaces.msg import Plan, ValveCommand
+    from jam_interfaces.srv import Solve
+
+    planner = launch("jam_controller", "planner", *scene_args("omni"))
+    plans = client.collect(Plan, "plan")
+    commands = client.collect(ValveCommand, "valve_command")
+    solve = client.node.create_client(Solve, "solve")
+    wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
+    if kind == "mode":
+        request = Solve.Request(target_type=Solve.Request.TARGET_MODE, mode=fill["mode"])
+        future = solve.call_async(request)
+        wait_for(lambda: future.done(), 10, "the solve response")
+        plan = future.result().plan
+    else:
+        if kind == "direction":
+            msg = Vector3Stamped()
+            msg.header.frame_id = fill.get("frame", "")
+            msg.vector.x, msg.vector.y, msg.vector.z = fill["x"], fill["y"], fill["z"]
+            pub = client.publisher(Vector3Stamped, "target_direction")
+        else:
+            msg = PoseStamped()
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = fill["x"], fill["y"], fill["z"]
+            pub = client.publisher(PoseStamped, "target_pose")
+        client.wait_for_subscribers(pub)
+        pub.publish(msg)
+        plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.INVALID
+    assert reason in plan.message, plan.message
+    assert plan.command.fiber_names == [] and plan.command.chamber_names == []
+    # Nothing is sent, and the planner still answers.
+    request = Solve.Request(target_type=Solve.Request.TARGET_DIRECTION)
+    request.direction.z = 1.0
+    future = solve.call_async(request)
+    wait_for(lambda: future.done(), 10, "a solve after the bad target")
+    assert future.result().plan.status == Plan.OK
+    assert commands == []
+    assert planner.proc.poll() is None
+
+
+def test_solve_service_plans_without_executing(launch, client):
+    from jam_interfaces.msg import Plan, ValveCommand
+    from jam_interfaces.srv import Solve
+
+    launch("jam_controller", "planner", *scene_args("arm"))
+    commands = client.collect(ValveCommand, "valve_command")
+    solve = client.node.create_client(Solve, "solve")
+    wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
+    request = Solve.Request(target_type=Solve.Request.TARGET_POSE)
+    request.pose.position.x, request.pose.position.z = 2.0, 0.0   # far outside the ~0.5 m reach
+    future = solve.call_async(request)
+    wait_for(lambda: future.done(), 10, "the solve response")
+    plan = future.result().plan
+    assert plan.status == Plan.UNREACHABLE
+    assert plan.position_error > 1.0
+    assert plan.candidates >= 1 and plan.solve_time > 0
+    assert commands == []
