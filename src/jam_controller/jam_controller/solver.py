@@ -308,6 +308,8 @@ def segment_candidates(segment: SegmentParams, index: int = 0) -> list:
     return out
 
 
+_EYE3 = np.eye(3)
+_EYE4 = np.eye(4)
 _POW_INDEX = np.array([[0, 1, 2, 3], [1, 2, 3, 3], [2, 3, 3, 3]])
 _POW_MULT = np.array([[1.0, 1.0, 1.0, 1.0], [3.0, 2.0, 1.0, 0.0], [6.0, 2.0, 0.0, 0.0]])
 
@@ -651,16 +653,16 @@ class ChainSolver:
         v, why = _invalid_reason_vector("direction", direction, 3)
         if why:
             return self._invalid(why, t0)
-        nv = float(np.linalg.norm(v))
+        nv = math.sqrt(float(v @ v))
         if not nv > 1e-12:
             return self._invalid(f"direction has norm {nv:.3g}: a zero vector has no direction", t0)
-        v = self.base[:3, :3].T @ (v / nv)          # chain base frame
+        v = v / nv if self._base_identity else self.base[:3, :3].T @ (v / nv)     # chain base frame
         patterns = [p.copy() for p in self._empty]
-        pressures = np.zeros(self.n_seg)
-        stretches = np.ones(self.n_seg)
-        targets = np.full(self.n_seg, np.nan)      # bend angle aimed at (segments not clamped)
+        pressures = [0.0] * self.n_seg
+        stretches = [1.0] * self.n_seg
+        targets = [math.nan] * self.n_seg           # bend angle aimed at (segments not clamped)
         chosen = [None] * self.n_seg
-        R = np.eye(3)
+        R = _EYE3
         compared = 0
         clamped = False
         nominal_target = None
@@ -707,14 +709,14 @@ class ChainSolver:
             tip_c = np.asarray(pose.tips, dtype=float)[-1]
         else:
             # spline tables of the kinematics module's transforms (error <= self.table_error)
-            tip_c = np.eye(4)
+            tip_c = None
             for i, m in enumerate(self._seg):
                 if chosen[i] is None:
-                    tip_c = tip_c @ self._rest_locals[i]
+                    L = self._rest_locals[i]
                 else:
-                    L = np.eye(4)
+                    L = _EYE4.copy()
                     L[:3, :] = m.local(np.array([chosen[i]]), np.array([stretches[i]]))[0]
-                    tip_c = tip_c @ L
+                tip_c = L.copy() if tip_c is None else tip_c @ L
         tip = tip_c if self._base_identity else self.base @ tip_c
         zc = tip_c[:3, 2]
         ref = v if nominal_target is None else nominal_target
@@ -728,8 +730,8 @@ class ChainSolver:
             msg = f"direction error {err:.3g} rad"
             if clamped:
                 msg += " (bend angle clamped: pressure_max reached on every segment used)"
-        return PlanResult(status, patterns, pressures, tip, 0.0, err, time.perf_counter() - t0, compared,
-                          f"{status.name}: {msg}", stretches=stretches)
+        return PlanResult(status, patterns, np.array(pressures), tip, 0.0, err, time.perf_counter() - t0,
+                          compared, f"{status.name}: {msg}", stretches=np.array(stretches))
 
     def _direction_segment(self, m: _SegmentModel, v: np.ndarray, nominal: bool):
         """Best (candidate, stretch) of one segment for unit vector v (its base frame).
