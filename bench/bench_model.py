@@ -34,14 +34,22 @@ from jam_model import (FiberParams, OgdenParams, SegmentParams, arc_transform, f
 from jam_model.fiber import jammed_stiffness  # noqa: E402
 
 
-def median_time(fn, repeat: int, number: int = 1) -> float:
-    """Median over ``repeat`` runs of the time of ``number`` calls, per call (s)."""
-    times = []
+CPU_TIMES: dict = {}
+
+
+def median_time(fn, repeat: int, number: int = 1, key: str | None = None) -> float:
+    """Median over ``repeat`` runs of the wall time (perf_counter) of ``number`` calls, per
+    call (s).  The median CPU time of this process (process_time) is kept in CPU_TIMES[key]:
+    on a shared machine it is the steadier figure."""
+    times, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(number):
             fn()
         times.append((time.perf_counter() - t0) / number)
+        cpu.append((time.process_time() - c0) / number)
+    if key:
+        CPU_TIMES[key] = statistics.median(cpu)
     return statistics.median(times)
 
 
@@ -87,38 +95,42 @@ def main(argv=None) -> dict:
         i = next(it) % n_calls
         naive_chain(segs, og, pats1[i], pres1[i])
 
-    t_fk = median_time(one, repeat=7 if q else 15, number=n_calls // 4)
+    t_fk = median_time(one, repeat=7 if q else 15, number=n_calls // 4, key="fk")
     t_nv = median_time(one_naive, repeat=5 if q else 9, number=n_calls // 4)
     put("fk_single_2seg_median", t_fk * 1e6, "us/call")
+    put("fk_single_2seg_median_cpu", CPU_TIMES["fk"] * 1e6, "us/call (process CPU time)")
     put("fk_single_2seg_naive_loop_median", t_nv * 1e6, "us/call")
     put("fk_single_speedup_vs_naive", t_nv / t_fk, "x")
-    t_fk0 = median_time(lambda: forward_kinematics(segs, pats1[0], pres1[0], og, samples_per_segment=1),
+    t_fk0 = median_time(lambda: forward_kinematics(segs, pats1[0], pres1[0], og, samples_per_segment=0),
                         repeat=7 if q else 15, number=n_calls // 4)
-    put("fk_single_2seg_1sample_median", t_fk0 * 1e6, "us/call")
+    put("fk_single_2seg_no_centreline_median", t_fk0 * 1e6, "us/call")
 
     # ---------------------------------------------------------------- batched chains
     B = 10_000 if q else 100_000
     patsB = [rng.random((B, 8)) < 0.3 for _ in segs]
     presB = rng.uniform(0, 0.9 * p_max, (B, 2))
-    for S in (16, 1):
+    for S in (16, 1, 0):
         t = median_time(lambda: forward_kinematics(segs, patsB, presB, og, samples_per_segment=S),
-                        repeat=3 if q else 5)
+                        repeat=3 if q else 5, key="fkb")
         put(f"fk_batched_{B}x2_samples{S}", 2 * B / t, "segment evals/s")
+        put(f"fk_batched_{B}x2_samples{S}_cpu", 2 * B / CPU_TIMES["fkb"], "segment evals/s (process CPU time)")
         put(f"fk_batched_{B}x2_samples{S}_time", t, "s")
     nb = 300 if q else 3000
     t = median_time(lambda: [naive_chain(segs, og, [patsB[0][i], patsB[1][i]], presB[i]) for i in range(nb)],
                     repeat=3)
     naive_rate = 2 * nb / t
     put("fk_naive_loop", naive_rate, "segment evals/s")
-    put("fk_batched_speedup_vs_naive", res[f"fk_batched_{B}x2_samples1"]["value"] / naive_rate, "x")
+    put("fk_batched_speedup_vs_naive", res[f"fk_batched_{B}x2_samples16"]["value"] / naive_rate,
+        "x (16 samples, same output as the naive loop's tips plus a centreline)")
 
     # ---------------------------------------------------------------- stretch inversion
     R, T = segs[0].inner_radius, segs[0].wall_thickness
     lam_star = limit_point(og, R, T)[0]
     M = 100_000 if q else 1_000_000
     p = rng.uniform(0, p_max * (1 - 1e-9), M)
-    t = median_time(lambda: stretch_from_pressure(p, og, R, T), repeat=3 if q else 5)
+    t = median_time(lambda: stretch_from_pressure(p, og, R, T), repeat=3 if q else 5, key="st")
     put(f"stretch_from_pressure_vector_{M}", M / t, "evals/s")
+    put(f"stretch_from_pressure_vector_{M}_cpu", M / CPU_TIMES["st"], "evals/s (process CPU time)")
     lam = stretch_from_pressure(p, og, R, T)
     put("stretch_from_pressure_max_backward_error", float(np.max(np.abs(pressure_from_stretch(lam, og, R, T) - p))
                                                           / p_max), "relative to P_max")

@@ -1,6 +1,5 @@
 """Direction rule, curvature, arc transforms and chains (Note S3 + model.md conventions)."""
 
-import itertools
 import math
 
 import numpy as np

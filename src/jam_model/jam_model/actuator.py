@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import functools
 import math
-import numbers
 
 import numpy as np
 from scipy.optimize import brentq
@@ -283,7 +282,21 @@ def _check_pressure_range(pmin, pmax, p_hi, lam_hi, has_limit, inner_radius, wal
         raise _pressure_error(pmax, p_hi, lam_hi, has_limit, inner_radius, wall_thickness)
 
 
+_CHUNK = 8192
+
+
 def _invert_vector(gt, br):
+    """_invert_block over cache-sized chunks of the flattened input."""
+    if gt.size <= 2 * _CHUNK:
+        return _invert_block(gt, br)
+    flat = gt.ravel()
+    out = np.empty(flat.shape)
+    for a in range(0, flat.size, _CHUNK):
+        out[a:a + _CHUNK] = _invert_block(flat[a:a + _CHUNK], br)
+    return out.reshape(gt.shape)
+
+
+def _invert_block(gt, br):
     """Vectorized inversion: uniform-table start, Newton passes clipped to the branch, the
     same stopping rules as _invert_scalar; anything not converged after a few passes goes
     to the bracketed scalar path."""

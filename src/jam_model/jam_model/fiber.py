@@ -29,7 +29,6 @@ differs; see docs/model.md).  The post-slip value is used for every N.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
