@@ -12,11 +12,12 @@ See ``docs/planner.md`` for the formulation.  In short:
   ``[1, lam(pressure_max)]`` (monotone in the pressure; the pressure sent is
   ``pressure_from_stretch(lam)``).  Per candidate, the local tip transform ``T(lam)`` is
   tabulated at construction with the kinematics module's own functions and interpolated by
-  a cubic spline (interpolation error ~1e-10 m) for the inner loops; every returned plan is
-  re-evaluated with the kinematics module, and the errors reported are those.
-* Direction targets: nearest bend direction, bend angle inverted on the stable branch.
-* Pose targets: coarse vectorized grid over all candidate combinations, best-first
-  branch-and-bound with a Lipschitz lower bound, batched bounded Levenberg-Marquardt polish.
+  a cubic spline (deviation ~2e-9, checked: ``table_error``) for the inner loops; every pose
+  plan is re-evaluated with ``forward_kinematics``, and the errors reported are those.
+* Direction targets: nearest bend direction (smallest error), bend angle inverted on the
+  stable branch, clamped at pressure_max.
+* Pose targets: coarse vectorized grid over all candidate combinations, branch-and-bound
+  with a Lipschitz lower bound, batched bounded damped-Newton polish.
 * :func:`exhaustive_pose_search` is the brute-force reference (all raw patterns, a fine
   pressure grid, ``forward_kinematics`` throughout, scipy ``least_squares`` polish).
 """
@@ -55,7 +56,6 @@ _COST_FLOOR = 1e-10
 #: Largest number of fibers per segment (2^q patterns are enumerated at construction).
 MAX_FIBERS = 16
 _TABLE_NODES = 257           # spline knots per candidate over [1, lam_max]
-_FD_STEP = 1e-7              # finite-difference step in stretch for the LM Jacobian
 _LIPSCHITZ_SAFETY = 1.05     # margin on Lipschitz constants estimated from dense tables
 
 
@@ -125,19 +125,8 @@ def _wrap(a):
     return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), _TWO_PI)
 
 
-def _angle_between(u, v):
-    """Angle (rad) between 3-vectors (last axis), accurate near 0 and pi."""
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
-    cx = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
-    cy = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
-    cz = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-    dot = u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
-    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), dot)
-
-
 def _angle3(u, v) -> float:
-    """Scalar version of _angle_between for two 3-vectors."""
+    """Angle (rad) between two 3-vectors, accurate near 0 and pi."""
     ux, uy, uz = float(u[0]), float(u[1]), float(u[2])
     vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
     cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
@@ -349,8 +338,6 @@ class _SegmentModel:
         n = _TABLE_NODES
         self.nodes = np.linspace(1.0, self.lam_max, n)
         self.dl = (self.lam_max - 1.0) / (n - 1)
-        self.p_nodes = np.asarray(pressure_from_stretch(self.nodes, ogden, seg.inner_radius, seg.wall_thickness),
-                                  dtype=float)
         T = np.empty((C, n, 4, 4))
         theta = np.empty((C, n))
         s_tab = np.empty((C, n))
