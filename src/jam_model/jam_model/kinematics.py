@@ -630,13 +630,19 @@ def _fk_single(segs, pats, P, ogden, B, S):
     # everything goes into one flat list -> one array conversion, then views
     buf = []
     ext = buf.extend
+    ident = B is None
     for i in range(n):
         c, sn = math.cos(phi[i]), math.sin(phi[i])
+        Rl, pl = _arc_scalar(kap[i], phi[i], arc[i])
+        if ident:            # base = identity: the first tip is the local transform itself
+            ext((c, sn, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+            Rc, pc = Rl, pl
+            ext(Rc[0] + (pc[0],) + Rc[1] + (pc[1],) + Rc[2] + (pc[2], 0.0, 0.0, 0.0, 1.0))
+            ident = False
+            continue
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = Rc
         # centreline frame of segment i: point = a d + b e + p0 (rows d, e, p0)
         ext((a0 * c + a1 * sn, b0 * c + b1 * sn, c0 * c + c1 * sn, a2, b2, c2) + pc)
-        k = kap[i]
-        Rl, pl = _arc_scalar(k, phi[i], arc[i])
         pc = (pc[0] + a0 * pl[0] + a1 * pl[1] + a2 * pl[2],
               pc[1] + b0 * pl[0] + b1 * pl[1] + b2 * pl[2],
               pc[2] + c0 * pl[0] + c1 * pl[1] + c2 * pl[2])
@@ -664,6 +670,15 @@ def _fk_single(segs, pats, P, ogden, B, S):
     tips = per[:, 9:].reshape(n, 4, 4)
     cs = flat[25 * n:29 * n].reshape(n, 4)
     sc = flat[29 * n:].reshape(7, n)
+    centre = np.empty((n * S + 1, 3))
+    centre[0] = (0.0, 0.0, 0.0) if B is None else B[:3, 3]
+    if S:
+        _single_centreline(centre, cs, per, n, S)
+    return ChainPose(tips=tips, centreline=centre, stretch=sc[2], curvature=sc[0], direction=sc[3],
+                     bend_angle=sc[5], arc_length=sc[1], mode=sc[6].astype(np.int8), half_angle=sc[4])
+
+
+def _single_centreline(centre, cs, per, n, S):
     # centreline: (a, b) = (rho (1 - cos th_u), rho sin th_u) = (2 sin^2(th_u/2)/k, sin(th_u)/k),
     # forms without cancellation; kappa == 0 exactly gives a = 0, b = s u
     u = _unit_samples(S)
@@ -674,11 +689,7 @@ def _fk_single(segs, pats, P, ogden, B, S):
     np.multiply(np.sin(hth + hth), cs[:, 2:3], out=ab[:, :, 1])
     ab[:, :, 1] += cs[:, 3:4] * u
     ab[:, :, 2] = 1.0
-    centre = np.empty((n * S + 1, 3))
-    centre[0] = (0.0, 0.0, 0.0) if B is None else B[:3, 3]
     np.matmul(ab, per[:, :9].reshape(n, 3, 3), out=centre[1:].reshape(n, S, 3))
-    return ChainPose(tips=tips, centreline=centre, stretch=sc[2], curvature=sc[0], direction=sc[3],
-                     bend_angle=sc[5], arc_length=sc[1], mode=sc[6].astype(np.int8), half_angle=sc[4])
 
 
 @functools.lru_cache(maxsize=32)

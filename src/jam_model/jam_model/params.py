@@ -86,6 +86,8 @@ def _check_range(name: str, value, lo: float, hi: float, lo_closed: bool = True,
 
 def _check_int(name: str, value, minimum: int = 1) -> int:
     """An integer >= minimum; integral floats (8.0) are accepted, 8.5 and bools are not."""
+    if type(value) is int and value >= minimum:
+        return value
     if isinstance(value, (bool, np.bool_)):
         raise ModelError(f"{name} must be an integer >= {minimum}, got {value!r}")
     if isinstance(value, (numbers.Integral, np.integer)):
