@@ -339,6 +339,16 @@ def test_pose_never_worse_than_exhaustive(arm):
         assert r.position_error <= e.position_error + max(0.01 * e.position_error, 1e-4)
 
 
+def test_pose_three_segments_small_grid():
+    segs = [SegmentParams(name=f"t{i}", fiber_angles=FOUR, length=0.08) for i in range(3)]
+    solver = ChainSolver(segs, OG, PMAX, grid_points=6)
+    pats, P = [pat(4, 1), pat(4), pat(4, 2, 3)], np.array([9e3, 4e3, 12e3])
+    t = fk_tip(segs, pats, P)[:3, 3]
+    r = solver.solve_pose(t)
+    tip = check_plan(solver, r, segs)
+    assert np.linalg.norm(tip[:3, 3] - t) <= 1e-4 and r.status == Status.OK
+
+
 def test_exhaustive_reference_itself(arm):
     rng = np.random.default_rng(8)
     pats, P = random_plans(ARM, rng, 1)[0]
