@@ -608,7 +608,7 @@ class ChainSolver:
     def _fk(self, patterns, pressures):
         """forward_kinematics in the chain base frame (base applied by the caller)."""
         return forward_kinematics(self.segments, patterns, np.asarray(pressures, dtype=float), self.ogden,
-                                  None, samples_per_segment=1)
+                                  None, samples_per_segment=0)
 
     def forward(self, patterns, pressures) -> np.ndarray:
         """Tip (4, 4) of a plan in the planning frame, from ``forward_kinematics``."""
@@ -1216,7 +1216,7 @@ def _exhaustive_tables(segments: tuple, ogden: OgdenParams, pressure_max: float,
         reps, tabs = [], []
         for bits in masks:
             pat = np.array(bits, dtype=bool)
-            T = np.asarray(forward_kinematics([seg], [pat], P[:, None], ogden, samples_per_segment=1).tips,
+            T = np.asarray(forward_kinematics([seg], [pat], P[:, None], ogden, samples_per_segment=0).tips,
                            dtype=float)[:, 0]
             if any(np.abs(T - U).max() <= 1e-12 for U in tabs):
                 continue
@@ -1249,7 +1249,7 @@ def exhaustive_pose_search(segments, ogden, pressure_max, position, orientation=
     empty = [np.zeros(s.n_fibers, dtype=bool) for s in segs]
     tgt, why = _parse_pose(position, orientation, orientation_weight, B)
     if why:
-        tip = np.asarray(forward_kinematics(segs, empty, np.zeros(n), ogden, B, samples_per_segment=1).tips)[-1]
+        tip = np.asarray(forward_kinematics(segs, empty, np.zeros(n), ogden, B, samples_per_segment=0).tips)[-1]
         return PlanResult(Status.INVALID, empty, np.zeros(n), tip, math.inf, math.inf, time.perf_counter() - t0,
                           0, f"INVALID: {why}; nothing to execute")
     P, tables = _exhaustive_tables(segs, ogden, pm, N)
@@ -1298,7 +1298,7 @@ def exhaustive_pose_search(segments, ogden, pressure_max, position, orientation=
     njam = np.array([sum(int(tables[i][0][c[i]].sum()) for i in range(n)) for c in combos])
 
     def residual(x, pats):
-        T = np.asarray(forward_kinematics(segs, pats, np.clip(x, 0.0, pm), ogden, samples_per_segment=1).tips,
+        T = np.asarray(forward_kinematics(segs, pats, np.clip(x, 0.0, pm), ogden, samples_per_segment=0).tips,
                        dtype=float)[-1]
         r = T[:3, 3] - tgt.position
         if tgt.weight > 0.0:
@@ -1322,7 +1322,7 @@ def exhaustive_pose_search(segments, ogden, pressure_max, position, orientation=
     j = int(near[0])
     pats = [tables[i][0][combos[j, i]].copy() for i in range(n)]
     pressures = press[j].copy()
-    tip = np.asarray(forward_kinematics(segs, pats, pressures, ogden, B, samples_per_segment=1).tips,
+    tip = np.asarray(forward_kinematics(segs, pats, pressures, ogden, B, samples_per_segment=0).tips,
                      dtype=float)[-1]
     pe, oe, cost = _pose_errors(np.linalg.inv(B) @ tip, tgt)
     max_reach = 0.0
