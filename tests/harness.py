@@ -1,144 +1,18 @@
 """Test harness for topic-level integration tests: the nodes run as separate processes.
 
-- executables are resolved as ``ros2 run`` resolves them (ament index, then lib/<pkg>/<exe>);
-- every process is started with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in the session's
-  own ROS_DOMAIN_ID, its output captured to a log file;
+- executables are resolved as ``ros2 run`` resolves them and started with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in the session's own ROS_DOMAIN_ID, output captured
+  (``jam_controller.processes``, shared with the demo and benchmarks);
 - every wait is bounded and fails with a message saying what did not arrive;
 - every process is stopped with SIGINT, then SIGKILL.
 """
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import threading
-import time
 from pathlib import Path
-from typing import Callable, Sequence
+
+# One implementation for tests, demo and benchmarks; re-exported here for the tests.
+from jam_controller.processes import Client, NodeProcess, resolve_executable, wait_for  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = REPO / "config" / "scenes"
-
-
-def resolve_executable(package: str, executable: str) -> Path:
-    """Find an executable exactly as ``ros2 run PKG EXE`` does.
-
-    1. the first prefix of AMENT_PREFIX_PATH with share/ament_index/resource_index/packages/PKG;
-    2. the one executable file named EXE under <prefix>/lib/PKG/.
-    """
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    for prefix in prefixes:
-        marker = Path(prefix, "share", "ament_index", "resource_index", "packages", package)
-        if marker.is_file():
-            lib = Path(prefix, "lib", package)
-            found = [Path(root, name) for root, _, files in os.walk(lib) for name in files
-                     if name == executable and os.access(Path(root, name), os.X_OK)]
-            if len(found) != 1:
-                raise LookupError(f"{len(found)} executables named {executable!r} under {lib}: {found}")
-            return found[0]
-    raise LookupError(f"package {package!r} not found on AMENT_PREFIX_PATH={prefixes}")
-
-
-class NodeProcess:
-    """One node started as its own process, with its output in a log file."""
-
-    def __init__(self, package: str, executable: str, args: Sequence[str], env: dict, log_dir: Path):
-        self.name = f"{package}/{executable}"
-        self.path = resolve_executable(package, executable)
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f"{package}.{executable}.{int(time.monotonic() * 1e3)}.log"
-        self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen([str(self.path), *args], env=env, stdout=self._log,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-
-    def log(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def wait_for_log(self, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log():
-                return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"{self.name} did not log {text!r} within {timeout} s; log:\n{self.log()}")
-
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT, then SIGKILL after ``timeout``; returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self._log.close()
-        return self.proc.returncode
-
-    def wait_exit(self, timeout: float) -> int:
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} still running after {timeout} s; log:\n{self.log()}")
-
-
-def wait_for(predicate: Callable[[], object], timeout: float, what: str, poll: float = 0.01):
-    """Poll until predicate() is truthy; fail saying ``what`` did not happen."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(poll)
-
-
-class Client:
-    """An rclpy node in the test process, spun in a background thread."""
-
-    def __init__(self, name: str = "test_client"):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, namespace="/jam", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._running = True
-        self._thread.start()
-
-    def _spin(self):
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us
-                break
-
-    def collect(self, msg_type, topic: str, qos: int = 50) -> list:
-        """Subscribe and gather every message in a list (appended from the spin thread)."""
-        received: list = []
-        self.node.create_subscription(msg_type, topic, received.append, qos)
-        return received
-
-    def publisher(self, msg_type, topic: str, qos: int = 10):
-        return self.node.create_publisher(msg_type, topic, qos)
-
-    def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 15.0) -> None:
-        wait_for(lambda: publisher.get_subscription_count() >= count, timeout,
-                 f"{count} subscriber(s) on {publisher.topic_name}")
-
-    def close(self):
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)

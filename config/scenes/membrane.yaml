@@ -10,7 +10,7 @@
     membrane:
       radius: 0.05                 # m, sampled disc for display
       thickness: 0.002             # m, total bilayer thickness h
-      stretch_per_pressure: 2.0e-05   # 1/Pa: layer stretch = 1 + c P (documented choice, docs/model.md)
+      stretch_per_pressure: 2.0e-06   # 1/Pa: layer stretch = 1 + c P, 1.02 at 10 kPa (documented choice)
       samples: 15
     pressure_max: 15000.0          # Pa gauge
     nominal_pressure: 10000.0      # Pa gauge, used when a shape target gives no magnitude

@@ -279,10 +279,13 @@ class PlannerNode(Node):
         return msg
 
     def execute(self, plan) -> None:
-        if plan.status == self.Status.INVALID or self.dry_run:
+        # INVALID and UNREACHABLE targets send nothing (the closest plan is reported, not run).
+        if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.plan_pub.publish(self.to_message(plan, self.command_for(plan, 0)))
             if plan.status == self.Status.INVALID:
                 self.get_logger().warn(f"target refused: {plan.message}")
+            elif plan.status == self.Status.UNREACHABLE:
+                self.get_logger().warn(f"target unreachable, nothing sent: {plan.message}")
             return
         self.sequence += 1
         command = self.command_for(plan, self.sequence)

@@ -89,30 +89,28 @@ def plan_stiffness(scene: Scene, target: float, tolerance: float = 1e-3) -> Scen
 
 # ------------------------------------------------------------------ gripper
 def grasp_directions(scene: Scene, mode: str) -> list[np.ndarray]:
-    """For each chain (finger), the bend direction of the mode as a unit vector in the finger's
-    base frame: ``pinch`` toward the palm axis, ``hook`` away from it, ``twist`` tangential,
-    all the same way (counterclockwise seen from +z of the scene frame)."""
+    """For each chain (finger), the bend direction of the mode as a unit vector in the scene
+    frame: ``pinch`` toward the palm axis (z), ``hook`` away from it, ``twist`` tangential, all
+    the same way (counterclockwise seen from +z). Each lies in its finger's base xy-plane when
+    the finger hangs along the axis, as in the gripper scene."""
     if mode not in GRASP_MODES:
         raise ModelError(f"unknown grasp mode {mode!r}; known: {list(GRASP_MODES)}")
     out = []
     for chain in scene.chains:
-        base = chain.base
-        radial = base[:3, 3].copy()
+        radial = chain.base[:3, 3].copy()
         radial[2] = 0.0
         norm = np.linalg.norm(radial)
         if norm < 1e-9:
             raise ModelError(f"chain {chain.name!r} sits on the palm axis: pinch/hook/twist are undefined")
         radial /= norm
         tangential = np.cross([0.0, 0.0, 1.0], radial)
-        world = {"pinch": -radial, "hook": radial, "twist": tangential}[mode]
-        local = base[:3, :3].T @ world          # scene frame -> finger base frame
-        local[2] = 0.0                          # bend directions live in the base xy-plane
-        out.append(local / np.linalg.norm(local))
+        out.append({"pinch": -radial, "hook": radial, "twist": tangential}[mode])
     return out
 
 
 def plan_grasp(scene: Scene, solvers, mode: str) -> ScenePlan:
-    """A grasp mode -> one direction plan per finger at the nominal pressure."""
+    """A grasp mode -> one direction plan per finger at the nominal pressure (the solvers plan
+    in the scene frame: each was built with its finger's base)."""
     started = time.perf_counter()
     try:
         directions = grasp_directions(scene, mode)

@@ -29,8 +29,13 @@ def declare_sim_parameters(node) -> dict:
                                low=0.0, high=1.0),
         "supply_pressure": declare(node, "sim.supply_pressure", 50e3,
                                    "Pa gauge; pressure of the chambers' air supply", low=1e3, high=1e6),
-        "method": declare(node, "sim.method", "implicit",
-                          "integrator: implicit (Rosenbrock, default), Radau, BDF, LSODA"),
+        "reservoir_volume": declare(node, "sim.reservoir_volume", 2e-4,
+                                    "m^3; vacuum reservoir volume (0.2 L)", low=1e-7, high=1.0),
+        "pump_speed": declare(node, "sim.pump_speed", 2e-4,
+                              "m^3/s; vacuum pump volumetric speed (12 L/min)", low=0.0, high=1.0),
+        "method": declare(node, "sim.method", "LSODA",
+                          "integrator: LSODA (default, fastest at equal error here), implicit (Rosenbrock), "
+                          "Radau, BDF"),
         "leak_channel": declare(node, "sim.fault.leak_channel", "",
                                 "fault for tests: channel with a leak to atmosphere ('' none)"),
         "leak_conductance": declare(node, "sim.fault.leak_conductance", 2e-10,
@@ -48,7 +53,8 @@ def declare_sim_parameters(node) -> dict:
 
 class SimulatedBoard(ValveBoard):
     def __init__(self, scene: Scene, *, seed: int = 0, noise_std: float = 20.0, valve_delay: float = 4e-3,
-                 supply_pressure: float = 50e3, method: str = "implicit", leak_channel: str = "",
+                 supply_pressure: float = 50e3, reservoir_volume: float = 2e-4, pump_speed: float = 2e-4,
+                 method: str = "LSODA", leak_channel: str = "",
                  leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent"):
         from jam_model.errors import ModelError
 
@@ -60,6 +66,7 @@ class SimulatedBoard(ValveBoard):
         fibers = [FiberSpec(name=name) for name in scene.fiber_names]
         config = PneumaticConfig(chambers=tuple(chambers), fibers=tuple(fibers), noise_std=noise_std,
                                  valve_delay=valve_delay, supply_pressure=supply_pressure,
+                                 reservoir_volume=reservoir_volume, pump_speed=pump_speed,
                                  pump_ultimate=scene.vacuum_pressure, reservoir_initial=scene.vacuum_pressure)
         self.sim = PneumaticSim(config, seed=seed, method=method)
         self.fiber_names = tuple(self.sim.fiber_names)
@@ -75,10 +82,7 @@ class SimulatedBoard(ValveBoard):
             raise ConfigurationError(f"fault injection: {exc}") from exc
 
     def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
-        if vacuum_pressure is not None and hasattr(self.sim, "set_vacuum_level"):
-            self.sim.set_vacuum_level(vacuum_pressure)  # TODO(jam): until pneumatics has it
-        if jammed:
-            self.sim.command(fibers_jammed=dict(jammed))
+        self.sim.command(fibers_jammed=dict(jammed) if jammed else None, vacuum_level=vacuum_pressure)
 
     def set_chambers(self, setpoints: Mapping[str, float]) -> None:
         if setpoints:

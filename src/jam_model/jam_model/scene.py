@@ -125,7 +125,7 @@ class MembraneSpec:
 
     radius: float = 0.05                 # m
     thickness: float = 2e-3              # m, total bilayer thickness h
-    stretch_per_pressure: float = 2e-5   # 1/Pa: layer stretch lambda = 1 + c * P (documented choice)
+    stretch_per_pressure: float = 2e-6   # 1/Pa: layer stretch lambda = 1 + c * P (documented choice)
     samples: int = 15                    # points per side of the sampled surface
 
 

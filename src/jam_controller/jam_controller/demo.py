@@ -1,0 +1,511 @@
+"""The stack end to end: start the three nodes, drive a scene's targets through real topics.
+
+    make demo                      # omni: 24 directions, like Fig S8
+    make demo SCENE=arm            # reachable and unreachable tip poses
+    make demo SCENE=gripper        # pinch, hook, twist
+    make demo SCENE=membrane       # flat, cylinder, dome, saddle
+    make demo SCENE=fiber          # a stiffness sweep and force-displacement curves (Fig 2A)
+
+Each target: publish it, receive the plan, wait until the model's state from the *measured*
+valve state settles, then print a row (target, pattern, pressure, what was achieved, error,
+solve time, settle time). Writes ``results.json`` and a PNG in ``--out`` and ends with a
+one-line summary. Exit 0 when every target was planned and every executed plan settled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from jam_model.scene import Scene, load_scene
+
+from .processes import Client, NodeProcess, localhost_env, wait_for
+
+STATUS_NAMES = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
+
+
+@dataclass
+class Row:
+    target: str
+    status: str
+    pattern: str = ""
+    pressure: str = ""
+    achieved: str = ""
+    error: float = float("nan")          # in the unit named by error_unit
+    error_unit: str = ""
+    solve_time: float = float("nan")     # s
+    settle_time: float = float("nan")    # s (nan: not executed or did not settle)
+    settled: bool = False
+    data: dict = field(default_factory=dict)
+
+
+class Demo:
+    """The nodes as processes, plus a client node that publishes targets and listens."""
+
+    def __init__(self, scene_path: Path, out: Path, timeout: float, planner_args=()):
+        self.scene_path, self.out, self.timeout = scene_path, out, timeout
+        self.scene = load_scene(scene_path)
+        self.env = localhost_env()
+        logs = out / "logs"
+        args = ["--ros-args", "--params-file", str(scene_path)]
+        self.processes = [NodeProcess("jam_controller", "valve_driver", args + ["-p", "command_timeout:=3600.0"],
+                                      self.env, logs),
+                          NodeProcess("jam_model", "model", args, self.env, logs),
+                          NodeProcess("jam_controller", "planner", args + list(planner_args), self.env, logs)]
+        self.client = Client("demo")
+        from jam_interfaces.msg import Plan, ValveState
+        from std_msgs.msg import String
+
+        self.plans = self.client.collect(Plan, "plan")
+        self.status = self.client.collect(String, "execution_status")
+        self.valve_states = self.client.collect(ValveState, "valve_state", qos=20)
+
+    def close(self) -> list[int]:
+        self.client.close()
+        return [p.stop() for p in self.processes]
+
+    def check_alive(self) -> None:
+        for p in self.processes:
+            if p.proc.poll() is not None:
+                raise RuntimeError(f"{p.name} exited with {p.proc.returncode}; log:\n{p.log()}")
+
+    def publish(self, msg_type, topic: str, msg) -> tuple:
+        """Publish one target; return (plan message, time published)."""
+        if not hasattr(self, "_pubs"):
+            self._pubs = {}
+        if topic not in self._pubs:
+            self._pubs[topic] = self.client.publisher(msg_type, topic)
+            self.client.wait_for_subscribers(self._pubs[topic], timeout=30)
+        self.plans.clear()
+        self.status.clear()
+        t0 = time.monotonic()
+        self._pubs[topic].publish(msg)
+        plan = wait_for(lambda: self.plans[:1], 10, f"a plan for the target on {topic}")[0]
+        return plan, t0
+
+    def settle(self, done, t0: float, what: str):
+        """Wait until done() returns a value; (value, settle time) or (None, nan)."""
+        try:
+            value = wait_for(done, self.timeout, what, poll=0.02)
+        except AssertionError:
+            self.check_alive()
+            return None, float("nan")
+        return value, time.monotonic() - t0
+
+
+def pattern_text(command) -> str:
+    names = [n for n, j in zip(command.fiber_names, command.fiber_jammed) if j]
+    return ",".join(names) if names else "-"
+
+
+def pressure_text(command) -> str:
+    return " ".join(f"{n}={p / 1e3:.2f}kPa" for n, p in zip(command.chamber_names, command.chamber_pressure)) or "-"
+
+
+def vector(p) -> np.ndarray:
+    return np.array([p.x, p.y, p.z])
+
+
+# ------------------------------------------------------------------------ chain scenes
+def chain_listener(demo: Demo):
+    from jam_interfaces.msg import ActuatorState
+    from nav_msgs.msg import Path as PathMsg
+
+    states = demo.client.collect(ActuatorState, "actuator_state", qos=20)
+    paths = demo.client.collect(PathMsg, "actuator_path", qos=20)
+    wait_for(lambda: states, 30, "actuator_state from the model")
+    return states, paths
+
+
+def reached(demo: Demo):
+    for m in list(demo.status):
+        if m.data.startswith(("reached", "failed")):
+            return m.data
+    return None
+
+
+def settled_state(demo: Demo, states, plan, tolerance: float = 1.5e-3):
+    """The planner reports the plan reached (or failed) and the model's latest state (which
+    lags the planner by a message) shows every chain tip within ``tolerance`` of the plan."""
+    outcome = reached(demo)
+    if outcome is None:
+        return None
+    if outcome.startswith("failed"):
+        return outcome, None
+    planned = [vector(p.position) for p in plan.predicted_chain_tips]
+    for state in list(states)[-2:]:
+        tips = [vector(p.position) for p in state.chain_tips]
+        if len(tips) == len(planned) and all(np.linalg.norm(a - b) <= tolerance for a, b in zip(tips, planned)):
+            return outcome, state
+    return None
+
+
+def run_omni(demo: Demo, quick: bool) -> list[Row]:
+    from geometry_msgs.msg import Vector3Stamped
+
+    states, paths = chain_listener(demo)
+    count = 4 if quick else 24
+    rows = []
+    for i in range(count):
+        azimuth = 2 * math.pi * i / count
+        msg = Vector3Stamped()
+        msg.header.frame_id = demo.scene.frame_id
+        msg.vector.x, msg.vector.y = math.cos(azimuth), math.sin(azimuth)
+        plan, t0 = demo.publish(Vector3Stamped, "target_direction", msg)
+        row = Row(f"{math.degrees(azimuth):6.1f} deg", STATUS_NAMES[plan.status], pattern_text(plan.command),
+                  pressure_text(plan.command), solve_time=plan.solve_time, error_unit="deg")
+        if plan.status in (0, 1):
+            result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
+            row.settled = bool(result and result[1] is not None)
+            state = result[1] if row.settled else states[-1]
+            seg = state.segments[0]
+            tip = vector(state.tip.position)
+            row.error = abs(math.degrees(math.remainder(seg.bend_direction - azimuth, 2 * math.pi)))
+            row.achieved = (f"dir {math.degrees(seg.bend_direction) % 360:6.1f} deg, tip "
+                            f"({tip[0] * 1e3:6.1f}, {tip[1] * 1e3:6.1f}, {tip[2] * 1e3:6.1f}) mm")
+            row.data = {"tip": tip.tolist(), "centreline": [vector(p.pose.position).tolist() for p in paths[-1].poses],
+                        "bend_direction": seg.bend_direction, "target_azimuth": azimuth}
+        rows.append(row)
+        progress(i + 1, count, row)
+    plot_chains(demo.out / "omni_directions.png", rows, "omni: 24 directions at the nominal pressure (cf. Fig S8)")
+    return rows
+
+
+def arm_targets(scene: Scene, quick: bool):
+    from jam_model import forward_kinematics
+
+    rng = np.random.default_rng(7)
+    segments = scene.chain_segments(scene.chains[0])
+    targets = []
+    n_reachable = 2 if quick else 6
+    for _ in range(n_reachable):
+        patterns = [rng.random(len(s.fiber_angles)) < 0.3 for s in segments]
+        pressures = rng.uniform(3e3, 0.95 * scene.pressure_max, len(segments))
+        tip = forward_kinematics(segments, patterns, pressures, scene.ogden, base=scene.chains[0].base).tip
+        targets.append(("reachable", tip[:3, 3]))
+    targets.append(("unreachable", np.array([0.4, 0.0, 0.6])))
+    if not quick:
+        targets.append(("unreachable", np.array([0.0, 0.0, -0.3])))
+    return targets
+
+
+def run_arm(demo: Demo, quick: bool) -> list[Row]:
+    from geometry_msgs.msg import PoseStamped
+
+    states, paths = chain_listener(demo)
+    targets = arm_targets(demo.scene, quick)
+    rows = []
+    for i, (kind, target) in enumerate(targets):
+        msg = PoseStamped()
+        msg.header.frame_id = demo.scene.frame_id
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+        msg.pose.orientation.w = 1.0
+        plan, t0 = demo.publish(PoseStamped, "target_pose", msg)
+        label = f"{kind} ({target[0] * 1e3:.0f}, {target[1] * 1e3:.0f}, {target[2] * 1e3:.0f}) mm"
+        row = Row(label, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+                  solve_time=plan.solve_time, error_unit="mm", error=plan.position_error * 1e3,
+                  data={"kind": kind, "target": target.tolist(), "plan_error": plan.position_error})
+        if plan.status in (0, 1):
+            result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
+            row.settled = bool(result and result[1] is not None)
+            tip = vector((result[1] if row.settled else states[-1]).tip.position)
+            row.error = float(np.linalg.norm(tip - target) * 1e3)
+            row.achieved = f"tip ({tip[0] * 1e3:.1f}, {tip[1] * 1e3:.1f}, {tip[2] * 1e3:.1f}) mm"
+            row.data.update(tip=tip.tolist(), centreline=[vector(p.pose.position).tolist() for p in paths[-1].poses])
+        else:
+            row.achieved = f"not executed ({plan.message[:60]})"
+            row.settled = plan.status == 2 and kind == "unreachable"
+        rows.append(row)
+        progress(i + 1, len(targets), row)
+    plot_chains(demo.out / "arm_poses.png", rows, "arm: tip pose targets", targets=[t for _, t in targets])
+    return rows
+
+
+def run_gripper(demo: Demo, quick: bool) -> list[Row]:
+    from std_msgs.msg import String
+
+    states, _ = chain_listener(demo)
+    rows = []
+    bases = [c.base[:3, 3] for c in demo.scene.chains]
+    for i, mode in enumerate(("pinch", "hook", "twist")):
+        plan, t0 = demo.publish(String, "target_mode", String(data=mode))
+        row = Row(mode, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+                  solve_time=plan.solve_time, error_unit="deg", error=math.degrees(plan.orientation_error))
+        if plan.status in (0, 1):
+            result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the grasp to settle")
+            row.settled = bool(result and result[1] is not None)
+            tips = [vector(p.position) for p in (result[1] if row.settled else states[-1]).chain_tips]
+            # Fingertip displacement from the finger base, split along the palm's radial and
+            # tangential (counterclockwise) directions at that finger.
+            radial = [float(np.dot(t - b, b / np.linalg.norm(b))) for t, b in zip(tips, bases)]
+            tangential = [float(np.cross(b / np.linalg.norm(b), t - b)[2]) for t, b in zip(tips, bases)]
+            row.achieved = ("radial " + " ".join(f"{r * 1e3:+.1f}" for r in radial) + " mm, tangential "
+                            + " ".join(f"{t * 1e3:+.1f}" for t in tangential) + " mm")
+            row.data = {"tips": [t.tolist() for t in tips], "bases": [b.tolist() for b in bases],
+                        "radial": radial, "tangential": tangential}
+        rows.append(row)
+        progress(i + 1, 3, row)
+    plot_gripper(demo.out / "gripper_modes.png", rows)
+    return rows
+
+
+def run_membrane(demo: Demo, quick: bool) -> list[Row]:
+    from jam_interfaces.msg import MembraneState, ShapeTarget
+    from sensor_msgs.msg import PointCloud2
+
+    states = demo.client.collect(MembraneState, "membrane_state", qos=20)
+    clouds = demo.client.collect(PointCloud2, "membrane_surface", qos=20)
+    wait_for(lambda: states, 30, "membrane_state from the model")
+    rows = []
+    shapes = [("flat", 0.0), ("cylinder", 0.0), ("dome", 0.0), ("saddle", 0.0)]
+    expected_sign = {"flat": 0, "cylinder": 0, "dome": 1, "saddle": -1}
+    for i, (shape, curvature) in enumerate(shapes):
+        msg = ShapeTarget(shape_class=shape, curvature=curvature)
+        msg.header.frame_id = demo.scene.frame_id
+        plan, t0 = demo.publish(ShapeTarget, "target_shape", msg)
+        row = Row(shape, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+                  solve_time=plan.solve_time, error_unit="1/m")
+        case = {"dome": "cap"}.get(shape, shape)
+        wanted = plan.command.chamber_pressure[0] if plan.command.chamber_pressure else 0.0
+
+        def settled():
+            for s in list(states)[-2:]:
+                vs = list(demo.valve_states)[-1:] or [None]
+                if s.shape_class == case and vs[0] is not None and abs(vs[0].chamber_pressure[0] - wanted) < 100:
+                    return s
+            return None
+
+        state, row.settle_time = demo.settle(settled, t0, f"the {shape} shape")
+        if state is not None:
+            row.settled = True
+            row.achieved = (f"k1 {state.principal_curvature_1:+.2f} k2 {state.principal_curvature_2:+.2f} 1/m, "
+                            f"K {state.gaussian_curvature:+.2f} 1/m^2, H {state.mean_curvature:+.2f} 1/m")
+            row.error = float(plan.target_error)
+            points = np.frombuffer(bytes(clouds[-1].data), dtype=np.float32).reshape(-1, 3)
+            row.data = {"class": state.shape_class, "gaussian": state.gaussian_curvature,
+                        "mean": state.mean_curvature, "k1": state.principal_curvature_1,
+                        "k2": state.principal_curvature_2, "expected_sign": expected_sign[shape],
+                        "points": points.tolist()}
+        rows.append(row)
+        progress(i + 1, len(shapes), row)
+    plot_membrane(demo.out / "membrane_shapes.png", rows)
+    return rows
+
+
+def run_fiber(demo: Demo, quick: bool) -> list[Row]:
+    from jam_interfaces.msg import FiberStiffnessArray
+    from std_msgs.msg import Float64
+
+    from jam_model.fiber import fiber_stiffness
+
+    stiff = demo.client.collect(FiberStiffnessArray, "fiber_stiffness", qos=20)
+    wait_for(lambda: stiff, 30, "fiber_stiffness from the model")
+    params = demo.scene.fiber
+    k_low = fiber_stiffness(params, vacuum_pa=2e3).jammed
+    k_high = fiber_stiffness(params, vacuum_pa=-demo.scene.vacuum_pressure).jammed
+    targets = list(np.linspace(k_low, k_high, 3 if quick else 6))
+    targets.append(1.5 * k_high)        # beyond reach: APPROXIMATE at the strongest vacuum
+    rows = []
+    for i, k_target in enumerate(targets):
+        plan, t0 = demo.publish(Float64, "target_stiffness", Float64(data=float(k_target)))
+        vacuum = plan.command.vacuum_pressure
+        row = Row(f"{k_target:8.1f} N/m", STATUS_NAMES[plan.status], pattern_text(plan.command),
+                  f"vacuum {vacuum / 1e3:.2f} kPa", solve_time=plan.solve_time, error_unit="N/m")
+        planned = k_target - plan.target_error if k_target > k_high else k_target
+
+        def settled():
+            for m in list(stiff)[-2:]:
+                f = m.fibers[0]
+                if f.jammed and abs(f.stiffness - planned) <= 0.01 * planned:
+                    return m
+            return None
+
+        m, row.settle_time = demo.settle(settled, t0, "the fiber stiffness to settle")
+        if m is not None:
+            f = m.fibers[0]
+            row.settled = True
+            row.error = abs(f.stiffness - k_target)
+            row.achieved = f"{f.stiffness:8.1f} N/m at {f.vacuum_pressure / 1e3:.2f} kPa, slip {f.slip_force:.2f} N"
+            row.data = {"stiffness": f.stiffness, "vacuum": f.vacuum_pressure,
+                        "curve_extension": list(m.curve_extension), "curve_force": list(m.curve_force)}
+        rows.append(row)
+        progress(i + 1, len(targets), row)
+    plot_fiber(demo.out / "fiber_curves.png", rows)
+    return rows
+
+
+RUNNERS = {"omni": run_omni, "arm": run_arm, "gripper": run_gripper, "membrane": run_membrane, "fiber": run_fiber}
+
+
+# ------------------------------------------------------------------------ output
+def progress(done: int, total: int, row: Row) -> None:
+    print(f"[{done}/{total}] {row.target}: {row.status}, error {row.error:.3g} {row.error_unit}, "
+          f"settle {row.settle_time:.2f} s", flush=True)
+
+
+def print_table(rows: list[Row]) -> None:
+    header = ["target", "status", "pattern", "pressure", "achieved", "error", "solve ms", "settle s"]
+    table = [[r.target, r.status, r.pattern, r.pressure, r.achieved, f"{r.error:.3g} {r.error_unit}",
+              f"{r.solve_time * 1e3:.2f}", f"{r.settle_time:.2f}"] for r in rows]
+    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths)))
+    print("  ".join("-" * w for w in widths))
+    for t in table:
+        print("  ".join(c.ljust(w) for c, w in zip(t, widths)))
+
+
+def _axes3d(fig, index=111):
+    ax = fig.add_subplot(index, projection="3d")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    return ax
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_chains(path: Path, rows: list[Row], title: str, targets=None) -> None:
+    plt = _figure()
+    fig = plt.figure(figsize=(7, 6))
+    ax = _axes3d(fig)
+    for r in rows:
+        if "centreline" in r.data:
+            c = np.array(r.data["centreline"]) * 1e3
+            ax.plot(c[:, 0], c[:, 1], c[:, 2], color="tab:orange", alpha=0.6, lw=1)
+            t = np.array(r.data["tip"]) * 1e3
+            ax.scatter(*t, color="tab:blue", s=14)
+    if targets is not None:
+        t = np.array(targets) * 1e3
+        ax.scatter(t[:, 0], t[:, 1], t[:, 2], marker="x", color="tab:red", s=30, label="targets")
+        ax.legend()
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_gripper(path: Path, rows: list[Row]) -> None:
+    plt = _figure()
+    fig, axes = plt.subplots(1, 3, figsize=(11, 4))
+    for ax, r in zip(axes, rows):
+        if "tips" in r.data:
+            b = np.array(r.data["bases"]) * 1e3
+            t = np.array(r.data["tips"]) * 1e3
+            ax.scatter(b[:, 0], b[:, 1], marker="s", color="gray", label="finger base")
+            ax.scatter(t[:, 0], t[:, 1], color="tab:blue", label="fingertip")
+            for bi, ti in zip(b, t):
+                ax.annotate("", ti[:2], bi[:2], arrowprops={"arrowstyle": "->"})
+        ax.set_aspect("equal")
+        ax.set_title(f"{r.target} (seen from above)")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_membrane(path: Path, rows: list[Row]) -> None:
+    plt = _figure()
+    fig = plt.figure(figsize=(12, 3.5))
+    for i, r in enumerate(rows):
+        ax = _axes3d(fig, 141 + i)
+        if "points" in r.data:
+            p = np.array(r.data["points"]) * 1e3
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=p[:, 2], s=4, cmap="viridis")
+            ax.set_title(f"{r.target}: K {r.data['gaussian']:+.1f} 1/m^2", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_fiber(path: Path, rows: list[Row]) -> None:
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in rows:
+        if "curve_force" in r.data:
+            ax.plot(np.array(r.data["curve_extension"]) * 1e3, r.data["curve_force"],
+                    label=f"{r.data['vacuum'] / 1e3:.1f} kPa")
+    ax.set_xlabel("extension (mm)")
+    ax.set_ylabel("force (N)")
+    ax.set_title("jammed fiber force-displacement (model, cf. Fig 2A)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summary(scene: str, rows: list[Row]) -> str:
+    errors = np.array([r.error for r in rows if math.isfinite(r.error)])
+    solve = np.array([r.solve_time for r in rows if math.isfinite(r.solve_time)])
+    unit = rows[0].error_unit if rows else ""
+    worst = f"{errors.max():.3g}" if errors.size else "n/a"
+    median = f"{np.median(errors):.3g}" if errors.size else "n/a"
+    return (f"summary: scene {scene}, {len(rows)} targets, {sum(r.settled for r in rows)} settled, "
+            f"worst error {worst} {unit}, median error {median} {unit}, "
+            f"median solve time {np.median(solve) * 1e3:.3f} ms")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scene", default="config/scenes/omni.yaml", help="scene file (config/scenes/<name>.yaml)")
+    parser.add_argument("--quick", action="store_true", help="a few targets only (tests)")
+    parser.add_argument("--out", default=None, help="output folder (default out/demo/<scene>)")
+    parser.add_argument("--timeout", type=float, default=20.0, help="s; longest wait for one target to settle")
+    args = parser.parse_args(argv)
+    scene_path = Path(args.scene)
+    if not scene_path.is_file():
+        print(f"demo: scene file {scene_path} does not exist", file=sys.stderr)
+        return 2
+    scene = load_scene(scene_path)
+    runner = RUNNERS.get(scene.name)
+    if runner is None:
+        print(f"demo: no demo script for scene {scene.name!r}; known: {sorted(RUNNERS)}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("out") / "demo" / scene.name)
+    out.mkdir(parents=True, exist_ok=True)
+    planner_args = ["-p", "direction_mode:=azimuth"] if scene.name == "omni" else []
+    print(f"demo: scene '{scene.name}' from {scene_path}; nodes: valve_driver, model, planner "
+          f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}, discovery on localhost); output in {out}", flush=True)
+    demo = Demo(scene_path, out, args.timeout, planner_args)
+    code = 0
+    try:
+        rows = runner(demo, args.quick)
+        demo.check_alive()
+    except Exception as exc:
+        print(f"demo: failed: {exc}", file=sys.stderr)
+        rows, code = [], 1
+    finally:
+        exits = demo.close()
+    if rows:
+        print()
+        print_table(rows)
+        (out / "results.json").write_text(json.dumps({"scene": scene.name, "rows": [asdict(r) for r in rows]}, indent=1))
+        pictures = sorted(str(p) for p in out.glob("*.png"))
+        print(f"\npictures: {', '.join(pictures)}\nresults: {out / 'results.json'}")
+        if not all(r.settled for r in rows):
+            code = 1
+    if any(e != 0 for e in exits):
+        print(f"demo: node exit codes {exits} (logs in {out / 'logs'})", file=sys.stderr)
+        code = 1
+    print(summary(scene.name, rows), flush=True)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
