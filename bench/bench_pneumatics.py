@@ -7,8 +7,10 @@ commands between advances) and its error is measured against a tight-tolerance R
 at every publish instant: max |p - p_ref| over all channels (Pa). Tolerances (adaptive methods)
 or step sizes (fixed-step methods) are swept. A run that leaves the physical pressure range or
 goes non-finite is marked "unstable" (the simulation refuses it with a ModelError); a run over
-its wall-time budget is marked "budget". Also reports the real-time factor (simulated seconds
-per wall second) of the default configuration (1 chamber, 8 fibers) at 100 Hz advance steps.
+its wall-time budget is marked "budget"; a run in which some channel reverses direction (its
+10 ms increments, where larger than 1 Pa, change sign) more than twice beyond the reference's
+reversals is flagged "oscillating". Also reports the real-time factor (simulated seconds per
+wall second) of the default configuration (1 chamber, 8 fibers) at 100 Hz advance steps.
 
     python bench/bench_pneumatics.py [--quick] [--json PATH] [--plot PATH]
 """
@@ -17,11 +19,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +62,7 @@ def _normal_schedule(duration):
 
 def make_cases(quick):
     cases = {}
-    dur = 1.5 if quick else 3.0
+    dur = 1.0 if quick else 3.0
     cases["normal"] = dict(
         description="default board (seg0 chamber + 8 fibers, 0.1 ml sleeves on 1 m of 2 mm tube): "
                     "jam/unjam fibers and chamber setpoint steps 0-20 kPa every 0.5 s",
@@ -79,7 +79,7 @@ def make_cases(quick):
         schedule=[(0.0, dict(fibers_jammed={n: True for n in names[:2]}, chamber_setpoints={"seg0": 10e3})),
                   (0.5, dict(fibers_jammed={n: True for n in names[2:]}, chamber_setpoints={"seg0": 20e3})),
                   (1.0, dict(fibers_jammed={n: False for n in names[:3]})),
-                  (2.0, "vent")][: (3 if quick else 4)])
+                  (2.0, "vent")][: (2 if quick else 4)])
     # near equilibrium: everything starts within a few tens of Pa of where it settles
     offs = [60.0, -30.0, 120.0, 10.0, -5.0, 40.0, 200.0, -80.0]
     fibers = tuple(FiberSpec(f"seg0/f{j}", initially_jammed=True, initial_pressure=-80e3 + o)
@@ -90,7 +90,7 @@ def make_cases(quick):
         config=PneumaticConfig(chambers=(ChamberSpec("seg0", initial_pressure=10e3 + 40.0,
                                                      initial_setpoint=10e3),),
                                fibers=fibers, reservoir_initial=-80e3 + 30.0, noise_std=0.0),
-        duration=0.8 if quick else 1.5,
+        duration=0.6 if quick else 1.5,
         schedule=[(0.5, dict(chamber_setpoints={"seg0": 10e3 + 20.0}))])
     return cases
 
@@ -145,13 +145,23 @@ def sweeps(quick):
     return out
 
 
+def reversals(traj, threshold=1.0):
+    """Direction reversals per channel: sign changes of the 10 ms increments larger than threshold."""
+    out = []
+    for x in traj.T:
+        d = np.diff(x)
+        d = d[np.abs(d) > threshold]
+        out.append(int(np.count_nonzero(np.sign(d[1:]) != np.sign(d[:-1]))))
+    return np.array(out)
+
+
 def run_case(name, case, quick, repeats, log):
     ref, ref_wall, ref_steps, status, msg = simulate(case, **REFERENCE)
     if status != "ok":
         raise SystemExit(f"reference failed on case {name}: {msg}")
-    lo, hi = ref.min(axis=0), ref.max(axis=0)
+    ref_rev = reversals(ref)
     runs = []
-    slow_budget = 1.0 if quick else 20.0
+    slow_budget = 0.3 if quick else 20.0
     for label, pname, pval, kw in sweeps(quick):
         budget = slow_budget if label in ("RK45", "explicit_euler") else (5.0 if quick else 60.0)
         best = None
@@ -167,12 +177,15 @@ def run_case(name, case, quick, repeats, log):
             err = np.abs(out - ref)
             row["max_error_pa"] = float(err.max())
             row["rms_error_pa"] = float(np.sqrt(np.mean(err ** 2)))
-            row["overshoot_pa"] = float(max(np.max(lo - out), np.max(out - hi), 0.0))
+            extra = reversals(out) - ref_rev
+            row["extra_reversals"] = int(extra.max())
+            row["oscillating"] = bool(extra.max() > 2)  # ringing the reference does not have
         else:
             row["message"] = msg
         runs.append(row)
         log(f"  {name:17s} {label:15s} {pname}={pval:<8g} {status:8s} t={wall * 1e3:9.1f} ms "
-            + (f"err={row['max_error_pa']:.3g} Pa steps={steps}" if status == "ok" else msg[:70]))
+            + (f"err={row['max_error_pa']:.3g} Pa steps={steps}" + (" OSCILLATING" if row["oscillating"] else "")
+               if status == "ok" else msg[:70]))
     summary = {}
     for label in dict.fromkeys(r["method"] for r in runs):
         ok = [r for r in runs if r["method"] == label and r["status"] == "ok"]
@@ -223,12 +236,17 @@ def plot(results, path):
                 ax.plot([r["time_s"] for r in ok], [max(r["max_error_pa"], 1e-6) for r in ok],
                         color=color, marker=marker, ls="--" if label == "implicit_fixed" else "-",
                         label=label)
+                osc = [r for r in ok if r["oscillating"]]
+                if osc:
+                    ax.scatter([r["time_s"] for r in osc], [r["max_error_pa"] for r in osc], s=160,
+                               facecolors="none", edgecolors="k", lw=1.2, zorder=5)
             bad = [r for r in rows if r["status"] != "ok"]
             if bad:
                 ax.scatter([r["time_s"] for r in bad], [top] * len(bad), color=color, marker="x", s=60,
                            label=f"{label}: unstable/budget" if not ok else None)
         ax.axhline(top, color="0.7", lw=0.8)
-        ax.text(0.02, 0.97, "x on the grey line: unstable or over budget", transform=ax.transAxes,
+        ax.text(0.02, 0.97, "x on the grey line: unstable or over budget; ring: oscillating",
+                transform=ax.transAxes,
                 fontsize=7, va="top", color="0.4")
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -262,18 +280,18 @@ def main(argv=None):
                    cases={})
     for name, case in make_cases(args.quick).items():
         results["cases"][name] = run_case(name, case, args.quick, repeats, log)
-    rt_seconds = 10.0 if args.quick else 60.0
+    rt_seconds = 5.0 if args.quick else 60.0
     by_method = {}
-    for label, kw in [("implicit", {}), ("implicit_fixed_0.01", dict(step=0.01)),
-                      ("LSODA", dict(method="LSODA")), ("BDF", dict(method="BDF")),
-                      ("Radau", dict(method="Radau"))]:
-        if args.quick and label not in ("implicit", "LSODA"):
+    default_method = PneumaticSim(PneumaticConfig()).method
+    for label, kw in [(f"default ({default_method})", {}), ("implicit", dict(method="implicit")),
+                      ("implicit_fixed_0.01", dict(method="implicit", step=0.01)),
+                      ("BDF", dict(method="BDF")), ("Radau", dict(method="Radau"))]:
+        if args.quick and label not in (f"default ({default_method})", "implicit"):
             continue
-        kw = dict(kw)
-        kw.setdefault("method", "implicit")
         by_method[label] = realtime_factor(kw, rt_seconds)
         log(f"  real-time factor {label:20s} {by_method[label]:8.1f}x")
-    results["realtime_factor"] = by_method["implicit"]
+    results["realtime_factor"] = by_method[f"default ({default_method})"]
+    results["default_method"] = default_method
     results["realtime_factor_by_method"] = by_method
     results["realtime_setup"] = (f"default PneumaticConfig (1 chamber, 8 fibers), default method and "
                                  f"tolerances, advance(0.01) + read() for {rt_seconds:g} simulated s, "

@@ -49,7 +49,6 @@ DEFAULT_LENGTH = 0.120  # m, Note S5
 DEFAULT_TUBING_VOLUME = math.pi * (1e-3) ** 2 * 1.0  # m^3: 1 m of 2 mm ID tube
 
 METHODS = ("implicit", "Radau", "BDF", "LSODA", "RK45", "explicit_euler")
-_SCIPY_METHODS = ("Radau", "BDF", "LSODA", "RK45")
 
 FIBER_STUCK_MODES = ("vacuum", "vent")
 REGULATOR_STUCK_MODES = ("closed", "supply", "exhaust")
