@@ -37,6 +37,7 @@ except ImportError:  # run from a source checkout without the workspace environm
 DT = 0.01  # s, the board node's publish step
 P_SCALE = 1e5  # Pa: atol = tol * P_SCALE, rtol = tol (tolerances relative to ~1 atm)
 REFERENCE = dict(method="Radau", rtol=1e-11, atol=1e-6)
+REFERENCE_QUICK = dict(method="Radau", rtol=1e-10, atol=1e-5)
 THRESHOLDS = (100.0, 10.0, 1.0, 0.1)  # Pa, for the "time to reach this error" summary
 
 
@@ -156,7 +157,8 @@ def reversals(traj, threshold=1.0):
 
 
 def run_case(name, case, quick, repeats, log):
-    ref, ref_wall, ref_steps, status, msg = simulate(case, **REFERENCE)
+    reference = REFERENCE_QUICK if quick else REFERENCE
+    ref, ref_wall, ref_steps, status, msg = simulate(case, **reference)
     if status != "ok":
         raise SystemExit(f"reference failed on case {name}: {msg}")
     ref_rev = reversals(ref)
@@ -192,7 +194,7 @@ def run_case(name, case, quick, repeats, log):
         summary[label] = {f"{th:g}": (min((r["time_s"] for r in ok if r["max_error_pa"] <= th), default=None))
                           for th in THRESHOLDS}
     return dict(description=case["description"], duration_s=case["duration"], publish_step_s=DT,
-                reference=dict(REFERENCE, time_s=ref_wall, steps=ref_steps),
+                reference=dict(reference, time_s=ref_wall, steps=ref_steps),
                 runs=runs, time_to_error_s=summary)
 
 
@@ -280,7 +282,7 @@ def main(argv=None):
                    cases={})
     for name, case in make_cases(args.quick).items():
         results["cases"][name] = run_case(name, case, args.quick, repeats, log)
-    rt_seconds = 5.0 if args.quick else 60.0
+    rt_seconds = 3.0 if args.quick else 60.0
     by_method = {}
     default_method = PneumaticSim(PneumaticConfig()).method
     for label, kw in [(f"default ({default_method})", {}), ("implicit", dict(method="implicit")),
