@@ -76,3 +76,19 @@ def test_setpoint_limit_is_reported_as_pressure_not_reached():
 def test_a_command_never_applied_times_out():
     update, _ = run(start(timeout=0.5), board_offset=0.0, apply=False)
     assert update.phase == Phase.FAILED and "did not apply" in update.message
+
+
+def test_an_unacknowledged_command_is_resent_until_the_timeout():
+    tracker = ExecutionTracker(pressure_max=15e3, timeout=2.0, resend_interval=0.5)
+    tracker.start(3, {"seg0": 10e3}, tip_at(0.01), now=0.0)
+    resends = []
+    for k in range(1, 300):
+        t = 0.01 * k
+        update = tracker.update(now=t, last_sequence=2, vented=False, faults=[], measured={"seg0": 0.0},
+                                predicted_tip=lambda: tip_at(0.0))
+        if update.resend:
+            resends.append(round(t, 2))
+        if update.phase == Phase.FAILED:
+            break
+    assert resends == [0.5, 1.0, 1.5, 2.0]
+    assert update.phase == Phase.FAILED and "did not apply" in update.message

@@ -496,3 +496,20 @@ def test_large_batches_are_chunked_consistently():
         forward_kinematics(segs, [pats[0], np.zeros((n, 4), bool)], P)
     with pytest.raises(ModelError, match="broadcast"):
         forward_kinematics(segs, [pats[0], np.zeros((n + 1, 3), bool)], P)
+
+
+def test_single_fiber_half_angles_are_never_negative():
+    """Rounding of 2 pi - (a_next + 2 pi - a) left -4e-16 for fibers 3, 5, 7 of 8; the batched
+    classifier's output must be valid input of curvature_and_arc_length."""
+    import math
+
+    import numpy as np
+
+    from jam_model.kinematics import classify_patterns, curvature_and_arc_length
+
+    angles = [j * math.pi / 4 for j in range(8)]
+    patterns = np.eye(8, dtype=bool)
+    mode, phi, delta = classify_patterns(angles, patterns)
+    assert (delta >= 0.0).all() and (delta < 1e-15).all()
+    kappa, s = curvature_and_arc_length(np.full(8, 2.0), mode, delta, 0.12, 0.0125)
+    assert np.allclose(kappa, 1.0 / (0.0125 * 3.0))

@@ -37,6 +37,7 @@ class TrackerUpdate:
     phase: Phase
     message: str = ""
     new_setpoints: dict[str, float] | None = None   # Pa gauge: send a trimmed command
+    resend: bool = False                            # the board has not acknowledged: send the command again
     pose_error: float | None = None                 # m, predicted-from-measured vs plan
 
 
@@ -49,6 +50,7 @@ class ExecutionTracker:
     settle_time: float = 0.5               # s: wait this long after a (trimmed) command before judging
     timeout: float = 5.0                   # s: give up reaching the plan after this
     max_trims: int = 5
+    resend_interval: float = 0.5           # s: resend an unacknowledged command this often
     phase: Phase = Phase.IDLE
     sequence: int = 0
     planned_pressures: dict[str, float] = field(default_factory=dict)
@@ -58,6 +60,7 @@ class ExecutionTracker:
     trims: int = 0
     _filtered: dict[str, float] = field(default_factory=dict)
     _changed: float = 0.0
+    _sent: float = 0.0
 
     def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float) -> None:
         """planned_tips: one (4, 4) tip or a sequence of them (one per chain planned)."""
@@ -70,11 +73,13 @@ class ExecutionTracker:
         self.trims = 0
         self._filtered = {}
         self._changed = now
+        self._sent = now
 
     def retarget(self, sequence: int, now: float) -> None:
         """A trimmed command with this sequence was sent."""
         self.sequence = sequence
         self._changed = now
+        self._sent = now
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
                measured: Mapping[str, float], predicted_tip: Callable[[], np.ndarray]) -> TrackerUpdate:
@@ -85,6 +90,10 @@ class ExecutionTracker:
         if last_sequence != self.sequence:
             if now - self.started > self.timeout:
                 return self._fail(f"the board did not apply command {self.sequence} within {self.timeout:g} s")
+            if now - self._sent >= self.resend_interval:
+                # A command published before the board's subscription matched is lost: send it again.
+                self._sent = now
+                return TrackerUpdate(self.phase, f"resending command {self.sequence}", resend=True)
             return TrackerUpdate(self.phase, "waiting for the board to apply the command")
         if vented:
             return self._fail("the board is vented (fail-safe)")

@@ -39,7 +39,7 @@ class PlannerNode(Node):
         from std_msgs.msg import String
 
         from .scene_targets import ScenePlan
-        from .solver import Status
+        from .plan_status import Status
 
         self.Plan, self.ValveCommand, self.String = Plan, ValveCommand, String
         self.ScenePlan, self.Status = ScenePlan, Status
@@ -292,6 +292,7 @@ class PlannerNode(Node):
         self.plan_pub.publish(self.to_message(plan, command))
         self.command_pub.publish(command)
         self.current = plan
+        self.last_command = command
         if plan.chain_tips:
             self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
         else:
@@ -310,9 +311,13 @@ class PlannerNode(Node):
             self.get_logger().warn(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
                                    throttle_duration_sec=2.0)
             return
+        if update.resend:
+            self.command_pub.publish(self.last_command)
+            return
         if update.new_setpoints is not None and self.closed_loop:
             self.sequence += 1
-            self.command_pub.publish(self.command_for(self.current, self.sequence, update.new_setpoints))
+            self.last_command = self.command_for(self.current, self.sequence, update.new_setpoints)
+            self.command_pub.publish(self.last_command)
             self.tracker.retarget(self.sequence, time.monotonic())
         elif update.new_setpoints is not None:
             self.tracker.phase = update.phase = Phase.REACHED

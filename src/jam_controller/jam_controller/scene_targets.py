@@ -16,7 +16,7 @@ import numpy as np
 from jam_model.errors import ModelError
 from jam_model.scene import MEMBRANE_CHAMBER, Scene
 
-from .solver import Status
+from .plan_status import Status
 
 __all__ = ["GRASP_MODES", "ScenePlan", "grasp_directions", "plan_grasp", "plan_shape", "plan_stiffness"]
 

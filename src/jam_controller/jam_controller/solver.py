@@ -30,7 +30,6 @@ import math
 import numbers
 import time
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Sequence
 
 import numpy as np
@@ -42,6 +41,8 @@ from jam_model.errors import ModelError
 from jam_model.kinematics import (Mode, arc_transform, classify_patterns, curvature_and_arc_length,
                                   forward_kinematics, pattern_geometry)
 from jam_model.params import OgdenParams, SegmentParams
+
+from .plan_status import Status
 
 __all__ = ["Status", "PlanResult", "Candidate", "ChainSolver", "exhaustive_pose_search",
            "segment_candidates"]
@@ -57,15 +58,6 @@ _COST_FLOOR = 1e-10
 MAX_FIBERS = 16
 _TABLE_NODES = 257           # spline knots per candidate over [1, lam_max]
 _LIPSCHITZ_SAFETY = 1.05     # margin on Lipschitz constants estimated from dense tables
-
-
-class Status(IntEnum):
-    """Same values as ``jam_interfaces/Plan.msg``."""
-
-    OK = 0
-    APPROXIMATE = 1
-    UNREACHABLE = 2
-    INVALID = 3
 
 
 @dataclass

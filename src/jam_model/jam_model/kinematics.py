@@ -175,7 +175,8 @@ def _classify_direct(srt: np.ndarray, masks_sorted: np.ndarray):
     mode[locked] = int(Mode.LOCKED)
     ph = np.mod(srt[i] + 0.5 * G + 2.0 * math.pi, TWO_PI) - math.pi
     phi[bend] = ph[bend]
-    delta[bend] = 0.5 * arc[bend]
+    # A single fiber has arc 2 pi - 2 pi, which rounding can leave at -4e-16: clamp to [0, .).
+    delta[bend] = np.maximum(0.5 * arc[bend], 0.0)
     phi[phi == 0.0] = 0.0
     return mode, phi, delta
 

@@ -63,6 +63,8 @@ class ModelNode(Node):
             from jam_interfaces.msg import MembraneState
             from sensor_msgs.msg import PointCloud2
 
+            from . import membrane  # noqa: F401  (loaded at start-up, only by scenes that have one)
+
             self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", 10)
             self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", 10)
             topics += ["membrane_state", "membrane_surface"]
