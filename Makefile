@@ -11,23 +11,12 @@ SCENE ?= omni
 PYTEST_ARGS ?=
 ENV := source ./env.sh &&
 
-.PHONY: setup build test demo bench bench-quick clean system-deps
+.PHONY: setup build test demo bench bench-quick clean
 
 setup: $(BUILD_STAMP)
 
-# Debian packages the build needs (cmake, a C/C++ compiler, make), installed only when missing.
-system-deps:
-	@missing=""; \
-	for tool in cmake:cmake gcc:gcc g++:g++ make:make; do \
-	  command -v $${tool%%:*} >/dev/null 2>&1 || missing="$$missing $${tool##*:}"; \
-	done; \
-	if [ -n "$$missing" ]; then \
-	  echo "setup: installing Debian packages:$$missing"; \
-	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
-	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
-	fi
-
-$(VENV_STAMP): requirements.txt | system-deps
+$(VENV_STAMP): requirements.txt
+	@tools/system-deps.sh
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --disable-pip-version-check -q -r requirements.txt
 	@# The wheels put ~80 package.xml files under the venv's share/: keep colcon out of it.
@@ -35,6 +24,7 @@ $(VENV_STAMP): requirements.txt | system-deps
 	@touch $@
 
 $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
+	@tools/system-deps.sh
 	$(ENV) colcon --log-base log build --base-paths src --build-base build --install-base install \
 	  --event-handlers console_direct- console_stderr- \
 	  --cmake-args -DPython3_EXECUTABLE=$(abspath $(VENV))/bin/python -DBUILD_TESTING=OFF

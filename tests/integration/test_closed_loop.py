@@ -149,3 +149,57 @@ def test_bad_commands_are_rejected_whole(launch, client, bad, reason):
     pub.publish(command(3, jammed=(5,), pressure=6e3))
     wait_for(lambda: any(s.last_sequence == 3 and not any("rejected" in f for f in s.faults) for s in list(states)), 5,
              "a valid command accepted after the bad one")
+
+
+def diagnostics_levels(client):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    return client.collect(DiagnosticArray, "/diagnostics")
+
+
+def test_diagnostics_report_ok_then_error_when_vented(launch, client):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    diagnostics = diagnostics_levels(client)
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=1.5")
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    pub.publish(command(1, jammed=(0,), pressure=5e3))
+    ok = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == DiagnosticStatus.OK], 5,
+                  "an OK diagnostic while commands arrive")
+    assert ok[0].status[0].hardware_id
+    error = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == DiagnosticStatus.ERROR], 8,
+                     "an ERROR diagnostic once the watchdog vented")
+    assert "vented" in error[0].status[0].message
+    values = {kv.key: kv.value for kv in error[0].status[0].values}
+    assert values["vented"] == "True" and values["last_sequence"] == "1"
+
+
+@pytest.mark.parametrize("fault, level, words", [
+    (["-p", "sim.fault.leak_channel:=seg0"], "WARN", "leak on seg0"),
+    (["-p", "sim.fault.stuck_channel:=seg0/f3", "-p", "sim.fault.stuck_mode:=vent"], "ERROR", "seg0/f3 stuck"),
+])
+def test_diagnostics_report_injected_faults(launch, client, fault, level, words):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    diagnostics = diagnostics_levels(client)
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0", *fault)
+    want = getattr(DiagnosticStatus, level)
+    found = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == want], 8,
+                     f"a {level} diagnostic for the injected fault")
+    assert words in found[0].status[0].message
+
+
+def test_a_stuck_valve_shows_in_the_measured_state(launch, client):
+    from jam_interfaces.msg import ValveState
+
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0",
+           "-p", "sim.fault.stuck_channel:=seg0/f3", "-p", "sim.fault.stuck_mode:=vent")
+    states = client.collect(ValveState, "valve_state", qos=500)
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    pub.publish(command(1, jammed=(3, 4), pressure=0.0))
+    settled = wait_for(lambda: [s for s in list(states) if s.last_sequence == 1 and s.fiber_pressure[4] < -9e3], 5,
+                       "fiber 4 at vacuum")
+    assert abs(settled[-1].fiber_pressure[3]) < 500          # stuck at vent: no vacuum
+    assert any("seg0/f3" in f and "stuck" in f for f in settled[-1].faults)

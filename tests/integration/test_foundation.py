@@ -96,3 +96,25 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     assert applied[-1].chamber_setpoint[0] == 5e3
     assert [bool(v) for j, v in enumerate(applied[-1].fiber_valve_open) if j != 2] == [False] * 7
     assert not applied[-1].vented
+
+
+def test_the_workspace_is_up_to_date_after_a_build():
+    """`make test` ran `make build` first: a second run has nothing to rebuild or reinstall."""
+    import subprocess
+
+    from harness import REPO
+
+    proc = subprocess.run(["make", "-q", "build"], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, "make build is not up to date: " + proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("package, executable", EXECUTABLES)
+def test_an_invalid_scene_file_stops_the_node_with_one_line(launch, package, executable, tmp_path):
+    scene = tmp_path / "bad.yaml"
+    scene.write_text((SCENES / "omni.yaml").read_text().replace("      fiber_count: 8", "      fiber_count: 4"))
+    proc = launch(package, executable, "--ros-args", "--params-file", str(scene))
+    assert proc.wait_exit(timeout=30) != 0
+    log = proc.log()
+    fatal = [line for line in log.splitlines() if "FATAL" in line]
+    assert len(fatal) == 1 and "8 angles" in fatal[0] and "fiber_count = 4" in fatal[0], log
+    assert "Traceback" not in log

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -90,10 +91,13 @@ def test_model_publishes_only_what_the_scene_needs(scene, launch, client):
         except Exception:  # the node is not discovered yet
             return None
         names = {name.rsplit("/", 1)[-1] for name, _ in found if name.startswith("/jam/")}
-        return names if "fiber_stiffness" in names else None
+        return names if names >= MODEL_TOPICS[scene] else None
 
-    names = wait_for(topics, 30, f"the model node of scene {scene} to be discovered")
-    assert names == MODEL_TOPICS[scene]
+    # Discovery reports a node's publishers one by one: wait for all expected, then let the graph
+    # settle and check that nothing else is there.
+    wait_for(topics, 30, f"the model node of scene {scene} to publish {sorted(MODEL_TOPICS[scene])}")
+    time.sleep(1.0)
+    assert topics() == MODEL_TOPICS[scene]
 
 
 @pytest.mark.parametrize("scene", SCENE_NAMES)
