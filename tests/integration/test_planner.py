@@ -166,3 +166,43 @@ def test_solve_service_plans_without_executing(launch, client):
     assert plan.position_error > 1.0
     assert plan.candidates >= 1 and plan.solve_time > 0
     assert commands == []
+
+
+def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, client):
+    """A leak makes the regulator settle below its setpoint; the planner trims the setpoint
+    until the pose the model predicts from the *measured* pressures is within tolerance."""
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
+    from std_msgs.msg import String
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "arm.yaml")
+    patterns = [np.array([False, False, True, False]), np.array([True, False, False, False])]
+    target = forward_kinematics(scene.segments, patterns, np.array([10e3, 9e3]), scene.ogden).tip[:3, 3]
+    args = scene_args("arm")
+    launch("jam_controller", "valve_driver", *args, "-p", "sim.fault.leak_channel:=seg0",
+           "-p", "sim.fault.leak_conductance:=1e-9", "-p", "sim.noise_std:=5.0")
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args, "-p", "settle_time:=0.4", "-p", "execution_timeout:=10.0")
+    plans = client.collect(Plan, "plan")
+    commands = client.collect(ValveCommand, "valve_command")
+    states = client.collect(ActuatorState, "actuator_state", qos=500)
+    status = client.collect(String, "execution_status")
+    pub = client.publisher(PoseStamped, "target_pose")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: states, 30, "actuator_state from the model")
+    msg = PoseStamped()
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+    pub.publish(msg)
+    plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.OK, plan.message
+    done = wait_for(lambda: [m for m in status if m.data.startswith(("reached", "failed"))], 15,
+                    "the closed loop to finish")
+    assert done[0].data.startswith("reached"), [m.data for m in status]
+    assert any("trim" in m.data for m in status), [m.data for m in status]
+    trimmed = [c for c in commands if c.sequence > plan.command.sequence]
+    assert trimmed and trimmed[-1].chamber_pressure[0] > plan.command.chamber_pressure[0]   # pushed against the leak
+    tip = position(list(states)[-1].tip)
+    assert np.linalg.norm(tip - target) <= 1.5e-3

@@ -47,7 +47,7 @@ class ExecutionTracker:
 
     pressure_max: float                    # Pa gauge
     position_tolerance: float = 1e-3       # m
-    settle_time: float = 0.5               # s: wait this long after a (trimmed) command before judging
+    settle_time: float = 0.3               # s: wait this long after a (trimmed) command before judging
     timeout: float = 5.0                   # s: give up reaching the plan after this
     max_trims: int = 5
     resend_interval: float = 0.5           # s: resend an unacknowledged command this often
@@ -80,6 +80,7 @@ class ExecutionTracker:
         self.sequence = sequence
         self._changed = now
         self._sent = now
+        self._filtered = {}
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
                measured: Mapping[str, float], predicted_tip: Callable[[], np.ndarray]) -> TrackerUpdate:
@@ -100,9 +101,11 @@ class ExecutionTracker:
         hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
+        # Judge only once the pressures had settle_time since the last change: a pressure on its
+        # way up crosses the plan's tolerance band before it settles (and may settle outside it).
         settled = self._settled(now, measured)
         error = float(np.max(np.linalg.norm(_points(predicted_tip()) - self.planned_points, axis=-1)))
-        if error <= self.position_tolerance:
+        if settled and error <= self.position_tolerance:
             self.phase = Phase.REACHED
             return TrackerUpdate(Phase.REACHED, f"predicted pose within {error * 1e3:.3f} mm of the plan",
                                  pose_error=error)

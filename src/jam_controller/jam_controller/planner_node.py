@@ -65,7 +65,7 @@ class PlannerNode(Node):
                                    "trim chamber pressures until the model's measured pose matches the plan")
         self.execution_timeout = declare(self, "execution_timeout", 5.0,
                                          "s; give up reaching a plan (reported) after this", low=0.1, high=600.0)
-        self.settle_time = declare(self, "settle_time", 0.5,
+        self.settle_time = declare(self, "settle_time", 0.3,
                                    "s; wait this long after a command before judging or trimming", low=0.0, high=60.0)
         chain_names = [c.name for c in scene.chains]
         target_chain = declare(self, "target_chain", chain_names[0] if chain_names else "",
