@@ -20,6 +20,26 @@ def position(pose) -> np.ndarray:
     return np.array([pose.position.x, pose.position.y, pose.position.z])
 
 
+def start_loop(launch, client, scene, target_type, topic, driver=(), planner=()):
+    """The three nodes of a scene as processes, and the client's subscriptions and target publisher."""
+    from types import SimpleNamespace
+
+    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
+    from std_msgs.msg import String
+
+    args = scene_args(scene)
+    launch("jam_controller", "valve_driver", *args, *driver)
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args, *planner)
+    loop = SimpleNamespace(plans=client.collect(Plan, "plan"), commands=client.collect(ValveCommand, "valve_command"),
+                           states=client.collect(ActuatorState, "actuator_state", qos=500),
+                           status=client.collect(String, "execution_status"),
+                           pub=client.publisher(target_type, topic))
+    client.wait_for_subscribers(loop.pub)
+    wait_for(lambda: loop.states, 30, "actuator_state from the model")
+    return loop
+
+
 def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
     """Publish a reachable tip pose; receive plan and command; driver + model settle to it."""
     from geometry_msgs.msg import PoseStamped
@@ -33,17 +53,8 @@ def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
     # A target generated from a known plan, so that it is reachable.
     patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
     target = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
-    args = scene_args("arm")
-    launch("jam_controller", "valve_driver", *args)
-    launch("jam_model", "model", *args)
-    launch("jam_controller", "planner", *args)
-    plans = client.collect(Plan, "plan")
-    commands = client.collect(ValveCommand, "valve_command")
-    states = client.collect(ActuatorState, "actuator_state", qos=500)
-    status = client.collect(String, "execution_status")
-    pub = client.publisher(PoseStamped, "target_pose")
-    client.wait_for_subscribers(pub)
-    wait_for(lambda: states, 30, "actuator_state from the model")
+    loop = start_loop(launch, client, "arm", PoseStamped, "target_pose")
+    plans, commands, states, status, pub = loop.plans, loop.commands, loop.states, loop.status, loop.pub
     msg = PoseStamped()
     msg.header.frame_id = "jam_base"
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
@@ -70,16 +81,8 @@ def test_direction_target_on_omni_bends_that_way(launch, client):
     from geometry_msgs.msg import Vector3Stamped
     from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
 
-    args = scene_args("omni")
-    launch("jam_controller", "valve_driver", *args)
-    launch("jam_model", "model", *args)
-    launch("jam_controller", "planner", *args)
-    plans = client.collect(Plan, "plan")
-    commands = client.collect(ValveCommand, "valve_command")
-    states = client.collect(ActuatorState, "actuator_state", qos=500)
-    pub = client.publisher(Vector3Stamped, "target_direction")
-    client.wait_for_subscribers(pub)
-    wait_for(lambda: states, 30, "actuator_state from the model")
+    loop = start_loop(launch, client, "omni", Vector3Stamped, "target_direction")
+    plans, commands, states, pub = loop.plans, loop.commands, loop.states, loop.pub
     phi = math.radians(135.0)
     theta = math.radians(60.0)
     msg = Vector3Stamped()
@@ -181,18 +184,11 @@ def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, clie
     scene = load_scene(SCENES / "arm.yaml")
     patterns = [np.array([False, False, True, False]), np.array([True, False, False, False])]
     target = forward_kinematics(scene.segments, patterns, np.array([10e3, 9e3]), scene.ogden).tip[:3, 3]
-    args = scene_args("arm")
-    launch("jam_controller", "valve_driver", *args, "-p", "sim.fault.leak_channel:=seg0",
-           "-p", "sim.fault.leak_conductance:=1e-9", "-p", "sim.noise_std:=5.0")
-    launch("jam_model", "model", *args)
-    launch("jam_controller", "planner", *args, "-p", "settle_time:=0.4", "-p", "execution_timeout:=10.0")
-    plans = client.collect(Plan, "plan")
-    commands = client.collect(ValveCommand, "valve_command")
-    states = client.collect(ActuatorState, "actuator_state", qos=500)
-    status = client.collect(String, "execution_status")
-    pub = client.publisher(PoseStamped, "target_pose")
-    client.wait_for_subscribers(pub)
-    wait_for(lambda: states, 30, "actuator_state from the model")
+    loop = start_loop(launch, client, "arm", PoseStamped, "target_pose",
+                      driver=["-p", "sim.fault.leak_channel:=seg0", "-p", "sim.fault.leak_conductance:=1e-9",
+                              "-p", "sim.noise_std:=5.0"],
+                      planner=["-p", "settle_time:=0.4", "-p", "execution_timeout:=10.0"])
+    plans, commands, states, status, pub = loop.plans, loop.commands, loop.states, loop.status, loop.pub
     msg = PoseStamped()
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
     pub.publish(msg)
