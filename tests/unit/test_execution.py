@@ -92,3 +92,14 @@ def test_an_unacknowledged_command_is_resent_until_the_timeout():
             break
     assert resends == [0.5, 1.0, 1.5, 2.0]
     assert update.phase == Phase.FAILED and "did not apply" in update.message
+
+
+def test_a_plan_without_pose_is_reached_once_acknowledged():
+    tracker = ExecutionTracker(pressure_max=15e3, timeout=2.0, resend_interval=0.5)
+    tracker.start(4, {"membrane": 10e3}, None, now=0.0)
+    waiting = tracker.update(now=0.6, last_sequence=3, vented=False, faults=[], measured={},
+                             predicted_tip=lambda: None)
+    assert waiting.resend and waiting.phase == Phase.SETTLING
+    done = tracker.update(now=0.7, last_sequence=4, vented=False, faults=[], measured={},
+                          predicted_tip=lambda: None)
+    assert done.phase == Phase.REACHED and "applied" in done.message

@@ -324,7 +324,7 @@ def run_fiber(demo: Demo, quick: bool) -> list[Row]:
         def settled():
             for m in list(stiff)[-2:]:
                 f = m.fibers[0]
-                if f.jammed and abs(f.stiffness - planned) <= 0.01 * planned:
+                if f.jammed and abs(f.stiffness - planned) <= 0.003 * planned:
                     return m
             return None
 

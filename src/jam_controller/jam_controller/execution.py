@@ -63,12 +63,14 @@ class ExecutionTracker:
     _sent: float = 0.0
 
     def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float) -> None:
-        """planned_tips: one (4, 4) tip or a sequence of them (one per chain planned)."""
+        """planned_tips: one (4, 4) tip or a sequence of them (one per chain planned); None or
+        empty for plans with no pose to check (fiber, membrane): those are followed until the
+        board acknowledges them."""
         self.phase = Phase.SETTLING
         self.sequence = sequence
         self.planned_pressures = dict(pressures)
         self.setpoints = dict(pressures)
-        self.planned_points = _points(planned_tips)
+        self.planned_points = _points(planned_tips) if planned_tips is not None and len(planned_tips) else None
         self.started = now
         self.trims = 0
         self._filtered = {}
@@ -98,6 +100,9 @@ class ExecutionTracker:
             return TrackerUpdate(self.phase, "waiting for the board to apply the command")
         if vented:
             return self._fail("the board is vented (fail-safe)")
+        if self.planned_points is None:
+            self.phase = Phase.REACHED
+            return TrackerUpdate(Phase.REACHED, f"command {self.sequence} applied (open loop: no pose to check)")
         hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")

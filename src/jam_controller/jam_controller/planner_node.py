@@ -293,10 +293,9 @@ class PlannerNode(Node):
         self.command_pub.publish(command)
         self.current = plan
         self.last_command = command
-        if plan.chain_tips:
-            self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
-        else:
-            self.tracker.phase = Phase.IDLE  # fiber and membrane plans run open loop
+        # Chain plans are followed until the model's measured pose matches; fiber and membrane
+        # plans until the board acknowledges them (both resend a command the board missed).
+        self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
 
     # ------------------------------------------------------------------ closed loop
     def on_state(self, msg) -> None:
