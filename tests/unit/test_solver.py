@@ -456,3 +456,20 @@ def test_direction_property_finite_bounded_honest(omni, v, nominal):
         assert r.orientation_error == pytest.approx(angle(tip[:3, 2], v), abs=1e-7)
         # never worse than doing nothing (straight up)
         assert r.orientation_error <= angle([0, 0, 1], v) + 1e-9
+
+
+def test_nominal_pressure_ties_prefer_the_tightest_taut_pair():
+    """At 67.5 deg both {f1, f2} (half-angle 22.5 deg) and {f0, f3} (67.5 deg) bend that way with
+    two fibers; the tighter pair is chosen."""
+    import math
+
+    import numpy as np
+
+    from jam_controller.solver import ChainSolver
+    from jam_model import SegmentParams
+
+    seg = SegmentParams(name="seg0", fiber_angles=tuple(j * math.pi / 4 for j in range(8)))
+    solver = ChainSolver([seg], pressure_max=15e3, nominal_pressure=10e3)
+    phi = math.radians(67.5)
+    result = solver.solve_direction([math.cos(phi), math.sin(phi), 0.0], use_nominal_pressure=True)
+    assert np.flatnonzero(result.patterns[0]).tolist() == [1, 2]

@@ -726,7 +726,10 @@ class ChainSolver:
             if rho <= 1e-12:
                 return None, 1.0, 1, False, v, 0.0
             d = _circ_dist(phi, m.direction[b])
-            order = np.lexsort((np.arange(b.size), m.n_jammed[b], d > d.min() + CLASS_TOLERANCE))
+            # nearest direction, then fewest fibers, then the tightest taut pair (it bends the most
+            # at the nominal pressure, like a single fiber), then candidate order
+            order = np.lexsort((np.arange(b.size), np.round(m.half_angle[b], 9), m.n_jammed[b],
+                                d > d.min() + CLASS_TOLERANCE))
             k = int(b[order[0]])
             th = float(m.theta_nominal[k])
             vt = np.array([math.sin(th) * math.cos(phi), math.sin(th) * math.sin(phi), math.cos(th)])
