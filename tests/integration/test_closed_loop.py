@@ -203,3 +203,38 @@ def test_a_stuck_valve_shows_in_the_measured_state(launch, client):
                        "fiber 4 at vacuum")
     assert abs(settled[-1].fiber_pressure[3]) < 500          # stuck at vent: no vacuum
     assert any("seg0/f3" in f and "stuck" in f for f in settled[-1].faults)
+
+
+def test_model_ignores_invalid_and_stale_states(launch, client):
+    from jam_interfaces.msg import ActuatorState, ValveState
+
+    model = launch("jam_model", "model", *OMNI)
+    poses = client.collect(ActuatorState, "actuator_state", qos=100)
+    pub = client.publisher(ValveState, "valve_state")
+    client.wait_for_subscribers(pub)
+
+    def state(sec, fiber_pressure=None, names=None, chamber=5e3):
+        msg = ValveState()
+        msg.header.stamp.sec = sec
+        msg.fiber_names = names or [f"seg0/f{j}" for j in range(8)]
+        msg.fiber_pressure = fiber_pressure or [-10e3] + [0.0] * (len(msg.fiber_names) - 1)
+        msg.fiber_valve_open = [p < -5e3 for p in msg.fiber_pressure]
+        msg.chamber_names = ["seg0"]
+        msg.chamber_setpoint = [chamber]
+        msg.chamber_pressure = [chamber]
+        return msg
+
+    pub.publish(state(100))
+    wait_for(lambda: [p for p in poses if p.header.stamp.sec == 100], 10, "the pose of a valid state")
+    bad = [state(101, fiber_pressure=[float("nan")] + [0.0] * 7),
+           state(102, names=[f"seg0/f{j}" for j in range(7)] + ["seg5/f0"]),
+           state(103, chamber=float("inf")),
+           state(50)]                                   # older than the last one used
+    for msg in bad:
+        pub.publish(msg)
+    pub.publish(state(104))
+    wait_for(lambda: [p for p in poses if p.header.stamp.sec == 104], 10, "the pose of the next valid state")
+    assert sorted({p.header.stamp.sec for p in poses}) == [100, 104]
+    assert model.proc.poll() is None
+    log = model.log()
+    assert "ignoring a valve_state" in log and "Traceback" not in log
