@@ -436,7 +436,7 @@ def section_pneumatics(rep: Report, data: dict, ctx: dict) -> None:
                          r.get("steps") if r.get("steps") is not None else "–",
                          M(key + ".max_error_pa", r.get("max_error_pa"), "Pa"),
                          fnum(r.get("rms_error_pa")),
-                         (r.get("message") or "")[:120]])
+                         (r.get("message") or "")[:220]])
         rep.table(["integrator", "kind", "parameter", "status", "wall ms", "time / reference run", "steps",
                    "max error Pa", "rms error Pa", "note"], rows)
         tte = case.get("time_to_error_s", {})
@@ -500,7 +500,8 @@ def section_model(rep: Report, data: dict, ctx: dict) -> None:
         rate = 1e6 / val if rate_from_us and isnum(val) and val else val
         per = val if rate_from_us else (1e6 / val if isnum(val) and val else None)
         norm = re.sub(r"_(\d{4,})", "_N", k)
-        rows.append([lab, M(f"model.{norm}.rate", rate, "/s"), fnum(per), fx(ratio), baseline])
+        rows.append([lab, M(f"model.{norm}.rate", rate, "/s"), fnum(per),
+                     M(f"model.{norm}.vs_baseline", ratio, "x", fx(ratio)) if ratio is not None else "–", baseline])
 
     add("forward kinematics, one 2-segment chain with centreline", r"fk_single_2seg_median", True,
         v("fk_single_speedup_vs_naive"), "per-segment loop over the public API")
@@ -535,9 +536,9 @@ def plot_model(data: dict, path: Path) -> None:
              if isinstance(data[k], dict) and str(q(data, k, "unit", default="")).endswith("/s")
              and isnum(q(data, k, "value"))]
     fig, ax = plt.subplots(figsize=(8, 0.35 * len(items) + 1.2))
-    ax.barh([k for k, _ in items], [val for _, val in items], color=["C1" if "cpu" in k else "C0" for k, _ in items])
+    ax.barh([k for k, _ in items], [val for _, val in items], color="C0")
     ax.set_xscale("log")
-    ax.set_xlabel("evaluations per second (log); orange: process CPU time")
+    ax.set_xlabel("evaluations per second (log, wall clock)")
     ax.set_title("jam_model throughput (bench_model.py)")
     ax.grid(True, axis="x", which="both", alpha=0.3)
     fig.tight_layout()
@@ -565,8 +566,9 @@ def section_ros(rep: Report, data: dict, ctx: dict) -> None:
                      M(f"ros.{key}.latency_p99_ms", lm.get("p99"), "ms"), fnum(lm.get("max")),
                      lm.get("lost"), M(f"ros.{key}.rate_hz", su.get("rate_hz"), "/s")])
     ra = data.get("ratios", {})
-    rows.append(["planner / floor", "", fx(ra.get("latency_median_planner_over_floor")), "",
-                 fx(ra.get("latency_p99_planner_over_floor")), "", "", fx(ra.get("rate_planner_over_floor"))])
+    ratio = lambda k: M(f"ros.ratio.{k}", ra.get(k), "x", fx(ra.get(k)))   # noqa: E731
+    rows.append(["planner / floor", "", ratio("latency_median_planner_over_floor"), "",
+                 ratio("latency_p99_planner_over_floor"), "", "", ratio("rate_planner_over_floor")])
     rep.table(["measurement", "messages", "median ms", "p90 ms", "p99 ms", "max ms", "lost", "sustained per s"], rows)
     st = pl.get("solve_time_ms", {})
     ov = data.get("overhead_ms", {})
@@ -589,6 +591,11 @@ def plot_ros(data: dict, path: Path) -> None:
         if s.size:
             ax.step(s, np.arange(1, s.size + 1) / s.size, where="post", label=f"{label}, median {np.median(s):.3g} ms")
     ax.set_xscale("log")
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("round-trip latency (ms, log)")
     ax.set_ylabel("fraction of messages")
     ax.set_title("ROS 2 across processes: latency CDF")
