@@ -109,13 +109,11 @@ def declare_scene(node: Node, argv: Sequence[str]) -> Scene:
 
 
 def pose_from_matrix(T, pose) -> None:
-    """Fill a geometry_msgs/Pose from a 4x4 transform (scipy for the quaternion)."""
-    from scipy.spatial.transform import Rotation
+    """Fill a geometry_msgs/Pose from a 4x4 transform."""
+    from .frames import quaternion_from_matrix
 
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (
-        float(x), float(y), float(z), float(w))
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = quaternion_from_matrix(T)
 
 
 def stamp_to_seconds(stamp) -> float:
