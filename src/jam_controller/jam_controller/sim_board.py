@@ -88,6 +88,12 @@ class SimulatedBoard(ValveBoard):
         if setpoints:
             self.sim.command(chamber_setpoints=dict(setpoints))
 
+    def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None,
+              setpoints: Mapping[str, float]) -> None:
+        # One sim.command call: it validates everything before it schedules anything.
+        self.sim.command(fibers_jammed=dict(jammed) if jammed else None,
+                         chamber_setpoints=dict(setpoints) if setpoints else None, vacuum_level=vacuum_pressure)
+
     def vent(self) -> None:
         self.sim.vent_all()
 

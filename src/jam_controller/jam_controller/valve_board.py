@@ -41,6 +41,13 @@ class ValveBoard(abc.ABC):
     def set_chambers(self, setpoints: Mapping[str, float]) -> None:
         """Chamber pressure setpoints, Pa gauge, already validated against the safe maximum."""
 
+    def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None,
+              setpoints: Mapping[str, float]) -> None:
+        """One validated command, whole: a board that can check it atomically overrides this and
+        raises before changing anything when it cannot apply all of it."""
+        self.set_fibers(jammed, vacuum_pressure)
+        self.set_chambers(setpoints)
+
     @abc.abstractmethod
     def vent(self) -> None:
         """Fail-safe: every fiber and chamber open to atmosphere."""

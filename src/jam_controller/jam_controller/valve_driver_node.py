@@ -74,26 +74,25 @@ class ValveDriver(Node):
                 chamber_names=list(msg.chamber_names), chamber_pressure=list(msg.chamber_pressure),
                 known_fibers=self.board.fiber_names, known_chambers=self.board.chamber_names,
                 vacuum_limit=self.scene.fiber.E, pressure_max=self.scene.pressure_max)
+            self.board.apply(command.fibers, command.vacuum_pressure, command.chambers)
         except CommandRejected as exc:
-            self.rejection = f"command {msg.sequence} rejected: {exc}"
-            self.rejected_count += 1
-            self.rejected_since_diag += 1
-            self.get_logger().error(self.rejection)
+            self.reject(msg.sequence, str(exc))
             return
-        except Exception as exc:  # never die on a message
-            self.rejection = f"command {msg.sequence} rejected: {type(exc).__name__}: {exc}"
-            self.rejected_count += 1
-            self.rejected_since_diag += 1
-            self.get_logger().error(self.rejection)
+        except Exception as exc:  # the board refused it, or something unforeseen: never die on a message
+            self.reject(msg.sequence, f"{type(exc).__name__}: {exc}")
             return
-        self.board.set_fibers(command.fibers, command.vacuum_pressure)
-        self.board.set_chambers(command.chambers)
         self.last_sequence = command.sequence
         self.last_valid = time.monotonic()
         self.rejection = None
         if self.vented:
             self.vented = False
             self.get_logger().info(f"command {command.sequence} accepted: leaving the vented state")
+
+    def reject(self, sequence: int, reason: str) -> None:
+        self.rejection = f"command {sequence} rejected: {reason}"
+        self.rejected_count += 1
+        self.rejected_since_diag += 1
+        self.get_logger().error(self.rejection)
 
     # ------------------------------------------------------------------ clock
     def on_tick(self) -> None:
