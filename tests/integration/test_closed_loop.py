@@ -118,37 +118,45 @@ def test_watchdog_vents_and_the_pose_returns_to_straight(launch, client):
     assert straight[-1].segments[0].curvature < 1.0
 
 
-@pytest.mark.parametrize("bad, reason", [
+BAD_COMMANDS = [
     (dict(fiber_names=["seg0/f0"], fiber_jammed=[True, False]), "fiber_names has 1"),
     (dict(vacuum_pressure=float("nan")), "finite"),
     (dict(chamber_pressure=[20e3]), "safe maximum"),
     (dict(chamber_names=["seg4"]), "unknown chamber"),
     (dict(fiber_names=["arm/f0"], fiber_jammed=[True]), "unknown fiber"),
-])
-def test_bad_commands_are_rejected_whole(launch, client, bad, reason):
+]
+
+
+def test_bad_commands_are_rejected_whole(launch, client):
+    """Each bad command, after a good one: rejected, reported, nothing of it applied; the next
+    good command is accepted. One driver for all cases (the cases share nothing but the node)."""
     from jam_interfaces.msg import ValveState
 
     driver = launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0")
     states = client.collect(ValveState, "valve_state", qos=500)
     pub = client.publisher(type(command(0)), "valve_command")
     client.wait_for_subscribers(pub)
-    pub.publish(command(1, jammed=(4,), pressure=5e3))
-    wait_for(lambda: any(s.last_sequence == 1 and s.fiber_valve_open[4] for s in list(states)), 5, "command 1 applied")
-    msg = command(2, jammed=(0, 1), pressure=12e3)
-    for key, value in bad.items():
-        setattr(msg, key, value)
-    pub.publish(msg)
-    rejected = wait_for(lambda: [s for s in list(states) if any("command 2 rejected" in f for f in s.faults)], 5,
-                        "the rejection reported in faults")
-    assert any(reason in f for f in rejected[-1].faults), rejected[-1].faults
-    later = list(states)[-1]
-    assert later.last_sequence == 1
-    assert later.chamber_setpoint[0] == 5e3
-    assert [bool(v) for v in later.fiber_valve_open] == [j == 4 for j in range(8)]
-    assert driver.proc.poll() is None
-    pub.publish(command(3, jammed=(5,), pressure=6e3))
-    wait_for(lambda: any(s.last_sequence == 3 and not any("rejected" in f for f in s.faults) for s in list(states)), 5,
-             "a valid command accepted after the bad one")
+    sequence = 0
+    for bad, reason in BAD_COMMANDS:
+        good, wrong = sequence + 1, sequence + 2
+        sequence = wrong
+        fiber = good % 8
+        pub.publish(command(good, jammed=(fiber,), pressure=5e3))
+        wait_for(lambda: any(s.last_sequence == good and s.fiber_valve_open[fiber] and
+                             not any("rejected" in f for f in s.faults) for s in list(states)), 5,
+                 f"command {good} applied")
+        msg = command(wrong, jammed=(0, 1), pressure=12e3)
+        for key, value in bad.items():
+            setattr(msg, key, value)
+        pub.publish(msg)
+        rejected = wait_for(lambda: [s for s in list(states) if any(f"command {wrong} rejected" in f for f in s.faults)],
+                            5, f"the rejection of command {wrong} ({reason}) reported in faults")
+        assert any(reason in f for f in rejected[-1].faults), rejected[-1].faults
+        later = list(states)[-1]
+        assert later.last_sequence == good
+        assert later.chamber_setpoint[0] == 5e3
+        assert [bool(v) for v in later.fiber_valve_open] == [j == fiber for j in range(8)]
+        assert driver.proc.poll() is None
 
 
 def diagnostics_levels(client):

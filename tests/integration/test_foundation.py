@@ -98,6 +98,8 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     assert not applied[-1].vented
 
 
+@pytest.mark.skipif(os.environ.get("JAM_MAKE_TEST") != "1",
+                    reason="checks what `make test` built; run through `make test` (sources may have changed since)")
 def test_the_workspace_is_up_to_date_after_a_build():
     """`make test` ran `make build` first: a second run has nothing to rebuild or reinstall."""
     import subprocess

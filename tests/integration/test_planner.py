@@ -104,14 +104,19 @@ def test_direction_target_on_omni_bends_that_way(launch, client):
     wait_for(pointing, 15, "the measured bend at 135 deg, 60 deg", poll=0.05)
 
 
-@pytest.mark.parametrize("kind, fill, reason", [
+BAD_TARGETS = [
     ("direction", dict(x=0.0, y=0.0, z=0.0), "zero"),
     ("direction", dict(x=float("nan"), y=0.0, z=1.0), "finite"),
     ("direction", dict(x=1.0, y=0.0, z=0.0, frame="world"), "frame"),
     ("pose", dict(x=float("inf"), y=0.0, z=0.1), "finite"),
     ("mode", dict(mode="pinch"), "no named modes"),
-])
-def test_bad_targets_are_invalid_and_send_nothing(launch, client, kind, fill, reason):
+    ("stiffness", dict(value=100.0), "no fiber component"),
+]
+
+
+def test_bad_targets_are_invalid_and_send_nothing(launch, client):
+    """Every bad target: an INVALID plan with the reason, no valve command, the planner still answers.
+    One planner for all cases."""
     from geometry_msgs.msg import PoseStamped, Vector3Stamped
     from jam_interfaces.msg import Plan, ValveCommand
     from jam_interfaces.srv import Solve
@@ -121,34 +126,39 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client, kind, fill, re
     commands = client.collect(ValveCommand, "valve_command")
     solve = client.node.create_client(Solve, "solve")
     wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
-    if kind == "mode":
-        request = Solve.Request(target_type=Solve.Request.TARGET_MODE, mode=fill["mode"])
+    publishers = {"direction": client.publisher(Vector3Stamped, "target_direction"),
+                  "pose": client.publisher(PoseStamped, "target_pose")}
+    for pub in publishers.values():
+        client.wait_for_subscribers(pub)
+
+    def call(request):
         future = solve.call_async(request)
         wait_for(lambda: future.done(), 10, "the solve response")
-        plan = future.result().plan
-    else:
-        if kind == "direction":
-            msg = Vector3Stamped()
-            msg.header.frame_id = fill.get("frame", "")
-            msg.vector.x, msg.vector.y, msg.vector.z = fill["x"], fill["y"], fill["z"]
-            pub = client.publisher(Vector3Stamped, "target_direction")
+        return future.result().plan
+
+    for kind, fill, reason in BAD_TARGETS:
+        plans.clear()
+        if kind == "mode":
+            plan = call(Solve.Request(target_type=Solve.Request.TARGET_MODE, mode=fill["mode"]))
+        elif kind == "stiffness":
+            plan = call(Solve.Request(target_type=Solve.Request.TARGET_STIFFNESS, stiffness=fill["value"]))
         else:
-            msg = PoseStamped()
-            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = fill["x"], fill["y"], fill["z"]
-            pub = client.publisher(PoseStamped, "target_pose")
-        client.wait_for_subscribers(pub)
-        pub.publish(msg)
-        plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
-    assert plan.status == Plan.INVALID
-    assert reason in plan.message, plan.message
-    assert plan.command.fiber_names == [] and plan.command.chamber_names == []
-    # Nothing is sent, and the planner still answers.
+            if kind == "direction":
+                msg = Vector3Stamped()
+                msg.header.frame_id = fill.get("frame", "")
+                msg.vector.x, msg.vector.y, msg.vector.z = fill["x"], fill["y"], fill["z"]
+            else:
+                msg = PoseStamped()
+                msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = fill["x"], fill["y"], fill["z"]
+            publishers[kind].publish(msg)
+            plan = wait_for(lambda: plans[:1], 10, f"a Plan for the bad {kind} target")[0]
+        assert plan.status == Plan.INVALID, (kind, fill)
+        assert reason in plan.message, plan.message
+        assert plan.command.fiber_names == [] and plan.command.chamber_names == []
     request = Solve.Request(target_type=Solve.Request.TARGET_DIRECTION)
     request.direction.z = 1.0
-    future = solve.call_async(request)
-    wait_for(lambda: future.done(), 10, "a solve after the bad target")
-    assert future.result().plan.status == Plan.OK
-    assert commands == []
+    assert call(request).status == Plan.OK       # still answering
+    assert commands == []                        # and nothing was ever sent
     assert planner.proc.poll() is None
 
 
