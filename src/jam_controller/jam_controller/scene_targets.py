@@ -63,12 +63,12 @@ def plan_stiffness(scene: Scene, target: float, tolerance: float = 1e-3) -> Scen
     k_low = fiber_stiffness(params, vacuum_pa=scene.jam_threshold * (1 + 1e-9)).jammed
     k_high = fiber_stiffness(params, vacuum_pa=dp_max).jammed
     names = list(scene.fibers) or list(scene.fiber_names)
-    if target <= 0.5 * (k_free + k_low) and target < k_low:
+    if target <= 0.5 * (k_free + k_low):      # closer to the unjammed fiber than to the weakest jam
         jam, dp, achieved = False, 0.0, k_free
+    elif target <= k_low:                     # between: the weakest vacuum that still counts as jammed
+        jam, dp, achieved = True, scene.jam_threshold * (1 + 1e-9), k_low
     elif target >= k_high:
         jam, dp, achieved = True, dp_max, k_high
-    elif target <= k_low:
-        jam, dp, achieved = True, scene.jam_threshold * (1 + 1e-9), k_low
     else:
         jam = True
         dp = float(vacuum_for_stiffness(params, target))
