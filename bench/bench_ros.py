@@ -30,9 +30,7 @@ import json
 import os
 import platform
 import shutil
-import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -76,82 +74,11 @@ def child_env() -> dict:
     return env
 
 
-def alive(p: "Proc") -> bool:
+def alive(p) -> bool:
     """True while the process runs; a process that exited is an error with its log."""
     if p.proc.poll() is not None:
         raise RuntimeError(f"{p.name} exited with {p.proc.returncode}; log:\n{p.log()[-3000:]}")
     return True
-
-
-def _resolve_like_ros2_run(package: str, executable: str) -> Path:
-    """Fallback when neither tests/harness.py nor jam_controller.processes imports: the first
-    AMENT_PREFIX_PATH prefix indexing the package, then the one executable under lib/<pkg>/."""
-    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
-        if Path(prefix, "share", "ament_index", "resource_index", "packages", package).is_file():
-            lib = Path(prefix, "lib", package)
-            found = [Path(r, f) for r, _, fs in os.walk(lib) for f in fs
-                     if f == executable and os.access(Path(r, f), os.X_OK)]
-            if len(found) != 1:
-                raise LookupError(f"{len(found)} executables named {executable!r} under {lib}")
-            return found[0]
-    raise LookupError(f"package {package!r} not found on AMENT_PREFIX_PATH (source env.sh)")
-
-
-def resolve_planner() -> Path:
-    """jam_controller/planner as ``ros2 run`` finds it (tests/harness.py's resolve_executable)."""
-    sys.path.insert(0, str(REPO / "tests"))
-    try:
-        from harness import resolve_executable
-    except ImportError:
-        try:
-            from jam_controller.processes import resolve_executable
-        except ImportError:
-            resolve_executable = _resolve_like_ros2_run
-    finally:
-        sys.path.pop(0)
-    return resolve_executable("jam_controller", "planner")
-
-
-class Proc:
-    """A child process with its output in a log file; stopped with SIGINT, then SIGKILL."""
-
-    def __init__(self, name: str, cmd: list[str], log_dir: Path):
-        self.name = name
-        self.log_path = log_dir / f"{name}.log"
-        self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(cmd, env=child_env(), stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL)
-
-    def log(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def wait_for_log(self, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log():
-                return
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"{self.name} exited with {self.proc.returncode} before logging "
-                                   f"{text!r}; log:\n{self.log()[-3000:]}")
-            time.sleep(0.05)
-        raise RuntimeError(f"{self.name} did not log {text!r} within {timeout} s; log:\n{self.log()[-3000:]}")
-
-    def stop(self, timeout: float = 10.0) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                try:
-                    self.proc.wait(5)
-                except subprocess.TimeoutExpired:
-                    pass
-        if not self._log.closed:
-            self._log.close()
-        return self.proc.returncode
 
 
 # ----------------------------------------------------------------------------- measurement
@@ -285,16 +212,18 @@ def run(args, log_dir: Path) -> dict:
         m.vector.x, m.vector.y, m.vector.z = float(d[0]), float(d[1]), float(d[2])
         return m
 
-    planner_path = resolve_planner()
-    procs: list[Proc] = []
+    from jam_controller.processes import NodeProcess
+
+    procs: list = []
     rig = None
     out: dict = {}
     try:
         # both processes start together (start-up is the slow part), measured one after the other
-        echo = Proc("ros_echo", [sys.executable, str(ECHO)], log_dir)
+        echo = NodeProcess.command("ros_echo", [sys.executable, str(ECHO)], child_env(), log_dir)
         procs.append(echo)
-        planner = Proc("planner", [str(planner_path), "--ros-args", "--params-file", str(SCENE),
-                                   "-p", "dry_run:=false"], log_dir)
+        # jam_controller/planner resolved as `ros2 run` resolves it
+        planner = NodeProcess("jam_controller", "planner", ["--ros-args", "--params-file", str(SCENE),
+                                                            "-p", "dry_run:=false"], child_env(), log_dir)
         procs.append(planner)
         rig = Rig()
         ping = rig.node.create_publisher(Vector3Stamped, "/bench/ping", 10)

@@ -54,13 +54,24 @@ class NodeProcess:
     """One node started as its own process, with its output in a log file."""
 
     def __init__(self, package: str, executable: str, args: Sequence[str], env: dict, log_dir: Path):
-        self.name = f"{package}/{executable}"
-        self.path = resolve_executable(package, executable)
+        path = resolve_executable(package, executable)
+        self._start(f"{package}/{executable}", [str(path), *args], env, log_dir)
+
+    @classmethod
+    def command(cls, name: str, argv: Sequence[str], env: dict, log_dir: Path) -> "NodeProcess":
+        """Any command (e.g. a helper script) started, logged and stopped the same way."""
+        proc = cls.__new__(cls)
+        proc._start(name, list(argv), env, log_dir)
+        return proc
+
+    def _start(self, name: str, argv: list, env: dict, log_dir: Path) -> None:
+        self.name = name
+        self.path = Path(argv[0])
         log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f"{package}.{executable}.{int(time.monotonic() * 1e3)}.log"
+        self.log_path = log_dir / f"{name.replace('/', '.')}.{int(time.monotonic() * 1e3)}.log"
         self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen([str(self.path), *args], env=env, stdout=self._log,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL)
 
     def log(self) -> str:
         if not self._log.closed:
