@@ -43,8 +43,7 @@ def start_loop(launch, client, scene, target_type, topic, driver=(), planner=())
 def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
     """Publish a reachable tip pose; receive plan and command; driver + model settle to it."""
     from geometry_msgs.msg import PoseStamped
-    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
-    from std_msgs.msg import String
+    from jam_interfaces.msg import Plan
 
     from jam_model import forward_kinematics
     from jam_model.scene import load_scene
@@ -79,7 +78,7 @@ def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
 
 def test_direction_target_on_omni_bends_that_way(launch, client):
     from geometry_msgs.msg import Vector3Stamped
-    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
+    from jam_interfaces.msg import Plan
 
     loop = start_loop(launch, client, "omni", Vector3Stamped, "target_direction")
     plans, commands, states, pub = loop.plans, loop.commands, loop.states, loop.pub
@@ -185,8 +184,7 @@ def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, clie
     """A leak makes the regulator settle below its setpoint; the planner trims the setpoint
     until the pose the model predicts from the *measured* pressures is within tolerance."""
     from geometry_msgs.msg import PoseStamped
-    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
-    from std_msgs.msg import String
+    from jam_interfaces.msg import Plan
 
     from jam_model import forward_kinematics
     from jam_model.scene import load_scene

@@ -8,8 +8,8 @@ without touching the nodes around it. Everything is SI, pressures in Pa gauge.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Mapping
 
 __all__ = ["BoardReading", "ValveBoard"]
 

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from .errors import ModelError
 from .measurement import StateError, chamber_inputs, measured_inputs
 from .node_tools import declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
-from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS, Scene
+from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS
 
 _WARN_PERIOD = 2.0  # s, throttle of repeated warnings
 
