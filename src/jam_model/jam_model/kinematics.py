@@ -502,26 +502,77 @@ def _fk_batched(segs, pats, P, ogden, B, S) -> ChainPose:
         Rc = [[Bb[..., r, c] for c in range(3)] for r in range(3)]
         pc = tuple(Bb[..., r, 3] for r in range(3))
         centre[..., 0, :] = Bb[..., :3, 3]
-    u = _unit_samples(S) if S else None
+    if S:
+        # centreline of segment i in the chain frame at sample u_j = j / S, with half angle
+        # x_j = th u_j / 2: a = rho (1 - cos th_u) = 2 sin^2(x_j) / kappa, b = rho sin th_u
+        # = 2 sin x_j cos x_j / kappa (s u when straight), point = a d + b e + pc with
+        # d = c Rc e_x + sn Rc e_y, e = Rc e_z.  Arrays are sample-major (S, *batch).
+        # sin/cos x_j for j = m q + r (r = 1..m, q = 0..K-1): sin/cos of the m angles x_r
+        # (row q = 0), then row q from row q - 1 by the addition theorem with x_m
+        # (error ~q ulp), instead of 2 S sines.
+        m_ = max(1, math.isqrt(S - 1) + 1) if S > 1 else 1
+        K_ = -(-S // m_)
+        nb = len(batch)
+        ex = (1,) * nb
+        fr = (np.arange(1, m_ + 1) / S).reshape((-1,) + ex)
+        uc = _unit_samples(S).reshape((S,) + ex)
+        ang = np.empty((m_,) + batch)
+        sx = np.empty((K_, m_) + batch)
+        cx = np.empty_like(sx)
+        t1 = np.empty((m_,) + batch)
+        sxf = sx.reshape((K_ * m_,) + batch)[:S]
+        cxf = cx.reshape((K_ * m_,) + batch)[:S]
+        # final sum as one (S, 4) @ (4, 3) product per chain: features sin^2 x, sin x cos x,
+        # u, 1 (chain-major), weights 2/kappa d, 2/kappa e, (s if straight) e, pc
+        F = np.empty(batch + (4, S))
+        F[..., 2, :] = _unit_samples(S)
+        F[..., 3, :] = 1.0
+        Fv = np.moveaxis(F[..., :2, :], (-2, -1), (0, 1))      # (2, S, *batch) view
+        Ft = np.swapaxes(F, -1, -2)
+        M = np.empty(batch + (4, 3))
     for i in range(n):
         c, sn = geo[i, ..., 2], geo[i, ..., 3]
         (r00, r01, r02, r10, r11, r12, r20, r21, r22), (px, py, pz) = _arc_soa(kappa[i], s[i], c, sn)
         Rl = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
-        # centreline of segment i in the chain frame: a (c Rc e_x + sn Rc e_y) + b Rc e_z + pc
-        blk = centre[..., 1 + i * S:1 + (i + 1) * S, :]
         if S:
-            th = (kappa[i] * s[i])[..., None] * u                     # (*batch, S)
-            au, bu = _ab(kappa[i][..., None], th, s[i][..., None] * u)
-        if not S:
-            pass
-        elif Rc is None:
-            blk[..., 0] = au * c[..., None]
-            blk[..., 1] = au * sn[..., None]
-            blk[..., 2] = bu
-        else:
-            for r in range(3):
-                dr = (c * Rc[r][0] + sn * Rc[r][1])[..., None]
-                blk[..., r] = au * dr + bu * Rc[r][2][..., None] + pc[r][..., None]
+            ki = kappa[i]
+            th = ki * s[i]
+            tiny = np.abs(th) < 1e-100
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.where(tiny, 0.0, 1.0 / ki)
+            zeta = np.where(tiny, s[i], 0.0)
+            np.multiply(fr, 0.5 * th, out=ang)
+            sB, cB = sx[0], cx[0]
+            np.sin(ang, out=sB)
+            np.cos(ang, out=cB)
+            for q in range(1, K_):
+                sA, cA = sx[q - 1, m_ - 1], cx[q - 1, m_ - 1]      # x_{m q}
+                np.multiply(sA, cB, out=sx[q])
+                np.multiply(cA, sB, out=t1)
+                sx[q] += t1
+                np.multiply(cA, cB, out=cx[q])
+                np.multiply(sA, sB, out=t1)
+                cx[q] -= t1
+            np.multiply(sxf, cxf, out=cxf)          # sin x cos x
+            np.multiply(sxf, sxf, out=sxf)          # sin^2 x
+            Fv[0] = sxf
+            Fv[1] = cxf
+            alpha = inv + inv
+            if Rc is None:
+                M[..., 0, 0] = alpha * c
+                M[..., 0, 1] = alpha * sn
+                M[..., 0, 2] = 0.0
+                M[..., 1:3, :2] = 0.0
+                M[..., 1, 2] = alpha
+                M[..., 2, 2] = zeta
+                M[..., 3, :] = 0.0
+            else:
+                for r in range(3):
+                    M[..., 0, r] = alpha * (c * Rc[r][0] + sn * Rc[r][1])
+                    M[..., 1, r] = alpha * Rc[r][2]
+                    M[..., 2, r] = zeta * Rc[r][2]
+                    M[..., 3, r] = pc[r]
+            np.matmul(Ft, M, out=centre[..., 1 + i * S:1 + (i + 1) * S, :])
         # compose: p <- pc + Rc pl, R <- Rc Rl
         if Rc is None:
             pc = (px, py, pz)
@@ -541,16 +592,6 @@ def _fk_batched(segs, pats, P, ogden, B, S) -> ChainPose:
     return ChainPose(tips=tips, centreline=centre, stretch=out(lam_sm), curvature=out(kappa),
                      direction=out(geo[..., 0]), bend_angle=out(kappa * s), arc_length=out(s), mode=out(mode),
                      half_angle=out(geo[..., 1]))
-
-
-def _ab(kappa, th, s):
-    """(rho (1 - cos th), rho sin th) as (2 sin^2(th/2)/kappa, sin(th)/kappa): no cancellation;
-    |th| < 1e-100 (kappa == 0 included) gives exactly (0, s)."""
-    tiny = np.abs(th) < 1e-100
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(tiny, 0.0, 1.0 / kappa)
-    h = np.sin(0.5 * th)
-    return 2.0 * h * h * inv, np.where(tiny, s, np.sin(th) * inv)
 
 
 def _arc_soa(kappa, s, c, sn):
@@ -634,16 +675,23 @@ def _fk_single(segs, pats, P, ogden, B, S):
     ident = B is None
     for i in range(n):
         c, sn = math.cos(phi[i]), math.sin(phi[i])
-        Rl, pl = _arc_scalar(kap[i], phi[i], arc[i])
+        k, sv = kap[i], arc[i]
+        Rl, pl = _arc_scalar(k, phi[i], sv)
+        # centreline weights of segment i (see _single_centreline): point =
+        # sin^2 x (2/k) d + sin 2x (1/k) e + u (s if straight) e + p0, frame rows d, e, p0
+        if abs(k * sv) >= 1e-100:
+            al, be, ze = 2.0 / k, 1.0 / k, 0.0
+        else:
+            al, be, ze = 0.0, 0.0, sv
         if ident:            # base = identity: the first tip is the local transform itself
-            ext((c, sn, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+            ext((al * c, al * sn, 0.0, 0.0, 0.0, be, 0.0, 0.0, ze, 0.0, 0.0, 0.0))
             Rc, pc = Rl, pl
             ext(Rc[0] + (pc[0],) + Rc[1] + (pc[1],) + Rc[2] + (pc[2], 0.0, 0.0, 0.0, 1.0))
             ident = False
             continue
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = Rc
-        # centreline frame of segment i: point = a d + b e + p0 (rows d, e, p0)
-        ext((a0 * c + a1 * sn, b0 * c + b1 * sn, c0 * c + c1 * sn, a2, b2, c2) + pc)
+        d0, d1, d2 = a0 * c + a1 * sn, b0 * c + b1 * sn, c0 * c + c1 * sn
+        ext((al * d0, al * d1, al * d2, be * a2, be * b2, be * c2, ze * a2, ze * b2, ze * c2) + pc)
         pc = (pc[0] + a0 * pl[0] + a1 * pl[1] + a2 * pl[2],
               pc[1] + b0 * pl[0] + b1 * pl[1] + b2 * pl[2],
               pc[2] + c0 * pl[0] + c1 * pl[1] + c2 * pl[2])
@@ -652,13 +700,8 @@ def _fk_single(segs, pats, P, ogden, B, S):
               (b0 * r00 + b1 * r10 + b2 * r20, b0 * r01 + b1 * r11 + b2 * r21, b0 * r02 + b1 * r12 + b2 * r22),
               (c0 * r00 + c1 * r10 + c2 * r20, c0 * r01 + c1 * r11 + c2 * r21, c0 * r02 + c1 * r12 + c2 * r22))
         ext(Rc[0] + (pc[0],) + Rc[1] + (pc[1],) + Rc[2] + (pc[2], 0.0, 0.0, 0.0, 1.0))
-    # per-segment scalars for the centreline: half bend angle, 2/k, 1/k (0 if straight),
-    # s if straight (else 0); then the ChainPose arrays
-    for k, sv in zip(kap, arc):
-        if abs(k * sv) >= 1e-100:
-            ext((0.5 * k * sv, 2.0 / k, 1.0 / k, 0.0))
-        else:
-            ext((0.0, 0.0, 0.0, sv))
+    # half bend angles for the centreline (0 if straight), then the ChainPose arrays
+    ext([0.5 * k * sv if abs(k * sv) >= 1e-100 else 0.0 for k, sv in zip(kap, arc)])
     ext(kap)
     ext(arc)
     ext(lam)
@@ -667,30 +710,42 @@ def _fk_single(segs, pats, P, ogden, B, S):
     ext([k * sv for k, sv in zip(kap, arc)])
     ext(md)
     flat = np.array(buf)
-    per = flat[:25 * n].reshape(n, 25)
-    tips = per[:, 9:].reshape(n, 4, 4)
-    cs = flat[25 * n:29 * n].reshape(n, 4)
+    per = flat[:28 * n].reshape(n, 28)
+    tips = per[:, 12:].reshape(n, 4, 4)
+    hh = flat[28 * n:29 * n]
     sc = flat[29 * n:].reshape(7, n)
     centre = np.empty((n * S + 1, 3))
     centre[0] = (0.0, 0.0, 0.0) if B is None else B[:3, 3]
     if S:
-        _single_centreline(centre, cs, per, n, S)
+        _single_centreline(centre, hh, per, n, S)
     return ChainPose(tips=tips, centreline=centre, stretch=sc[2], curvature=sc[0], direction=sc[3],
                      bend_angle=sc[5], arc_length=sc[1], mode=sc[6].astype(np.int8), half_angle=sc[4])
 
 
-def _single_centreline(centre, cs, per, n, S):
-    # centreline: (a, b) = (rho (1 - cos th_u), rho sin th_u) = (2 sin^2(th_u/2)/k, sin(th_u)/k),
-    # forms without cancellation; kappa == 0 exactly gives a = 0, b = s u
+def _single_centreline(centre, hh, per, n, S):
+    # point(u) = sin^2 x (2/k) d + sin 2x (1/k) e + u (s if straight) e + p0 with x = th u / 2:
+    # (a, b) = (rho (1 - cos th_u), rho sin th_u) without cancellation; kappa == 0 exactly
+    # gives a = 0, b = s u.  One sin call and one (S, 4) @ (4, 3) product per segment.
+    U2, tmpl = _single_tables(n, S)
+    F = tmpl.copy()
+    np.sin(hh[:, None, None] * U2, out=F[:, :2])
+    f0 = F[:, 0]
+    np.multiply(f0, f0, out=f0)
+    np.matmul(F.swapaxes(1, 2), per[:, :12].reshape(n, 4, 3), out=centre[1:].reshape(n, S, 3))
+
+
+@functools.lru_cache(maxsize=64)
+def _single_tables(n: int, S: int):
+    """((2, S) sample factors u, 2u; (n, 4, S) feature template with rows u, 1 filled)."""
     u = _unit_samples(S)
-    hth = cs[:, 0:1] * u                                             # (n, S) half angles
-    h = np.sin(hth)
-    ab = np.empty((n, S, 3))
-    np.multiply(h * h, cs[:, 1:2], out=ab[:, :, 0])
-    np.multiply(np.sin(hth + hth), cs[:, 2:3], out=ab[:, :, 1])
-    ab[:, :, 1] += cs[:, 3:4] * u
-    ab[:, :, 2] = 1.0
-    np.matmul(ab, per[:, :9].reshape(n, 3, 3), out=centre[1:].reshape(n, S, 3))
+    U2 = np.stack([u, u + u])
+    tmpl = np.empty((n, 4, S))
+    tmpl[:, :2] = 0.0
+    tmpl[:, 2] = u
+    tmpl[:, 3] = 1.0
+    for a in (U2, tmpl):
+        a.setflags(write=False)
+    return U2, tmpl
 
 
 @functools.lru_cache(maxsize=32)
