@@ -329,7 +329,7 @@ class PlannerNode(Node):
     def predict_measured(self, msg) -> np.ndarray:
         """The planned chains' tips (scene base frame) from the measured state, as the model node computes them."""
         from jam_model.kinematics import forward_kinematics
-        from jam_model.measurement import chamber_inputs, measured_inputs
+        from jam_model.measurement import chain_inputs, chamber_inputs, measured_inputs
 
         fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure), self.scene.jam_threshold)
         chambers = chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
@@ -337,8 +337,7 @@ class PlannerNode(Node):
         for index in self.current.chain_indices:
             chain = self.scene.chains[index]
             segments = self.scene.chain_segments(chain)
-            patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))]) for s in segments]
-            pressures = np.array([chambers[s.name] for s in segments])
+            patterns, pressures = chain_inputs(segments, fibers, chambers)
             fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=chain.base)
             tips.append(fk.tip)
         return np.array(tips)

@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .scene import Scene
 
-__all__ = ["StateError", "measured_inputs", "chamber_inputs"]
+__all__ = ["StateError", "measured_inputs", "chamber_inputs", "chain_inputs"]
 
 
 class StateError(ValueError):
@@ -51,3 +53,10 @@ def chamber_inputs(scene: Scene, names, pressures) -> dict[str, float]:
     """name -> chamber pressure (Pa gauge, >= 0) for every chamber of the scene."""
     # The model is one of inflation: sensor noise around 0 Pa gauge reads as 0.
     return {name: max(p, 0.0) for name, p in _pressures("chamber", names, pressures, scene.chamber_names).items()}
+
+
+def chain_inputs(segments, fibers: dict, chambers: dict) -> tuple[list[np.ndarray], np.ndarray]:
+    """forward_kinematics inputs of one chain: (a jammed pattern per segment, pressures in Pa),
+    from the outputs of :func:`measured_inputs` and :func:`chamber_inputs`."""
+    patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))]) for s in segments]
+    return patterns, np.array([chambers[s.name] for s in segments])

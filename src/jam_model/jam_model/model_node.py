@@ -21,7 +21,7 @@ import numpy as np
 from rclpy.node import Node
 
 from .errors import ModelError
-from .measurement import StateError, chamber_inputs, measured_inputs
+from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
 from .node_tools import declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
 from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS
 
@@ -151,9 +151,7 @@ class ModelNode(Node):
         path = Path(header=header)
         markers = MarkerArray()
         for index, (chain, segments, base) in enumerate(self.chains):
-            patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))])
-                        for s in segments]
-            pressures = np.array([chambers[s.name] for s in segments])
+            patterns, pressures = chain_inputs(segments, fibers, chambers)
             fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=base,
                                     samples_per_segment=self.samples)
             for i, seg in enumerate(segments):
