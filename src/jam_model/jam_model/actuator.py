@@ -125,6 +125,15 @@ def _wrap(value_array, scalar_input):
 
 
 # --------------------------------------------------------------------------- public API
+def _check_stretch(stretch) -> np.ndarray:
+    """Finite stretch array, every entry > 0."""
+    lam = _as_float_array("stretch", stretch)
+    if lam.size and not (lam > 0.0).all():
+        bad = lam[~(lam > 0.0)].ravel()[0]
+        raise ModelError(f"stretch must be > 0 (axial stretch ratio, 1 = rest), got {_fmt(bad)}")
+    return lam
+
+
 def pressure_from_stretch(stretch, ogden: OgdenParams | None = None, inner_radius: float = 11.3e-3,
                           wall_thickness: float = 1.2e-3):
     """Eq 28: gauge pressure (Pa) that holds axial stretch ``stretch`` (> 0), vectorized.
@@ -134,10 +143,7 @@ def pressure_from_stretch(stretch, ogden: OgdenParams | None = None, inner_radiu
     """
     ogden = _check_ogden(ogden)
     k = _geometry_factor(inner_radius, wall_thickness)
-    lam = _as_float_array("stretch", stretch)
-    if lam.size and not (lam > 0.0).all():
-        bad = lam[~(lam > 0.0)].ravel()[0]
-        raise ModelError(f"stretch must be > 0 (axial stretch ratio, 1 = rest), got {_fmt(bad)}")
+    lam = _check_stretch(stretch)
     mu, alphas = _branch(ogden)[5:7]
     out = np.asarray(k * _g(lam, mu, alphas), dtype=float)   # g(1) = 0 exactly
     return _wrap(out, lam.ndim == 0)
@@ -148,10 +154,7 @@ def pressure_derivative(stretch, ogden: OgdenParams | None = None, inner_radius:
     """dP/dlam of eq 28 (Pa per unit stretch), vectorized; zero at the limit point."""
     ogden = _check_ogden(ogden)
     k = _geometry_factor(inner_radius, wall_thickness)
-    lam = _as_float_array("stretch", stretch)
-    if lam.size and not (lam > 0.0).all():
-        bad = lam[~(lam > 0.0)].ravel()[0]
-        raise ModelError(f"stretch must be > 0, got {_fmt(bad)}")
+    lam = _check_stretch(stretch)
     mu, alphas = _branch(ogden)[5:7]
     return _wrap(np.asarray(k * _dg(lam, mu, alphas), dtype=float), lam.ndim == 0)
 
