@@ -621,15 +621,8 @@ def plot_model(data: dict, path: Path) -> None:
     items = [(k, q(data, k, "value")) for k in sorted(data)
              if isinstance(data[k], dict) and str(q(data, k, "unit", default="")).endswith("/s")
              and isnum(q(data, k, "value"))]
-    fig, ax = plt.subplots(figsize=(8, 0.35 * len(items) + 1.2))
-    ax.barh([k for k, _ in items], [val for _, val in items], color="C0")
-    ax.set_xscale("log")
-    ax.set_xlabel("evaluations per second (log, wall clock)")
-    ax.set_title("jam_model throughput (bench_model.py)")
-    ax.grid(True, axis="x", which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _log_barh(plt, path, [k for k, _ in items], [val for _, val in items], "C0", 0.35, 1.2,
+              "evaluations per second (log, wall clock)", "jam_model throughput (bench_model.py)")
 
 
 # ============================================================================ section 4: ROS
@@ -715,13 +708,22 @@ def plot_stability(data: dict, path: Path) -> None:
     plt = _plt()
     rows = [r for r in data.get("rows", []) if r.get("status") == "ok" and isnum(r.get("worst"))
             and isnum(r.get("bound")) and r.get("bound")]
-    fig, ax = plt.subplots(figsize=(8, 0.32 * len(rows) + 1.4))
     vals = [max(r["worst"] / r["bound"], 1e-18) for r in rows]
-    ax.barh([r["name"] for r in rows], vals, color=["C3" if v > 1 else "C2" for v in vals])
-    ax.axvline(1.0, color="k", lw=0.8)
+    _log_barh(plt, path, [r["name"] for r in rows], vals, ["C3" if v > 1 else "C2" for v in vals], 0.32, 1.4,
+              "worst error / test's bound (log; < 1 is within; zero errors shown at 1e-18)",
+              "stability cases (bench/stability.py)", vline=1.0)
+
+
+def _log_barh(plt, path: Path, labels, values, color, row_height: float, pad: float, xlabel: str, title: str,
+              vline: float | None = None) -> None:
+    """A horizontal bar chart on a log x axis, one bar a row, saved to ``path``."""
+    fig, ax = plt.subplots(figsize=(8, row_height * len(labels) + pad))
+    ax.barh(labels, values, color=color)
+    if vline is not None:
+        ax.axvline(vline, color="k", lw=0.8)
     ax.set_xscale("log")
-    ax.set_xlabel("worst error / test's bound (log; < 1 is within; zero errors shown at 1e-18)")
-    ax.set_title("stability cases (bench/stability.py)")
+    ax.set_xlabel(xlabel)
+    ax.set_title(title)
     ax.grid(True, axis="x", which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -27,6 +27,20 @@ def tip_of(pose) -> np.ndarray:
     return np.array([pose.position.x, pose.position.y, pose.position.z])
 
 
+def driver_and_model(launch, client, *driver_args):
+    """valve_driver and model on the omni scene; the client's state/pose lists and command publisher."""
+    from jam_interfaces.msg import ActuatorState, ValveState
+
+    launch("jam_controller", "valve_driver", *OMNI, *driver_args)
+    launch("jam_model", "model", *OMNI)
+    states = client.collect(ValveState, "valve_state", qos=500)
+    poses = client.collect(ActuatorState, "actuator_state", qos=500)
+    pub = client.publisher(type(command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: poses, 30, "actuator_state from the model")
+    return states, poses, pub
+
+
 def test_command_settles_and_is_echoed(launch, client):
     from jam_interfaces.msg import ValveState
 
@@ -52,20 +66,12 @@ def test_command_settles_and_is_echoed(launch, client):
 
 
 def test_jamming_fiber_k_bends_toward_it_and_matches_the_library(launch, client):
-    from jam_interfaces.msg import ActuatorState, ValveState
-
     from jam_model import forward_kinematics
     from jam_model.measurement import chamber_inputs, measured_inputs
     from jam_model.scene import load_scene
 
     scene = load_scene(SCENES / "omni.yaml")
-    launch("jam_controller", "valve_driver", *OMNI)
-    launch("jam_model", "model", *OMNI)
-    states = client.collect(ValveState, "valve_state", qos=500)
-    poses = client.collect(ActuatorState, "actuator_state", qos=500)
-    pub = client.publisher(type(command(0)), "valve_command")
-    client.wait_for_subscribers(pub)
-    wait_for(lambda: poses, 30, "actuator_state from the model")
+    states, poses, pub = driver_and_model(launch, client)
     for sequence, k in enumerate((0, 3, 6), start=1):
         deadline_msg = f"a settled bent pose for fiber {k}"
 
@@ -93,15 +99,7 @@ def test_jamming_fiber_k_bends_toward_it_and_matches_the_library(launch, client)
 
 
 def test_watchdog_vents_and_the_pose_returns_to_straight(launch, client):
-    from jam_interfaces.msg import ActuatorState, ValveState
-
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=0.5")
-    launch("jam_model", "model", *OMNI)
-    states = client.collect(ValveState, "valve_state", qos=500)
-    poses = client.collect(ActuatorState, "actuator_state", qos=500)
-    pub = client.publisher(type(command(0)), "valve_command")
-    client.wait_for_subscribers(pub)
-    wait_for(lambda: poses, 30, "actuator_state from the model")
+    states, poses, pub = driver_and_model(launch, client, "-p", "command_timeout:=0.5")
     pub.publish(command(9, jammed=(2,)))
     wait_for(lambda: any(s.last_sequence == 9 and not s.vented and s.chamber_pressure[0] > 5e3 for s in list(states)),
              5, "the command applied")
