@@ -1,10 +1,21 @@
-"""The planner's closed loop on the model, without ROS: a regulator with an offset is trimmed."""
+"""The planner's execution policy without ROS: settle, trim, hold, heartbeat, release, stop.
+
+A toy board: the chamber settles at ``setpoint - offset(t)`` (a regulator offset, a leak that
+starts later), with seeded Gaussian sensor noise; the toy model maps pressure to tip x linearly
+(``gain`` m/Pa), so every expected value below follows from those two lines.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+import math
+import re
 
-from jam_controller.execution import ExecutionTracker, Phase
+import numpy as np
+import pytest
+
+from jam_controller.execution import ExecutionConfig, ExecutionTracker, Phase, heartbeat_problem
+
+GAIN = 1e-6   # m/Pa of the toy model
 
 
 def tip_at(x: float) -> np.ndarray:
@@ -13,93 +24,298 @@ def tip_at(x: float) -> np.ndarray:
     return T
 
 
-def run(tracker, board_offset, gain=1e-6, steps=400, dt=0.01, faults=(), vented=False, apply=True):
-    """A board whose chamber settles at setpoint - offset; the 'model' maps pressure to x linearly."""
-    setpoint = dict(tracker.setpoints)
-    sequence = tracker.sequence
-    t = 0.0
-    update = None
-    for _ in range(steps):
-        t += dt
-        measured = {n: v - board_offset for n, v in setpoint.items()}
-        update = tracker.update(now=t, last_sequence=sequence if apply else sequence - 1, vented=vented,
-                                faults=list(faults), measured=measured,
-                                predicted_tip=lambda: tip_at(gain * measured["seg0"]))
-        if update.new_setpoints is not None:
-            setpoint = dict(update.new_setpoints)
-            sequence += 1
-            tracker.retarget(sequence, t)
-        if update.phase in (Phase.REACHED, Phase.FAILED):
-            break
-    return update, setpoint
+def predict_x(pressures):
+    return tip_at(GAIN * pressures["seg0"])
 
 
-def start(timeout=5.0, tolerance=1e-4):
-    tracker = ExecutionTracker(pressure_max=15e3, position_tolerance=tolerance, timeout=timeout, settle_time=0.2)
-    tracker.start(1, {"seg0": 10e3}, tip_at(1e-6 * 10e3), now=0.0)
+class ToyBoard:
+    def __init__(self, tracker, offset=0.0, noise=0.0, seed=0, apply=True, vented=False, faults=()):
+        self.tracker = tracker
+        self.setpoint = dict(tracker.setpoints)
+        self.sequence = tracker.sequence
+        self.offset = offset if callable(offset) else (lambda t, o=offset: o)
+        self.rng = np.random.default_rng(seed)
+        self.noise, self.apply, self.vented, self.faults = noise, apply, vented, list(faults)
+        self.t = 0.0
+        self.updates = []
+        self.heartbeats = []
+
+    def run(self, seconds, dt=0.01, until=None):
+        update = None
+        for _ in range(int(round(seconds / dt))):
+            self.t = round(self.t + dt, 9)
+            tick = self.tracker.tick(self.t)
+            if tick.heartbeat:
+                self.heartbeats.append(self.t)
+            if tick.report:
+                self.updates.append(tick)
+            p = self.setpoint["seg0"] - self.offset(self.t) + self.noise * self.rng.standard_normal()
+            update = self.tracker.update(now=self.t, last_sequence=self.sequence if self.apply else self.sequence - 1,
+                                         vented=self.vented, faults=self.faults, measured={"seg0": p},
+                                         predict=predict_x)
+            if update.new_setpoints is not None:
+                self.setpoint = dict(update.new_setpoints)
+                self.sequence += 1
+                self.tracker.retarget(self.sequence, self.t)
+            if update.report:
+                self.updates.append(update)
+            if until is not None and update.phase in until:
+                break
+        return update
+
+    def reports(self):
+        return [u.report for u in self.updates]
+
+
+def tracker_for(pressure=10e3, tolerance=1e-4, settle_time=0.2, timeout=5.0, pressure_max=15e3, **config):
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=pressure_max, position_tolerance=tolerance,
+                                               settle_time=settle_time, timeout=timeout, **config))
+    tracker.start(1, {"seg0": pressure}, tip_at(GAIN * pressure), now=0.0)
     return tracker
 
 
-def test_an_offset_regulator_is_trimmed_until_the_pose_matches():
-    tracker = start()
-    update, setpoint = run(tracker, board_offset=400.0)
-    assert update.phase == Phase.REACHED, update.message
-    assert setpoint["seg0"] == 10e3 + 400.0
+# ------------------------------------------------------------------ settling
+def test_an_offset_regulator_is_trimmed_until_the_pose_matches_then_held():
+    tracker = tracker_for()
+    board = ToyBoard(tracker, offset=400.0)
+    update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING, board.reports()
+    assert update.report.startswith("reached: predicted pose within")
+    assert board.setpoint["seg0"] == pytest.approx(10e3 + 400.0, abs=1e-6)
     assert tracker.trims == 1
 
 
 def test_no_trim_when_already_within_tolerance():
-    tracker = start()
-    update, setpoint = run(tracker, board_offset=10.0)
-    assert update.phase == Phase.REACHED
-    assert tracker.trims == 0 and setpoint["seg0"] == 10e3
+    tracker = tracker_for()
+    board = ToyBoard(tracker, offset=10.0)
+    update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING
+    assert tracker.trims == 0 and board.setpoint["seg0"] == 10e3
+
+
+def test_nothing_is_judged_before_settle_time():
+    """A pressure within tolerance at once is still not reached before settle_time has passed."""
+    tracker = tracker_for(settle_time=0.5)
+    board = ToyBoard(tracker, offset=0.0)
+    board.run(0.49)
+    assert tracker.phase == Phase.SETTLING and tracker.trims == 0
+    board.run(0.03)
+    assert tracker.phase == Phase.HOLDING
+
+
+def test_trims_stop_at_max_trims():
+    """A leak the trims chase but never catch (the offset grows with every trim): fail after max_trims."""
+    tracker = tracker_for(max_trims=3, timeout=60.0)
+    board = ToyBoard(tracker)
+    board.offset = lambda t: 500.0 * (1 + board.sequence)
+    update = board.run(10.0, until=(Phase.FAILED, Phase.HOLDING))
+    assert update.phase == Phase.FAILED and "after 3 trims" in update.report
+    assert tracker.trims == 3
+
+
+def test_the_judgement_uses_filtered_pressures():
+    """With 200 Pa of sensor noise most raw samples are more than 0.1 mm (the tolerance) off; the
+    filtered pressure (std 32 Pa) is not, so the plan is reached without trims."""
+    tracker = tracker_for(tolerance=1e-4, filter_time=0.2, settle_time=0.5)
+    board = ToyBoard(tracker, noise=200.0, seed=3)
+    update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING, board.reports()
+    assert tracker.trims == 0
+
+
+def test_the_reported_error_carries_its_noise_uncertainty():
+    tracker = tracker_for(tolerance=1e-3, filter_time=0.05)
+    board = ToyBoard(tracker, noise=100.0, seed=1)
+    board.run(3.0)
+    reached = [u for u in board.updates if u.report.startswith("reached")]
+    assert len(reached) == 1 and "+-" in reached[0].report and reached[0].pose_error_std > 0
+    # std of an exponential filter of white noise: sigma sqrt(alpha / (2 - alpha)), alpha = 1 - exp(-dt/tau),
+    # through the toy model's sensitivity GAIN; the noise is estimated from the 300 samples seen.
+    alpha = 1 - math.exp(-0.01 / 0.05)
+    expected = GAIN * 100.0 * math.sqrt(alpha / (2 - alpha))
+    filtered = {n: f.value for n, f in tracker._filters.items()}
+    assert tracker.error_std(predict_x, filtered, alpha) == pytest.approx(expected, rel=0.3)
+
+
+def test_vented_board_fails_even_for_a_plan_without_pose():
+    """The vented check comes before the open-loop 'applied' rule."""
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3))
+    tracker.start(4, {"membrane": 10e3}, None, now=0.0)
+    update = tracker.update(now=0.1, last_sequence=4, vented=True, faults=["vented: no valid command"],
+                            measured={}, predict=lambda p: None)
+    assert update.phase == Phase.FAILED and "vented" in update.report
 
 
 def test_vented_board_is_reported():
-    update, _ = run(start(), board_offset=0.0, vented=True)
-    assert update.phase == Phase.FAILED and "vented" in update.message
+    tracker = tracker_for()
+    update = ToyBoard(tracker, vented=True).run(1.0, until=(Phase.FAILED,))
+    assert update.phase == Phase.FAILED and "vented" in update.report and "no longer held" in update.report
 
 
 def test_valve_fault_is_reported():
-    update, _ = run(start(), board_offset=400.0, faults=["valve seg0/f1 stuck at vent"])
-    assert update.phase == Phase.FAILED and "stuck" in update.message
+    tracker = tracker_for()
+    update = ToyBoard(tracker, offset=400.0, faults=["valve seg0/f1 stuck at vent"]).run(1.0, until=(Phase.FAILED,))
+    assert update.phase == Phase.FAILED and "stuck" in update.report
 
 
-def test_setpoint_limit_is_reported_as_pressure_not_reached():
-    tracker = ExecutionTracker(pressure_max=15e3, position_tolerance=1e-4, settle_time=0.1)
-    tracker.start(1, {"seg0": 15e3}, tip_at(1e-6 * 15e3), now=0.0)
-    update, setpoint = run(tracker, board_offset=2000.0)
-    assert update.phase == Phase.FAILED and "pressure not reached" in update.message
-    assert setpoint["seg0"] <= 15e3
+def test_a_plan_at_the_limit_is_reached_within_the_achievable_not_failed():
+    tracker = tracker_for(pressure=15e3, tolerance=1e-4, settle_time=0.1)
+    board = ToyBoard(tracker, offset=2000.0)
+    update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING
+    assert update.report.startswith("reached within the achievable") and "pressure_max" in update.report
+    assert board.setpoint["seg0"] == 15e3
+
+
+def test_closed_loop_off_reports_the_open_loop_error_not_reached():
+    tracker = tracker_for(closed_loop=False, tolerance=1e-4)
+    board = ToyBoard(tracker, offset=400.0)
+    update = board.run(2.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING
+    assert update.report.startswith("held open loop: predicted error")
+    assert "0.400" in update.report          # 400 Pa x 1e-6 m/Pa = 0.400 mm
+    assert tracker.trims == 0
+
+
+def test_closed_loop_off_within_tolerance_is_reached():
+    tracker = tracker_for(closed_loop=False, tolerance=1e-3)
+    update = ToyBoard(tracker, offset=400.0).run(2.0, until=(Phase.HOLDING,))
+    assert update.report.startswith("reached")
 
 
 def test_a_command_never_applied_times_out():
-    update, _ = run(start(timeout=0.5), board_offset=0.0, apply=False)
-    assert update.phase == Phase.FAILED and "did not apply" in update.message
+    update = ToyBoard(tracker_for(timeout=0.5), apply=False).run(2.0, until=(Phase.FAILED,))
+    assert update.phase == Phase.FAILED and "did not apply" in update.report
 
 
-def test_an_unacknowledged_command_is_resent_until_the_timeout():
-    tracker = ExecutionTracker(pressure_max=15e3, timeout=2.0, resend_interval=0.5)
-    tracker.start(3, {"seg0": 10e3}, tip_at(0.01), now=0.0)
-    resends = []
-    for k in range(1, 300):
-        t = 0.01 * k
-        update = tracker.update(now=t, last_sequence=2, vented=False, faults=[], measured={"seg0": 0.0},
-                                predicted_tip=lambda: tip_at(0.0))
-        if update.resend:
-            resends.append(round(t, 2))
-        if update.phase == Phase.FAILED:
-            break
-    assert resends == [0.5, 1.0, 1.5, 2.0]
-    assert update.phase == Phase.FAILED and "did not apply" in update.message
+def test_no_state_at_all_times_out_on_the_clock():
+    tracker = tracker_for(timeout=0.5)
+    updates = [tracker.tick(0.01 * k) for k in range(1, 100)]
+    failed = [u for u in updates if u.phase == Phase.FAILED]
+    assert failed and "no valve_state" in failed[0].report
+    assert updates.index(failed[0]) == 50          # first tick past 0.5 s
 
 
-def test_a_plan_without_pose_is_reached_once_acknowledged():
-    tracker = ExecutionTracker(pressure_max=15e3, timeout=2.0, resend_interval=0.5)
+# ------------------------------------------------------------------ heartbeat and holding
+def test_the_heartbeat_runs_while_settling_and_holding_at_its_period():
+    tracker = tracker_for(heartbeat_period=0.25)
+    board = ToyBoard(tracker, offset=0.0)
+    board.run(5.0)
+    assert tracker.phase == Phase.HOLDING
+    gaps = np.diff([0.0] + board.heartbeats)
+    assert len(board.heartbeats) == 20 and np.allclose(gaps, 0.25)
+
+
+def test_an_unacknowledged_command_is_resent_by_the_heartbeat_until_the_timeout():
+    tracker = tracker_for(timeout=2.0, heartbeat_period=0.5)
+    board = ToyBoard(tracker, apply=False)
+    update = board.run(3.0, until=(Phase.FAILED,))
+    assert board.heartbeats == [0.5, 1.0, 1.5, 2.0]
+    assert update.phase == Phase.FAILED and "did not apply" in update.report
+
+
+def test_failed_stopped_and_released_plans_get_no_heartbeat():
+    for end in ("fail", "stop", "release"):
+        tracker = tracker_for(heartbeat_period=0.1)
+        board = ToyBoard(tracker)
+        board.run(1.0)
+        if end == "fail":
+            board.vented = True
+            board.run(0.05)
+            assert tracker.phase == Phase.FAILED
+        elif end == "stop":
+            assert tracker.stop().phase == Phase.STOPPED
+        else:
+            update = tracker.release()
+            assert update.phase == Phase.IDLE and "no longer held" in update.report
+        before = len(board.heartbeats)
+        board.run(2.0)
+        assert len(board.heartbeats) == before, end
+
+
+def test_release_with_nothing_held_says_so():
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3))
+    assert "nothing was held" in tracker.release().report
+
+
+def test_a_plan_without_pose_is_held_once_acknowledged():
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=2.0))
     tracker.start(4, {"membrane": 10e3}, None, now=0.0)
-    waiting = tracker.update(now=0.6, last_sequence=3, vented=False, faults=[], measured={},
-                             predicted_tip=lambda: None)
-    assert waiting.resend and waiting.phase == Phase.SETTLING
-    done = tracker.update(now=0.7, last_sequence=4, vented=False, faults=[], measured={},
-                          predicted_tip=lambda: None)
-    assert done.phase == Phase.REACHED and "applied" in done.message
+    waiting = tracker.update(now=0.6, last_sequence=3, vented=False, faults=[], measured={}, predict=lambda p: None)
+    assert waiting.phase == Phase.SETTLING
+    done = tracker.update(now=0.7, last_sequence=4, vented=False, faults=[], measured={}, predict=lambda p: None)
+    assert done.phase == Phase.HOLDING and "applied" in done.report
+
+
+def test_no_trim_in_30_s_of_holding_with_noise_and_no_leak():
+    tracker = tracker_for(tolerance=1e-3, filter_time=0.05)
+    board = ToyBoard(tracker, offset=0.0, noise=20.0, seed=5)
+    board.run(1.0)
+    assert tracker.phase == Phase.HOLDING
+    board.run(30.0)
+    assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 0 and tracker.trims == 0
+
+
+def test_a_leak_during_the_hold_is_trimmed_and_reported():
+    """A leak starts at t = 2 s (the regulator then settles 800 Pa low: 0.8 mm, out of the 0.5 mm band):
+    one hold trim brings the pose back; it is reported with the setpoint offset."""
+    tracker = tracker_for(tolerance=1e-3)
+    board = ToyBoard(tracker, offset=lambda t: 800.0 if t >= 2.0 else 0.0, noise=20.0, seed=2)
+    board.run(1.5)
+    assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 0
+    board.run(30.0)
+    assert tracker.phase == Phase.HOLDING
+    assert tracker.hold_trims == 1
+    report = [r for r in board.reports() if r.startswith("holding: trim")]
+    assert len(report) == 1 and "/min" in report[0]
+    offset = float(re.search(r"seg0 ([+-][0-9]+) Pa", report[0]).group(1))
+    assert 700.0 < offset < 900.0
+    assert abs(board.setpoint["seg0"] - 10.8e3) < 30.0
+
+
+def test_a_brief_excursion_out_of_the_band_is_not_trimmed():
+    """Hysteresis: out of the band for less than settle_time does not trim."""
+    tracker = tracker_for(tolerance=1e-3, settle_time=0.3, filter_time=0.01)
+    board = ToyBoard(tracker, offset=lambda t: 800.0 if 2.0 <= t < 2.15 else 0.0)
+    board.run(5.0)
+    assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 0
+
+
+def test_a_board_that_lost_the_held_command_is_settled_again():
+    tracker = tracker_for()
+    board = ToyBoard(tracker)
+    board.run(1.0)
+    assert tracker.phase == Phase.HOLDING
+    update = tracker.update(now=1.01, last_sequence=0, vented=False, faults=[], measured={"seg0": 0.0},
+                            predict=predict_x)
+    assert update.phase == Phase.SETTLING and "re-sending" in update.report
+    board.t = 1.01
+    assert board.run(2.0, until=(Phase.HOLDING,)).phase == Phase.HOLDING
+
+
+def test_holding_without_states_is_reported_blind_and_keeps_the_heartbeat():
+    tracker = tracker_for(timeout=1.0, heartbeat_period=0.2)
+    board = ToyBoard(tracker)
+    board.run(1.0)
+    assert tracker.phase == Phase.HOLDING
+    updates = [tracker.tick(1.0 + 0.01 * k) for k in range(1, 300)]
+    blind = [u.report for u in updates if u.report]
+    assert len(blind) == 1 and blind[0].startswith("holding blind")
+    assert sum(u.heartbeat for u in updates) >= 14
+
+
+def test_a_new_plan_replaces_the_held_one():
+    tracker = tracker_for()
+    ToyBoard(tracker).run(1.0)
+    tracker.start(7, {"seg0": 5e3}, tip_at(GAIN * 5e3), now=1.0)
+    assert tracker.phase == Phase.SETTLING and tracker.sequence == 7 and tracker.hold_trims == 0
+
+
+# ------------------------------------------------------------------ heartbeat vs watchdog
+@pytest.mark.parametrize("period, timeout, ok", [(0.3, 1.0, True), (0.5, 1.0, True), (0.51, 1.0, False),
+                                                 (2.0, None, True), (0.0, None, False), (float("nan"), 1.0, False)])
+def test_a_heartbeat_slower_than_half_the_watchdog_is_refused(period, timeout, ok):
+    problem = heartbeat_problem(period, timeout)
+    assert (problem is None) == ok, problem
+    if timeout is not None and not ok and math.isfinite(period) and period > 0:
+        assert "too slow" in problem

@@ -1,28 +1,77 @@
-"""Closed loop on the model while a plan executes (pure: no rclpy, no messages).
+"""The planner's execution policy: follow a plan, hold it, let it go (pure: no rclpy, no messages).
 
-The planner sends a plan's pressures as setpoints. A pressure regulator settles with an
-offset (and a leak makes it drift), so the pose the model predicts from the *measured*
-pressures can differ from the plan. The tracker watches each measured state and, once the
-pressures have settled, trims the setpoints by the remaining pressure error until the
-predicted pose is within tolerance, or reports why it cannot.
+Phases (docs/planner.md, "Execution"):
+
+- IDLE: nothing to hold (start-up, or after ``release``).
+- SETTLING: a command was sent; wait until the board acknowledges it (``last_sequence``) and
+  the measured pressures had ``settle_time``; trim the chamber setpoints by the remaining
+  pressure error until the pose the model predicts from the *filtered measured* pressures is
+  within ``position_tolerance`` of the plan.
+- HOLDING: reached (or, for plans without a pose to check, acknowledged). The command is kept
+  alive by a heartbeat well inside the driver's watchdog, and the closed loop keeps judging:
+  a pose that drifts out of a hysteresis band (a leak, a drifting regulator) is trimmed again.
+- FAILED: the plan cannot be followed (vented, a stuck valve, never acknowledged, pressure
+  not reached). The heartbeat stops, so the driver's watchdog vents.
+- STOPPED: the user stopped (the node sends a vent command); nothing is held.
+
+The heartbeat resends the current command with its *own* sequence number: one sequence is one
+setpoint change, a board acknowledges it once, and a driver can tell a heartbeat (same sequence,
+same content: only its watchdog is fed) from a new command. The same resend covers a command
+published before the board's subscription matched.
 """
 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["ExecutionTracker", "Phase", "TrackerUpdate"]
+__all__ = ["ExecutionConfig", "ExecutionTracker", "Phase", "TrackerUpdate", "heartbeat_problem"]
+
+_SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
 
 
 class Phase(enum.Enum):
     IDLE = "idle"
-    SETTLING = "settling"          # waiting for the board to apply and the pressures to settle
-    REACHED = "reached"            # predicted pose within tolerance of the plan
-    FAILED = "failed"              # cannot reach: vented, valve fault, pressure not reached
+    SETTLING = "settling"
+    HOLDING = "holding"
+    FAILED = "failed"
+    STOPPED = "stopped"
+
+
+ACTIVE = (Phase.SETTLING, Phase.HOLDING)   # phases in which the command is kept alive
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """What the policy is told; every field can change at run time (``ExecutionTracker.configure``)."""
+
+    pressure_max: float                    # Pa gauge: trims are capped at the board's safe maximum
+    position_tolerance: float = 1e-3       # m: a pose within this of the plan is reached
+    settle_time: float = 0.3               # s: wait this long after a (trimmed) command before judging
+    timeout: float = 5.0                   # s: give up reaching the plan after this
+    max_trims: int = 5                     # trims while settling (the hold trims as often as needed)
+    heartbeat_period: float = 1.0 / 3.0    # s: resend the current command this often
+    closed_loop: bool = True               # trim; False: send the plan once and report what it gives
+    hold_band: float = 0.5                 # 1: while holding, trim when the error exceeds this x tolerance
+    filter_time: float = 0.05              # s: time constant of the measured-pressure filter
+
+
+def heartbeat_problem(heartbeat_period: float, command_timeout: float | None) -> str | None:
+    """Why a heartbeat period does not fit a driver's watchdog (None: it fits).
+
+    A heartbeat must fit twice into the timeout, so that one lost or late message does not vent.
+    """
+    if not math.isfinite(heartbeat_period) or heartbeat_period <= 0.0:
+        return f"heartbeat period must be a finite number > 0 s, got {heartbeat_period!r}"
+    if command_timeout is not None and command_timeout > 0 and heartbeat_period > command_timeout / 2:
+        return (f"heartbeat period {heartbeat_period:g} s is slower than half the driver's command_timeout "
+                f"{command_timeout:g} s ({heartbeat_period - command_timeout / 2:.3g} s too slow): one lost "
+                f"heartbeat would vent the held plan")
+    return None
 
 
 def _points(tips) -> np.ndarray:
@@ -34,114 +83,283 @@ def _points(tips) -> np.ndarray:
 
 @dataclass
 class TrackerUpdate:
+    """What the node must do after one event. ``report`` is a line for ``execution_status``
+    (only on a change worth telling); ``new_setpoints`` a trimmed command to send with a new
+    sequence; ``heartbeat`` asks to resend the current command as it is."""
+
     phase: Phase
-    message: str = ""
-    new_setpoints: dict[str, float] | None = None   # Pa gauge: send a trimmed command
-    resend: bool = False                            # the board has not acknowledged: send the command again
-    pose_error: float | None = None                 # m, predicted-from-measured vs plan
+    report: str | None = None
+    new_setpoints: dict[str, float] | None = None   # Pa gauge
+    heartbeat: bool = False
+    pose_error: float | None = None                 # m, predicted-from-filtered-measured vs plan
+    pose_error_std: float | None = None             # m, its standard deviation from the sensor noise
+
+
+@dataclass
+class _Filter:
+    """Exponential smoothing of one measured pressure, with the raw noise's variance alongside."""
+
+    value: float
+    variance: float = 0.0   # Pa^2, of the raw measurement around the smoothed value
+    samples: int = 1
+
+    def add(self, x: float, alpha: float) -> None:
+        # The plain mean until there are 1/alpha samples: an exponential filter started at its first
+        # (noisy) sample would carry that sample's noise for several time constants.
+        self.samples += 1
+        alpha = max(alpha, 1.0 / self.samples)
+        d = x - self.value
+        self.value += alpha * d
+        # West's incremental form of an exponentially weighted variance.
+        self.variance = (1.0 - alpha) * (self.variance + alpha * d * d)
+
+    def std_of_value(self, alpha: float) -> float:
+        """Std of the smoothed value: raw std x sqrt(alpha / (2 - alpha)) for white noise."""
+        return math.sqrt(max(self.variance, 0.0) * alpha / (2.0 - alpha))
+
+
+Predict = Callable[[Mapping[str, float]], np.ndarray]
 
 
 @dataclass
 class ExecutionTracker:
-    """Follows one plan: setpoints, the pose it predicts, tolerances and limits."""
+    """Follows one plan at a time; the node feeds it events and carries out what it returns."""
 
-    pressure_max: float                    # Pa gauge
-    position_tolerance: float = 1e-3       # m
-    settle_time: float = 0.3               # s: wait this long after a (trimmed) command before judging
-    timeout: float = 5.0                   # s: give up reaching the plan after this
-    max_trims: int = 5
-    resend_interval: float = 0.5           # s: resend an unacknowledged command this often
+    config: ExecutionConfig
     phase: Phase = Phase.IDLE
     sequence: int = 0
     planned_pressures: dict[str, float] = field(default_factory=dict)
     setpoints: dict[str, float] = field(default_factory=dict)
     planned_points: np.ndarray | None = None   # (k, 3) m: every planned chain tip
     started: float = 0.0
-    trims: int = 0
-    _filtered: dict[str, float] = field(default_factory=dict)
+    trims: int = 0                             # while settling
+    hold_trims: int = 0                        # while holding
+    held_since: float | None = None
+    limited: bool = False                      # a setpoint is at pressure_max and cannot be trimmed further
+    last_error: float | None = None
+    _filters: dict[str, _Filter] = field(default_factory=dict)
     _changed: float = 0.0
     _sent: float = 0.0
+    _last_state: float | None = None
+    _out_of_band_since: float | None = None
+    _blind_reported: bool = False
+
+    # ------------------------------------------------------------------ commands from the node
+    def configure(self, **changes) -> None:
+        self.config = replace(self.config, **changes)
 
     def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float) -> None:
-        """planned_tips: one (4, 4) tip or a sequence of them (one per chain planned); None or
-        empty for plans with no pose to check (fiber, membrane): those are followed until the
-        board acknowledges them."""
+        """A new plan was sent with ``sequence``. planned_tips: one (4, 4) tip or a sequence of them
+        (one per chain planned); None or empty for plans with no pose to check (fiber, membrane),
+        which are held once the board acknowledges them."""
         self.phase = Phase.SETTLING
         self.sequence = sequence
         self.planned_pressures = dict(pressures)
         self.setpoints = dict(pressures)
         self.planned_points = _points(planned_tips) if planned_tips is not None and len(planned_tips) else None
         self.started = now
-        self.trims = 0
-        self._filtered = {}
-        self._changed = now
-        self._sent = now
+        self.trims = self.hold_trims = 0
+        self.held_since = None
+        self.limited = False
+        self.last_error = None
+        self._filters = {}
+        self._changed = self._sent = now
+        self._last_state = None
+        self._out_of_band_since = None
 
     def retarget(self, sequence: int, now: float) -> None:
         """A trimmed command with this sequence was sent."""
         self.sequence = sequence
-        self._changed = now
-        self._sent = now
-        self._filtered = {}
+        self._changed = self._sent = now
+        self._out_of_band_since = None
+
+    def stop(self) -> TrackerUpdate:
+        """The user stops: the node vents; nothing is held any more."""
+        was = self.phase
+        self.phase = Phase.STOPPED
+        what = f" (was {was.value}, command {self.sequence})" if was in ACTIVE else ""
+        return TrackerUpdate(Phase.STOPPED, f"stopped: every channel vented on request{what}")
+
+    def release(self) -> TrackerUpdate:
+        """The user lets go: the heartbeat ends and the driver's watchdog vents after its timeout."""
+        was = self.phase
+        if was not in ACTIVE:
+            return TrackerUpdate(was, f"released: nothing was held (phase {was.value})")
+        self.phase = Phase.IDLE
+        return TrackerUpdate(Phase.IDLE, f"released: command {self.sequence} no longer held; the driver "
+                                         f"vents when its command_timeout runs out")
+
+    # ------------------------------------------------------------------ events
+    def tick(self, now: float) -> TrackerUpdate:
+        """The heartbeat clock (called by a timer, whether or not states arrive)."""
+        if self.phase not in ACTIVE:
+            return TrackerUpdate(self.phase)
+        if self.phase == Phase.SETTLING and now - self.started > self.config.timeout and \
+                (self._last_state is None or now - self._last_state > self.config.timeout):
+            return self._fail(f"no valve_state for {self.config.timeout:g} s: is the valve driver running?")
+        heartbeat = now - self._sent >= self.config.heartbeat_period
+        if heartbeat:
+            self._sent = now
+        report = None
+        silent = now - (self._last_state if self._last_state is not None else self.started)
+        if self.phase == Phase.HOLDING and silent > self.config.timeout and not self._blind_reported:
+            # The driver may have died: keep the heartbeat, so that a driver that returns gets the plan.
+            self._blind_reported = True
+            report = (f"holding blind: no valve_state for {silent:.1f} s; still sending command "
+                      f"{self.sequence} for a driver that returns")
+        return TrackerUpdate(self.phase, report, heartbeat=heartbeat)
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
-               measured: Mapping[str, float], predicted_tip: Callable[[], np.ndarray]) -> TrackerUpdate:
-        """One measured state. ``predicted_tip`` computes the model's tip(s) from the measured
-        state (called only when needed), in the same order as the planned tips."""
-        if self.phase not in (Phase.SETTLING,):
+               measured: Mapping[str, float], predict: Predict) -> TrackerUpdate:
+        """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
+        measured fiber state and the given chamber pressures (Pa gauge), in the order of the
+        planned tips; it is called only when needed."""
+        if self.phase not in ACTIVE:
             return TrackerUpdate(self.phase)
+        alpha = self._smooth(now, measured)
+        self._last_state = now
+        self._blind_reported = False
         if last_sequence != self.sequence:
-            if now - self.started > self.timeout:
-                return self._fail(f"the board did not apply command {self.sequence} within {self.timeout:g} s")
-            if now - self._sent >= self.resend_interval:
-                # A command published before the board's subscription matched is lost: send it again.
-                self._sent = now
-                return TrackerUpdate(self.phase, f"resending command {self.sequence}", resend=True)
-            return TrackerUpdate(self.phase, "waiting for the board to apply the command")
+            if self.phase == Phase.HOLDING:
+                # The board lost the held command (a restarted driver) or another client commanded it:
+                # the heartbeat re-sends it; judge it again from the start.
+                self.phase = Phase.SETTLING
+                self.started = self._changed = now
+                self.trims = 0
+                return TrackerUpdate(self.phase, f"settling: the board reports command {last_sequence}, not the "
+                                                 f"held {self.sequence}; re-sending it")
+            if now - self.started > self.config.timeout:
+                return self._fail(f"the board did not apply command {self.sequence} within {self.config.timeout:g} s")
+            return TrackerUpdate(self.phase)
         if vented:
-            return self._fail("the board is vented (fail-safe)")
-        if self.planned_points is None:
-            self.phase = Phase.REACHED
-            return TrackerUpdate(Phase.REACHED, f"command {self.sequence} applied (open loop: no pose to check)")
+            return self._fail("the board is vented (fail-safe): "
+                              + ("; ".join(f for f in faults if "vent" in f) or "vented"))
         hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
-        # Judge only once the pressures had settle_time since the last change: a pressure on its
-        # way up crosses the plan's tolerance band before it settles (and may settle outside it).
-        settled = self._settled(now, measured)
-        error = float(np.max(np.linalg.norm(_points(predicted_tip()) - self.planned_points, axis=-1)))
-        if settled and error <= self.position_tolerance:
-            self.phase = Phase.REACHED
-            return TrackerUpdate(Phase.REACHED, f"predicted pose within {error * 1e3:.3f} mm of the plan",
-                                 pose_error=error)
-        if now - self.started > self.timeout:
-            return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the "
-                              f"plan after {self.timeout:g} s", error)
+        if self.planned_points is None:
+            if self.phase == Phase.SETTLING:
+                return self._hold(now, f"reached: command {self.sequence} applied (open loop: no pose to check)")
+            return TrackerUpdate(self.phase)
+        settled = now - self._changed >= self.config.settle_time
         if not settled:
-            return TrackerUpdate(self.phase, "settling", pose_error=error)
-        if self.trims >= self.max_trims:
+            return TrackerUpdate(self.phase)
+        filtered = {n: f.value for n, f in self._filters.items()}
+        error = self._error(predict, filtered)
+        self.last_error = error
+        if self.phase == Phase.SETTLING:
+            return self._judge_settling(now, error, predict, filtered, alpha)
+        return self._judge_holding(now, error, predict, filtered, alpha)
+
+    # ------------------------------------------------------------------ judgement
+    def _judge_settling(self, now, error, predict, filtered, alpha) -> TrackerUpdate:
+        cfg = self.config
+        if error <= cfg.position_tolerance:
+            return self._hold(now, "reached: " + self._error_text(error, predict, filtered, alpha) + " of the plan",
+                              error, predict, filtered, alpha)
+        if not cfg.closed_loop:
+            return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha),
+                              error, predict, filtered, alpha)
+        if now - self.started > cfg.timeout:
+            return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the plan "
+                              f"after {cfg.timeout:g} s", error)
+        if self.trims >= cfg.max_trims:
             return self._fail(f"pressure not reached after {self.trims} trims: predicted pose "
                               f"{error * 1e3:.2f} mm off the plan", error)
-        trimmed = {}
-        for name, target in self.planned_pressures.items():
-            offset = target - self._filtered.get(name, measured.get(name, target))
-            trimmed[name] = float(np.clip(self.setpoints[name] + offset, 0.0, self.pressure_max))
-        if all(abs(trimmed[n] - self.setpoints[n]) < 1e-9 for n in trimmed):
-            return self._fail(f"pressure not reached: setpoints at their limit, predicted pose "
-                              f"{error * 1e3:.2f} mm off the plan", error)
-        self.setpoints = trimmed
+        trimmed = self._trimmed(filtered)
+        if trimmed is None:
+            return self._hold(now, "reached within the achievable: " + self._error_text(error, predict, filtered, alpha)
+                              + f" of the plan, {self._limit_text()}", error, predict, filtered, alpha)
         self.trims += 1
-        return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.2f} mm off",
+        return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan",
                              new_setpoints=trimmed, pose_error=error)
 
-    def _settled(self, now: float, measured: Mapping[str, float]) -> bool:
-        """Smooth the measured pressures (sensor noise) and wait settle_time after each change."""
+    def _judge_holding(self, now, error, predict, filtered, alpha) -> TrackerUpdate:
+        cfg = self.config
+        if not cfg.closed_loop or error <= cfg.hold_band * cfg.position_tolerance:
+            self._out_of_band_since = None
+            return TrackerUpdate(self.phase, pose_error=error)
+        # Hysteresis: out of the band for a whole settle_time (noise does not stay out that long).
+        if self._out_of_band_since is None:
+            self._out_of_band_since = now
+        if now - self._out_of_band_since < cfg.settle_time:
+            return TrackerUpdate(self.phase, pose_error=error)
+        trimmed = self._trimmed(filtered)
+        if trimmed is None:
+            self._out_of_band_since = None
+            if self.limited:
+                return TrackerUpdate(self.phase, pose_error=error)
+            self.limited = True
+            return TrackerUpdate(self.phase, "holding within the achievable: " + self._error_text(
+                error, predict, filtered, alpha) + f" of the plan, {self._limit_text()}", pose_error=error)
+        self.hold_trims += 1
+        held = max(now - (self.held_since or now), 1e-9)
+        offsets = ", ".join(f"{n} {trimmed[n] - p:+.0f} Pa" for n, p in self.planned_pressures.items())
+        return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold "
+                                         f"({60.0 * self.hold_trims / held:.1f}/min), predicted pose "
+                                         f"{error * 1e3:.3f} mm off the plan; setpoint offsets {offsets} "
+                                         f"(a leak or a drifting regulator)", new_setpoints=trimmed, pose_error=error)
+
+    # ------------------------------------------------------------------ helpers
+    def _smooth(self, now: float, measured: Mapping[str, float]) -> float:
+        """Filter the measured chamber pressures (sensor noise); returns the smoothing factor used."""
+        dt = 0.01 if self._last_state is None else max(now - self._last_state, 0.0)
+        alpha = 1.0 - math.exp(-max(dt, 1e-4) / self.config.filter_time) if self.config.filter_time > 0 else 1.0
         for name in self.planned_pressures:
             if name in measured:
-                old = self._filtered.get(name)
-                self._filtered[name] = measured[name] if old is None else old + 0.2 * (measured[name] - old)
-        return now - self._changed >= self.settle_time
+                value = float(measured[name])
+                if name not in self._filters:
+                    self._filters[name] = _Filter(value)
+                else:
+                    self._filters[name].add(value, alpha)
+        return alpha
+
+    def _error(self, predict: Predict, pressures: Mapping[str, float]) -> float:
+        tips = _points(predict(pressures))
+        return float(np.max(np.linalg.norm(tips - self.planned_points, axis=-1)))
+
+    def error_std(self, predict: Predict, pressures: Mapping[str, float], alpha: float) -> float:
+        """Std of the predicted tip (m) from the filtered pressures' noise, through the model's
+        sensitivity (finite differences of ``predict``, one chamber at a time)."""
+        base = _points(predict(pressures))
+        variance = 0.0
+        for name, f in self._filters.items():
+            shifted = dict(pressures)
+            shifted[name] = pressures[name] + _SENSITIVITY_STEP
+            slope = (_points(predict(shifted)) - base) / _SENSITIVITY_STEP     # m/Pa, per chain tip
+            variance += float(np.max(np.sum(slope * slope, axis=-1))) * f.std_of_value(alpha) ** 2
+        return math.sqrt(variance)
+
+    def _error_text(self, error, predict, filtered, alpha) -> str:
+        std = self.error_std(predict, filtered, alpha)
+        return f"predicted pose within {error * 1e3:.3f} +- {std * 1e3:.3f} mm"
+
+    def _trimmed(self, filtered: Mapping[str, float]) -> dict[str, float] | None:
+        """Setpoints moved by the remaining pressure error, capped to [0, pressure_max]; None when
+        the cap leaves nothing to change (the plan is limited by the pressure)."""
+        trimmed = {}
+        for name, target in self.planned_pressures.items():
+            offset = target - filtered.get(name, target)
+            trimmed[name] = float(np.clip(self.setpoints[name] + offset, 0.0, self.config.pressure_max))
+        if all(abs(trimmed[n] - self.setpoints[n]) < 1e-6 for n in trimmed):
+            self.limited = any(abs(v - self.config.pressure_max) < 1e-6 or v == 0.0 for v in trimmed.values())
+            return None
+        self.setpoints = trimmed
+        return trimmed
+
+    def _limit_text(self) -> str:
+        at = [n for n, v in self.setpoints.items() if abs(v - self.config.pressure_max) < 1e-6]
+        return (f"setpoint of {', '.join(at)} at pressure_max {self.config.pressure_max:.0f} Pa" if at
+                else "setpoints cannot be trimmed further")
+
+    def _hold(self, now, text, error=None, predict=None, filtered=None, alpha=None) -> TrackerUpdate:
+        self.phase = Phase.HOLDING
+        self.held_since = now
+        self._out_of_band_since = None
+        std = self.error_std(predict, filtered, alpha) if predict is not None else None
+        return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std)
 
     def _fail(self, message: str, error: float | None = None) -> TrackerUpdate:
         self.phase = Phase.FAILED
-        return TrackerUpdate(Phase.FAILED, message, pose_error=error)
+        return TrackerUpdate(Phase.FAILED, f"failed: {message}; no longer held (the driver vents when its "
+                                           f"command_timeout runs out)", pose_error=error)

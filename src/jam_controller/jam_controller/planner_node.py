@@ -12,9 +12,11 @@ Targets, by what the scene has (docs/planner.md):
 Serves ``solve`` (jam_interfaces/Solve: plan only), publishes ``plan`` (jam_interfaces/Plan)
 and, unless ``dry_run``, ``valve_command`` with an increasing sequence. While a chain plan
 executes it watches ``valve_state`` and trims the chamber pressures until the model's pose
-from the *measured* pressures is within tolerance of the plan, or reports on
-``execution_status`` (std_msgs/String) why it cannot. A bad target gets an INVALID plan with
-the reason and sends nothing.
+from the *measured* pressures is within tolerance of the plan, then holds it: a heartbeat keeps
+the driver's watchdog fed and the closed loop keeps trimming, until the next target, ``release``
+or ``stop`` (std_srvs/Trigger). The policy is :mod:`jam_controller.execution`; this node
+publishes what it decides, and reports on ``execution_status`` (std_msgs/String). A bad target
+gets an INVALID plan with the reason, sends nothing and changes nothing.
 """
 
 from __future__ import annotations
@@ -22,21 +24,25 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 from rclpy.node import Node
 
-from jam_model.node_tools import ConfigurationError, declare, declare_scene, pose_from_matrix, run_node
+from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
-from .execution import ExecutionTracker, Phase
+from .execution import ACTIVE, ExecutionConfig, ExecutionTracker, Phase, heartbeat_problem
+
+_TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5 periods apart)
 
 
 class PlannerNode(Node):
-    def __init__(self, argv):
-        super().__init__("planner", namespace="/jam")
+    def __init__(self, argv, context=None):
+        super().__init__("planner", namespace="/jam", context=context)
         from jam_interfaces.msg import Plan, ValveCommand, ValveState
         from jam_interfaces.srv import Solve
         from std_msgs.msg import String
+        from std_srvs.srv import Trigger
 
         from .scene_targets import ScenePlan
         from .plan_status import Status
@@ -44,29 +50,49 @@ class PlannerNode(Node):
         self.Plan, self.ValveCommand, self.String = Plan, ValveCommand, String
         self.ScenePlan, self.Status = ScenePlan, Status
         self.scene = scene = declare_scene(self, argv)
-        self.dry_run = declare(self, "dry_run", False, "plan only: publish plan, never valve_command",
-                               read_only=False)
-        self.position_tolerance = declare(self, "position_tolerance", 1e-3,
-                                          "m; a pose plan within this of the target is OK", low=1e-9, high=1.0)
-        self.orientation_tolerance = declare(
-            self, "orientation_tolerance", 0.02,
-            "rad; a direction (or weighted orientation) within this of the target is OK", low=1e-9, high=math.pi)
-        self.value_tolerance = declare(self, "value_tolerance", 1e-3,
-                                       "1; relative tolerance of stiffness and curvature targets", low=1e-12, high=1.0)
-        self.max_solve_time = declare(self, "max_solve_time", 0.05, "s; time budget of one pose solve",
-                                      low=1e-4, high=10.0)
+        self.driver_timeout: float | None = None    # s, the watchdog the driver reports in valve_state
+        live = LiveParameters(self)
+        self.dry_run = live.declare("dry_run", False, "plan only: new targets publish a plan, never a valve_command "
+                                    "(a plan already held stays held)", lambda v: setattr(self, "dry_run", v))
+        self.position_tolerance = live.declare(
+            "position_tolerance", 1e-3, "m; a pose plan within this of the target is OK, and the measured pose "
+            "within this of the plan is reached", self._set_position_tolerance, low=1e-9, high=1.0)
+        self.orientation_tolerance = live.declare(
+            "orientation_tolerance", 0.02, "rad; a direction (or weighted orientation) within this of the target is OK",
+            self._set_orientation_tolerance, low=1e-9, high=math.pi)
+        self.value_tolerance = live.declare(
+            "value_tolerance", 1e-3, "1; relative tolerance of stiffness and curvature targets",
+            lambda v: setattr(self, "value_tolerance", v), low=1e-12, high=1.0)
+        self.max_solve_time = live.declare("max_solve_time", 0.05, "s; time budget of one pose solve",
+                                           lambda v: setattr(self, "max_solve_time", v), low=1e-4, high=10.0)
         self.direction_mode = declare(
             self, "direction_mode", "pointing",
             "pointing: a target_direction is where the tip should point (fixes bend direction and angle); "
-            "azimuth: only its direction around the axis counts, at nominal_pressure")
+            "azimuth: only its direction around the axis counts, at nominal_pressure (read-only)")
         if self.direction_mode not in ("pointing", "azimuth"):
             raise ConfigurationError(f"parameter 'direction_mode' = {self.direction_mode!r}: use pointing or azimuth")
-        self.closed_loop = declare(self, "closed_loop", True,
-                                   "trim chamber pressures until the model's measured pose matches the plan")
-        self.execution_timeout = declare(self, "execution_timeout", 5.0,
-                                         "s; give up reaching a plan (reported) after this", low=0.1, high=600.0)
-        self.settle_time = declare(self, "settle_time", 0.3,
-                                   "s; wait this long after a command before judging or trimming", low=0.0, high=60.0)
+        self.trim_headroom = declare(
+            self, "trim_headroom", 500.0,
+            "Pa; plans stay within [0, pressure_max - this] so that the closed loop can trim a regulator that "
+            "settles below its setpoint (default: the driver's settle_tolerance) (read-only)",
+            low=0.0, high=0.5 * scene.pressure_max)
+        config = ExecutionConfig(pressure_max=scene.pressure_max)
+        closed_loop = live.declare("closed_loop", True,
+                                   "trim chamber pressures until the model's measured pose matches the plan, "
+                                   "and again while it is held", lambda v: self.tracker.configure(closed_loop=v))
+        timeout = live.declare("execution_timeout", 5.0, "s; give up reaching a plan (reported) after this",
+                               lambda v: self.tracker.configure(timeout=v), low=0.1, high=600.0)
+        settle = live.declare("settle_time", 0.3, "s; wait this long after a command before judging or trimming",
+                              lambda v: self.tracker.configure(settle_time=v), low=0.0, high=60.0)
+        self.heartbeat_setting = live.declare(
+            "heartbeat_period", 0.0,
+            "s; resend the held command this often to feed the driver's watchdog. 0: a third of the "
+            "command_timeout the driver reports in valve_state (1/3 s until one is known); a period longer "
+            "than half the driver's timeout is refused", self._set_heartbeat,
+            check=lambda v: heartbeat_problem(v, self.driver_timeout) if v > 0 else None, low=0.0, high=60.0)
+        self.tracker = ExecutionTracker(replace(config, position_tolerance=self.position_tolerance, timeout=timeout,
+                                                settle_time=settle, closed_loop=closed_loop,
+                                                heartbeat_period=self._heartbeat_period()))
         chain_names = [c.name for c in scene.chains]
         target_chain = declare(self, "target_chain", chain_names[0] if chain_names else "",
                                "chain that direction and pose targets move (default: the first)")
@@ -78,17 +104,18 @@ class PlannerNode(Node):
                 raise ConfigurationError(f"parameter 'target_chain' = {target_chain!r}: the scene's chains are "
                                          f"{chain_names}")
             try:
-                self.solvers = [ChainSolver(scene.chain_segments(c), scene.ogden, scene.pressure_max, base=c.base,
+                planning_max = scene.pressure_max - self.trim_headroom
+                self.solvers = [ChainSolver(scene.chain_segments(c), scene.ogden, planning_max, base=c.base,
                                             position_tolerance=self.position_tolerance,
                                             orientation_tolerance=self.orientation_tolerance,
-                                            nominal_pressure=scene.nominal_pressure) for c in scene.chains]
+                                            nominal_pressure=min(scene.nominal_pressure, planning_max))
+                                for c in scene.chains]
             except Exception as exc:
                 raise ConfigurationError(f"cannot build the solver: {exc}") from exc
             self.chain_index = chain_names.index(target_chain)
         self.sequence = 0
         self.current = None
-        self.tracker = ExecutionTracker(pressure_max=scene.pressure_max, position_tolerance=self.position_tolerance,
-                                        timeout=self.execution_timeout, settle_time=self.settle_time)
+        self.last_command = None
 
         self.plan_pub = self.create_publisher(Plan, "plan", 10)
         self.command_pub = self.create_publisher(ValveCommand, "valve_command", 10)
@@ -115,9 +142,46 @@ class PlannerNode(Node):
             targets.append("target_shape")
         self.create_subscription(ValveState, "valve_state", self.on_state, 10)
         self.create_service(Solve, "solve", self.on_solve)
+        self.create_service(Trigger, "stop", self.on_stop)
+        self.create_service(Trigger, "release", self.on_release)
+        self.create_timer(_TICK_PERIOD, self.on_tick)
         self.get_logger().info(
-            f"scene '{scene.name}': targets on {', '.join(targets)}; pressure in [0, {scene.pressure_max:.0f}] Pa; "
-            f"dry_run={self.dry_run}")
+            f"scene '{scene.name}': targets on {', '.join(targets)}; plans in [0, "
+            f"{scene.pressure_max - self.trim_headroom:.0f}] Pa (trims up to {scene.pressure_max:.0f} Pa); "
+            f"dry_run={self.dry_run}; a reached plan is held until the next target, release or stop")
+
+    # ------------------------------------------------------------------ live parameters
+    def _set_position_tolerance(self, value: float) -> None:
+        self.position_tolerance = value
+        for solver in self.solvers:
+            solver.position_tolerance = value
+        self.tracker.configure(position_tolerance=value)
+
+    def _set_orientation_tolerance(self, value: float) -> None:
+        self.orientation_tolerance = value
+        for solver in self.solvers:
+            solver.orientation_tolerance = value
+
+    def _heartbeat_period(self) -> float:
+        """The configured period, or a third of the driver's reported watchdog (auto)."""
+        if self.heartbeat_setting > 0 and heartbeat_problem(self.heartbeat_setting, self.driver_timeout) is None:
+            return self.heartbeat_setting
+        return (self.driver_timeout if self.driver_timeout else 1.0) / 3.0
+
+    def _set_heartbeat(self, value: float) -> None:
+        self.heartbeat_setting = value
+        if hasattr(self, "tracker"):
+            self.tracker.configure(heartbeat_period=self._heartbeat_period())
+
+    def _learn_driver_timeout(self, timeout: float) -> None:
+        if not (math.isfinite(timeout) and timeout > 0) or timeout == self.driver_timeout:
+            return
+        self.driver_timeout = timeout
+        problem = heartbeat_problem(self.heartbeat_setting, timeout) if self.heartbeat_setting > 0 else None
+        if problem:
+            self.get_logger().error(f"parameter heartbeat_period refused: {problem}; using a third of the "
+                                    f"driver's timeout, {timeout / 3:.3g} s")
+        self.tracker.configure(heartbeat_period=self._heartbeat_period())
 
     # ------------------------------------------------------------------ planning (plain data)
     def _invalid(self, reason: str):
@@ -279,7 +343,8 @@ class PlannerNode(Node):
         return msg
 
     def execute(self, plan) -> None:
-        # INVALID and UNREACHABLE targets send nothing (the closest plan is reported, not run).
+        # INVALID and UNREACHABLE targets send nothing (the closest plan is reported, not run), and
+        # change nothing: a plan being held stays held.
         if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.plan_pub.publish(self.to_message(plan, self.command_for(plan, 0)))
             if plan.status == self.Status.INVALID:
@@ -294,45 +359,82 @@ class PlannerNode(Node):
         self.current = plan
         self.last_command = command
         # Chain plans are followed until the model's measured pose matches; fiber and membrane
-        # plans until the board acknowledges them (both resend a command the board missed).
+        # plans until the board acknowledges them. Then both are held (heartbeat, re-trims).
         self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
+
+    # ------------------------------------------------------------------ holding, stop, release
+    def on_tick(self) -> None:
+        self.carry_out(self.tracker.tick(time.monotonic()))
+
+    def on_stop(self, request, response):
+        update = self.tracker.stop()
+        self.sequence += 1
+        vent = self.ValveCommand(sequence=self.sequence, vent=True)
+        vent.header.stamp = self.get_clock().now().to_msg()
+        vent.header.frame_id = self.scene.frame_id
+        self.command_pub.publish(vent)
+        self.last_command = None
+        self.carry_out(update)
+        response.success, response.message = True, update.report
+        return response
+
+    def on_release(self, request, response):
+        update = self.tracker.release()
+        self.carry_out(update)
+        response.success, response.message = True, update.report
+        return response
+
+    def on_shutdown(self) -> None:
+        if self.tracker.phase in ACTIVE:
+            self.carry_out(self.tracker.release())
 
     # ------------------------------------------------------------------ closed loop
     def on_state(self, msg) -> None:
-        if self.tracker.phase != Phase.SETTLING:
+        self._learn_driver_timeout(float(msg.command_timeout))
+        if self.tracker.phase not in ACTIVE:
             return
         try:
             update = self.tracker.update(
                 now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented, faults=list(msg.faults),
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
-                predicted_tip=lambda: self.predict_measured(msg))
+                predict=self.predictor(msg))
         except Exception as exc:  # a malformed state must not stop the planner
             self.get_logger().warn(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
                                    throttle_duration_sec=2.0)
             return
-        if update.resend:
-            self.command_pub.publish(self.last_command)
-            return
-        if update.new_setpoints is not None and self.closed_loop:
+        self.carry_out(update)
+
+    def carry_out(self, update) -> None:
+        """Publish what the execution policy decided: a trimmed command, a heartbeat, a report."""
+        if update.new_setpoints is not None and self.current is not None:
             self.sequence += 1
             self.last_command = self.command_for(self.current, self.sequence, update.new_setpoints)
             self.command_pub.publish(self.last_command)
             self.tracker.retarget(self.sequence, time.monotonic())
-        elif update.new_setpoints is not None:
-            self.tracker.phase = update.phase = Phase.REACHED
-            update.message = "open loop (closed_loop:=false): " + update.message
-        if update.phase in (Phase.REACHED, Phase.FAILED) or update.new_setpoints is not None:
-            text = f"{update.phase.value}: {update.message}"
-            (self.get_logger().warn if update.phase == Phase.FAILED else self.get_logger().info)(text)
-            self.status_pub.publish(self.String(data=text))
+        elif update.heartbeat and self.last_command is not None:
+            self.command_pub.publish(self.last_command)
+        if update.report:
+            (self.get_logger().warn if update.phase == Phase.FAILED else self.get_logger().info)(update.report)
+            self.status_pub.publish(self.String(data=update.report))
 
-    def predict_measured(self, msg) -> np.ndarray:
-        """The planned chains' tips (scene base frame) from the measured state, as the model node computes them."""
-        from jam_model.kinematics import forward_kinematics
-        from jam_model.measurement import chain_inputs, chamber_inputs, measured_inputs
+    def predictor(self, msg):
+        """predict(chamber pressures) -> the planned chains' tips (scene base frame) for the measured fiber
+        state of ``msg``, as the model node computes them."""
+        from jam_model.measurement import chamber_inputs, measured_inputs
 
         fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure), self.scene.jam_threshold)
-        chambers = chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
+        names = list(msg.chamber_names)
+        measured = list(msg.chamber_pressure)
+
+        def predict(pressures):
+            values = [float(pressures.get(n, p)) for n, p in zip(names, measured)]
+            return self.predict_tips(fibers, chamber_inputs(self.scene, names, values))
+        return predict
+
+    def predict_tips(self, fibers, chambers) -> np.ndarray:
+        from jam_model.kinematics import forward_kinematics
+        from jam_model.measurement import chain_inputs
+
         tips = []
         for index in self.current.chain_indices:
             chain = self.scene.chains[index]

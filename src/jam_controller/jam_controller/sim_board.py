@@ -16,8 +16,32 @@ from .valve_board import BoardReading, ValveBoard
 __all__ = ["SimulatedBoard", "declare_sim_parameters"]
 
 
-def declare_sim_parameters(node) -> dict:
-    """The simulation's node parameters (descriptors with units and ranges)."""
+_FAULT_KEYS = {"sim.fault.leak_channel": "leak_channel", "sim.fault.leak_conductance": "leak_conductance",
+               "sim.fault.stuck_channel": "stuck_channel", "sim.fault.stuck_mode": "stuck_mode"}
+
+
+def fault_problem(scene: Scene, faults: Mapping[str, object]) -> str | None:
+    """Why a set of injected faults cannot be applied to the scene's board (None: it can)."""
+    from jam_model.pneumatics import FIBER_STUCK_MODES, REGULATOR_STUCK_MODES, RESERVOIR
+
+    chambers = [seg.name for seg in scene.segments] + ([MEMBRANE_CHAMBER] if scene.membrane is not None else [])
+    fibers = list(scene.fiber_names)
+    leak, stuck, mode = faults["leak_channel"], faults["stuck_channel"], faults["stuck_mode"]
+    if leak and leak not in chambers + fibers + [RESERVOIR]:
+        return f"unknown leak channel {leak!r}; the board has {chambers + fibers + [RESERVOIR]}"
+    if stuck:
+        if stuck in fibers and mode not in FIBER_STUCK_MODES:
+            return f"a fiber valve sticks at {' or '.join(FIBER_STUCK_MODES)}, not {mode!r}"
+        if stuck in chambers and mode not in REGULATOR_STUCK_MODES:
+            return f"a chamber regulator sticks {' or '.join(REGULATOR_STUCK_MODES)}, not {mode!r}"
+        if stuck not in fibers + chambers:
+            return f"unknown stuck channel {stuck!r}; the board has {chambers + fibers}"
+    return None
+
+
+def declare_sim_parameters(node, live=None) -> dict:
+    """The simulation's node parameters (descriptors with units and ranges). With ``live``
+    (jam_model.node_tools.LiveParameters) the fault switches apply at run time to ``node.board``."""
     from jam_model.node_tools import ConfigurationError, declare
 
     p = {
@@ -36,18 +60,39 @@ def declare_sim_parameters(node) -> dict:
         "method": declare(node, "sim.method", "LSODA",
                           "integrator: LSODA (default, fastest at equal error here), implicit (Rosenbrock), "
                           "Radau, BDF"),
-        "leak_channel": declare(node, "sim.fault.leak_channel", "",
-                                "fault for tests: channel with a leak to atmosphere ('' none)"),
-        "leak_conductance": declare(node, "sim.fault.leak_conductance", 2e-10,
-                                    "m^3/(s Pa); sonic conductance of the injected leak", low=0.0, high=1e-5),
-        "stuck_channel": declare(node, "sim.fault.stuck_channel", "",
-                                 "fault for tests: channel whose valve is stuck ('' none)"),
-        "stuck_mode": declare(node, "sim.fault.stuck_mode", "vent",
-                              "fiber: vacuum | vent; chamber: closed | supply | exhaust"),
     }
+    faults = {}
+
+    def switch(key: str):
+        def check(value):
+            return fault_problem(node.scene, {**faults, key: value})
+
+        def apply(value):
+            faults[key] = value
+            if getattr(node, "board", None) is not None:
+                node.board.set_faults(**faults)
+        return check, apply
+
+    descriptions = {
+        "leak_channel": ("", "fault for tests: channel with a leak to atmosphere ('' none)", {}),
+        "leak_conductance": (2e-10, "m^3/(s Pa); sonic conductance of the injected leak", dict(low=0.0, high=1e-5)),
+        "stuck_channel": ("", "fault for tests: channel whose valve is stuck ('' none)", {}),
+        "stuck_mode": ("vent", "fiber: vacuum | vent; chamber: closed | supply | exhaust", {}),
+    }
+    for name, key in _FAULT_KEYS.items():
+        default, text, limits = descriptions[key]
+        if live is None:
+            faults[key] = declare(node, name, default, text, **limits)
+        else:
+            check, apply = switch(key)
+            faults[key] = live.declare(name, default, text, apply, **limits)
+    p.update(faults)
     if p["method"] not in ("implicit", "Radau", "BDF", "LSODA"):
         raise ConfigurationError(f"parameter 'sim.method' = {p['method']!r}: use implicit, Radau, BDF or LSODA "
                                  f"(explicit methods are unstable at the publish step)")
+    if live is not None:
+        for name, key in _FAULT_KEYS.items():      # checked once all four are known
+            live.add_check(name, switch(key)[0])
     return p
 
 
@@ -71,15 +116,29 @@ class SimulatedBoard(ValveBoard):
         self.sim = PneumaticSim(config, seed=seed, method=method)
         self.fiber_names = tuple(self.sim.fiber_names)
         self.chamber_names = tuple(self.sim.chamber_names)
+        self._fault_channels: dict[str, list[str]] = {"leak": [], "stuck": []}
         try:
-            if leak_channel:
-                self.sim.set_leak(leak_channel, leak_conductance)
-            if stuck_channel:
-                self.sim.set_stuck(stuck_channel, stuck_mode)
+            self.set_faults(leak_channel=leak_channel, leak_conductance=leak_conductance,
+                            stuck_channel=stuck_channel, stuck_mode=stuck_mode)
         except ModelError as exc:
             from jam_model.node_tools import ConfigurationError
 
             raise ConfigurationError(f"fault injection: {exc}") from exc
+
+    def set_faults(self, *, leak_channel: str = "", leak_conductance: float = 0.0, stuck_channel: str = "",
+                   stuck_mode: str = "vent") -> None:
+        """Replace the injected faults (the fault switches of tests); '' removes one."""
+        for channel in self._fault_channels["leak"]:
+            self.sim.set_leak(channel, 0.0)
+        for channel in self._fault_channels["stuck"]:
+            self.sim.set_stuck(channel, None)
+        self._fault_channels = {"leak": [], "stuck": []}
+        if leak_channel:
+            self.sim.set_leak(leak_channel, leak_conductance)
+            self._fault_channels["leak"].append(leak_channel)
+        if stuck_channel:
+            self.sim.set_stuck(stuck_channel, stuck_mode)
+            self._fault_channels["stuck"].append(stuck_channel)
 
     def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
         self.sim.command(fibers_jammed=dict(jammed) if jammed else None, vacuum_level=vacuum_pressure)

@@ -1,6 +1,9 @@
 # A complete command to the valve/pressure board. Applied whole or not at all.
 std_msgs/Header header          # stamp: when the command was issued; frame_id unused
-uint32 sequence                 # increasing per sender; echoed as ValveState.last_sequence
+uint32 sequence                 # increasing per sender; echoed as ValveState.last_sequence. A command
+                                # resent with the sequence and content last applied is a heartbeat: it
+                                # only feeds the driver's watchdog (and does not leave the vented state)
+bool vent                       # true: vent every channel now (stop); the fields below are then ignored
 
 # Fiber vacuum valves, JointState style: parallel arrays, names "<segment>/f<j>".
 # A fiber not named keeps its current state. true = connect the sleeve to the vacuum supply.

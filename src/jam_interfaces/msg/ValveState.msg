@@ -12,5 +12,6 @@ float64[] chamber_setpoint      # Pa gauge, the setpoint in force
 float64[] chamber_pressure      # Pa gauge, measured chamber pressure
 
 float64 supply_vacuum_pressure  # Pa gauge, measured vacuum reservoir pressure
-bool vented                     # true: fail-safe state, every channel open to atmosphere
+bool vented                     # true: fail-safe state, every channel open to atmosphere, until a new command
+float64 command_timeout         # s, the driver's watchdog: with no valid command for this long it vents
 string[] faults                 # human-readable active faults and the last rejection reason; empty when healthy

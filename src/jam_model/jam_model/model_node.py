@@ -29,8 +29,8 @@ _WARN_PERIOD = 2.0  # s, throttle of repeated warnings
 
 
 class ModelNode(Node):
-    def __init__(self, argv):
-        super().__init__("model", namespace="/jam")
+    def __init__(self, argv, context=None):
+        super().__init__("model", namespace="/jam", context=context)
         self.scene = scene = declare_scene(self, argv)
         self.samples = declare(self, "samples_per_segment", 16,
                                "1; centreline samples per segment in actuator_path and markers",

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from .errors import ModelError
 from .scene import Scene, default_scene, read_parameter_file, scene_from_parameters
 
-__all__ = ["ConfigurationError", "declare", "declare_scene", "params_files", "pose_from_matrix", "run_node",
+__all__ = ["ConfigurationError", "LiveParameters", "declare", "declare_scene", "params_files", "pose_from_matrix", "run_node",
            "stamp_to_seconds"]
 
 
@@ -120,13 +120,75 @@ def stamp_to_seconds(stamp) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
+class LiveParameters:
+    """The writable parameters of a node, applied at run time by one on-set callback.
+
+    rclpy checks type, range and read-only against the descriptors before the callback runs; each
+    registered ``check`` adds what a range cannot say (one value against another, a driver's
+    timeout) and returns a reason to refuse, or None. A change is checked whole and then applied
+    whole: a refused batch changes nothing.
+    """
+
+    def __init__(self, node: Node):
+        self._node = node
+        self._entries: dict[str, tuple[Callable[[Any], str | None] | None, Callable[[Any], None]]] = {}
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def declare(self, name: str, default: Any, description: str, apply: Callable[[Any], None], *,
+                check: Callable[[Any], str | None] | None = None, **limits) -> Any:
+        """Declare a writable parameter (description says it applies at run time) and return its value."""
+        value = declare(self._node, name, default, description + " (applied at run time)", read_only=False, **limits)
+        if check is not None:
+            reason = check(value)
+            if reason:
+                raise ConfigurationError(f"parameter {name!r} = {value!r}: {reason}")
+        self._entries[name] = (check, apply)
+        return value
+
+    def add_check(self, name: str, check: Callable[[Any], str | None]) -> None:
+        """Add the run-time check of a parameter declared before what it is checked against."""
+        self._entries[name] = (check, self._entries[name][1])
+
+    def _on_set(self, parameters):
+        from rcl_interfaces.msg import SetParametersResult
+
+        for p in parameters:
+            entry = self._entries.get(p.name)
+            if entry is None or entry[0] is None:
+                continue
+            reason = entry[0](p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{p.name} = {p.value!r} refused: {reason}")
+        for p in parameters:
+            entry = self._entries.get(p.name)
+            if entry is not None:
+                entry[1](p.value)
+                self._node.get_logger().info(f"parameter {p.name} set to {p.value!r}")
+        return SetParametersResult(successful=True)
+
+
 def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | None = None,
              name: str = "node") -> int:
-    """Start rclpy, build the node, spin until SIGINT; exit 0 on SIGINT, 2 on bad configuration.
+    """Start rclpy, build the node, spin until SIGINT or SIGTERM; exit 0 then, 2 on bad configuration.
 
     A configuration problem (bad parameter, unknown or invalid scene file) is one log line
-    and a non-zero exit, never a traceback.
+    and a non-zero exit, never a traceback. rclpy's own signal handlers are not installed: they
+    shut the context down under a running callback (``Failed to publish: publisher's context is
+    invalid``, ``failed to initialize wait set``). Here a signal only sets a flag; the spin loop
+    finishes the callback in progress, leaves, calls the node's ``on_shutdown()`` (the driver
+    vents and closes its board) while the context is still valid, and only then shuts down.
     """
+    import signal
+    import threading
+
+    stop = threading.Event()
+    previous = {}
+
+    def on_signal(signum, frame):
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, on_signal)
     argv = list(sys.argv if args is None else args)
     for path in params_files(argv):
         try:
@@ -134,33 +196,52 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
         except ModelError as exc:
             print(f"[FATAL] [{name}]: {exc}", file=sys.stderr, flush=True)
             return 2
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
     try:
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         print(f"[FATAL] [{name}]: cannot start ROS 2: {exc}".splitlines()[0], file=sys.stderr, flush=True)
         return 2
     node = None
+    executor = None
     code = 0
     try:
-        node = make_node(argv)
-        rclpy.spin(node)
+        node = make_node(argv, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigurationError as exc:
         if node is not None:
             node.get_logger().fatal(str(exc))
         else:
             rclpy.logging.get_logger(name).fatal(str(exc))
         code = 2
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # rclpy's ExternalShutdownException and friends on SIGINT
-        if type(exc).__name__ != "ExternalShutdownException":
-            raise
     finally:
+        # A second signal during the clean-up must not interrupt it.
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                try:
+                    shutdown()
+                except Exception as exc:  # report, but still release everything
+                    print(f"[ERROR] [{name}]: during shutdown: {type(exc).__name__}: {exc}", file=sys.stderr,
+                          flush=True)
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
             try:
                 node.destroy_node()
             except Exception:
                 pass
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        if context.ok():
+            context.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

@@ -1,0 +1,92 @@
+"""The driver's command policy: what a validated command does, and the watchdog (pure).
+
+- A *new* command (a sequence or content other than the last applied) is applied whole and
+  leaves the vented state.
+- A *heartbeat* (the sequence and content last applied, resent by a planner that holds a plan)
+  only feeds the watchdog: nothing is re-applied, and it does not leave the vented state: a vent
+  (watchdog, ``vent`` service, vent command) sticks until somebody sends a new command.
+- A *vent* command vents at once.
+- The watchdog vents when no valid command (new or heartbeat) came for ``command_timeout``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+from .commands import BoardCommand
+
+__all__ = ["Action", "CommandGate", "VentReason"]
+
+
+class Action(enum.Enum):
+    APPLY = "apply"                  # apply the command to the board
+    HEARTBEAT = "heartbeat"          # watchdog fed, nothing to apply
+    IGNORED_VENTED = "ignored"       # a heartbeat while vented: stays vented
+    VENT = "vent"                    # vent the board now
+
+
+class VentReason(enum.Enum):
+    WATCHDOG = "watchdog"
+    COMMAND = "command"              # a vent command (a planner's stop)
+    SERVICE = "service"              # the driver's own vent service
+    SHUTDOWN = "shutdown"
+
+
+@dataclass
+class CommandGate:
+    command_timeout: float                   # s
+    last_valid: float = 0.0                  # s, monotonic time of the last valid command (start-up at first)
+    last_sequence: int = 0
+    vented: bool = False
+    vent_reason: VentReason | None = None
+    heartbeats: int = 0
+    _last_content: tuple | None = field(default=None, repr=False)
+
+    @staticmethod
+    def content(command: BoardCommand) -> tuple:
+        return (tuple(sorted(command.fibers.items())), command.vacuum_pressure,
+                tuple(sorted(command.chambers.items())))
+
+    def classify(self, command: BoardCommand) -> Action:
+        """What a validated command is, without changing anything."""
+        if command.sequence == self.last_sequence and self.content(command) == self._last_content:
+            return Action.IGNORED_VENTED if self.vented else Action.HEARTBEAT
+        return Action.APPLY
+
+    def on_command(self, command: BoardCommand, now: float) -> Action:
+        """A validated command arrived at ``now`` (s). For APPLY, call :meth:`applied` once the board
+        took it (a board that refuses it leaves the gate as it was)."""
+        action = self.classify(command)
+        if action != Action.APPLY:
+            self.last_valid = now
+            if action == Action.HEARTBEAT:
+                self.heartbeats += 1
+        return action
+
+    def applied(self, command: BoardCommand, now: float) -> None:
+        self.last_valid = now
+        self.last_sequence = command.sequence
+        self._last_content = self.content(command)
+        self.vented = False
+        self.vent_reason = None
+
+    def on_vent(self, reason: VentReason, now: float, sequence: int | None = None) -> Action:
+        """Vent now (a vent command with its sequence, the vent service, shutdown)."""
+        if sequence is not None:
+            self.last_sequence = sequence
+            self.last_valid = now
+        self.vented = True
+        self.vent_reason = reason
+        return Action.VENT
+
+    def on_tick(self, now: float) -> Action | None:
+        """The driver's clock: VENT when the watchdog runs out (once), else None."""
+        if not self.vented and now - self.last_valid > self.command_timeout:
+            self.on_vent(VentReason.WATCHDOG, now)
+            return Action.VENT
+        return None
+
+    def silence(self, now: float) -> float:
+        """s since the last valid command."""
+        return now - self.last_valid

@@ -1,0 +1,73 @@
+"""The driver's command policy without ROS: new commands, heartbeats, vents, the watchdog."""
+
+from __future__ import annotations
+
+from jam_controller.command_gate import Action, CommandGate, VentReason
+from jam_controller.commands import BoardCommand
+
+
+def cmd(sequence, pressure=5e3, jammed=True):
+    return BoardCommand(sequence=sequence, fibers={"seg0/f0": jammed}, vacuum_pressure=-10e3,
+                        chambers={"seg0": pressure})
+
+
+def applied(gate, command, now):
+    action = gate.on_command(command, now)
+    if action == Action.APPLY:
+        gate.applied(command, now)
+    return action
+
+
+def test_a_new_command_is_applied_and_a_resend_is_a_heartbeat():
+    gate = CommandGate(command_timeout=1.0)
+    assert applied(gate, cmd(1), 0.1) == Action.APPLY
+    assert applied(gate, cmd(1), 0.4) == Action.HEARTBEAT
+    assert gate.heartbeats == 1 and gate.last_sequence == 1
+    # Same sequence, other content: a new command, not a heartbeat.
+    assert applied(gate, cmd(1, pressure=6e3), 0.5) == Action.APPLY
+
+
+def test_heartbeats_feed_the_watchdog():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    for k in range(1, 31):
+        assert gate.on_tick(0.3 * k) is None
+        applied(gate, cmd(1), 0.3 * k)
+    assert not gate.vented
+    assert gate.on_tick(9.0 + 1.01) == Action.VENT
+    assert gate.vented and gate.vent_reason == VentReason.WATCHDOG
+    assert gate.on_tick(11.0) is None          # vents once
+
+
+def test_the_watchdog_runs_from_start_up():
+    gate = CommandGate(command_timeout=0.5, last_valid=10.0)
+    assert gate.on_tick(10.5) is None
+    assert gate.on_tick(10.51) == Action.VENT
+
+
+def test_a_heartbeat_does_not_leave_the_vented_state_a_new_command_does():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(3), 0.0)
+    gate.on_tick(2.0)
+    assert gate.vented
+    assert applied(gate, cmd(3), 2.1) == Action.IGNORED_VENTED
+    assert gate.vented
+    assert applied(gate, cmd(4), 2.2) == Action.APPLY
+    assert not gate.vented and gate.vent_reason is None
+
+
+def test_a_vent_command_takes_its_sequence_and_sticks():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    assert gate.on_vent(VentReason.COMMAND, 0.1, sequence=2) == Action.VENT
+    assert gate.vented and gate.last_sequence == 2
+    # The command held before the stop is not a heartbeat of anything now: it is new, and applies.
+    assert gate.classify(cmd(1)) == Action.APPLY
+
+
+def test_a_refused_command_leaves_the_gate_as_it_was():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    gate.on_tick(1.5)
+    assert gate.on_command(cmd(2), 1.6) == Action.APPLY     # the board then refuses it: no applied()
+    assert gate.vented and gate.last_sequence == 1
