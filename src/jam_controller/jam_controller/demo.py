@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jam_model.errors import ModelError
 from jam_model.scene import Scene, load_scene
 
 from .processes import Client, NodeProcess, localhost_env, wait_for
@@ -56,11 +57,16 @@ class Demo:
         self.env = localhost_env()
         logs = out / "logs"
         args = ["--ros-args", "--params-file", str(scene_path)]
-        self.processes = [NodeProcess("jam_controller", "valve_driver", args + ["-p", "command_timeout:=3600.0"],
-                                      self.env, logs),
-                          NodeProcess("jam_model", "model", args, self.env, logs),
-                          NodeProcess("jam_controller", "planner", args + list(planner_args), self.env, logs)]
-        self.client = Client("demo")
+        self.processes: list[NodeProcess] = []
+        self.client = None
+        try:   # shipped defaults: the planner holds each plan against the driver's own watchdog
+            for package, executable, extra in (("jam_controller", "valve_driver", []), ("jam_model", "model", []),
+                                               ("jam_controller", "planner", list(planner_args))):
+                self.processes.append(NodeProcess(package, executable, args + extra, self.env, logs))
+            self.client = Client("demo")
+        except BaseException:
+            self.close()      # nothing started is left running
+            raise
         from jam_interfaces.msg import Plan, ValveState
         from std_msgs.msg import String
 
@@ -69,7 +75,9 @@ class Demo:
         self.valve_states = self.client.collect(ValveState, "valve_state", qos=20)
 
     def close(self) -> list[int]:
-        self.client.close()
+        if self.client is not None:
+            self.client.close()
+            self.client = None
         return [p.stop() for p in self.processes]
 
     def check_alive(self) -> None:
@@ -472,7 +480,11 @@ def main(argv=None) -> int:
     if not scene_path.is_file():
         print(f"demo: scene file {scene_path} does not exist", file=sys.stderr)
         return 2
-    scene = load_scene(scene_path)
+    try:
+        scene = load_scene(scene_path)
+    except ModelError as exc:
+        print(f"demo: invalid scene file {scene_path}: {exc}", file=sys.stderr)
+        return 2
     runner = RUNNERS.get(scene.name)
     if runner is None:
         print(f"demo: no demo script for scene {scene.name!r}; known: {sorted(RUNNERS)}", file=sys.stderr)
@@ -482,7 +494,11 @@ def main(argv=None) -> int:
     planner_args = ["-p", "direction_mode:=azimuth"] if scene.name == "omni" else []
     print(f"demo: scene '{scene.name}' from {scene_path}; nodes: valve_driver, model, planner "
           f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}, discovery on localhost); output in {out}", flush=True)
-    demo = Demo(scene_path, out, args.timeout, planner_args)
+    try:
+        demo = Demo(scene_path, out, args.timeout, planner_args)
+    except Exception as exc:
+        print(f"demo: cannot start the nodes: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
+        return 2
     code = 0
     try:
         rows = runner(demo, args.quick)

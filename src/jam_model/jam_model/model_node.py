@@ -103,6 +103,14 @@ class ModelNode(Node):
             publisher.publish(message)
 
     # ------------------------------------------------------------------ prediction
+    def header_of(self, msg):
+        """A new header: the state's stamp in the scene's frame (the incoming message is never changed)."""
+        from builtin_interfaces.msg import Time
+        from std_msgs.msg import Header
+
+        stamp = msg.header.stamp
+        return Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id=self.scene.frame_id)
+
     def predict(self, msg, fibers, chambers) -> list:
         """Every message to publish for this state; nothing is published if any part fails."""
         out = [(self.fiber_pub, self.fiber_message(msg, fibers))]
@@ -117,8 +125,7 @@ class ModelNode(Node):
 
         from .fiber import fiber_force, fiber_stiffness
 
-        array = FiberStiffnessArray()
-        array.header = msg.header
+        array = FiberStiffnessArray(header=self.header_of(msg))
         params = self.scene.fiber
         first_vacuum = None
         for name, (jammed, vacuum) in fibers.items():
@@ -144,8 +151,7 @@ class ModelNode(Node):
 
         from .kinematics import forward_kinematics
 
-        header = msg.header
-        header.frame_id = self.scene.frame_id
+        header = self.header_of(msg)
         state = ActuatorState(header=header)
         poses = PoseArray(header=header)
         path = Path(header=header)
@@ -200,8 +206,7 @@ class ModelNode(Node):
         case = shape_class(jammed)
         stretch = 1.0 + spec.stretch_per_pressure * chambers[MEMBRANE_CHAMBER]
         shape = membrane_shape(case, stretch, spec.thickness, radius=spec.radius, n=spec.samples)
-        header = msg.header
-        header.frame_id = self.scene.frame_id
+        header = self.header_of(msg)
         k1, k2 = shape.principal_curvatures
         state = MembraneState(header=header, shape_class=case, stretch=float(stretch),
                               principal_curvature_1=float(k1), principal_curvature_2=float(k2),
