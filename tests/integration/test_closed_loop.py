@@ -44,12 +44,12 @@ def driver_and_model(launch, client, *driver_args):
 def test_command_settles_and_is_echoed(launch, client):
     from jam_interfaces.msg import ValveState
 
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "sim.noise_std:=0.0", "-p", "command_timeout:=30.0")
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "sim.noise_std:=0.0")
     states = client.collect(ValveState, "valve_state")
     wait_for(lambda: states, 30, "valve_state from the driver")
     pub = client.publisher(type(command(0)), "valve_command")
     client.wait_for_subscribers(pub)
-    pub.publish(command(5, jammed=(1,), pressure=8e3))
+    client.heartbeat(pub).publish(command(5, jammed=(1,), pressure=8e3))
     first = wait_for(lambda: [s for s in list(states) if s.last_sequence == 5], 5, "last_sequence 5")[0]
     t0 = first.header.stamp.sec + 1e-9 * first.header.stamp.nanosec
 
@@ -104,7 +104,8 @@ def test_watchdog_vents_and_the_pose_returns_to_straight(launch, client):
     wait_for(lambda: any(s.last_sequence == 9 and not s.vented and s.chamber_pressure[0] > 5e3 for s in list(states)),
              5, "the command applied")
     last_valid = max(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in list(states) if s.last_sequence == 9)
-    vented = wait_for(lambda: [s for s in list(states) if s.vented], 5, "the driver to vent")[0]
+    vented = wait_for(lambda: [s for s in list(states) if s.vented and s.last_sequence == 9], 5,
+                      "the driver to vent")[0]
     t_vent = vented.header.stamp.sec + 1e-9 * vented.header.stamp.nanosec
     # The first vented state follows the last command by at most timeout + one publish period (+ slack
     # for the time between the command's arrival and the first state that echoed it).
@@ -130,16 +131,17 @@ def test_bad_commands_are_rejected_whole(launch, client):
     good command is accepted. One driver for all cases (the cases share nothing but the node)."""
     from jam_interfaces.msg import ValveState
 
-    driver = launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0")
+    driver = launch("jam_controller", "valve_driver", *OMNI)
     states = client.collect(ValveState, "valve_state", qos=500)
     pub = client.publisher(type(command(0)), "valve_command")
     client.wait_for_subscribers(pub)
+    good_commands = client.heartbeat(pub)        # keeps the last good command alive, as a planner does
     sequence = 0
     for bad, reason in BAD_COMMANDS:
         good, wrong = sequence + 1, sequence + 2
         sequence = wrong
         fiber = good % 8
-        pub.publish(command(good, jammed=(fiber,), pressure=5e3))
+        good_commands.publish(command(good, jammed=(fiber,), pressure=5e3))
         wait_for(lambda: any(s.last_sequence == good and s.fiber_valve_open[fiber] and
                              not any("rejected" in f for f in s.faults) for s in list(states)), 5,
                  f"command {good} applied")
@@ -167,13 +169,17 @@ def test_diagnostics_report_ok_then_error_when_vented(launch, client):
     from diagnostic_msgs.msg import DiagnosticStatus
 
     diagnostics = diagnostics_levels(client)
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=1.5")
+    launch("jam_controller", "valve_driver", *OMNI)
     pub = client.publisher(type(command(0)), "valve_command")
     client.wait_for_subscribers(pub)
-    pub.publish(command(1, jammed=(0,), pressure=5e3))
-    ok = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == DiagnosticStatus.OK], 5,
-                  "an OK diagnostic while commands arrive")
+    idle = wait_for(lambda: list(diagnostics), 5, "a diagnostic before any command")[0]
+    assert idle.status[0].level == DiagnosticStatus.OK and "idle" in idle.status[0].message
+    heartbeat = client.heartbeat(pub)
+    heartbeat.publish(command(1, jammed=(0,), pressure=5e3))
+    ok = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == DiagnosticStatus.OK
+                           and d.status[0].values[0].value == "1"], 5, "an OK diagnostic while commands arrive")
     assert ok[0].status[0].hardware_id
+    heartbeat.stop()           # the heartbeat ends: the shipped watchdog (1 s) vents
     error = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == DiagnosticStatus.ERROR], 8,
                      "an ERROR diagnostic once the watchdog vented")
     assert "vented" in error[0].status[0].message
@@ -189,7 +195,7 @@ def test_diagnostics_report_injected_faults(launch, client, fault, level, words)
     from diagnostic_msgs.msg import DiagnosticStatus
 
     diagnostics = diagnostics_levels(client)
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0", *fault)
+    launch("jam_controller", "valve_driver", *OMNI, *fault)
     want = getattr(DiagnosticStatus, level)
     found = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level == want], 8,
                      f"a {level} diagnostic for the injected fault")
@@ -199,12 +205,12 @@ def test_diagnostics_report_injected_faults(launch, client, fault, level, words)
 def test_a_stuck_valve_shows_in_the_measured_state(launch, client):
     from jam_interfaces.msg import ValveState
 
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "command_timeout:=30.0",
-           "-p", "sim.fault.stuck_channel:=seg0/f3", "-p", "sim.fault.stuck_mode:=vent")
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "sim.fault.stuck_channel:=seg0/f3",
+           "-p", "sim.fault.stuck_mode:=vent")
     states = client.collect(ValveState, "valve_state", qos=500)
     pub = client.publisher(type(command(0)), "valve_command")
     client.wait_for_subscribers(pub)
-    pub.publish(command(1, jammed=(3, 4), pressure=0.0))
+    client.heartbeat(pub).publish(command(1, jammed=(3, 4), pressure=0.0))
     settled = wait_for(lambda: [s for s in list(states) if s.last_sequence == 1 and s.fiber_pressure[4] < -9e3], 5,
                        "fiber 4 at vacuum")
     assert abs(settled[-1].fiber_pressure[3]) < 500          # stuck at vent: no vacuum

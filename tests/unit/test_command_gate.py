@@ -39,10 +39,14 @@ def test_heartbeats_feed_the_watchdog():
     assert gate.on_tick(11.0) is None          # vents once
 
 
-def test_the_watchdog_runs_from_start_up():
+def test_a_driver_starts_vented_and_idle_and_the_watchdog_arms_with_the_first_command():
     gate = CommandGate(command_timeout=0.5, last_valid=10.0)
-    assert gate.on_tick(10.5) is None
-    assert gate.on_tick(10.51) == Action.VENT
+    assert gate.vented and gate.vent_reason == VentReason.STARTUP
+    assert gate.on_tick(100.0) is None and gate.vent_reason == VentReason.STARTUP
+    applied(gate, cmd(1), 100.0)
+    assert not gate.vented
+    assert gate.on_tick(100.5) is None
+    assert gate.on_tick(100.51) == Action.VENT and gate.vent_reason == VentReason.WATCHDOG
 
 
 def test_a_heartbeat_does_not_leave_the_vented_state_a_new_command_does():

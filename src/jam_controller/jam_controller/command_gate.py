@@ -7,6 +7,8 @@
   (watchdog, ``vent`` service, vent command) sticks until somebody sends a new command.
 - A *vent* command vents at once.
 - The watchdog vents when no valid command (new or heartbeat) came for ``command_timeout``.
+  It arms with the first command: a driver starts vented (every channel to atmosphere, the
+  board's rest state), which is idle, not a fault.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ class Action(enum.Enum):
 
 
 class VentReason(enum.Enum):
+    STARTUP = "start-up"             # idle: nothing commanded yet
     WATCHDOG = "watchdog"
     COMMAND = "command"              # a vent command (a planner's stop)
     SERVICE = "service"              # the driver's own vent service
@@ -38,8 +41,8 @@ class CommandGate:
     command_timeout: float                   # s
     last_valid: float = 0.0                  # s, monotonic time of the last valid command (start-up at first)
     last_sequence: int = 0
-    vented: bool = False
-    vent_reason: VentReason | None = None
+    vented: bool = True
+    vent_reason: VentReason | None = VentReason.STARTUP
     heartbeats: int = 0
     _last_content: tuple | None = field(default=None, repr=False)
 

@@ -255,10 +255,12 @@ class ExecutionTracker:
     def _judge_settling(self, now, error, predict, filtered, alpha) -> TrackerUpdate:
         cfg = self.config
         if error <= cfg.position_tolerance:
-            return self._hold(now, "reached: " + self._error_text(error, predict, filtered, alpha) + " of the plan",
+            return self._hold(now, "reached: predicted pose within " + self._error_text(error, predict, filtered, alpha)
+                              + " of the plan",
                               error, predict, filtered, alpha)
         if not cfg.closed_loop:
-            return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha),
+            return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha)
+                              + " from the plan (closed_loop is off)",
                               error, predict, filtered, alpha)
         if now - self.started > cfg.timeout:
             return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the plan "
@@ -268,8 +270,8 @@ class ExecutionTracker:
                               f"{error * 1e3:.2f} mm off the plan", error)
         trimmed = self._trimmed(filtered)
         if trimmed is None:
-            return self._hold(now, "reached within the achievable: " + self._error_text(error, predict, filtered, alpha)
-                              + f" of the plan, {self._limit_text()}", error, predict, filtered, alpha)
+            return self._hold(now, "reached within the achievable: predicted pose " + self._error_text(
+                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", error, predict, filtered, alpha)
         self.trims += 1
         return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan",
                              new_setpoints=trimmed, pose_error=error)
@@ -290,8 +292,8 @@ class ExecutionTracker:
             if self.limited:
                 return TrackerUpdate(self.phase, pose_error=error)
             self.limited = True
-            return TrackerUpdate(self.phase, "holding within the achievable: " + self._error_text(
-                error, predict, filtered, alpha) + f" of the plan, {self._limit_text()}", pose_error=error)
+            return TrackerUpdate(self.phase, "holding within the achievable: predicted pose " + self._error_text(
+                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", pose_error=error)
         self.hold_trims += 1
         held = max(now - (self.held_since or now), 1e-9)
         offsets = ", ".join(f"{n} {trimmed[n] - p:+.0f} Pa" for n, p in self.planned_pressures.items())
@@ -332,7 +334,7 @@ class ExecutionTracker:
 
     def _error_text(self, error, predict, filtered, alpha) -> str:
         std = self.error_std(predict, filtered, alpha)
-        return f"predicted pose within {error * 1e3:.3f} +- {std * 1e3:.3f} mm"
+        return f"{error * 1e3:.3f} +- {std * 1e3:.3f} mm"
 
     def _trimmed(self, filtered: Mapping[str, float]) -> dict[str, float] | None:
         """Setpoints moved by the remaining pressure error, capped to [0, pressure_max]; None when

@@ -119,6 +119,30 @@ def wait_for(predicate: Callable[[], object], timeout: float, what: str, poll: f
         time.sleep(poll)
 
 
+class Heartbeat:
+    """Publish a message now and again every ``period`` s until :meth:`stop`."""
+
+    def __init__(self, node, publisher, period: float):
+        self._publisher = publisher
+        self._message = None
+        self._lock = threading.Lock()
+        self._timer = node.create_timer(period, self._resend)
+
+    def publish(self, message) -> None:
+        with self._lock:
+            self._message = message
+        self._publisher.publish(message)
+
+    def _resend(self) -> None:
+        with self._lock:
+            message = self._message
+        if message is not None:
+            self._publisher.publish(message)
+
+    def stop(self) -> None:
+        self._timer.cancel()
+
+
 class Client:
     """An rclpy node in this process (tests, demo, benchmarks), spun in a background thread."""
 
@@ -152,6 +176,11 @@ class Client:
 
     def publisher(self, msg_type, topic: str, qos: int = 10):
         return self.node.create_publisher(msg_type, topic, qos)
+
+    def heartbeat(self, publisher, period: float = 0.3) -> "Heartbeat":
+        """Resend the last message given to the returned object's ``publish`` every ``period`` s, as a
+        planner holding a plan does (for clients that drive the valve driver directly)."""
+        return Heartbeat(self.node, publisher, period)
 
     def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 15.0) -> None:
         wait_for(lambda: publisher.get_subscription_count() >= count, timeout,

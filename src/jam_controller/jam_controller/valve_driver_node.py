@@ -52,6 +52,7 @@ class ValveDriver(Node):
         from .sim_board import SimulatedBoard, declare_sim_parameters
 
         self.board = SimulatedBoard(self.scene, **declare_sim_parameters(self, live))
+        self.board.vent()   # the rest state until the first command
         self.period = 1.0 / rate
         self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
         self.last_step = self.gate.last_valid
@@ -188,7 +189,7 @@ class ValveDriver(Node):
                 self.off_setpoint_since.pop(name, None)
         if self.gate.vent_reason == VentReason.WATCHDOG:
             faults.append(f"vented: no valid command for more than {self.command_timeout:g} s")
-        elif self.gate.vented:
+        elif self.gate.vented and self.gate.vent_reason != VentReason.STARTUP:
             faults.append(f"vented: by {self.gate.vent_reason.value} (until a new command)")
         if self.rejection:
             faults.append(self.rejection)
@@ -211,7 +212,8 @@ class ValveDriver(Node):
             status.level = DiagnosticStatus.WARN
         else:
             status.level = DiagnosticStatus.OK
-        status.message = "; ".join(faults) if faults else "OK"
+        idle = self.gate.vent_reason == VentReason.STARTUP
+        status.message = "; ".join(faults) if faults else ("OK (idle: vented until the first command)" if idle else "OK")
         status.values = [
             KeyValue(key="last_sequence", value=str(self.gate.last_sequence)),
             KeyValue(key="vented", value=str(self.gate.vented)),

@@ -223,7 +223,8 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        # A second signal during the clean-up must not interrupt it.
+        # A second signal (launch sends SIGTERM after SIGINT) must not interrupt the clean-up, nor
+        # kill the process while it exits: from here on both are ignored.
         for sig in previous:
             signal.signal(sig, signal.SIG_IGN)
         if node is not None:
@@ -242,6 +243,4 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
                 pass
         if context.ok():
             context.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return code

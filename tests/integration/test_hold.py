@@ -1,0 +1,219 @@
+"""The stack as a new user starts it: shipped defaults, a target, and the plan is held.
+
+No test here overrides the driver's ``command_timeout``: the planner's heartbeat must keep a
+reached plan alive against the watchdog as shipped (1 s), for many times that timeout.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from harness import SCENES, wait_for
+
+pytestmark = pytest.mark.integration
+
+COMMAND_TIMEOUT = 1.0     # s, the driver's shipped default (read back from valve_state below)
+SETTLE_TOLERANCE = 500.0  # Pa, the driver's shipped settle_tolerance
+PUBLISH_PERIOD = 0.01     # s, the driver's shipped publish_rate of 100 Hz
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def start_stack(launch, client, target_type, topic, *args):
+    from jam_interfaces.msg import Plan, ValveCommand, ValveState
+    from std_msgs.msg import String
+
+    for package, executable in (("jam_controller", "valve_driver"), ("jam_model", "model"),
+                                ("jam_controller", "planner")):
+        launch(package, executable, *args)
+    stack = SimpleNamespace(plans=client.collect(Plan, "plan"), commands=client.collect(ValveCommand, "valve_command"),
+                            states=client.collect(ValveState, "valve_state", qos=1000),
+                            status=client.collect(String, "execution_status"), pub=client.publisher(target_type, topic))
+    client.wait_for_subscribers(stack.pub)
+    wait_for(lambda: stack.states, 30, "valve_state from the driver")
+    return stack
+
+
+def trigger(client, name: str) -> str:
+    from std_srvs.srv import Trigger
+
+    service = client.node.create_client(Trigger, name)
+    wait_for(service.service_is_ready, 30, f"the {name} service")
+    future = service.call_async(Trigger.Request())
+    wait_for(future.done, 10, f"the {name} response")
+    assert future.result().success
+    return future.result().message
+
+
+def reached(stack, timeout=20.0):
+    done = wait_for(lambda: [m.data for m in list(stack.status) if m.data.startswith(("reached", "failed"))],
+                    timeout, "execution_status reached or failed")
+    assert done[0].startswith("reached"), [m.data for m in stack.status]
+    return done[0]
+
+
+def assert_held(stack, plan, seconds: float) -> None:
+    """For ``seconds`` after now: never vented, every chamber within the settle tolerance of the plan."""
+    import time
+
+    first = len(stack.states)
+    time.sleep(seconds)
+    held = list(stack.states)[first:]
+    assert len(held) > 0.5 * seconds / PUBLISH_PERIOD, f"only {len(held)} states in {seconds} s"
+    assert held[-1].command_timeout == pytest.approx(COMMAND_TIMEOUT)
+    assert not any(s.vented for s in held), next(s.faults for s in held if s.vented)
+    planned = dict(zip(plan.command.chamber_names, plan.command.chamber_pressure))
+    worst = max(abs(p - planned[n]) for s in held for n, p in zip(s.chamber_names, s.chamber_pressure))
+    assert worst <= SETTLE_TOLERANCE, f"a chamber {worst:.0f} Pa off the plan while held"
+    assert not [m.data for m in stack.status if m.data.startswith("failed")]
+
+
+def test_a_direction_is_held_for_ten_watchdog_timeouts_with_no_parameters_at_all(launch, client):
+    from geometry_msgs.msg import Vector3Stamped
+    from jam_interfaces.msg import Plan
+
+    stack = start_stack(launch, client, Vector3Stamped, "target_direction")
+    msg = Vector3Stamped()
+    theta, phi = math.radians(50.0), math.radians(90.0)
+    msg.vector.x, msg.vector.y, msg.vector.z = (math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
+                                                math.cos(theta))
+    stack.pub.publish(msg)
+    plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.OK, plan.message
+    reached(stack)
+    assert_held(stack, plan, 10 * COMMAND_TIMEOUT)
+    # The heartbeat resends the plan's own sequence: nothing new was applied while holding.
+    assert {c.sequence for c in stack.commands} == {plan.command.sequence}
+    assert len(stack.commands) >= 10 * COMMAND_TIMEOUT / (COMMAND_TIMEOUT / 2)
+
+
+def test_an_arm_pose_is_held_for_ten_watchdog_timeouts_with_the_scene_file_only(launch, client):
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.msg import Plan
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "arm.yaml")
+    patterns = [np.array([False, True, False, False]), np.array([False, False, True, True])]
+    target = forward_kinematics(scene.segments, patterns, np.array([9e3, 7e3]), scene.ogden).tip[:3, 3]
+    stack = start_stack(launch, client, PoseStamped, "target_pose", "--ros-args", "--params-file",
+                        str(SCENES / "arm.yaml"))
+    msg = PoseStamped()
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+    stack.pub.publish(msg)
+    plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
+    assert plan.status == Plan.OK, plan.message
+    reached(stack)
+    assert_held(stack, plan, 10 * COMMAND_TIMEOUT)
+
+
+def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
+    from geometry_msgs.msg import Vector3Stamped
+
+    stack = start_stack(launch, client, Vector3Stamped, "target_direction")
+    msg = Vector3Stamped()
+    msg.vector.x, msg.vector.z = 0.5, 0.8
+    stack.pub.publish(msg)
+    reached(stack)
+    # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
+    stack.status.clear()
+    assert "no longer held" in trigger(client, "release")
+    released_at = len(stack.commands)
+    vented = wait_for(lambda: [s for s in list(stack.states) if s.vented], 5 * COMMAND_TIMEOUT,
+                      "the watchdog to vent after release")[0]
+    assert len(stack.commands) == released_at, "a command was sent after release"
+    last_command = max(stamp(c) for c in stack.commands)
+    silence = stamp(vented) - last_command
+    assert COMMAND_TIMEOUT <= silence <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.1, silence
+    assert any("no valid command" in f for f in vented.faults)
+    wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("released")], 5, "released reported")
+    # A new target leaves the vented state and is held again; stop then vents within one period.
+    stack.status.clear()
+    stack.pub.publish(msg)
+    reached(stack)
+    first = len(stack.states)
+    assert trigger(client, "stop").startswith("stopped")
+    vent_command = wait_for(lambda: [c for c in list(stack.commands) if c.vent], 5, "the vent command")[0]
+    vented = wait_for(lambda: [s for s in list(stack.states)[first:] if s.vented], 5, "the driver vented")[0]
+    assert vented.last_sequence == vent_command.sequence
+    assert stamp(vented) - stamp(vent_command) <= PUBLISH_PERIOD + 0.05
+    wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("stopped")], 5, "stopped reported")
+    after = len(stack.commands)
+    import time
+
+    time.sleep(3 * COMMAND_TIMEOUT)
+    assert len(stack.commands) == after, "commands were sent after stop"
+    assert all(s.vented for s in list(stack.states)[-10:])
+
+
+def test_dry_run_and_heartbeat_change_at_run_time_and_bad_values_are_refused(launch, client):
+    from geometry_msgs.msg import Vector3Stamped
+    from jam_interfaces.msg import Plan
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    stack = start_stack(launch, client, Vector3Stamped, "target_direction")
+    setter = client.node.create_client(SetParameters, "planner/set_parameters")
+    wait_for(setter.service_is_ready, 30, "the planner's set_parameters service")
+
+    def set_param(name, value):
+        if isinstance(value, bool):
+            v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        else:
+            v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        future = setter.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
+        wait_for(future.done, 10, f"the answer to setting {name}")
+        return future.result().results[0]
+
+    assert set_param("dry_run", True).successful
+    msg = Vector3Stamped()
+    msg.vector.y, msg.vector.z = 0.6, 0.8
+    stack.pub.publish(msg)
+    plan = wait_for(lambda: stack.plans[:1], 10, "a dry-run Plan")[0]
+    assert plan.status == Plan.OK
+    assert set_param("dry_run", False).successful
+    stack.pub.publish(msg)
+    wait_for(lambda: stack.commands, 10, "a valve_command once dry_run is off again")
+    assert {c.sequence for c in stack.commands} == {stack.plans[-1].command.sequence}   # none from the dry run
+    # The planner knows the driver's 1 s watchdog from valve_state: a 0.9 s heartbeat is refused.
+    refused = set_param("heartbeat_period", 0.9)
+    assert not refused.successful and "command_timeout" in refused.reason
+    assert not set_param("settle_time", -1.0).successful           # out of its range
+    assert set_param("heartbeat_period", 0.2).successful
+
+
+def test_closed_loop_off_reports_the_open_loop_error_instead_of_reached(launch, client):
+    """A leak makes the regulator settle low; without the closed loop that is reported as it is."""
+    from geometry_msgs.msg import PoseStamped
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "arm.yaml")
+    patterns = [np.array([False, False, True, False]), np.array([True, False, False, False])]
+    target = forward_kinematics(scene.segments, patterns, np.array([10e3, 9e3]), scene.ogden).tip[:3, 3]
+    args = ["--ros-args", "--params-file", str(SCENES / "arm.yaml")]
+    launch("jam_controller", "valve_driver", *args, "-p", "sim.fault.leak_channel:=seg0",
+           "-p", "sim.fault.leak_conductance:=1e-9")
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args, "-p", "closed_loop:=false")
+    from std_msgs.msg import String
+
+    status = client.collect(String, "execution_status")
+    pub = client.publisher(PoseStamped, "target_pose")
+    client.wait_for_subscribers(pub)
+    msg = PoseStamped()
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+    pub.publish(msg)
+    done = wait_for(lambda: [m.data for m in list(status) if m.data.startswith(("reached", "held", "failed"))], 20,
+                    "the open-loop outcome")
+    assert done[0].startswith("held open loop: predicted error"), done
+    error_mm = float(done[0].split("predicted error ")[1].split(" ")[0])
+    assert error_mm > 1.0        # the position_tolerance: this is not reached
