@@ -124,7 +124,7 @@ def test_the_judgement_uses_filtered_pressures():
 
 
 def test_the_reported_error_carries_its_noise_uncertainty():
-    tracker = tracker_for(tolerance=1e-3, filter_time=0.05)
+    tracker = tracker_for(tolerance=1e-3, filter_time=0.05, hold_filter_time=0.05)
     board = ToyBoard(tracker, noise=100.0, seed=1)
     board.run(3.0)
     reached = [u for u in board.updates if u.report.startswith("reached")]
@@ -248,8 +248,10 @@ def test_a_plan_without_pose_is_held_once_acknowledged():
 
 
 def test_no_trim_in_30_s_of_holding_with_noise_and_no_leak():
-    tracker = tracker_for(tolerance=1e-3, filter_time=0.05)
-    board = ToyBoard(tracker, offset=0.0, noise=20.0, seed=5)
+    """Sensor noise of 300 Pa is 0.3 mm of raw tip noise here: the hold filter and the hysteresis
+    band (0.5 mm for 0.3 s) keep it from ever trimming."""
+    tracker = tracker_for(tolerance=1e-3)
+    board = ToyBoard(tracker, offset=0.0, noise=300.0, seed=5)
     board.run(1.0)
     assert tracker.phase == Phase.HOLDING
     board.run(30.0)
@@ -269,13 +271,14 @@ def test_a_leak_during_the_hold_is_trimmed_and_reported():
     report = [r for r in board.reports() if r.startswith("holding: trim")]
     assert len(report) == 1 and "/min" in report[0]
     offset = float(re.search(r"seg0 ([+-][0-9]+) Pa", report[0]).group(1))
-    assert 700.0 < offset < 900.0
-    assert abs(board.setpoint["seg0"] - 10.8e3) < 30.0
+    # The trim fires 0.3 s after the filtered pose left the band (hold filter: 0.2 s): most of the way.
+    assert 600.0 < offset < 900.0
+    assert abs(board.setpoint["seg0"] - 10.8e3) < 200.0           # within 0.2 mm, in the 0.5 mm band
 
 
 def test_a_brief_excursion_out_of_the_band_is_not_trimmed():
     """Hysteresis: out of the band for less than settle_time does not trim."""
-    tracker = tracker_for(tolerance=1e-3, settle_time=0.3, filter_time=0.01)
+    tracker = tracker_for(tolerance=1e-3, settle_time=0.3, filter_time=0.01, hold_filter_time=0.01)
     board = ToyBoard(tracker, offset=lambda t: 800.0 if 2.0 <= t < 2.15 else 0.0)
     board.run(5.0)
     assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 0

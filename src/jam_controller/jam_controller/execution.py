@@ -32,6 +32,7 @@ import numpy as np
 __all__ = ["ExecutionConfig", "ExecutionTracker", "Phase", "TrackerUpdate", "heartbeat_problem"]
 
 _SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
+_NOISE_ALPHA = 0.02        # 1: smoothing of the noise-variance estimate (about 50 samples)
 
 
 class Phase(enum.Enum):
@@ -57,7 +58,8 @@ class ExecutionConfig:
     heartbeat_period: float = 1.0 / 3.0    # s: resend the current command this often
     closed_loop: bool = True               # trim; False: send the plan once and report what it gives
     hold_band: float = 0.5                 # 1: while holding, trim when the error exceeds this x tolerance
-    filter_time: float = 0.05              # s: time constant of the measured-pressure filter
+    filter_time: float = 0.05              # s: time constant of the measured-pressure filter while settling
+    hold_filter_time: float = 0.2          # s: the same while holding (drift is slow; noise must not trim)
 
 
 def heartbeat_problem(heartbeat_period: float, command_timeout: float | None) -> str | None:
@@ -97,25 +99,32 @@ class TrackerUpdate:
 
 @dataclass
 class _Filter:
-    """Exponential smoothing of one measured pressure, with the raw noise's variance alongside."""
+    """Exponential smoothing of one measured pressure, with the sensor noise's variance alongside.
+
+    The noise is estimated from consecutive raw samples (var(x_k - x_{k-1}) = 2 sigma^2 for white
+    noise), and only once the pressure has settled: a rising pressure is not noise.
+    """
 
     value: float
-    variance: float = 0.0   # Pa^2, of the raw measurement around the smoothed value
+    last_raw: float = math.nan
+    noise_variance: float = math.nan   # Pa^2, of one raw sample
     samples: int = 1
 
-    def add(self, x: float, alpha: float) -> None:
+    def add(self, x: float, alpha: float, settled: bool) -> None:
         # The plain mean until there are 1/alpha samples: an exponential filter started at its first
         # (noisy) sample would carry that sample's noise for several time constants.
         self.samples += 1
-        alpha = max(alpha, 1.0 / self.samples)
-        d = x - self.value
-        self.value += alpha * d
-        # West's incremental form of an exponentially weighted variance.
-        self.variance = (1.0 - alpha) * (self.variance + alpha * d * d)
+        self.value += max(alpha, 1.0 / self.samples) * (x - self.value)
+        if settled and math.isfinite(self.last_raw):
+            half_square = 0.5 * (x - self.last_raw) ** 2
+            self.noise_variance = half_square if math.isnan(self.noise_variance) else \
+                self.noise_variance + _NOISE_ALPHA * (half_square - self.noise_variance)
+        self.last_raw = x
 
     def std_of_value(self, alpha: float) -> float:
-        """Std of the smoothed value: raw std x sqrt(alpha / (2 - alpha)) for white noise."""
-        return math.sqrt(max(self.variance, 0.0) * alpha / (2.0 - alpha))
+        """Std of the smoothed value: noise std x sqrt(alpha / (2 - alpha)) for white noise."""
+        variance = 0.0 if math.isnan(self.noise_variance) else self.noise_variance
+        return math.sqrt(variance * alpha / (2.0 - alpha))
 
 
 Predict = Callable[[Mapping[str, float]], np.ndarray]
@@ -306,14 +315,16 @@ class ExecutionTracker:
     def _smooth(self, now: float, measured: Mapping[str, float]) -> float:
         """Filter the measured chamber pressures (sensor noise); returns the smoothing factor used."""
         dt = 0.01 if self._last_state is None else max(now - self._last_state, 0.0)
-        alpha = 1.0 - math.exp(-max(dt, 1e-4) / self.config.filter_time) if self.config.filter_time > 0 else 1.0
+        tau = self.config.hold_filter_time if self.phase == Phase.HOLDING else self.config.filter_time
+        alpha = 1.0 - math.exp(-max(dt, 1e-4) / tau) if tau > 0 else 1.0
+        settled = now - self._changed >= self.config.settle_time
         for name in self.planned_pressures:
             if name in measured:
                 value = float(measured[name])
                 if name not in self._filters:
-                    self._filters[name] = _Filter(value)
+                    self._filters[name] = _Filter(value, last_raw=value)
                 else:
-                    self._filters[name].add(value, alpha)
+                    self._filters[name].add(value, alpha, settled)
         return alpha
 
     def _error(self, predict: Predict, pressures: Mapping[str, float]) -> float:
