@@ -460,16 +460,66 @@ def test_direction_property_finite_bounded_honest(omni, v, nominal):
 
 def test_nominal_pressure_ties_prefer_the_tightest_taut_pair():
     """At 67.5 deg both {f1, f2} (half-angle 22.5 deg) and {f0, f3} (67.5 deg) bend that way with
-    two fibers; the tighter pair is chosen."""
-    import math
-
-    import numpy as np
-
-    from jam_controller.solver import ChainSolver
-    from jam_model import SegmentParams
-
-    seg = SegmentParams(name="seg0", fiber_angles=tuple(j * math.pi / 4 for j in range(8)))
-    solver = ChainSolver([seg], pressure_max=15e3, nominal_pressure=10e3)
+    two fibers; the tighter pair is chosen, although the wider one bends more at that pressure
+    (so the rule is not "bend the most")."""
+    solver = ChainSolver(OMNI, OG, PMAX, nominal_pressure=10e3)
     phi = math.radians(67.5)
     result = solver.solve_direction([math.cos(phi), math.sin(phi), 0.0], use_nominal_pressure=True)
     assert np.flatnonzero(result.patterns[0]).tolist() == [1, 2]
+    assert result.pressures[0] == 10e3
+    tight = float(forward_kinematics(OMNI, [pat(8, 1, 2)], [10e3], OG).bend_angle[-1])
+    wide = float(forward_kinematics(OMNI, [pat(8, 0, 3)], [10e3], OG).bend_angle[-1])
+    assert wide > tight > 0.0
+    g_tight, g_wide = pattern_geometry(EIGHT, pat(8, 1, 2)), pattern_geometry(EIGHT, pat(8, 0, 3))
+    assert circ(g_tight.direction, g_wide.direction) < 1e-9 and g_tight.half_angle < g_wide.half_angle
+
+
+# ----------------------------------------------------------------------------- bad arguments
+# Bad budgets and grid sizes are the caller's mistake, not the solver's: an INVALID result with
+# the reason, never an exception (the node must not die on a request).
+BAD_BUDGETS = [
+    {"max_time": "0.05"}, {"max_time": True}, {"max_time": [0.05]}, {"max_time": math.nan},
+    {"max_time": 0.0}, {"max_time": -1.0}, {"max_time": complex(1, 0)},
+    {"max_candidates": 0}, {"max_candidates": 2.5}, {"max_candidates": "3"}, {"max_candidates": True},
+    {"max_candidates": -4},
+    {"grid_points": 0}, {"grid_points": 1}, {"grid_points": 2.5}, {"grid_points": "16"},
+    {"grid_points": True}, {"grid_points": -3},
+]
+
+
+def assert_invalid_with_reason(r, word):
+    assert r.status == Status.INVALID
+    assert word in r.message
+    assert not any(p.any() for p in r.patterns) and np.all(r.pressures == 0.0)
+    assert r.position_error == math.inf and r.orientation_error == math.inf
+
+
+@pytest.mark.parametrize("kwargs", BAD_BUDGETS, ids=lambda k: f"{next(iter(k))}={next(iter(k.values()))!r}")
+def test_pose_bad_budget_or_grid_is_invalid_not_an_exception(arm, kwargs):
+    r = arm.solve_pose([0.02, 0.01, 0.17], **kwargs)
+    assert_invalid_with_reason(r, next(iter(kwargs)))
+
+
+@pytest.mark.parametrize("grid", [0, 1, 2.5, "16", True, -3, [16]])
+def test_solve_pressures_bad_grid_is_invalid_not_an_exception(arm, grid):
+    pats = [pat(4, 0), pat(4, 1, 2)]
+    r = arm.solve_pressures(pats, [0.02, 0.01, 0.17], grid_points=grid)
+    assert_invalid_with_reason(r, "grid_points")
+
+
+@pytest.mark.parametrize("bad", [[math.nan, 0.0], [1e3], "x", [0.0, -1.0, 2.0]])
+def test_solve_pressures_bad_initial_pressures_is_invalid(arm, bad):
+    r = arm.solve_pressures([pat(4, 0), pat(4, 1, 2)], [0.02, 0.01, 0.17], initial_pressures=bad)
+    assert_invalid_with_reason(r, "initial_pressures")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(value=st.one_of(st.none(), st.booleans(), st.integers(-5, 40), st.floats(allow_nan=True, allow_infinity=True),
+                       st.text(max_size=4), st.lists(st.floats(-1, 1), max_size=3)),
+       name=st.sampled_from(["max_time", "max_candidates", "grid_points"]))
+def test_pose_any_budget_value_gives_a_plan_or_invalid_never_raises(arm, value, name):
+    r = arm.solve_pose([0.02, 0.01, 0.17], **{name: value})
+    if r.status == Status.INVALID:
+        assert name in r.message
+    else:
+        check_plan(arm, r, ARM)

@@ -483,19 +483,30 @@ def _parse_pose(position, orientation, orientation_weight, base):
     return _PoseTarget(Rb.T @ (p - tb), R, w if R is not None else 0.0), None
 
 
+def _is_real(value) -> bool:
+    """A real number (int, float, numpy scalar), not a bool nor a string that looks like one."""
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (numbers.Real, np.floating, np.integer))
+
+
+def _is_integer(value) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (numbers.Integral, np.integer))
+
+
 def _check_budget(max_time, max_candidates):
+    """Reason why a pose budget is refused, or None (max_time in s, max_candidates a count)."""
     if max_time is not None:
-        try:
-            mt = float(max_time)
-        except (TypeError, ValueError):
+        if not _is_real(max_time) or not float(max_time) > 0.0:
             return f"max_time must be None or a number of seconds > 0, got {max_time!r}"
-        if not (mt > 0.0) or math.isnan(mt):
-            return f"max_time must be None or > 0 s, got {max_time!r}"
     if max_candidates is not None:
-        if isinstance(max_candidates, (bool, np.bool_)) or not isinstance(max_candidates, (numbers.Integral,
-                                                                                             np.integer)) \
-                or int(max_candidates) < 1:
+        if not _is_integer(max_candidates) or int(max_candidates) < 1:
             return f"max_candidates must be None or an integer >= 1, got {max_candidates!r}"
+    return None
+
+
+def _check_grid_points(grid_points):
+    """Reason why a coarse grid size (points per segment) is refused, or None."""
+    if not _is_integer(grid_points) or int(grid_points) < 2:
+        return f"grid_points must be an integer >= 2, got {grid_points!r}"
     return None
 
 
@@ -559,9 +570,9 @@ class ChainSolver:
             raise ModelError(f"nominal_pressure must be in [0, pressure_max = {self.pressure_max:.6g}] Pa, "
                              f"got {nominal!r}")
         self.nominal_pressure = nominal
-        if isinstance(grid_points, bool) or not isinstance(grid_points, (numbers.Integral, np.integer)) \
-                or int(grid_points) < 2:
-            raise ModelError(f"grid_points must be an integer >= 2, got {grid_points!r}")
+        why = _check_grid_points(grid_points)
+        if why:
+            raise ModelError(why)
         self.grid_points = int(grid_points)
         self._first_batch = 10 ** 6       # first polish round size (all that the bound keeps)
         self._seg = [_SegmentModel(i, s, ogden, self.pressure_max, nominal) for i, s in enumerate(self.segments)]
@@ -726,8 +737,11 @@ class ChainSolver:
             if rho <= 1e-12:
                 return None, 1.0, 1, False, v, 0.0
             d = _circ_dist(phi, m.direction[b])
-            # nearest direction, then fewest fibers, then the tightest taut pair (it bends the most
-            # at the nominal pressure, like a single fiber), then candidate order
+            # nearest direction, then fewest fibers, then the tightest taut pair, then candidate
+            # order.  Not because it bends most: with the paper's rule theta = L (lam - 1) /
+            # (r (1 + cos delta)) the widest pair (delta near 90 deg) bends most at a given
+            # pressure.  The tightest is preferred because that rule is least credible for wide
+            # pairs (two taut fibers far apart carry the tension of the whole arc between them).
             order = np.lexsort((np.arange(b.size), np.round(m.half_angle[b], 9), m.n_jammed[b],
                                 d > d.min() + CLASS_TOLERANCE))
             k = int(b[order[0]])
@@ -1036,8 +1050,9 @@ class ChainSolver:
         if why:
             return self._invalid(why, t0)
         G = self.grid_points if grid_points is None else grid_points
-        if isinstance(G, bool) or not isinstance(G, (numbers.Integral, np.integer)) or G < 2:
-            return self._invalid(f"grid_points must be an integer >= 2, got {grid_points!r}", t0)
+        why = _check_grid_points(G)
+        if why:
+            return self._invalid(why, t0)
         G = int(G)
         cap = 4_000_000
         if np.prod([float(m.pose.size * G) for m in self._seg]) > cap:
@@ -1166,7 +1181,11 @@ class ChainSolver:
                 return self._invalid(out, t0)
             ks.append(k)
             clean.append(out)
-        G = self.grid_points if grid_points is None else int(grid_points)
+        G = self.grid_points if grid_points is None else grid_points
+        why = _check_grid_points(G)
+        if why:
+            return self._invalid(why, t0)
+        G = int(G)
         n = self.n_seg
         lam_grids = [np.linspace(1.0, m.lam_max, G) for m in self._seg]
         X = np.stack([a.ravel() for a in np.meshgrid(*lam_grids, indexing="ij")], axis=1)
