@@ -331,11 +331,16 @@ def test_pose_never_worse_than_exhaustive(arm):
     rng = np.random.default_rng(21)
     targets = [fk_tip(ARM, *random_plans(ARM, rng, 1)[0])[:3, 3]]
     targets += [rng.uniform([-0.2, -0.2, -0.05], [0.2, 0.2, 0.25]) for _ in range(3)]
+    assert_never_worse_than_exhaustive(arm, ARM, targets, pressures_per_segment=200)
+
+
+def assert_never_worse_than_exhaustive(solver, segments, targets, pressures_per_segment):
+    """Within 1 % or 0.1 mm of the exhaustive reference search, target by target."""
     for t in targets:
-        r = arm.solve_pose(t)
-        e = exhaustive_pose_search(ARM, OG, PMAX, t, pressures_per_segment=200)
-        check_plan(arm, r, ARM)
-        check_plan(arm, e, ARM)
+        r = solver.solve_pose(t)
+        e = exhaustive_pose_search(segments, OG, PMAX, t, pressures_per_segment=pressures_per_segment)
+        check_plan(solver, r, segments)
+        check_plan(solver, e, segments)
         assert r.position_error <= e.position_error + max(0.01 * e.position_error, 1e-4)
 
 
@@ -523,3 +528,97 @@ def test_pose_any_budget_value_gives_a_plan_or_invalid_never_raises(arm, value, 
         assert name in r.message
     else:
         check_plan(arm, r, ARM)
+
+
+# ----------------------------------------------------------------------------- long chains
+def even(q):
+    return tuple(j * 2 * PI / q for j in range(q))
+
+
+def chain_of(n, q, length=0.1):
+    return [SegmentParams(name=f"c{i}", fiber_angles=even(q), length=length) for i in range(n)]
+
+
+@pytest.fixture(scope="module")
+def trunk():
+    """Three segments of four fibers: short enough for the exhaustive reference on a coarse grid."""
+    segs = chain_of(3, 4, length=0.08)
+    return segs, ChainSolver(segs, OG, PMAX)
+
+
+@pytest.mark.parametrize("n,q", [(3, 8), (4, 4), (2, 16), (4, 8)])
+def test_long_chains_are_solved_not_refused_and_reach_known_plans(n, q):
+    segs = chain_of(n, q)
+    solver = ChainSolver(segs, OG, PMAX)
+    rng = np.random.default_rng(100 + 10 * n + q)
+    for pats, P in random_plans(segs, rng, 4):
+        target = fk_tip(segs, pats, P)[:3, 3]
+        r = solver.solve_pose(target)
+        tip = check_plan(solver, r, segs)
+        assert r.status == Status.OK, r.message
+        assert r.stats["method"] == "split"
+        assert float(np.linalg.norm(tip[:3, 3] - target)) <= 1e-6
+        assert r.position_error == pytest.approx(float(np.linalg.norm(tip[:3, 3] - target)), abs=1e-12)
+
+
+def test_split_search_never_worse_than_exhaustive_on_three_segments(trunk):
+    segs, solver = trunk
+    rng = np.random.default_rng(31)
+    targets = [fk_tip(segs, *random_plans(segs, rng, 1)[0])[:3, 3]]
+    targets += [rng.uniform([-0.2, -0.2, -0.05], [0.2, 0.2, 0.3]) for _ in range(2)] + [np.array([0.0, 0.5, 0.1])]
+    assert_never_worse_than_exhaustive(solver, segs, targets, pressures_per_segment=12)
+
+
+def test_split_and_bound_search_agree_on_three_segments(trunk):
+    """The bound search (a proof up to its Lipschitz margin) on a small grid against the split search."""
+    segs, solver = trunk
+    rng = np.random.default_rng(32)
+    for t in [rng.uniform([-0.15, -0.15, 0.0], [0.15, 0.15, 0.25]) for _ in range(3)]:
+        s = solver.solve_pose(t, method="split")
+        b = solver.solve_pose(t, method="bound", grid_points=6)
+        assert s.stats["method"] == "split" and b.stats["method"] == "bound"
+        assert s.position_error <= b.position_error + max(0.01 * b.position_error, 1e-4)
+
+
+def test_split_search_with_orientation_recovers_plan(trunk):
+    segs, solver = trunk
+    rng = np.random.default_rng(33)
+    for pats, P in random_plans(segs, rng, 3):
+        T = fk_tip(segs, pats, P)
+        r = solver.solve_pose(T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(), orientation_weight=0.05)
+        tip = check_plan(solver, r, segs)
+        assert np.linalg.norm(tip[:3, 3] - T[:3, 3]) <= 1e-4
+        assert Rotation.from_matrix(T[:3, :3].T @ tip[:3, :3]).magnitude() <= 1e-3
+
+
+def test_split_search_budgets_bound_the_work_and_are_reported(trunk):
+    segs, solver = trunk
+    t = np.array([0.0, 0.5, 0.1])                  # unreachable: every round is tried
+    full = solver.solve_pose(t)
+    r = solver.solve_pose(t, max_candidates=1)
+    check_plan(solver, r, segs)
+    assert r.candidates == 1 and r.stats["polished"] == 1
+    assert r.stats["budget_exhausted"] and "max_candidates" in r.message
+    assert full.position_error <= r.position_error + 1e-12
+    r = solver.solve_pose(t, max_time=1e-6)
+    check_plan(solver, r, segs)
+    assert r.candidates >= 1 and r.stats["budget_exhausted"] and "max_time" in r.message
+
+
+def test_pose_method_is_checked(arm, trunk):
+    assert_invalid_with_reason(arm.solve_pose([0.02, 0.01, 0.17], method="fast"), "method")
+    assert_invalid_with_reason(arm.solve_pose([0.02, 0.01, 0.17], method=None), "method")
+    segs, solver = trunk
+    assert_invalid_with_reason(solver.solve_pose([0.02, 0.01, 0.17], method="bound", grid_points=40), "grid_points")
+    assert arm.solve_pose([0.02, 0.01, 0.17]).stats["method"] == "bound"
+    assert arm.solve_pose([0.02, 0.01, 0.17], method="split").status != Status.INVALID
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(x=st.floats(-0.3, 0.3), y=st.floats(-0.3, 0.3), z=st.floats(-0.15, 0.35))
+def test_split_search_property_finite_bounded_honest(trunk, x, y, z):
+    segs, solver = trunk
+    r = solver.solve_pose([x, y, z])
+    assert r.status != Status.INVALID
+    tip = check_plan(solver, r, segs)
+    assert r.position_error == pytest.approx(float(np.linalg.norm(tip[:3, 3] - [x, y, z])), abs=1e-9)
