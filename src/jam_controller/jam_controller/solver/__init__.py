@@ -29,10 +29,10 @@ from ..plan_status import Status
 from .candidates import CLASS_TOLERANCE, Candidate, segment_candidates
 from .chain import POSE_METHODS, ChainSolver
 from .checks import MAX_FIBERS
-from .reference import exhaustive_pose_search
+from .reference import exhaustive_pose_search, multistart_pose_search
 from .result import TIE_TOLERANCE, PlanResult
 from .rotations import quaternion_to_matrix
 
 __all__ = ["Status", "PlanResult", "Candidate", "ChainSolver", "exhaustive_pose_search",
            "segment_candidates", "quaternion_to_matrix", "CLASS_TOLERANCE", "TIE_TOLERANCE", "MAX_FIBERS",
-           "POSE_METHODS"]
+           "POSE_METHODS", "multistart_pose_search"]

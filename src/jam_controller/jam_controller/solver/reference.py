@@ -156,3 +156,38 @@ def exhaustive_pose_search(segments, ogden, pressure_max, position, orientation=
            f"{', polished' if polish else ''}: position error {pe * 1e3:.4g} mm")
     return PlanResult(status, pats, pressures, tip, pe, oe, time.perf_counter() - t0, len(combos), msg,
                       stats={"cost": cost, "grid_cost": float(combo_cost.min())})
+
+
+def multistart_pose_search(solver, position, orientation=None, orientation_weight=0.0, starts=2048, seed=0,
+                           max_iter=60) -> PlanResult:
+    """Long reference search for chains too long for :func:`exhaustive_pose_search`: ``starts``
+    seeded random starts (a candidate combination drawn uniformly per segment, stretches
+    uniform on the stable branch) plus the corners of the stretch box for the straight chain,
+    all polished by the solver's batched Newton method (``max_iter`` iterations), then the
+    solver's choice rule and ``forward_kinematics`` for the reported errors.  Independent of
+    the solver's start selection (bound or split), not of its model tables.
+    """
+    from .bound_search import Polished
+    from .newton import bounded_newton
+
+    t0 = time.perf_counter()
+    tgt, why = parse_pose(position, orientation, orientation_weight, solver.base)
+    if why:
+        return solver.invalid(why)
+    rng = np.random.default_rng(seed)
+    tables = solver.tables
+    n = len(tables)
+    cidx = np.stack([m.pose[rng.integers(0, m.pose.size, starts)] for m in tables], axis=1)
+    x0 = np.stack([rng.uniform(1.0, m.lam_max, starts) for m in tables], axis=1)
+    cidx[0], x0[0] = [m.extend for m in tables], [1.0] * n
+    cidx[1], x0[1] = [m.extend for m in tables], [m.lam_max for m in tables]
+    xs, cs = [], []
+    for a in range(0, starts, 512):
+        x, c, _ = bounded_newton(tables, cidx[a:a + 512], x0[a:a + 512], tgt, max_iter=max_iter)
+        xs.append(x)
+        cs.append(c)
+    njam = sum(m.n_jammed[cidx[:, i]] for i, m in enumerate(tables))
+    found = Polished(cidx, np.concatenate(xs), np.concatenate(cs), njam,
+                     {"method": "multistart", "summary": f"multi-start reference: {starts} random starts polished",
+                      "starts": starts, "lower_bound": 0.0}, "")
+    return solver._choose(tgt, found, t0)
