@@ -331,11 +331,16 @@ def test_pose_never_worse_than_exhaustive(arm):
     rng = np.random.default_rng(21)
     targets = [fk_tip(ARM, *random_plans(ARM, rng, 1)[0])[:3, 3]]
     targets += [rng.uniform([-0.2, -0.2, -0.05], [0.2, 0.2, 0.25]) for _ in range(3)]
+    assert_never_worse_than_exhaustive(arm, ARM, targets, pressures_per_segment=200)
+
+
+def assert_never_worse_than_exhaustive(solver, segments, targets, pressures_per_segment):
+    """Within 1 % or 0.1 mm of the exhaustive reference search, target by target."""
     for t in targets:
-        r = arm.solve_pose(t)
-        e = exhaustive_pose_search(ARM, OG, PMAX, t, pressures_per_segment=200)
-        check_plan(arm, r, ARM)
-        check_plan(arm, e, ARM)
+        r = solver.solve_pose(t)
+        e = exhaustive_pose_search(segments, OG, PMAX, t, pressures_per_segment=pressures_per_segment)
+        check_plan(solver, r, segments)
+        check_plan(solver, e, segments)
         assert r.position_error <= e.position_error + max(0.01 * e.position_error, 1e-4)
 
 
@@ -460,16 +465,160 @@ def test_direction_property_finite_bounded_honest(omni, v, nominal):
 
 def test_nominal_pressure_ties_prefer_the_tightest_taut_pair():
     """At 67.5 deg both {f1, f2} (half-angle 22.5 deg) and {f0, f3} (67.5 deg) bend that way with
-    two fibers; the tighter pair is chosen."""
-    import math
-
-    import numpy as np
-
-    from jam_controller.solver import ChainSolver
-    from jam_model import SegmentParams
-
-    seg = SegmentParams(name="seg0", fiber_angles=tuple(j * math.pi / 4 for j in range(8)))
-    solver = ChainSolver([seg], pressure_max=15e3, nominal_pressure=10e3)
+    two fibers; the tighter pair is chosen, although the wider one bends more at that pressure
+    (so the rule is not "bend the most")."""
+    solver = ChainSolver(OMNI, OG, PMAX, nominal_pressure=10e3)
     phi = math.radians(67.5)
     result = solver.solve_direction([math.cos(phi), math.sin(phi), 0.0], use_nominal_pressure=True)
     assert np.flatnonzero(result.patterns[0]).tolist() == [1, 2]
+    assert result.pressures[0] == 10e3
+    tight = float(forward_kinematics(OMNI, [pat(8, 1, 2)], [10e3], OG).bend_angle[-1])
+    wide = float(forward_kinematics(OMNI, [pat(8, 0, 3)], [10e3], OG).bend_angle[-1])
+    assert wide > tight > 0.0
+    g_tight, g_wide = pattern_geometry(EIGHT, pat(8, 1, 2)), pattern_geometry(EIGHT, pat(8, 0, 3))
+    assert circ(g_tight.direction, g_wide.direction) < 1e-9 and g_tight.half_angle < g_wide.half_angle
+
+
+# ----------------------------------------------------------------------------- bad arguments
+# Bad budgets and grid sizes are the caller's mistake, not the solver's: an INVALID result with
+# the reason, never an exception (the node must not die on a request).
+BAD_BUDGETS = [
+    {"max_time": "0.05"}, {"max_time": True}, {"max_time": [0.05]}, {"max_time": math.nan},
+    {"max_time": 0.0}, {"max_time": -1.0}, {"max_time": complex(1, 0)},
+    {"max_candidates": 0}, {"max_candidates": 2.5}, {"max_candidates": "3"}, {"max_candidates": True},
+    {"max_candidates": -4},
+    {"grid_points": 0}, {"grid_points": 1}, {"grid_points": 2.5}, {"grid_points": "16"},
+    {"grid_points": True}, {"grid_points": -3},
+]
+
+
+def assert_invalid_with_reason(r, word):
+    assert r.status == Status.INVALID
+    assert word in r.message
+    assert not any(p.any() for p in r.patterns) and np.all(r.pressures == 0.0)
+    assert r.position_error == math.inf and r.orientation_error == math.inf
+
+
+@pytest.mark.parametrize("kwargs", BAD_BUDGETS, ids=lambda k: f"{next(iter(k))}={next(iter(k.values()))!r}")
+def test_pose_bad_budget_or_grid_is_invalid_not_an_exception(arm, kwargs):
+    r = arm.solve_pose([0.02, 0.01, 0.17], **kwargs)
+    assert_invalid_with_reason(r, next(iter(kwargs)))
+
+
+@pytest.mark.parametrize("grid", [0, 1, 2.5, "16", True, -3, [16]])
+def test_solve_pressures_bad_grid_is_invalid_not_an_exception(arm, grid):
+    pats = [pat(4, 0), pat(4, 1, 2)]
+    r = arm.solve_pressures(pats, [0.02, 0.01, 0.17], grid_points=grid)
+    assert_invalid_with_reason(r, "grid_points")
+
+
+@pytest.mark.parametrize("bad", [[math.nan, 0.0], [1e3], "x", [0.0, -1.0, 2.0]])
+def test_solve_pressures_bad_initial_pressures_is_invalid(arm, bad):
+    r = arm.solve_pressures([pat(4, 0), pat(4, 1, 2)], [0.02, 0.01, 0.17], initial_pressures=bad)
+    assert_invalid_with_reason(r, "initial_pressures")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(value=st.one_of(st.none(), st.booleans(), st.integers(-5, 40), st.floats(allow_nan=True, allow_infinity=True),
+                       st.text(max_size=4), st.lists(st.floats(-1, 1), max_size=3)),
+       name=st.sampled_from(["max_time", "max_candidates", "grid_points"]))
+def test_pose_any_budget_value_gives_a_plan_or_invalid_never_raises(arm, value, name):
+    r = arm.solve_pose([0.02, 0.01, 0.17], **{name: value})
+    if r.status == Status.INVALID:
+        assert name in r.message
+    else:
+        check_plan(arm, r, ARM)
+
+
+# ----------------------------------------------------------------------------- long chains
+def even(q):
+    return tuple(j * 2 * PI / q for j in range(q))
+
+
+def chain_of(n, q, length=0.1):
+    return [SegmentParams(name=f"c{i}", fiber_angles=even(q), length=length) for i in range(n)]
+
+
+@pytest.fixture(scope="module")
+def trunk():
+    """Three segments of four fibers: short enough for the exhaustive reference on a coarse grid."""
+    segs = chain_of(3, 4, length=0.08)
+    return segs, ChainSolver(segs, OG, PMAX)
+
+
+@pytest.mark.parametrize("n,q", [(3, 8), (4, 4), (2, 16), (4, 8)])
+def test_long_chains_are_solved_not_refused_and_reach_known_plans(n, q):
+    segs = chain_of(n, q)
+    solver = ChainSolver(segs, OG, PMAX)
+    rng = np.random.default_rng(100 + 10 * n + q)
+    for pats, P in random_plans(segs, rng, 4):
+        target = fk_tip(segs, pats, P)[:3, 3]
+        r = solver.solve_pose(target)
+        tip = check_plan(solver, r, segs)
+        assert r.status == Status.OK, r.message
+        assert r.stats["method"] == "split"
+        assert float(np.linalg.norm(tip[:3, 3] - target)) <= 1e-6
+        assert r.position_error == pytest.approx(float(np.linalg.norm(tip[:3, 3] - target)), abs=1e-12)
+
+
+def test_split_search_never_worse_than_exhaustive_on_three_segments(trunk):
+    segs, solver = trunk
+    rng = np.random.default_rng(31)
+    targets = [fk_tip(segs, *random_plans(segs, rng, 1)[0])[:3, 3]]
+    targets += [rng.uniform([-0.2, -0.2, -0.05], [0.2, 0.2, 0.3]) for _ in range(2)] + [np.array([0.0, 0.5, 0.1])]
+    assert_never_worse_than_exhaustive(solver, segs, targets, pressures_per_segment=12)
+
+
+def test_split_and_bound_search_agree_on_three_segments(trunk):
+    """The bound search (a proof up to its Lipschitz margin) on a small grid against the split search."""
+    segs, solver = trunk
+    rng = np.random.default_rng(32)
+    for t in [rng.uniform([-0.15, -0.15, 0.0], [0.15, 0.15, 0.25]) for _ in range(3)]:
+        s = solver.solve_pose(t, method="split")
+        b = solver.solve_pose(t, method="bound", grid_points=6)
+        assert s.stats["method"] == "split" and b.stats["method"] == "bound"
+        assert s.position_error <= b.position_error + max(0.01 * b.position_error, 1e-4)
+
+
+def test_split_search_with_orientation_recovers_plan(trunk):
+    segs, solver = trunk
+    rng = np.random.default_rng(33)
+    for pats, P in random_plans(segs, rng, 3):
+        T = fk_tip(segs, pats, P)
+        r = solver.solve_pose(T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat(), orientation_weight=0.05)
+        tip = check_plan(solver, r, segs)
+        assert np.linalg.norm(tip[:3, 3] - T[:3, 3]) <= 1e-4
+        assert Rotation.from_matrix(T[:3, :3].T @ tip[:3, :3]).magnitude() <= 1e-3
+
+
+def test_split_search_budgets_bound_the_work_and_are_reported(trunk):
+    segs, solver = trunk
+    t = np.array([0.0, 0.5, 0.1])                  # unreachable: every round is tried
+    full = solver.solve_pose(t)
+    r = solver.solve_pose(t, max_candidates=1)
+    check_plan(solver, r, segs)
+    assert r.candidates == 1 and r.stats["polished"] == 1
+    assert r.stats["budget_exhausted"] and "max_candidates" in r.message
+    assert full.position_error <= r.position_error + 1e-12
+    r = solver.solve_pose(t, max_time=1e-6)
+    check_plan(solver, r, segs)
+    assert r.candidates >= 1 and r.stats["budget_exhausted"] and "max_time" in r.message
+
+
+def test_pose_method_is_checked(arm, trunk):
+    assert_invalid_with_reason(arm.solve_pose([0.02, 0.01, 0.17], method="fast"), "method")
+    assert_invalid_with_reason(arm.solve_pose([0.02, 0.01, 0.17], method=None), "method")
+    segs, solver = trunk
+    assert_invalid_with_reason(solver.solve_pose([0.02, 0.01, 0.17], method="bound", grid_points=40), "grid_points")
+    assert arm.solve_pose([0.02, 0.01, 0.17]).stats["method"] == "bound"
+    assert arm.solve_pose([0.02, 0.01, 0.17], method="split").status != Status.INVALID
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(x=st.floats(-0.3, 0.3), y=st.floats(-0.3, 0.3), z=st.floats(-0.15, 0.35))
+def test_split_search_property_finite_bounded_honest(trunk, x, y, z):
+    segs, solver = trunk
+    r = solver.solve_pose([x, y, z])
+    assert r.status != Status.INVALID
+    tip = check_plan(solver, r, segs)
+    assert r.position_error == pytest.approx(float(np.linalg.norm(tip[:3, 3] - [x, y, z])), abs=1e-9)
