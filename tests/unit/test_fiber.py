@@ -5,6 +5,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from jam_model import FiberParams, FiberStiffness, ModelError, fiber_force, fiber_stiffness, vacuum_for_stiffness
 from jam_model.fiber import _eq10, _eq10_printed, _eq12, jammed_stiffness
@@ -299,3 +300,21 @@ def test_vacuum_for_stiffness_refuses_unreachable_targets_with_range():
     assert vacuum_for_stiffness(P, k1, n_fibrils=1) == 0.0
     with pytest.raises(ModelError):
         vacuum_for_stiffness(P, math.nan)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(min_value=1e-13, max_value=1e-3))
+def test_eq6_thickness_keeps_its_digits_next_to_E(gap):
+    # t = t0 (E - dp)/E in exact rational arithmetic from the float inputs: near dp = E the
+    # printed form t0 (1 - dp/E) rounds dp/E first and loses ~|log10(gap)| digits.
+    dp = P.E * (1.0 - gap)
+    exact = Fraction(P.t0) * (Fraction(P.E) - Fraction(dp)) / Fraction(P.E)
+    got = fiber_stiffness(P, vacuum_pa=dp).thickness
+    assert abs(Fraction(got) - exact) <= Fraction(4, 10 ** 16) * exact
+
+
+def test_eq6_thickness_at_one_part_in_a_billion_below_E():
+    dp = P.E * (1 - 1e-9)
+    exact = Fraction(P.t0) * (Fraction(P.E) - Fraction(dp)) / Fraction(P.E)
+    rel = abs(Fraction(fiber_stiffness(P, vacuum_pa=dp).thickness) - exact) / exact
+    assert rel < 1e-15

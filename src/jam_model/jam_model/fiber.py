@@ -111,7 +111,7 @@ def _terms(p: FiberParams, gamma: float, dp):
     """k_s, k_m, k_pp, k_ps, k_pm, t for vacuum dp (float or array)."""
     k_s = p.E * p.A_c / (p.L * (1.0 - gamma))
     k_m = p.E * p.A_m / p.L
-    t = p.t0 * (1.0 - dp / p.E)
+    t = p.t0 * ((p.E - dp) / p.E)   # m, eq 6; E - dp is exact near E (Sterbenz), 1 - dp/E is not
     aG = p.alpha * p.G
     k_pp = aG * p.A_pp / (2.0 * t)
     k_ps = aG * p.e * p.A_ps / t
