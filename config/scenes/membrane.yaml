@@ -8,11 +8,13 @@
     components: [membrane]
     frame_id: jam_base
     membrane:
-      radius: 0.05                 # m, sampled disc for display
+      radius: 0.05                 # m, disc radius: the sampled surface and the thin-shell gain
       thickness: 0.002             # m, total bilayer thickness h
-      stretch_per_pressure: 2.0e-06   # 1/Pa: layer stretch = 1 + c P, 1.02 at 10 kPa (documented choice)
+      shear_modulus: 63600.0       # Pa, mu0 = 2 (C10 + C01) of the Note S5 silicone
+      # stretch_per_pressure (1/Pa) unset: the free face stretches by 1 + c P with the thin-shell
+      # estimate c = radius / (6 mu0 thickness) = 6.55e-5 1/Pa (docs/model.md, "Pressure to stretch")
       samples: 15
-    pressure_max: 15000.0          # Pa gauge
-    nominal_pressure: 10000.0      # Pa gauge, used when a shape target gives no magnitude
+    pressure_max: 1400.0           # Pa gauge: 0.9 x the bare sheet's limit point (1.58 kPa), c P <= 0.09
+    nominal_pressure: 500.0        # Pa gauge, used when a shape target gives no magnitude (c P = 0.033)
     vacuum_pressure: -10000.0      # Pa gauge
     jam_threshold: 5000.0          # Pa

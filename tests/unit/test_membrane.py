@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 import jam_model
 from jam_model import ModelError
@@ -178,3 +179,95 @@ def test_package_exports():
         jam_model.no_such_name
     from jam_model.errors import ModelError as E
     assert jam_model.ModelError is E and issubclass(E, ValueError)
+
+
+# --------------------------------------------------------------------------- shapes from patterns
+# Expected values from the physics of the pattern alone: along a direction, a face that no jammed
+# set holds grows by the free stretch; the face that grows alone ends up convex (outside the
+# bend). f0 sets run along x, f1 along y; z points from the bottom face to the top face.
+FACE_SETS = ("top/f0", "top/f1", "bottom/f0", "bottom/f1")
+ALL_PATTERNS = [dict(zip(FACE_SETS, (bool(b >> k & 1) for k in range(4)))) for b in range(16)]
+
+
+def expected_convex_face(jammed, axis):
+    top_free = not jammed[f"top/f{axis}"]
+    bottom_free = not jammed[f"bottom/f{axis}"]
+    return "top" if top_free and not bottom_free else "bottom" if bottom_free and not top_free else None
+
+
+def measured_convex_face(points, axis, tol=1e-9):
+    """From the surface points on the line through the centre along the axis: rim above the centre
+    (z from bottom to top) means the bottom face is outside the bend, i.e. convex."""
+    other = 1 - axis
+    line = points[np.abs(points[:, other]) < 1e-12]
+    centre = line[np.argmin(np.abs(line[:, axis]))][2]
+    rim = line[np.argmax(np.abs(line[:, axis]))][2]
+    if rim - centre > tol:
+        return "bottom"
+    if rim - centre < -tol:
+        return "top"
+    return None
+
+
+@pytest.mark.parametrize("jammed", ALL_PATTERNS, ids=lambda j: "+".join(k for k, v in j.items() if v) or "none")
+def test_the_free_face_is_convex_along_each_direction_it_alone_is_free(jammed):
+    from jam_model.membrane import membrane_shape_for_pattern
+    from jam_model.membrane_patterns import shape_class
+
+    s = membrane_shape_for_pattern(jammed, 1.033, 2e-3, radius=0.05, n=21)
+    assert s.case == shape_class(jammed)
+    for axis in (0, 1):
+        assert measured_convex_face(s.points, axis) == expected_convex_face(jammed, axis), (axis, s.principal_curvatures)
+
+
+@pytest.mark.parametrize("shape, axis_of_cylinder", [("cylinder", 0), ("dome", None), ("saddle", None)])
+def test_the_planners_patterns_give_the_shape_the_paper_describes(shape, axis_of_cylinder):
+    # dome: top jammed both ways, bottom free: bowl whose free bottom face is convex;
+    # cylinder: bottom free along y only: bends along y, straight generators along x (its axis);
+    # saddle: top held along x, bottom held along y: bottom convex along x, top convex along y.
+    from jam_model.membrane import membrane_shape_for_pattern
+    from jam_model.membrane_patterns import pattern_for
+
+    p = membrane_shape_for_pattern(pattern_for(shape), 1.05, 2e-3, radius=0.05, n=21).points
+    faces = [measured_convex_face(p, a) for a in (0, 1)]
+    if shape == "dome":
+        assert faces == ["bottom", "bottom"]
+        assert p[:, 2].max() > 0 and p[:, 2].min() == 0.0      # rim above the centre
+    elif shape == "cylinder":
+        assert faces == [None, "bottom"]
+        line = p[np.abs(p[:, 1] - p[0, 1]) < 1e-12]          # one generator: constant y and z
+        np.testing.assert_allclose(line[:, 2], line[0, 2], atol=1e-15)
+    else:
+        assert faces == ["bottom", "top"]
+
+
+@settings(max_examples=100, deadline=None)
+@given(bits=st.integers(0, 15), lam=st.floats(1.0 + 1e-6, 1.5), h=st.floats(5e-4, 1e-2))
+def test_pattern_curvatures_are_eq_33_of_the_per_direction_stretch_ratio(bits, lam, h):
+    from jam_model.membrane import membrane_shape_for_pattern
+
+    jammed = ALL_PATTERNS[bits]
+    s = membrane_shape_for_pattern(jammed, lam, h, n=5)
+    for axis, k in enumerate(s.principal_curvatures):
+        top = lam if not jammed[f"top/f{axis}"] else 1.0
+        bottom = lam if not jammed[f"bottom/f{axis}"] else 1.0
+        ratio = top / bottom
+        if s.case == "saddle":     # eq 36 magnitude, sign from which face grows along this axis
+            expect = 3 * (lam ** 2 - 1) / (2 * h * (1 + lam ** 2)) * (1 if ratio < 1 else -1)
+        else:
+            expect = closed_forms(ratio, h)[1]
+        assert k == pytest.approx(expect, rel=1e-12, abs=1e-12 / h)
+
+
+def test_thin_shell_gain_from_the_note_s5_silicone():
+    from jam_model.membrane import SHEAR_MODULUS, thin_shell_stretch_gain
+
+    mu0 = 2 * (0.0214e6 + 0.0104e6)            # Pa, Note S5 Mooney-Rivlin
+    assert SHEAR_MODULUS == pytest.approx(mu0, rel=1e-15)
+    a, h = 0.05, 2e-3
+    # Laplace on a hemispherical cap of radius a: N = P a / 2, carried by one layer T = h/2;
+    # equibiaxial incompressible small strain: sigma = 6 mu0 e
+    P = 1.0
+    e = (P * a / 2) / (h / 2) / (6 * mu0)
+    assert thin_shell_stretch_gain(a, h) == pytest.approx(e / P, rel=1e-14)
+    assert thin_shell_stretch_gain(a, h) == pytest.approx(6.55e-5, rel=1e-3)

@@ -14,7 +14,7 @@ from jam_controller.scene_targets import grasp_directions, plan_grasp, plan_shap
 from jam_controller.solver import ChainSolver
 from jam_model import forward_kinematics
 from jam_model.fiber import fiber_stiffness
-from jam_model.membrane import membrane_shape
+from jam_model.membrane import membrane_shape_for_pattern
 from jam_model.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
@@ -89,7 +89,8 @@ def test_shape_plans_give_the_class_and_the_curvature(shape, sign):
     pressure = plan.chambers["membrane"]
     assert 0.0 <= pressure <= MEMBRANE.pressure_max
     case = {"dome": "cap"}.get(shape, shape)
-    s = membrane_shape(case, 1 + MEMBRANE.membrane.stretch_per_pressure * pressure, MEMBRANE.membrane.thickness)
+    s = membrane_shape_for_pattern(plan.fibers, 1 + MEMBRANE.membrane.gain * pressure, MEMBRANE.membrane.thickness)
+    assert s.case == case
     assert np.sign(round(s.gaussian, 9)) == sign
     if target:
         assert max(abs(k) for k in s.principal_curvatures) == pytest.approx(target, rel=1e-6)

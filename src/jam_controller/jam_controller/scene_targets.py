@@ -147,7 +147,7 @@ def plan_shape(scene: Scene, shape: str, magnitude: float | None = None, toleran
     """
     from scipy.optimize import brentq
 
-    from jam_model.membrane import membrane_shape
+    from jam_model.membrane import membrane_shape_for_pattern
     from jam_model.membrane_patterns import TARGET_NAMES, pattern_for
 
     started = time.perf_counter()
@@ -160,8 +160,8 @@ def plan_shape(scene: Scene, shape: str, magnitude: float | None = None, toleran
     fibers = pattern_for(shape)
 
     def curvature_at(pressure: float) -> float:
-        s = membrane_shape(case, 1.0 + spec.stretch_per_pressure * pressure, spec.thickness,
-                           radius=spec.radius, n=3)
+        s = membrane_shape_for_pattern(fibers, spec.free_stretch(pressure), spec.thickness,
+                                       radius=spec.radius, n=3)
         return float(max(abs(s.principal_curvatures[0]), abs(s.principal_curvatures[1])))
 
     p_max = scene.pressure_max

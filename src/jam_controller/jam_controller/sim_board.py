@@ -1,14 +1,19 @@
 """The simulated valve board: :class:`ValveBoard` on ``jam_model.pneumatics``.
 
 Only the channels the scene has are simulated: one chamber per segment (plus the membrane's),
-one vacuum line per fiber. Chamber volumes come from the scene's actuator geometry.
+one vacuum line per fiber. Chamber volumes come from the scene: a segment's chamber is
+pi R^2 s, with the arc length s of the pattern its fibers' valves make and the free stretch of
+the scene's Ogden law (Note S3, eq 28); the membrane's cavity follows the area of its faces
+(``jam_model.pneumatics.volumes``, ``docs/pneumatics.md``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim
+from jam_model.pneumatics.volumes import LinearStretch, MembraneVolume
 from jam_model.scene import MEMBRANE_CHAMBER, Scene
 
 from .valve_board import BoardReading, ValveBoard
@@ -58,11 +63,16 @@ class SimulatedBoard(ValveBoard):
                  leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent"):
         from jam_model.errors import ModelError
 
-        chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length)
+        chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length,
+                                fibers=tuple(f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))),
+                                fiber_angles=tuple(seg.fiber_angles), ogden=scene.ogden,
+                                wall_thickness=seg.wall_thickness)
                     for seg in scene.segments]
         if scene.membrane is not None:
-            chambers.append(ChamberSpec(name=MEMBRANE_CHAMBER, inner_radius=scene.membrane.radius,
-                                        length=scene.membrane.thickness))
+            m = scene.membrane
+            cavity = math.pi * m.radius ** 2 * m.thickness     # m^3: a disc as deep as the bilayer
+            chambers.append(ChamberSpec(name=MEMBRANE_CHAMBER, inner_radius=m.radius, length=m.thickness,
+                                        volume_law=MembraneVolume(LinearStretch(1.0 / m.gain), cavity)))
         fibers = [FiberSpec(name=name) for name in scene.fiber_names]
         config = PneumaticConfig(chambers=tuple(chambers), fibers=tuple(fibers), noise_std=noise_std,
                                  valve_delay=valve_delay, supply_pressure=supply_pressure,

@@ -42,8 +42,13 @@ from scipy.optimize import brentq
 from .errors import ModelError
 from .params import OgdenParams, _check_int, _check_positive, _check_real, _fmt
 
-__all__ = ["MembraneShape", "membrane_shape", "bilayer_beam", "principal_curvatures",
-           "membrane_stretch_from_pressure", "CASES"]
+__all__ = ["MembraneShape", "membrane_shape", "membrane_shape_for_pattern", "bilayer_beam",
+           "principal_curvatures", "membrane_stretch_from_pressure", "thin_shell_stretch_gain",
+           "SHEAR_MODULUS", "CASES"]
+
+#: Pa, small-strain shear modulus mu0 = 2 (C10 + C01) of the Note S5 silicone (Mooney-Rivlin
+#: C10 = 0.0214 MPa, C01 = 0.0104 MPa), the same as the actuator's (docs/model.md).
+SHEAR_MODULUS = 2.0 * (21.4e3 + 10.4e3)
 
 CASES = ("flat", "cylinder", "cap", "saddle")
 
@@ -109,8 +114,11 @@ def _surface(case: str, k1: float, k2: float, xy: np.ndarray) -> np.ndarray:
     x, y = xy[:, 0], xy[:, 1]
     if case == "flat":
         return np.column_stack([x, y, np.zeros_like(x)])
-    if case == "cylinder":       # circle of curvature k1 in the xz-plane, x = arc length
-        half = 0.5 * k1 * x
+    if case == "cylinder":       # circle of the non-zero curvature, arc length along its axis
+        if k1 == 0.0 and k2 != 0.0:   # bends along y (yz-plane), generators along x
+            half = 0.5 * k2 * y
+            return np.column_stack([x, y * _sinc(2 * half), y * half * _sinc(half) ** 2])
+        half = 0.5 * k1 * x           # bends along x (xz-plane), generators along y
         return np.column_stack([x * _sinc(2 * half), y, x * half * _sinc(half) ** 2])
     if case == "cap":            # sphere of curvature k1 = k2, rho = geodesic radius
         rho = np.hypot(x, y)
@@ -120,17 +128,23 @@ def _surface(case: str, k1: float, k2: float, xy: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, 0.5 * (k1 * x * x + k2 * y * y)])
 
 
+def _check_sampling(thickness, radius, n) -> tuple[float, float, int]:
+    """Validated (h m, radius m, n points per side)."""
+    h = _check_positive("thickness", thickness, "m")
+    rad = _check_positive("radius", radius, "m")
+    npts = _check_int("n", n, 2)
+    if npts > 2001:
+        raise ModelError(f"n must be an integer in [2, 2001] (grid points per side), got {npts}")
+    return h, rad, npts
+
+
 def membrane_shape(case: str, stretch: float, thickness: float, radius: float = 0.05, n: int = 21,
                    shape_factor: float | None = None) -> MembraneShape:
     """Natural shape of the membrane for one of CASES (see the module docstring)."""
     if not isinstance(case, str) or case not in CASES:
         raise ModelError(f"case must be one of {CASES}, got {case!r}")
     lam = _check_positive("stretch", stretch)
-    h = _check_positive("thickness", thickness, "m")
-    rad = _check_positive("radius", radius, "m")
-    npts = _check_int("n", n, 2)
-    if npts > 2001:
-        raise ModelError(f"n must be an integer in [2, 2001] (grid points per side), got {npts}")
+    h, rad, npts = _check_sampling(thickness, radius, n)
     Lambda0, k0 = bilayer_beam(lam, h)
     if case == "flat":
         k1 = k2 = 0.0
@@ -157,6 +171,67 @@ def membrane_shape(case: str, stretch: float, thickness: float, radius: float = 
         raise ModelError("membrane surface evaluation produced non-finite points")
     return MembraneShape(case=case, stretch=lam, thickness=h, principal_curvatures=(k1, k2), gaussian=k1 * k2,
                          mean=0.5 * (k1 + k2), points=pts, natural_stretch=Lambda0, natural_curvature=k0)
+
+
+def membrane_shape_for_pattern(jammed, free_stretch: float, thickness: float, radius: float = 0.05, n: int = 21,
+                               shape_factor: float | None = None) -> MembraneShape:
+    """Natural shape of the membrane for a jammed pattern of its four fiber sets.
+
+    ``jammed``: {"top/f0", "top/f1", "bottom/f0", "bottom/f1"} -> bool (f0 along x, f1 along y);
+    ``free_stretch``: the stretch lam of a face where no set holds it (from the pressure).
+    Per principal direction i, lam_tb,i = (1 + e [top free along i]) / (1 + e [bottom free
+    along i]), e = lam - 1 (``membrane_patterns.layer_stretch_ratios``), and
+    k_i = k0(lam_tb,i) of eq 33 (eq 31: b-bar = diag(k0,1, k0,2)), so the face that grows ends
+    up convex along every direction in which it alone is free. The shape class is
+    ``membrane_patterns.shape_class``. The cap may use eq 35 (``shape_factor``). The saddle
+    keeps eq 36's magnitude 3 |lam^2 - 1| / (2 h (1 + lam^2)) (eq 37 with diagonal a and b) and
+    takes each direction's sign from its lam_tb,i. ``stretch`` in the result is the free stretch.
+    """
+    from .membrane_patterns import layer_stretch_ratios, shape_class
+
+    lam = _check_positive("free_stretch", free_stretch)
+    h, rad, npts = _check_sampling(thickness, radius, n)
+    if shape_factor is not None:
+        g = _check_positive("shape_factor", shape_factor)
+    case = shape_class(jammed)
+    ratios = layer_stretch_ratios(jammed, lam)
+    if case == "saddle":
+        a_ii = 0.5 * (1.0 + lam * lam)                                  # eq 36, a = a_ii I
+        b_mag = 3.0 * abs(lam * lam - 1.0) / (4.0 * h)                  # eq 36, |b_ii|
+        curv = [0.0 if r == 1.0 else -math.copysign(b_mag, r - 1.0) / a_ii for r in ratios]   # eq 37
+        beams = [bilayer_beam(r, h) for r in ratios]
+    else:
+        beams = [bilayer_beam(r, h) for r in ratios]
+        curv = [k0 + 0.0 for _, k0 in beams]                             # + 0.0: no -0.0
+        if case == "cap" and shape_factor is not None:
+            curv = [k * g ** 4 / (1.0 + g ** 4) for k in curv]          # eq 35
+    k1, k2 = (float(c) for c in curv)
+    pts = _surface(case, k1, k2, _grid(rad, npts))
+    if not np.isfinite(pts).all():   # pragma: no cover - all forms are bounded
+        raise ModelError("membrane surface evaluation produced non-finite points")
+    main = 0 if abs(beams[0][1]) >= abs(beams[1][1]) else 1
+    return MembraneShape(case=case, stretch=lam, thickness=h, principal_curvatures=(k1, k2), gaussian=k1 * k2,
+                         mean=0.5 * (k1 + k2), points=pts, natural_stretch=beams[main][0],
+                         natural_curvature=beams[main][1] + 0.0)
+
+
+def thin_shell_stretch_gain(radius: float, thickness: float, shear_modulus: float = SHEAR_MODULUS) -> float:
+    """d lam / dP (1/Pa) of a membrane face, from a thin-shell (Laplace) estimate.
+
+    The inflated membrane is taken as the hemispherical cap of Note S4 case 2 over the disc of
+    the given radius a, so its radius of curvature is a and its tension per unit length is
+    N = P a / 2 (Laplace). The growing face, one of the two equal layers (T = h/2, Note S4:
+    m = 1), carries it: sigma = P a / (2 T) = P a / h. Small-strain equibiaxial stretching of
+    the incompressible silicone (nu = 1/2) gives sigma = E/(1 - nu) e = 6 mu0 e. Hence
+    e = P a / (6 mu0 h) and c = a / (6 mu0 h). For a = 50 mm, h = 2 mm and the Note S5
+    silicone (mu0 = 63.6 kPa): c = 6.55e-5 1/Pa. It is a small-strain estimate: valid while
+    c P is small (c P = 0.1 at 1.5 kPa here) and below the bare sheet's limit point
+    (``membrane_stretch_from_pressure``, ~1.58 kPa for this sheet).
+    """
+    a = _check_positive("radius", radius, "m")
+    h = _check_positive("thickness", thickness, "m")
+    mu0 = _check_positive("shear_modulus", shear_modulus, "Pa")
+    return a / (6.0 * mu0 * h)
 
 
 # --------------------------------------------------------------------------- pressure -> stretch

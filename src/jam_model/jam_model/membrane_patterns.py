@@ -19,7 +19,8 @@ from typing import Mapping
 
 from .errors import ModelError
 
-__all__ = ["SHAPE_CLASSES", "TARGET_NAMES", "shape_class", "pattern_for"]
+__all__ = ["SHAPE_CLASSES", "TARGET_NAMES", "shape_class", "pattern_for", "free_directions",
+           "layer_stretch_ratios"]
 
 SHAPE_CLASSES = ("flat", "cylinder", "cap", "saddle")
 #: Target names as users say them -> the model's case names.
@@ -54,3 +55,27 @@ def pattern_for(target: str) -> dict[str, bool]:
     if target not in TARGET_NAMES:
         raise ModelError(f"unknown shape {target!r}; known: {sorted(TARGET_NAMES)}")
     return dict(_PATTERNS[TARGET_NAMES[target]])
+
+
+def free_directions(jammed: Mapping[str, bool]) -> tuple[tuple[bool, bool], tuple[bool, bool]]:
+    """((top free along x, along y), (bottom free along x, along y)).
+
+    The f0 set runs along x (0 deg), f1 along y (90 deg); a jammed set holds its face's length
+    along its own direction, and an inflated face grows along every direction no set holds.
+    """
+    return ((not jammed["top/f0"], not jammed["top/f1"]),
+            (not jammed["bottom/f0"], not jammed["bottom/f1"]))
+
+
+def layer_stretch_ratios(jammed: Mapping[str, bool], free_stretch: float) -> tuple[float, float]:
+    """(lam_tb along x, along y): the stretch of the top face relative to the bottom face.
+
+    lam_tb,i = (1 + e [top free along i]) / (1 + e [bottom free along i]), e = free_stretch - 1:
+    a face held along i keeps its length there, a free one grows by the free stretch. This is
+    the lam_tb of eqs 32-33, per principal direction i (eq 31).
+    """
+    top, bottom = free_directions(jammed)
+    lam = float(free_stretch)
+    if not (lam > 0.0 and lam < float("inf")):
+        raise ModelError(f"free_stretch must be finite and > 0, got {free_stretch!r}")
+    return tuple((lam if t else 1.0) / (lam if b else 1.0) for t, b in zip(top, bottom))

@@ -192,14 +192,13 @@ class ModelNode(Node):
         from jam_interfaces.msg import MembraneState
         from sensor_msgs.msg import PointCloud2, PointField
 
-        from .membrane import membrane_shape
-        from .membrane_patterns import shape_class
+        from .membrane import membrane_shape_for_pattern
 
         spec = self.scene.membrane
         jammed = {name: fibers[name][0] for name in MEMBRANE_FIBERS}
-        case = shape_class(jammed)
-        stretch = 1.0 + spec.stretch_per_pressure * chambers[MEMBRANE_CHAMBER]
-        shape = membrane_shape(case, stretch, spec.thickness, radius=spec.radius, n=spec.samples)
+        stretch = spec.free_stretch(chambers[MEMBRANE_CHAMBER])
+        shape = membrane_shape_for_pattern(jammed, stretch, spec.thickness, radius=spec.radius, n=spec.samples)
+        case = shape.case
         header = msg.header
         header.frame_id = self.scene.frame_id
         k1, k2 = shape.principal_curvatures

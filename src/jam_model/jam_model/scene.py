@@ -41,7 +41,7 @@ _FIBER_MODEL_KEYS = {name: (int if name == "n_fibrils" else float) for name in (
     "n_fibrils", "gamma")}
 _OGDEN_KEYS = {"alphas": list, "coefficients": list, "unit": float}
 _MEMBRANE_KEYS = {"radius": float, "thickness": float, "stretch_per_pressure": float,
-                  "samples": int}
+                  "shear_modulus": float, "samples": int}
 _TOP_KEYS = {
     "scene": str, "components": list, "frame_id": str, "segments": list, "chains": list,
     "fibers": list, "pressure_max": float, "limit_margin": float, "nominal_pressure": float,
@@ -125,8 +125,23 @@ class MembraneSpec:
 
     radius: float = 0.05                 # m
     thickness: float = 2e-3              # m, total bilayer thickness h
-    stretch_per_pressure: float = 2e-6   # 1/Pa: layer stretch lambda = 1 + c * P (documented choice)
+    stretch_per_pressure: float | None = None   # 1/Pa: free stretch lambda = 1 + c P; None: thin-shell c
+    shear_modulus: float = 63.6e3        # Pa, mu0 of the silicone (Note S5), for the thin-shell c
     samples: int = 15                    # points per side of the sampled surface
+
+    @property
+    def gain(self) -> float:
+        """c (1/Pa): the given stretch_per_pressure, else the thin-shell estimate
+        a / (6 mu0 h) (``membrane.thin_shell_stretch_gain``, docs/model.md)."""
+        if self.stretch_per_pressure is not None:
+            return self.stretch_per_pressure
+        from .membrane import thin_shell_stretch_gain   # only membrane scenes load the membrane model
+
+        return thin_shell_stretch_gain(self.radius, self.thickness, self.shear_modulus)
+
+    def free_stretch(self, pressure: float) -> float:
+        """Stretch of a free face at chamber pressure ``pressure`` (Pa gauge): 1 + c P."""
+        return 1.0 + self.gain * pressure
 
 
 @dataclass(frozen=True)
@@ -202,7 +217,8 @@ class Scene:
         p["ogden.unit"] = self.ogden.unit
         if self.membrane is not None:
             for key in _MEMBRANE_KEYS:
-                p[f"membrane.{key}"] = getattr(self.membrane, key)
+                if getattr(self.membrane, key) is not None:      # ROS parameters have no None
+                    p[f"membrane.{key}"] = getattr(self.membrane, key)
         return p
 
 
@@ -343,8 +359,8 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
         mem_kw = {k: take(f"membrane.{k}", kind) for k, kind in _MEMBRANE_KEYS.items()}
         kwargs["membrane"] = MembraneSpec(**{k: v for k, v in mem_kw.items() if v is not None})
         m = kwargs["membrane"]
-        for key in ("radius", "thickness", "stretch_per_pressure"):
-            if not getattr(m, key) > 0:
+        for key in ("radius", "thickness", "stretch_per_pressure", "shear_modulus"):
+            if getattr(m, key) is not None and not getattr(m, key) > 0:
                 raise ModelError(f"{source}: membrane.{key} must be > 0, got {getattr(m, key)}")
         if m.samples < 3:
             raise ModelError(f"{source}: membrane.samples must be >= 3, got {m.samples}")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
+from scipy.optimize import brentq
 
 from ._checks import (FIBER_STUCK_MODES, METHODS, REGULATOR_STUCK_MODES, RESERVOIR, RHO_REF, T_REF,
                       ModelError, _check_bool, _check_choice, _check_real)
@@ -99,6 +100,10 @@ class PneumaticSim:
         cap[self._ires] = cfg.reservoir_volume / self._rt
         self._cap_fixed = cap
         self._chambers = cfg.chambers
+        # per chamber: indices of the fibers its volume law reads, and their (physical) pattern
+        self._law_fibers = [tuple(self._fiber_index[f] for f in c.law.fibers) if c.law is not None else ()
+                            for c in cfg.chambers]
+        self._patterns = None
         self._fiber_C = [f.valve_conductance for f in cfg.fibers]
 
         # commanded and effective state
@@ -149,7 +154,9 @@ class PneumaticSim:
         nc, gk = self._nc, self._gk
         lc = self._lam_coef
         conns = []  # (index of a or -1, pressure of a if fixed, index of b, g, g_laminar)
-        for j, jam in enumerate(self._fiber_effective()):
+        effective = self._fiber_effective()
+        self._repattern([tuple(effective[j] for j in idx) for idx in self._law_fibers])
+        for j, jam in enumerate(effective):
             g = self._fiber_C[j] * gk
             conns.append((self._ires, 0.0, nc + j, g, g * lc) if jam else (-1, self._atm, nc + j, g, g * lc))
             if self._fiber_leak[j] > 0.0:
@@ -172,19 +179,50 @@ class PneumaticSim:
         self._regs = regs
         self._stepper.reset(self._t_state, self._y)
 
+    def _repattern(self, patterns):
+        """New fiber patterns of the chambers (at a switching instant). A chamber whose pattern
+        changes keeps its gas: its pressure jumps to p' with p' V(p', new) = p V(p, old)
+        (isothermal, p absolute), since the volume law is quasi-static in the pattern."""
+        old, self._patterns = self._patterns, patterns
+        if old is None:
+            return
+        y = None
+        atm = self._atm
+        for i, (a, b) in enumerate(zip(old, patterns)):
+            if a == b:
+                continue
+            if y is None:
+                y = self._y.copy()
+            p = float(y[i])
+            self._patterns[i] = a
+            m_rt = p * self._chamber_volume(i, p - atm)[0]    # m R T, Pa m^3
+            self._patterns[i] = b
+
+            def excess(q, i=i, m_rt=m_rt):
+                return q * self._chamber_volume(i, q - atm)[0] - m_rt
+            lo, hi = p, p
+            while excess(lo) > 0.0:
+                lo *= 0.5
+            while excess(hi) < 0.0:
+                hi *= 2.0
+            y[i] = brentq(excess, lo, hi, xtol=1e-9, rtol=4 * np.finfo(float).eps) if lo < hi else p
+        if y is not None:
+            self._y = y
+            lo, hi = self._bounds
+            self._bounds = (min(lo, float(y.min())), max(hi, float(y.max())))
+            self._margin = 0.01 * (self._bounds[1] - self._bounds[0])
+
     def _chamber_volume(self, i, pg):
-        """V(pg) + tubing (m^3), dV/dp, d2V/dp2 of chamber i at gauge pressure pg."""
+        """V(pg) + tubing (m^3), dV/dp, d2V/dp2 of chamber i at gauge pressure pg, for its
+        current fiber pattern: the law's analytic derivatives, or central differences of a plain
+        ``chamber_volume`` callable."""
         c = self._chambers[i]
-        fn = c.chamber_volume
-        if fn is None:
-            v0, K = c.rest_volume, c.stretch_modulus
-            if pg >= 0.0:
-                V, dV, d2V = v0 * (1.0 + pg / K), v0 / K, 0.0
-            else:
-                e = math.exp(pg / K)
-                V, dV, d2V = v0 * e, v0 / K * e, v0 / (K * K) * e
+        law = c.law
+        if law is not None:
+            V, dV, d2V = law(pg, self._patterns[i])
         else:
-            h = 10.0
+            fn = c.chamber_volume
+            h = 10.0  # Pa
             vm, vc, vp = float(fn(pg - h)), float(fn(pg)), float(fn(pg + h))
             if not (math.isfinite(vm) and math.isfinite(vc) and math.isfinite(vp)) or min(vm, vc, vp) <= 0.0:
                 raise ModelError(

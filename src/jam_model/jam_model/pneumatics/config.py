@@ -8,9 +8,12 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..params import OgdenParams
 from ._checks import (ATMOSPHERE, DEFAULT_INNER_RADIUS, DEFAULT_LENGTH, DEFAULT_TUBING_VOLUME,
                       FIBER_STUCK_MODES, R_AIR, REGULATOR_STUCK_MODES, RESERVOIR, T_REF, ModelError,
                       _CHAMBER_NAME, _FIBER_NAME, _check_bool, _check_choice, _check_real)
+
+from .volumes import LinearStretch, OgdenStretch, SegmentVolume
 
 __all__ = ["ChamberSpec", "FiberSpec", "PneumaticConfig"]
 
@@ -19,10 +22,18 @@ __all__ = ["ChamberSpec", "FiberSpec", "PneumaticConfig"]
 class ChamberSpec:
     """One inflatable chamber (one per segment) behind a proportional pressure regulator.
 
-    Volume law: ``chamber_volume(p_gauge) -> m^3`` if given (e.g. pi R^2 L lam(p) with the Ogden
-    inversion of Note S3), else the linear stretch lam = 1 + p/stretch_modulus (p >= 0) and
-    lam = exp(p/stretch_modulus) (p < 0, C1 continuation that stays positive). The tubing adds
-    a fixed volume. The regulator opening u = clip((setpoint - p)/regulator_band, -1, 1)
+    Volume law (``volumes``), the first that applies; the tubing adds a fixed volume:
+
+    * ``volume_law(p_gauge, jammed) -> (V, dV/dp, d2V/dp2)``, a law with a ``fibers`` attribute
+      (e.g. ``volumes.MembraneVolume``);
+    * ``chamber_volume(p_gauge) -> m^3``, a plain callable (kept for compatibility: its
+      derivatives are central differences with a 10 Pa step, and it ignores the fibers);
+    * otherwise ``volumes.SegmentVolume``: pi R^2 s, the arc length s of the pattern of
+      ``fibers`` (at ``fiber_angles``, rad) and the free stretch of the Ogden law of Note S3 if
+      ``ogden`` is given (with ``wall_thickness``), else lam = 1 + p/stretch_modulus (p >= 0),
+      exp(p/stretch_modulus) below. No fibers: the chamber extends freely (s = lam L).
+
+    The regulator opening u = clip((setpoint - p)/regulator_band, -1, 1)
     connects the chamber to the supply (u > 0) or the exhaust to atmosphere (u < 0) through a
     sonic conductance u * regulator_conductance.
     """
@@ -32,6 +43,11 @@ class ChamberSpec:
     length: float = DEFAULT_LENGTH  # m, L
     stretch_modulus: float = 30e3  # Pa: lam = 1 + p/K (secant of the Ogden law at 10 kPa)
     chamber_volume: Callable[[float], float] | None = None  # V(p_gauge) m^3, replaces the linear law
+    volume_law: Callable | None = None  # (p_gauge, jammed) -> (m^3, m^3/Pa, m^3/Pa^2), with .fibers
+    fibers: tuple[str, ...] = ()  # the segment's fiber channels: their pattern sets the arc length
+    fiber_angles: tuple[float, ...] = ()  # rad, one per fiber (default: evenly spaced from 0)
+    ogden: OgdenParams | None = None  # Note S3 material: free stretch from eq 28 instead of the linear law
+    wall_thickness: float = 1.2e-3  # m, T of eq 28 (only with ogden)
     tubing_volume: float = DEFAULT_TUBING_VOLUME  # m^3
     regulator_conductance: float = 5e-9  # m^3/(s Pa), fully open, both supply and exhaust paths
     regulator_band: float = 2e3  # Pa, proportional band: full opening at |error| >= band
@@ -66,6 +82,33 @@ class ChamberSpec:
         if self.chamber_volume is not None:
             v0 = self.chamber_volume(float(self.initial_pressure))
             _check_real(f"{n} chamber_volume({self.initial_pressure:g})", v0, 0.0, 1.0, True, False, "m^3")
+        if self.volume_law is not None and not (callable(self.volume_law) and hasattr(self.volume_law, "fibers")):
+            raise ModelError(f"{n} volume_law = {self.volume_law!r} must be callable (p, jammed) with a "
+                             f"'fibers' attribute")
+        if self.volume_law is not None and self.chamber_volume is not None:
+            raise ModelError(f"{n}: give volume_law or chamber_volume, not both")
+        fibers = (self.fibers,) if isinstance(self.fibers, str) else self.fibers
+        object.__setattr__(self, "fibers", tuple(fibers))
+        angles = tuple(self.fiber_angles) or tuple(2.0 * math.pi * j / len(self.fibers)
+                                                   for j in range(len(self.fibers)))
+        if len(angles) != len(self.fibers):
+            raise ModelError(f"{n}: {len(angles)} fiber_angles for {len(self.fibers)} fibers")
+        object.__setattr__(self, "fiber_angles", tuple(
+            _check_real(f"{n} fiber_angles[{j}]", a, unit="rad") for j, a in enumerate(angles)))
+        if self.ogden is not None and not isinstance(self.ogden, OgdenParams):
+            raise ModelError(f"{n} ogden = {self.ogden!r} must be an OgdenParams or None")
+        _check_real(f"{n} wall_thickness", self.wall_thickness, 0.0, self.inner_radius, True, True, "m")
+        law = self.volume_law
+        if law is None and self.chamber_volume is None:
+            stretch = (LinearStretch(self.stretch_modulus) if self.ogden is None else
+                       OgdenStretch(self.ogden, self.inner_radius, self.wall_thickness))
+            law = SegmentVolume(stretch, self.inner_radius, self.length, self.fiber_angles, self.fibers)
+        object.__setattr__(self, "_law", law)
+
+    @property
+    def law(self):
+        """The volume law in use (None for a plain ``chamber_volume`` callable)."""
+        return self._law
 
 
 @dataclass(frozen=True)
@@ -100,7 +143,7 @@ class FiberSpec:
 
 
 def _default_chambers():
-    return (ChamberSpec("seg0"),)
+    return (ChamberSpec("seg0", fibers=tuple(f"seg0/f{j}" for j in range(8))),)
 
 
 def _default_fibers():
@@ -167,7 +210,13 @@ class PneumaticConfig:
         _check_real("laminar_ratio", self.laminar_ratio, b, 1.0, True, True)
         _check_real("sensor_rate", self.sensor_rate, 0.0, 1e5, True, False, "Hz")
         _check_real("noise_std", self.noise_std, 0.0, 1e5, False, False, "Pa")
+        fiber_names = {f.name for f in self.fibers}
         for c in self.chambers:
+            if c.law is not None:
+                missing = [f for f in c.law.fibers if f not in fiber_names]
+                if missing:
+                    raise ModelError(f"chamber {c.name}: its volume law reads fiber(s) {missing!r} that the "
+                                     f"board does not have")
             _check_real(f"chamber {c.name} initial_setpoint", c.initial_setpoint, 0.0, sup, False, False,
                         "Pa gauge (0 to supply_pressure)")
             _check_real(f"chamber {c.name} initial_pressure", c.initial_pressure, -atm, sup, True, False,
@@ -192,7 +241,8 @@ class PneumaticConfig:
         for s, n in zip(segments, counts):
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= 64:
                 raise ModelError(f"fibers_per_segment for {s!r} = {n!r} must be an integer in [0, 64]")
-        chambers = tuple(ChamberSpec(name=s, **dict(chamber or {})) for s in segments)
+        chambers = tuple(ChamberSpec(name=s, **{"fibers": tuple(f"{s}/f{j}" for j in range(n)), **dict(chamber or {})})
+                         for s, n in zip(segments, counts))
         fibers = tuple(FiberSpec(name=f"{s}/f{j}", **dict(fiber or {}))
                        for s, n in zip(segments, counts) for j in range(n))
         return cls(chambers=chambers, fibers=fibers, **kwargs)
