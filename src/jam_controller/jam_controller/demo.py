@@ -175,8 +175,41 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
                         "bend_direction": seg.bend_direction, "target_azimuth": azimuth}
         rows.append(row)
         progress(i + 1, count, row)
-    plot_chains(demo.out / "omni_directions.png", rows, "omni: 24 directions at the nominal pressure (cf. Fig S8)")
+    plot_chains(demo.out / "omni_directions.png", rows,
+                f"omni: {count} equally spaced azimuths at the nominal pressure (binary jamming limit)")
+    report_fig_s8(demo.out / "omni_fig_s8.png", demo.scene, count)
     return rows
+
+
+def report_fig_s8(path: Path, scene: Scene, count: int) -> None:
+    """Fig S8 as the model predicts it (the 24 natural patterns' end effector at the nominal
+    pressure, table and 3D scatter) and the binary model's direction error for the sweep."""
+    from jam_model.fig_s8 import binary_direction_error, fig_s8_points
+
+    seg = scene.segments[0]
+    points = fig_s8_points(seg, scene.nominal_pressure, scene.ogden)
+    print(f"Fig S8 (predicted, {scene.nominal_pressure / 1e3:.1f} kPa): end effector of the natural patterns, mm")
+    for p in points:
+        x, y, z = (1e3 * v for v in p.tip)
+        print(f"  {p.label:10s} ({x:7.1f}, {y:7.1f}, {z:7.1f})  bend {math.degrees(p.bend_direction) % 360:6.1f} deg")
+    err = binary_direction_error(seg.fiber_angles, count)
+    print(f"binary jamming: {len(err.reachable)} bend azimuths; for {count} equally spaced targets the direction "
+          f"error is {math.degrees(err.worst):.2f} deg worst, {math.degrees(err.median):.2f} deg median "
+          f"(a limit of binary jamming: Note S5's FEA also used partially jammed fibers)")
+    plt = _figure()
+    fig = plt.figure(figsize=(7, 6))
+    ax = _axes3d(fig)
+    for run, colour in ((1, "tab:blue"), (2, "tab:orange"), (3, "tab:green")):
+        t = np.array([p.tip for p in points if sum(p.jammed) == run]) * 1e3
+        ax.scatter(t[:, 0], t[:, 1], t[:, 2], color=colour, s=18, label=f"{run} adjacent fiber(s)")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.legend()
+    ax.set_title(f"Fig S8, predicted: {len(points)} natural patterns at {scene.nominal_pressure / 1e3:.0f} kPa")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def arm_targets(scene: Scene, quick: bool):
