@@ -16,7 +16,8 @@ protocol, three families), ``board`` (the simulator). This facade re-exports the
 so ``from jam_model.pneumatics import ...`` is unchanged.
 """
 
-from ._checks import ATMOSPHERE, METHODS, R_AIR, RHO_REF, T_REF
+from ._checks import (ATMOSPHERE, DEFAULT_INNER_RADIUS, DEFAULT_LENGTH, DEFAULT_TUBING_VOLUME,  # noqa: F401
+                      FIBER_STUCK_MODES, METHODS, R_AIR, REGULATOR_STUCK_MODES, RESERVOIR, RHO_REF, T_REF)
 from .board import PneumaticSim, Reading
 from .config import ChamberSpec, FiberSpec, PneumaticConfig
 from .flow import _flow_and_partials, _flow_scalar, flow_function, iso6358_flow  # noqa: F401 (tests)
