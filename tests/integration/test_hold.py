@@ -125,8 +125,8 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
     stack.status.clear()
     assert "no longer held" in trigger(client, "release")
-    released_at = len(stack.commands)
-    vented = wait_for(lambda: [s for s in list(stack.states) if s.vented], 5 * COMMAND_TIMEOUT,
+    released_at, states_at = len(stack.commands), len(stack.states)
+    vented = wait_for(lambda: [s for s in list(stack.states)[states_at:] if s.vented], 5 * COMMAND_TIMEOUT,
                       "the watchdog to vent after release")[0]
     assert len(stack.commands) == released_at, "a command was sent after release"
     last_command = max(stamp(c) for c in stack.commands)
