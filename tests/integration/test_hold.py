@@ -93,7 +93,9 @@ def test_a_direction_is_held_for_ten_watchdog_timeouts_with_no_parameters_at_all
     assert len(stack.commands) >= 10 * COMMAND_TIMEOUT / (COMMAND_TIMEOUT / 2)
 
 
-def test_an_arm_pose_is_held_for_ten_watchdog_timeouts_with_the_scene_file_only(launch, client):
+def test_an_arm_pose_is_held_for_30_s_with_the_scene_file_only_and_noise_causes_no_trim(launch, client):
+    """30 watchdog timeouts; the arm's tip moves ~39 um per Pa of seg0, so the shipped 20 Pa sensor
+    noise is ~0.8 mm of raw tip noise against the 1 mm tolerance: no trim may come of it."""
     from geometry_msgs.msg import PoseStamped
     from jam_interfaces.msg import Plan
 
@@ -111,7 +113,8 @@ def test_an_arm_pose_is_held_for_ten_watchdog_timeouts_with_the_scene_file_only(
     plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
     reached(stack)
-    assert_held(stack, plan, 10 * COMMAND_TIMEOUT)
+    assert_held(stack, plan, 30 * COMMAND_TIMEOUT)
+    assert not [m.data for m in stack.status if m.data.startswith("holding")], [m.data for m in stack.status]
 
 
 def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
@@ -217,3 +220,114 @@ def test_closed_loop_off_reports_the_open_loop_error_instead_of_reached(launch, 
     assert done[0].startswith("held open loop: predicted error"), done
     error_mm = float(done[0].split("predicted error ")[1].split(" ")[0])
     assert error_mm > 1.0        # the position_tolerance: this is not reached
+
+
+def filtered_errors(scene, states, planned_tip, tau=0.2):
+    """m: the tip predicted (library) from exponentially filtered measured chamber pressures (time
+    constant ``tau`` s, an observer of our own) against the planned tip, one value per state."""
+    from jam_model import forward_kinematics
+    from jam_model.measurement import chain_inputs, chamber_inputs, measured_inputs
+
+    errors, filtered, previous = [], None, None
+    for s in states:
+        t, p = stamp(s), np.array(s.chamber_pressure)
+        filtered = p if filtered is None else filtered + (1 - math.exp(-(t - previous) / tau)) * (p - filtered)
+        previous = t
+        fibers = measured_inputs(scene, list(s.fiber_names), list(s.fiber_pressure), scene.jam_threshold)
+        patterns, pressures = chain_inputs(scene.segments, fibers,
+                                           chamber_inputs(scene, list(s.chamber_names), list(filtered)))
+        tip = forward_kinematics(scene.segments, patterns, pressures, scene.ogden).tip[:3, 3]
+        errors.append(float(np.linalg.norm(tip - planned_tip)))
+    return np.array(errors)
+
+
+def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, client):
+    """The board's fault switch opens a leak on seg0 after the plan is reached and widens it twice
+    (each step lowers the regulated pressure by ~15 Pa, ~0.6 mm of tip): for 30 s the filtered pose
+    stays within position_tolerance by re-trims, which are reported with the setpoint offset.
+    A quieter sensor (5 Pa) than the shipped one, so that the test's own observer can resolve it."""
+    import time
+
+    from geometry_msgs.msg import PoseStamped
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+
+    scene = load_scene(SCENES / "arm.yaml")
+    patterns = [np.array([False, False, True, False]), np.array([True, False, False, False])]
+    target = forward_kinematics(scene.segments, patterns, np.array([10e3, 9e3]), scene.ogden).tip[:3, 3]
+    args = ["--ros-args", "--params-file", str(SCENES / "arm.yaml")]
+    launch("jam_controller", "valve_driver", *args, "-p", "sim.noise_std:=5.0")
+    launch("jam_model", "model", *args)
+    launch("jam_controller", "planner", *args)
+    from jam_interfaces.msg import Plan, ValveState
+    from std_msgs.msg import String
+
+    status = client.collect(String, "execution_status")
+    plans = client.collect(Plan, "plan")
+    states = client.collect(ValveState, "valve_state", qos=5000)
+    pub = client.publisher(PoseStamped, "target_pose")
+    client.wait_for_subscribers(pub)
+    setter = client.node.create_client(SetParameters, "valve_driver/set_parameters")
+    wait_for(setter.service_is_ready, 30, "the driver's set_parameters service")
+
+    def switch(name, value):
+        kind = ParameterType.PARAMETER_STRING if isinstance(value, str) else ParameterType.PARAMETER_DOUBLE
+        v = ParameterValue(type=kind, string_value=value) if isinstance(value, str) else \
+            ParameterValue(type=kind, double_value=value)
+        future = setter.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
+        wait_for(future.done, 10, f"setting {name}")
+        assert future.result().results[0].successful, future.result().results[0].reason
+
+    msg = PoseStamped()
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+    pub.publish(msg)
+    plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
+    wait_for(lambda: [m for m in list(status) if m.data.startswith("reached")], 20, "reached")
+    time.sleep(1.0)
+    first = len(states)
+    switch("sim.fault.leak_conductance", 1.2e-10)
+    switch("sim.fault.leak_channel", "seg0")
+    time.sleep(10.0)
+    switch("sim.fault.leak_conductance", 2.4e-10)
+    time.sleep(10.0)
+    switch("sim.fault.leak_conductance", 3.6e-10)
+    time.sleep(10.0)
+    held = list(states)[first:]
+    planned = np.array([plan.predicted_tip.position.x, plan.predicted_tip.position.y, plan.predicted_tip.position.z])
+    errors = filtered_errors(scene, held, planned)
+    reports = [m.data for m in status]
+    trims = [r for r in reports if r.startswith("holding: trim")]
+    assert len(trims) >= 2, reports
+    assert "setpoint offsets seg0 +" in trims[-1]
+    assert not any(s.vented for s in held) and not [r for r in reports if r.startswith("failed")]
+    # After the first second (the observer's own filter starting up): within tolerance throughout.
+    assert errors[100:].max() <= 1e-3, f"filtered pose {errors[100:].max() * 1e3:.3f} mm off; {reports}"
+
+
+def test_the_arm_target_at_the_pressure_limit_gives_the_same_outcome_20_times(launch, client):
+    """(0, 0, -300) mm is out of reach; its plan puts both chambers at the planning limit. With the
+    trim headroom every execution ends the same way, never as a noise-dependent failure."""
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.msg import Plan
+
+    stack = start_stack(launch, client, PoseStamped, "target_pose", "--ros-args", "--params-file",
+                        str(SCENES / "arm.yaml"))
+    outcomes, statuses = [], set()
+    for k in range(20):
+        stack.plans.clear()
+        stack.status.clear()
+        msg = PoseStamped()
+        msg.pose.position.z = -0.3 if k % 2 == 0 else -0.30001     # a new target each time
+        stack.pub.publish(msg)
+        plan = wait_for(lambda: stack.plans[:1], 10, f"plan {k}")[0]
+        statuses.add(plan.status)
+        assert plan.status == Plan.APPROXIMATE, plan.message
+        assert max(plan.command.chamber_pressure) <= 15e3 - 500.0 + 1e-6      # within the headroom
+        done = wait_for(lambda: [m.data for m in list(stack.status)
+                                 if m.data.startswith(("reached", "failed"))], 20, f"outcome {k}")[0]
+        outcomes.append(done.split(":")[0])
+    assert outcomes == ["reached"] * 20, outcomes
+    assert len(statuses) == 1
