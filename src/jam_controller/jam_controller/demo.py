@@ -45,6 +45,7 @@ class Row:
     solve_time: float = float("nan")     # s
     settle_time: float = float("nan")    # s (nan: not executed or did not settle)
     settled: bool = False
+    outcome: str = ""                    # the planner's execution_status line (why a row did not settle)
     data: dict = field(default_factory=dict)
 
 
@@ -140,20 +141,21 @@ def reached(demo: Demo):
     return None
 
 
-def settled_state(demo: Demo, states, plan, tolerance: float = 1.5e-3):
-    """The planner reports the plan reached (or failed) and the model's latest state (which
-    lags the planner by a message) shows every chain tip within ``tolerance`` of the plan."""
+def settled_state(demo: Demo, states, plan):
+    """The planner reports the plan reached (or failed): it judges the pose from *filtered* measured
+    pressures, with the uncertainty of the sensor noise; the model's raw state is noisier (on the
+    arm, 20 Pa of sensor noise is ~0.8 mm of tip), so it is shown, not judged. Returns (outcome,
+    the model's state after the outcome) or (outcome, None) for a failure."""
     outcome = reached(demo)
     if outcome is None:
         return None
     if outcome.startswith("failed"):
         return outcome, None
-    planned = [vector(p.position) for p in plan.predicted_chain_tips]
-    for state in list(states)[-2:]:
-        tips = [vector(p.position) for p in state.chain_tips]
-        if len(tips) == len(planned) and all(np.linalg.norm(a - b) <= tolerance for a, b in zip(tips, planned)):
-            return outcome, state
-    return None
+    count = len(plan.predicted_chain_tips)
+    latest = list(states)[-1:] or [None]
+    if latest[0] is None or len(latest[0].chain_tips) != count:
+        return None
+    return outcome, latest[0]
 
 
 def run_omni(demo: Demo, quick: bool) -> list[Row]:
@@ -173,6 +175,7 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
         if plan.status in (0, 1):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
+            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
             state = result[1] if row.settled else states[-1]
             seg = state.segments[0]
             tip = vector(state.tip.position)
@@ -257,6 +260,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
         if plan.status in (0, 1):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
+            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
             tip = vector((result[1] if row.settled else states[-1]).tip.position)
             row.error = float(np.linalg.norm(tip - target) * 1e3)
             row.achieved = f"tip ({tip[0] * 1e3:.1f}, {tip[1] * 1e3:.1f}, {tip[2] * 1e3:.1f}) mm"
@@ -283,6 +287,7 @@ def run_gripper(demo: Demo, quick: bool) -> list[Row]:
         if plan.status in (0, 1):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the grasp to settle")
             row.settled = bool(result and result[1] is not None)
+            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
             tips = [vector(p.position) for p in (result[1] if row.settled else states[-1]).chain_tips]
             # Fingertip displacement from the finger base, split along the palm's radial and
             # tangential (counterclockwise) directions at that finger.
@@ -388,8 +393,9 @@ RUNNERS = {"omni": run_omni, "arm": run_arm, "gripper": run_gripper, "membrane":
 
 # ------------------------------------------------------------------------ output
 def progress(done: int, total: int, row: Row) -> None:
+    why = "" if row.settled or not row.outcome else f" -- not settled: {row.outcome}"
     print(f"[{done}/{total}] {row.target}: {row.status}, error {row.error:.3g} {row.error_unit}, "
-          f"settle {row.settle_time:.2f} s", flush=True)
+          f"settle {row.settle_time:.2f} s{why}", flush=True)
 
 
 def print_table(rows: list[Row]) -> None:
