@@ -13,7 +13,7 @@ import re
 import numpy as np
 import pytest
 
-from jam_controller.execution import ExecutionConfig, ExecutionTracker, Phase, heartbeat_problem
+from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase, heartbeat_problem
 
 GAIN = 1e-6   # m/Pa of the toy model
 
@@ -80,7 +80,7 @@ def test_an_offset_regulator_is_trimmed_until_the_pose_matches_then_held():
     board = ToyBoard(tracker, offset=400.0)
     update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
     assert update.phase == Phase.HOLDING, board.reports()
-    assert update.report.startswith("reached: predicted pose within")
+    assert update.report.startswith("reached: predicted pose within") and update.outcome == Outcome.REACHED
     assert board.setpoint["seg0"] == pytest.approx(10e3 + 400.0, abs=1e-6)
     assert tracker.trims == 1
 
@@ -150,6 +150,7 @@ def test_vented_board_is_reported():
     tracker = tracker_for()
     update = ToyBoard(tracker, vented=True).run(1.0, until=(Phase.FAILED,))
     assert update.phase == Phase.FAILED and "vented" in update.report and "no longer held" in update.report
+    assert update.outcome == Outcome.FAILED
 
 
 def test_valve_fault_is_reported():
@@ -164,6 +165,7 @@ def test_a_plan_at_the_limit_is_reached_within_the_achievable_not_failed():
     update = board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
     assert update.phase == Phase.HOLDING
     assert update.report.startswith("reached within the achievable") and "pressure_max" in update.report
+    assert update.outcome == Outcome.ACHIEVABLE
     assert board.setpoint["seg0"] == 15e3
 
 
@@ -172,7 +174,7 @@ def test_closed_loop_off_reports_the_open_loop_error_not_reached():
     board = ToyBoard(tracker, offset=400.0)
     update = board.run(2.0, until=(Phase.HOLDING, Phase.FAILED))
     assert update.phase == Phase.HOLDING
-    assert update.report.startswith("held open loop: predicted error")
+    assert update.report.startswith("held open loop: predicted error") and update.outcome == Outcome.OPEN_LOOP
     assert "0.400" in update.report          # 400 Pa x 1e-6 m/Pa = 0.400 mm
     assert tracker.trims == 0
 
@@ -224,10 +226,11 @@ def test_failed_stopped_and_released_plans_get_no_heartbeat():
             board.run(0.05)
             assert tracker.phase == Phase.FAILED
         elif end == "stop":
-            assert tracker.stop().phase == Phase.STOPPED
+            stopped = tracker.stop()
+            assert stopped.phase == Phase.STOPPED and stopped.outcome == Outcome.STOPPED
         else:
             update = tracker.release()
-            assert update.phase == Phase.IDLE and "no longer held" in update.report
+            assert update.phase == Phase.IDLE and "no longer held" in update.report and update.outcome == Outcome.RELEASED
         before = len(board.heartbeats)
         board.run(2.0)
         assert len(board.heartbeats) == before, end
@@ -322,3 +325,12 @@ def test_a_heartbeat_slower_than_half_the_watchdog_is_refused(period, timeout, o
     assert (problem is None) == ok, problem
     if timeout is not None and not ok and math.isfinite(period) and period > 0:
         assert "too slow" in problem
+
+
+def test_an_outcome_is_given_once_and_hold_trims_carry_none():
+    tracker = tracker_for(tolerance=1e-3)
+    board = ToyBoard(tracker, offset=lambda t: 800.0 if t >= 2.0 else 0.0)
+    board.run(10.0)
+    with_outcome = [u for u in board.updates if u.outcome is not None]
+    assert [u.outcome for u in with_outcome] == [Outcome.REACHED]
+    assert tracker.hold_trims == 1

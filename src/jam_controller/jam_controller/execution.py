@@ -29,7 +29,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["ExecutionConfig", "ExecutionTracker", "Phase", "TrackerUpdate", "heartbeat_problem"]
+__all__ = ["ExecutionConfig", "ExecutionTracker", "Outcome", "Phase", "TrackerUpdate", "heartbeat_problem"]
 
 _SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
 _NOISE_ALPHA = 0.02        # 1: smoothing of the noise-variance estimate (about 50 samples)
@@ -44,6 +44,17 @@ class Phase(enum.Enum):
 
 
 ACTIVE = (Phase.SETTLING, Phase.HOLDING)   # phases in which the command is kept alive
+
+
+class Outcome(enum.Enum):
+    """How following a plan ended (the reach_target action's result maps from it)."""
+
+    REACHED = "reached"            # the measured pose (or the applied command) matches the plan: held
+    ACHIEVABLE = "achievable"      # held, but a setpoint is at pressure_max and the pose is off the plan
+    OPEN_LOOP = "open loop"        # held with closed_loop off, the pose off the plan by more than the tolerance
+    FAILED = "failed"              # not followed any more
+    STOPPED = "stopped"            # vented on request
+    RELEASED = "released"          # let go on request
 
 
 @dataclass(frozen=True)
@@ -95,6 +106,7 @@ class TrackerUpdate:
     heartbeat: bool = False
     pose_error: float | None = None                 # m, predicted-from-filtered-measured vs plan
     pose_error_std: float | None = None             # m, its standard deviation from the sensor noise
+    outcome: Outcome | None = None                  # set once, when following the plan ends or it is held
 
 
 @dataclass
@@ -145,7 +157,8 @@ class ExecutionTracker:
     hold_trims: int = 0                        # while holding
     held_since: float | None = None
     limited: bool = False                      # a setpoint is at pressure_max and cannot be trimmed further
-    last_error: float | None = None
+    last_error: float | None = None            # m, the latest judged pose error (filtered)
+    last_error_std: float | None = None        # m, its std when last reported
     _filters: dict[str, _Filter] = field(default_factory=dict)
     _changed: float = 0.0
     _sent: float = 0.0
@@ -187,7 +200,7 @@ class ExecutionTracker:
         was = self.phase
         self.phase = Phase.STOPPED
         what = f" (was {was.value}, command {self.sequence})" if was in ACTIVE else ""
-        return TrackerUpdate(Phase.STOPPED, f"stopped: every channel vented on request{what}")
+        return TrackerUpdate(Phase.STOPPED, f"stopped: every channel vented on request{what}", outcome=Outcome.STOPPED)
 
     def release(self) -> TrackerUpdate:
         """The user lets go: the heartbeat ends and the driver's watchdog vents after its timeout."""
@@ -196,7 +209,7 @@ class ExecutionTracker:
             return TrackerUpdate(was, f"released: nothing was held (phase {was.value})")
         self.phase = Phase.IDLE
         return TrackerUpdate(Phase.IDLE, f"released: command {self.sequence} no longer held; the driver "
-                                         f"vents when its command_timeout runs out")
+                                         f"vents when its command_timeout runs out", outcome=Outcome.RELEASED)
 
     # ------------------------------------------------------------------ events
     def tick(self, now: float) -> TrackerUpdate:
@@ -248,7 +261,8 @@ class ExecutionTracker:
             return self._fail(f"valve fault: {hard[0]}")
         if self.planned_points is None:
             if self.phase == Phase.SETTLING:
-                return self._hold(now, f"reached: command {self.sequence} applied (open loop: no pose to check)")
+                return self._hold(now, f"reached: command {self.sequence} applied (open loop: no pose to check)",
+                                  outcome=Outcome.REACHED)
             return TrackerUpdate(self.phase)
         settled = now - self._changed >= self.config.settle_time
         if not settled:
@@ -265,12 +279,11 @@ class ExecutionTracker:
         cfg = self.config
         if error <= cfg.position_tolerance:
             return self._hold(now, "reached: predicted pose within " + self._error_text(error, predict, filtered, alpha)
-                              + " of the plan",
-                              error, predict, filtered, alpha)
+                              + " of the plan", error, predict, filtered, alpha, outcome=Outcome.REACHED)
         if not cfg.closed_loop:
             return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha)
                               + " from the plan (closed_loop is off)",
-                              error, predict, filtered, alpha)
+                              error, predict, filtered, alpha, outcome=Outcome.OPEN_LOOP)
         if now - self.started > cfg.timeout:
             return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the plan "
                               f"after {cfg.timeout:g} s", error)
@@ -280,7 +293,8 @@ class ExecutionTracker:
         trimmed = self._trimmed(filtered)
         if trimmed is None:
             return self._hold(now, "reached within the achievable: predicted pose " + self._error_text(
-                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", error, predict, filtered, alpha)
+                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", error, predict, filtered, alpha,
+                outcome=Outcome.ACHIEVABLE)
         self.trims += 1
         return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan",
                              new_setpoints=trimmed, pose_error=error)
@@ -365,14 +379,15 @@ class ExecutionTracker:
         return (f"setpoint of {', '.join(at)} at pressure_max {self.config.pressure_max:.0f} Pa" if at
                 else "setpoints cannot be trimmed further")
 
-    def _hold(self, now, text, error=None, predict=None, filtered=None, alpha=None) -> TrackerUpdate:
+    def _hold(self, now, text, error=None, predict=None, filtered=None, alpha=None, *, outcome: Outcome) -> TrackerUpdate:
         self.phase = Phase.HOLDING
         self.held_since = now
         self._out_of_band_since = None
         std = self.error_std(predict, filtered, alpha) if predict is not None else None
-        return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std)
+        self.last_error_std = std
+        return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std, outcome=outcome)
 
     def _fail(self, message: str, error: float | None = None) -> TrackerUpdate:
         self.phase = Phase.FAILED
         return TrackerUpdate(Phase.FAILED, f"failed: {message}; no longer held (the driver vents when its "
-                                           f"command_timeout runs out)", pose_error=error)
+                                           f"command_timeout runs out)", pose_error=error, outcome=Outcome.FAILED)

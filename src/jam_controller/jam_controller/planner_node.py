@@ -24,14 +24,17 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from rclpy.node import Node
 
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
-from .execution import ACTIVE, ExecutionConfig, ExecutionTracker, Phase, heartbeat_problem
+from .execution import ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, heartbeat_problem
 
 _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5 periods apart)
 
@@ -39,6 +42,7 @@ _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5
 class PlannerNode(Node):
     def __init__(self, argv, context=None):
         super().__init__("planner", namespace="/jam", context=context)
+        from jam_interfaces.action import ReachTarget
         from jam_interfaces.msg import Plan, ValveCommand, ValveState
         from jam_interfaces.srv import Solve
         from std_msgs.msg import String
@@ -47,7 +51,7 @@ class PlannerNode(Node):
         from .scene_targets import ScenePlan
         from .plan_status import Status
 
-        self.Plan, self.ValveCommand, self.String = Plan, ValveCommand, String
+        self.Plan, self.ValveCommand, self.String, self.ReachTarget = Plan, ValveCommand, String, ReachTarget
         self.ScenePlan, self.Status = ScenePlan, Status
         self.scene = scene = declare_scene(self, argv)
         self.driver_timeout: float | None = None    # s, the watchdog the driver reports in valve_state
@@ -116,10 +120,17 @@ class PlannerNode(Node):
         self.sequence = 0
         self.current = None
         self.last_command = None
+        self.last_plan_msg = None
 
-        self.plan_pub = self.create_publisher(Plan, "plan", 10)
-        self.command_pub = self.create_publisher(ValveCommand, "valve_command", 10)
-        self.status_pub = self.create_publisher(String, "execution_status", 10)
+        # QoS: a late subscriber gets the last plan and status (transient local, depth 1); commands are
+        # reliable and volatile (a stale command replayed into a restarted driver would move hardware);
+        # the measured state is read best-effort, which matches reliable and best-effort publishers.
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        commands = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        state = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+        self.plan_pub = self.create_publisher(Plan, "plan", latched)
+        self.command_pub = self.create_publisher(ValveCommand, "valve_command", commands)
+        self.status_pub = self.create_publisher(String, "execution_status", latched)
         targets = []
         if scene.has("actuator"):
             from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -140,7 +151,18 @@ class PlannerNode(Node):
 
             self.create_subscription(ShapeTarget, "target_shape", self.on_shape, 10)
             targets.append("target_shape")
-        self.create_subscription(ValveState, "valve_state", self.on_state, 10)
+        self.create_subscription(ValveState, "valve_state", self.on_state, state)
+        self.cancel_action = declare(
+            self, "cancel_action", "release",
+            "what canceling a reach_target goal does to the plan: release (end the heartbeat; the driver vents "
+            "after its command_timeout) or vent (stop: vent every channel at once) (read-only)")
+        if self.cancel_action not in ("release", "vent"):
+            raise ConfigurationError(f"parameter 'cancel_action' = {self.cancel_action!r}: use release or vent")
+        self.goal = None              # the reach_target goal being executed: GoalRun
+        self.feedback_period = 0.05   # s, at most 20 Hz of action feedback
+        self.action_server = ActionServer(self, ReachTarget, "reach_target", self.execute_goal,
+                                          goal_callback=lambda request: GoalResponse.ACCEPT,
+                                          cancel_callback=self.on_cancel_goal)
         self.create_service(Solve, "solve", self.on_solve)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "release", self.on_release)
@@ -283,25 +305,103 @@ class PlannerNode(Node):
     def on_shape(self, msg) -> None:
         self.execute(self.safely(lambda: self.plan_shape(msg.shape_class, msg.curvature)))
 
-    def on_solve(self, request, response):
+    def plan_request(self, request, frame_id: str):
+        """A plan for a Solve request or a reach_target goal (the same target fields)."""
         from jam_interfaces.srv import Solve
 
         R = Solve.Request
         handlers = {
-            R.TARGET_DIRECTION: lambda: self.plan_direction(request.frame_id, request.direction),
-            R.TARGET_POSE: lambda: self.plan_pose(request.frame_id, request.pose, request.orientation_weight),
+            R.TARGET_DIRECTION: lambda: self.plan_direction(frame_id, request.direction),
+            R.TARGET_POSE: lambda: self.plan_pose(frame_id, request.pose, request.orientation_weight),
             R.TARGET_MODE: lambda: self.plan_mode(request.mode),
             R.TARGET_STIFFNESS: lambda: self.plan_stiffness(request.stiffness),
             R.TARGET_SHAPE: lambda: self.plan_shape(request.mode, request.magnitude),
         }
         handler = handlers.get(request.target_type)
         if handler is None:
-            plan = self._invalid(f"unknown target_type {request.target_type}; known: 0 direction, 1 pose, "
+            return self._invalid(f"unknown target_type {request.target_type}; known: 0 direction, 1 pose, "
                                  f"2 mode, 3 stiffness, 4 shape")
-        else:
-            plan = self.safely(handler)
+        return self.safely(handler)
+
+    def on_solve(self, request, response):
+        plan = self.plan_request(request, request.frame_id)
         response.plan = self.to_message(plan, self.command_for(plan, 0))
         return response
+
+    # ------------------------------------------------------------------ reach_target action
+    async def execute_goal(self, goal_handle):
+        """Plan, execute and wait for the outcome; the plan stays held after the goal ends
+        (REACHED, HELD_APPROXIMATE) until the next goal or target, release, stop or cancel."""
+        from rclpy.task import Future
+
+        R = self.ReachTarget.Result
+        request = goal_handle.request
+        plan = self.plan_request(request, request.header.frame_id)
+        if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
+            self.execute(plan)          # publishes the plan; sends nothing; preempts nothing
+            outcome = {self.Status.INVALID: R.INVALID, self.Status.UNREACHABLE: R.UNREACHABLE}.get(plan.status,
+                                                                                              R.FAILED)
+            message = plan.message if outcome != R.FAILED else "dry_run: planned, not executed"
+            goal_handle.abort()
+            return R(plan=self.to_message(plan, self.command_for(plan, 0)), outcome=outcome, message=message)
+        self.execute(plan)             # ends a running goal as PREEMPTED
+        run = GoalRun(handle=goal_handle, future=Future(), plan=plan, plan_msg=self.last_plan_msg)
+        self.goal = run
+        outcome, message = await run.future
+        if self.goal is run:
+            self.goal = None
+        if outcome == R.CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif outcome in (R.REACHED, R.HELD_APPROXIMATE):
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return R(plan=run.plan_msg, outcome=outcome, message=message)
+
+    def end_goal(self, outcome: int, message: str) -> None:
+        run, self.goal = self.goal, None
+        if run is not None and not run.future.done():
+            run.future.set_result((outcome, message))
+
+    def on_cancel_goal(self, goal_handle):
+        if self.goal is None or self.goal.handle is not goal_handle:
+            return CancelResponse.REJECT
+        update = self.tracker.stop() if self.cancel_action == "vent" else self.tracker.release()
+        if self.cancel_action == "vent":
+            self.send_vent()
+        self.carry_out(update, end_goal=False)
+        self.end_goal(self.ReachTarget.Result.CANCELED, f"canceled ({self.cancel_action}): {update.report}")
+        return CancelResponse.ACCEPT
+
+    def goal_outcome(self, outcome: Outcome) -> int:
+        R = self.ReachTarget.Result
+        if outcome == Outcome.REACHED:
+            approximate = self.current is not None and self.current.status == self.Status.APPROXIMATE
+            return R.HELD_APPROXIMATE if approximate else R.REACHED
+        return {Outcome.ACHIEVABLE: R.HELD_APPROXIMATE, Outcome.OPEN_LOOP: R.HELD_APPROXIMATE,
+                Outcome.FAILED: R.FAILED, Outcome.STOPPED: R.CANCELED, Outcome.RELEASED: R.CANCELED}[outcome]
+
+    def publish_feedback(self, msg, force: bool = False) -> None:
+        """Phase, trims, the judged error and the target chain's tip from the measured state."""
+        run = self.goal
+        now = time.monotonic()
+        if run is None or self.current is None or (now - run.feedback_sent < self.feedback_period and not force):
+            return
+        run.feedback_sent = now
+        feedback = self.ReachTarget.Feedback()
+        feedback.phase = self.tracker.phase.value
+        feedback.trims = self.tracker.trims + self.tracker.hold_trims
+        error, std = self.tracker.last_error, self.tracker.last_error_std
+        feedback.predicted_error = float(error) if error is not None else math.nan
+        feedback.predicted_error_std = float(std) if std is not None else math.nan
+        feedback.measured_tip.orientation.w = 1.0
+        if self.current.chain_indices:
+            try:
+                tips = self.predictor(msg)({})
+                pose_from_matrix(tips[0], feedback.measured_tip)
+            except Exception:     # a state the model cannot use: feedback without a tip
+                pass
+        run.handle.publish_feedback(feedback)
 
     # ------------------------------------------------------------------ output
     def command_for(self, plan, sequence: int, chambers: dict | None = None):
@@ -348,13 +448,16 @@ class PlannerNode(Node):
         if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.plan_pub.publish(self.to_message(plan, self.command_for(plan, 0)))
             if plan.status == self.Status.INVALID:
-                self.get_logger().warn(f"target refused: {plan.message}")
+                self.get_logger().warning(f"target refused: {plan.message}")
             elif plan.status == self.Status.UNREACHABLE:
-                self.get_logger().warn(f"target unreachable, nothing sent: {plan.message}")
+                self.get_logger().warning(f"target unreachable, nothing sent: {plan.message}")
             return
+        if self.goal is not None:
+            self.end_goal(self.ReachTarget.Result.PREEMPTED, "preempted by a newer target")
         self.sequence += 1
         command = self.command_for(plan, self.sequence)
-        self.plan_pub.publish(self.to_message(plan, command))
+        self.last_plan_msg = self.to_message(plan, command)
+        self.plan_pub.publish(self.last_plan_msg)
         self.command_pub.publish(command)
         self.current = plan
         self.last_command = command
@@ -366,14 +469,17 @@ class PlannerNode(Node):
     def on_tick(self) -> None:
         self.carry_out(self.tracker.tick(time.monotonic()))
 
-    def on_stop(self, request, response):
-        update = self.tracker.stop()
+    def send_vent(self) -> None:
         self.sequence += 1
         vent = self.ValveCommand(sequence=self.sequence, vent=True)
         vent.header.stamp = self.get_clock().now().to_msg()
         vent.header.frame_id = self.scene.frame_id
         self.command_pub.publish(vent)
         self.last_command = None
+
+    def on_stop(self, request, response):
+        update = self.tracker.stop()
+        self.send_vent()
         self.carry_out(update)
         response.success, response.message = True, update.report
         return response
@@ -399,12 +505,13 @@ class PlannerNode(Node):
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
                 predict=self.predictor(msg))
         except Exception as exc:  # a malformed state must not stop the planner
-            self.get_logger().warn(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
+            self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
                                    throttle_duration_sec=2.0)
             return
+        self.publish_feedback(msg, force=update.outcome is not None)   # the judgement that ends a goal too
         self.carry_out(update)
 
-    def carry_out(self, update) -> None:
+    def carry_out(self, update, end_goal: bool = True) -> None:
         """Publish what the execution policy decided: a trimmed command, a heartbeat, a report."""
         if update.new_setpoints is not None and self.current is not None:
             self.sequence += 1
@@ -414,8 +521,14 @@ class PlannerNode(Node):
         elif update.heartbeat and self.last_command is not None:
             self.command_pub.publish(self.last_command)
         if update.report:
-            (self.get_logger().warn if update.phase == Phase.FAILED else self.get_logger().info)(update.report)
+            # One call site per severity: rclpy refuses a call site whose severity changes between calls.
+            if update.phase == Phase.FAILED:
+                self.get_logger().warning(update.report)
+            else:
+                self.get_logger().info(update.report)
             self.status_pub.publish(self.String(data=update.report))
+        if end_goal and update.outcome is not None and self.goal is not None:
+            self.end_goal(self.goal_outcome(update.outcome), update.report)
 
     def predictor(self, msg):
         """predict(chamber pressures) -> the planned chains' tips (scene base frame) for the measured fiber
@@ -443,6 +556,17 @@ class PlannerNode(Node):
             fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=chain.base)
             tips.append(fk.tip)
         return np.array(tips)
+
+
+@dataclass
+class GoalRun:
+    """The reach_target goal being executed."""
+
+    handle: object
+    future: object                # rclpy Future, resolved with (outcome, message)
+    plan: object                  # ScenePlan
+    plan_msg: object              # jam_interfaces/Plan as published
+    feedback_sent: float = -math.inf   # s, monotonic
 
 
 def main(args=None) -> int:

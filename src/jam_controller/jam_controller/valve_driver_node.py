@@ -101,7 +101,7 @@ class ValveDriver(Node):
         was_vented = self.gate.vented
         action = self.gate.on_command(command, now)
         if action == Action.IGNORED_VENTED:
-            self.get_logger().warn(f"heartbeat of command {command.sequence} while vented: staying vented "
+            self.get_logger().warning(f"heartbeat of command {command.sequence} while vented: staying vented "
                                    f"(send a new command to leave it)", throttle_duration_sec=5.0)
             return
         if action == Action.HEARTBEAT:
@@ -125,7 +125,7 @@ class ValveDriver(Node):
     def vent(self, reason: VentReason, what: str, now: float, sequence: int | None = None) -> None:
         self.gate.on_vent(reason, now, sequence)
         self.board.vent()
-        self.get_logger().warn(f"{what}: every channel vented")
+        self.get_logger().warning(f"{what}: every channel vented")
         self.publish_state(now)          # the vent shows at once, not one period later
 
     def reject(self, sequence: int, reason: str) -> None:
@@ -143,7 +143,7 @@ class ValveDriver(Node):
         self.last_step = now
         if self.gate.on_tick(now) == Action.VENT:
             self.board.vent()
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
                 f"{self.command_timeout:g} s): every channel vented")
         if dt > 0.0:

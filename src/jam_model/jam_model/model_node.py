@@ -78,7 +78,7 @@ class ModelNode(Node):
         now = self.get_clock().now().nanoseconds * 1e-9
         if now - self._warned.get(key, -math.inf) >= _WARN_PERIOD:
             self._warned[key] = now
-            self.get_logger().warn(text)
+            self.get_logger().warning(text)
 
     # ------------------------------------------------------------------ input
     def on_state(self, msg) -> None:
