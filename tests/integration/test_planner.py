@@ -210,3 +210,24 @@ def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, clie
     assert trimmed and trimmed[-1].chamber_pressure[0] > plan.command.chamber_pressure[0]   # pushed against the leak
     tip = position(list(states)[-1].tip)
     assert np.linalg.norm(tip - target) <= 1.5e-3
+
+
+def test_the_newest_target_wins_a_flood_and_the_dropped_ones_are_counted(launch, client):
+    """300 targets back to back: the planner cannot plan them all as they come; it plans the newest
+    waiting one each time, counts the rest in Plan.targets_dropped, and the last plan is the last target's."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    loop = start_loop(launch, client, "omni", Vector3Stamped, "target_direction")
+    for k in range(300):
+        msg = Vector3Stamped()
+        if k < 299:
+            msg.vector.x, msg.vector.z = 1.0, 1.0
+        else:
+            msg.vector.y, msg.vector.z = 1.0, 1.0
+        loop.pub.publish(msg)
+    last = wait_for(lambda: [p for p in list(loop.plans) if p.predicted_tip.position.y > 0.01], 20,
+                    "the plan of the last target")[0]
+    assert abs(last.predicted_tip.position.x) < 1e-6
+    assert last is list(loop.plans)[-1]
+    assert last.targets_dropped > 0
+    assert len(loop.plans) + last.targets_dropped <= 300

@@ -118,6 +118,7 @@ class PlannerNode(Node):
                 raise ConfigurationError(f"cannot build the solver: {exc}") from exc
             self.chain_index = chain_names.index(target_chain)
         self.sequence = 0
+        self.targets_dropped = 0      # targets replaced by a newer one before they were planned
         self.current = None
         self.last_command = None
         self.last_plan_msg = None
@@ -135,21 +136,22 @@ class PlannerNode(Node):
         if scene.has("actuator"):
             from geometry_msgs.msg import PoseStamped, Vector3Stamped
 
-            self.create_subscription(Vector3Stamped, "target_direction", self.on_direction, 10)
-            self.create_subscription(PoseStamped, "target_pose", self.on_pose, 10)
+            self.target_subscription(Vector3Stamped, "target_direction",
+                                     lambda m: self.plan_direction(m.header.frame_id, m.vector))
+            self.target_subscription(PoseStamped, "target_pose", lambda m: self.plan_pose(m.header.frame_id, m.pose))
             targets += ["target_direction", "target_pose"]
             if len(scene.chains) > 1:
-                self.create_subscription(String, "target_mode", self.on_mode, 10)
+                self.target_subscription(String, "target_mode", lambda m: self.plan_mode(m.data))
                 targets.append("target_mode")
         if scene.has("fiber"):
             from std_msgs.msg import Float64
 
-            self.create_subscription(Float64, "target_stiffness", self.on_stiffness, 10)
+            self.target_subscription(Float64, "target_stiffness", lambda m: self.plan_stiffness(m.data))
             targets.append("target_stiffness")
         if scene.has("membrane"):
             from jam_interfaces.msg import ShapeTarget
 
-            self.create_subscription(ShapeTarget, "target_shape", self.on_shape, 10)
+            self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
             targets.append("target_shape")
         self.create_subscription(ValveState, "valve_state", self.on_state, state)
         self.cancel_action = declare(
@@ -290,20 +292,31 @@ class PlannerNode(Node):
         return plan
 
     # ------------------------------------------------------------------ subscriptions and service
-    def on_direction(self, msg) -> None:
-        self.execute(self.safely(lambda: self.plan_direction(msg.header.frame_id, msg.vector)))
+    def target_subscription(self, msg_type, topic: str, make_plan) -> None:
+        """A target topic on which the newest target wins: when targets come faster than the planner,
+        the ones still queued behind the newest are taken and dropped (counted in Plan.targets_dropped)."""
+        holder = {}
 
-    def on_pose(self, msg) -> None:
-        self.execute(self.safely(lambda: self.plan_pose(msg.header.frame_id, msg.pose)))
+        def on_target(msg) -> None:
+            msg = self.newest(holder["subscription"], msg)
+            self.execute(self.safely(lambda: make_plan(msg)))
 
-    def on_mode(self, msg) -> None:
-        self.execute(self.safely(lambda: self.plan_mode(msg.data)))
+        holder["subscription"] = self.create_subscription(msg_type, topic, on_target, 10)
 
-    def on_stiffness(self, msg) -> None:
-        self.execute(self.safely(lambda: self.plan_stiffness(msg.data)))
-
-    def on_shape(self, msg) -> None:
-        self.execute(self.safely(lambda: self.plan_shape(msg.shape_class, msg.curvature)))
+    def newest(self, subscription, msg):
+        """The newest message waiting on ``subscription``. The executor hands over one message per
+        wait; taking the rest here (rclpy's own take, as its executors call it) is what lets the
+        newest win without a second thread."""
+        while True:
+            try:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            except Exception:   # an API this rclpy does not have: plan the one we were given
+                return msg
+            if taken is None:
+                return msg
+            self.targets_dropped += 1
+            msg = taken[0]
 
     def plan_request(self, request, frame_id: str):
         """A plan for a Solve request or a reach_target goal (the same target fields)."""
@@ -440,6 +453,7 @@ class PlannerNode(Node):
         msg.solve_time = float(plan.solve_time)
         msg.candidates = int(plan.candidates)
         msg.message = plan.message
+        msg.targets_dropped = self.targets_dropped
         return msg
 
     def execute(self, plan) -> None:
@@ -456,9 +470,9 @@ class PlannerNode(Node):
             self.end_goal(self.ReachTarget.Result.PREEMPTED, "preempted by a newer target")
         self.sequence += 1
         command = self.command_for(plan, self.sequence)
+        self.command_pub.publish(command)          # first: the plan message costs more to build than the command
         self.last_plan_msg = self.to_message(plan, command)
         self.plan_pub.publish(self.last_plan_msg)
-        self.command_pub.publish(command)
         self.current = plan
         self.last_command = command
         # Chain plans are followed until the model's measured pose matches; fiber and membrane

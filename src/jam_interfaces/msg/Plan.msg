@@ -15,3 +15,4 @@ float64 target_error            # in the target's own unit: N/m (stiffness), 1/m
 float64 solve_time              # s, wall time spent in the solver
 uint32 candidates               # number of candidates evaluated
 string message                  # human-readable summary or the reason for INVALID
+uint32 targets_dropped          # targets (topics) replaced by a newer one before planning, since start-up
