@@ -24,7 +24,7 @@ from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 
 __all__ = [
-    "COMPONENTS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
+    "COMPONENTS", "SEGMENT_MODELS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
     "read_parameter_file", "scene_from_parameters", "flatten",
 ]
 
@@ -45,8 +45,11 @@ _MEMBRANE_KEYS = {"radius": float, "thickness": float, "stretch_per_pressure": f
 _TOP_KEYS = {
     "scene": str, "components": list, "frame_id": str, "segments": list, "chains": list,
     "fibers": list, "pressure_max": float, "limit_margin": float, "nominal_pressure": float,
-    "vacuum_pressure": float, "jam_threshold": float,
+    "vacuum_pressure": float, "jam_threshold": float, "segment_model": str, "slip_margin": float,
 }
+#: Segment models a scene can select: the paper's kinematic rule (inextensible jammed fibers,
+#: the default) or the equilibrium model (finite fiber stiffness, jam_model.equilibrium).
+SEGMENT_MODELS = ("kinematic", "equilibrium")
 #: Membrane scene channel names: fiber sets on the top and bottom faces at 0 and 90 deg.
 MEMBRANE_FIBERS = ("top/f0", "top/f1", "bottom/f0", "bottom/f1")
 MEMBRANE_CHAMBER = "membrane"
@@ -162,6 +165,8 @@ class Scene:
     vacuum_pressure: float = -10e3        # Pa gauge, vacuum level used for jammed fibers
     jam_threshold: float = 5e3            # Pa, |sleeve pressure| above which a fiber counts as jammed
     membrane: MembraneSpec | None = None
+    segment_model: str = "kinematic"      # SEGMENT_MODELS: kinematic (paper) or equilibrium
+    slip_margin: float = 0.1              # 1; a taut fiber must stay below (1 - margin) of its slip tension
 
     # ---------------------------------------------------------------- derived names
     def has(self, component: str) -> bool:
@@ -200,6 +205,7 @@ class Scene:
             "fibers": list(self.fibers), "pressure_max": self.pressure_max,
             "limit_margin": self.limit_margin, "nominal_pressure": self.nominal_pressure,
             "vacuum_pressure": self.vacuum_pressure, "jam_threshold": self.jam_threshold,
+            "segment_model": self.segment_model, "slip_margin": self.slip_margin,
         }
         for s in self.segments:
             p.update({f"{s.name}.fiber_count": len(s.fiber_angles),
@@ -350,10 +356,16 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
         ogden_kw["coefficients"] = _floats(f"{source}: ogden.coefficients", ogden_kw["coefficients"])
     kwargs["ogden"] = OgdenParams(**{k: v for k, v in ogden_kw.items() if v is not None})
 
-    for key in ("pressure_max", "limit_margin", "nominal_pressure", "vacuum_pressure", "jam_threshold"):
+    for key in ("pressure_max", "limit_margin", "nominal_pressure", "vacuum_pressure", "jam_threshold",
+                "slip_margin"):
         value = take(key, float)
         if value is not None:
             kwargs[key] = value
+    model = take("segment_model", str, None)
+    if model is not None:
+        if model not in SEGMENT_MODELS:
+            raise ModelError(f"{source}: segment_model must be one of {list(SEGMENT_MODELS)}, got {model!r}")
+        kwargs["segment_model"] = model
 
     if "membrane" in components:
         mem_kw = {k: take(f"membrane.{k}", kind) for k, kind in _MEMBRANE_KEYS.items()}
@@ -397,6 +409,8 @@ def _check_limits(scene: Scene, source: str) -> None:
     if not 0.0 < scene.jam_threshold < -scene.vacuum_pressure:
         raise ModelError(f"{source}: jam_threshold must be in (0, |vacuum_pressure| = "
                          f"{-scene.vacuum_pressure:.6g}) Pa, got {scene.jam_threshold:.6g} Pa")
+    if not 0.0 <= scene.slip_margin < 1.0:
+        raise ModelError(f"{source}: slip_margin must be in [0, 1), got {scene.slip_margin}")
     if scene.segments:
         from .actuator import limit_point
 
@@ -409,6 +423,36 @@ def _check_limits(scene: Scene, source: str) -> None:
                     f"{allowed:.6g} Pa of segment {seg.name!r} (limit-point pressure {p_limit:.6g} Pa "
                     f"less a margin of {scene.limit_margin:.0%}); lower it by "
                     f"{scene.pressure_max - allowed:.6g} Pa")
+        _check_slip(scene, source)
+
+
+def _check_slip(scene: Scene, source: str) -> None:
+    """The scene's vacuum must hold every taut fiber below (1 - slip_margin) of its slip
+    tension (Note S2, eq 17) at pressure_max, for every jamming pattern, in the equilibrium
+    model (whatever segment_model is: slip is physical, the kinematic rule only ignores it)."""
+    from .slip import worst_pattern_load
+
+    dp = -scene.vacuum_pressure
+    allowed_usage = 1.0 - scene.slip_margin
+    for seg in scene.segments:
+        try:
+            tension, limit, pattern = worst_pattern_load(seg, scene.ogden, scene.fiber, dp, scene.pressure_max)
+        except ModelError as exc:
+            raise ModelError(f"{source}: segment {seg.name!r} at pressure_max: {exc}") from None
+        if tension > allowed_usage * limit:
+            from .slip import minimum_safe_vacuum
+
+            try:
+                need = f"about {minimum_safe_vacuum(scene.fiber, tension, scene.slip_margin):.6g} Pa of vacuum"
+            except ModelError as exc:
+                need = f"no vacuum below E is enough ({exc})"
+            fibers = ", ".join(f"{seg.name}/f{j}" for j in pattern)
+            raise ModelError(
+                f"{source}: vacuum_pressure = {scene.vacuum_pressure:.6g} Pa is too weak for pressure_max = "
+                f"{scene.pressure_max:.6g} Pa: with {fibers} jammed a fiber of segment {seg.name!r} carries "
+                f"{tension:.4g} N, {100.0 * tension / limit:.4g} % of its slip tension {limit:.4g} N (eq 17), "
+                f"above the allowed {100.0 * allowed_usage:.4g} % (slip_margin {scene.slip_margin:g}); "
+                f"the fibers need {need}, or lower pressure_max")
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
