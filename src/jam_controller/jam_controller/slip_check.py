@@ -1,0 +1,93 @@
+"""Planner-side slip check: would a plan's taut fibers slip? (Note S2, eq 17)
+
+Pure functions on top of ``jam_model.equilibrium`` and ``jam_model.slip``: the fiber
+tensions of a plan come from the equilibrium segment model (whatever segment model planned
+it: the kinematic rule has inextensible fibers and no tension of its own), each against the
+slip tension at the fiber's vacuum.  A plan with a fiber above ``(1 - margin)`` of its slip
+tension is refused (INVALID, with the reason) or reported (status kept, the reason in the
+message and ``stats["slip"]``).  SI units: N, Pa.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+
+from jam_model.equilibrium import SegmentEquilibrium, segment_equilibrium
+from jam_model.errors import ModelError
+from jam_model.params import SegmentParams
+from jam_model.scene import Scene
+from jam_model.slip import FiberLoads, fiber_loads, slip_reason
+
+from .plan_status import Status
+from .solver.result import PlanResult
+
+__all__ = ["SLIP_POLICIES", "plan_fiber_loads", "plan_slip_reason", "apply_slip_policy"]
+
+#: What the planner does with a plan whose fibers would slip.
+SLIP_POLICIES = ("refuse", "report", "off")
+
+
+def _vacuum_of(scene: Scene, vacuums, i: int, q: int):
+    if vacuums is None:
+        return -scene.vacuum_pressure                     # one level: the scene's (Pa magnitude)
+    v = np.asarray(vacuums[i], dtype=float)
+    if v.ndim == 0:
+        return float(v)
+    if v.shape != (q,):
+        raise ModelError(f"vacuums[{i}] must be one value or one per fiber ({q}), got shape {v.shape}")
+    return v
+
+
+def plan_fiber_loads(scene: Scene, segments: Sequence[SegmentParams], patterns, pressures,
+                     vacuums=None) -> tuple[list[SegmentEquilibrium], list[FiberLoads]]:
+    """Equilibrium state and fiber loads of every segment of a plan.  ``vacuums``: None (the
+    scene's one level) or one entry per segment (a Pa magnitude, or one per fiber)."""
+    states, loads = [], []
+    for i, seg in enumerate(segments):
+        mask = np.asarray(patterns[i], dtype=bool)
+        dp = _vacuum_of(scene, vacuums, i, seg.n_fibers)
+        st = segment_equilibrium(seg, scene.ogden, scene.fiber, mask, np.where(mask, dp, 0.0), float(pressures[i]))
+        states.append(st)
+        loads.append(fiber_loads(scene.fiber, mask, np.where(mask, dp, 0.0), st.fiber_tension))
+    return states, loads
+
+
+def plan_slip_reason(scene: Scene, segments: Sequence[SegmentParams], patterns, pressures, vacuums=None,
+                     margin: float | None = None) -> tuple[str | None, float]:
+    """(why the plan's fibers would slip or None, the largest tension / slip tension)."""
+    m = scene.slip_margin if margin is None else margin
+    _, loads = plan_fiber_loads(scene, segments, patterns, pressures, vacuums)
+    worst = max((float(ld.usage.max()) if ld.usage.size else 0.0) for ld in loads)
+    for seg, ld in zip(segments, loads):
+        why = slip_reason(ld, m, names=[f"{seg.name}/f{j}" for j in range(seg.n_fibers)])
+        if why:
+            return why, worst
+    return None, worst
+
+
+def apply_slip_policy(plan: PlanResult, scene: Scene, segments: Sequence[SegmentParams], policy: str = "refuse",
+                      margin: float | None = None, vacuums=None) -> PlanResult:
+    """The plan as the policy leaves it: ``refuse`` makes a slipping plan INVALID (empty
+    command, like every INVALID plan), ``report`` keeps it and says so, ``off`` returns it
+    unchanged.  INVALID and UNREACHABLE plans pass through; ``stats["slip_usage"]`` holds
+    the largest tension / slip tension of the fibers checked."""
+    if policy not in SLIP_POLICIES:
+        raise ModelError(f"slip policy must be one of {list(SLIP_POLICIES)}, got {policy!r}")
+    if policy == "off" or plan.status in (Status.INVALID, Status.UNREACHABLE):
+        return plan
+    try:
+        why, worst = plan_slip_reason(scene, segments, plan.patterns, plan.pressures, vacuums, margin)
+    except ModelError as exc:
+        why, worst = f"the equilibrium model has no solution for this plan: {exc}", float("nan")
+    stats = dict(plan.stats, slip_usage=worst)
+    if why is None:
+        return dataclasses.replace(plan, stats=stats)
+    if policy == "report":
+        return dataclasses.replace(plan, message=f"{plan.message} (slip warning: {why})", stats=stats)
+    empty = [np.zeros_like(np.asarray(p, dtype=bool)) for p in plan.patterns]
+    return dataclasses.replace(plan, status=Status.INVALID, patterns=empty, pressures=np.zeros_like(plan.pressures),
+                               position_error=float("inf"), orientation_error=float("inf"),
+                               message=f"INVALID: the plan's fibers would slip: {why}", stats=stats)
