@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
@@ -154,7 +154,9 @@ def _quad_residuals(seg, st_, P):
     force = F + Tj.sum() - load
     mx = Mx + r * float(Tj @ np.cos(ang))
     my = My + r * float(Tj @ np.sin(ang))
-    fs = load + Fa + Tj.sum()
+    # Relative to the loads, and at least to the load at the model's pressure floor (1e-6 Pa, below
+    # which it returns the rest state: near the subnormals no relative precision is left).
+    fs = max(load + Fa + Tj.sum(), 1e-6 * math.pi * R * R)
     ms = R * Fa + r * Tj.sum()
     return (abs(force) / fs if fs else abs(force)), (math.hypot(mx, my) / ms if ms else math.hypot(mx, my))
 
@@ -164,6 +166,9 @@ def _quad_residuals(seg, st_, P):
 @given(mask=st.lists(st.booleans(), min_size=8, max_size=8),
        pressure=st.floats(0.0, PRESSURE_MAX, allow_subnormal=False),
        vacuum=st.lists(st.floats(0.0, 0.99 * E, exclude_min=True, allow_subnormal=False), min_size=8, max_size=8))
+@example(mask=[False] * 8, pressure=2.2250738585072014e-308, vacuum=[1.0] * 8)   # found by hypothesis: the
+@example(mask=[False] * 8, pressure=1.192092896e-07, vacuum=[1.0] * 8)            # smallest normal, tiny loads
+@example(mask=[True] + [False] * 7, pressure=1e-12, vacuum=[1e4] * 8)
 def test_equilibrium_residuals_are_below_1e9_relative(mask, pressure, vacuum):
     mask = np.array(mask, dtype=bool)
     st_ = segment_equilibrium(SEG, OGDEN, FIBER, mask, np.array(vacuum), pressure)

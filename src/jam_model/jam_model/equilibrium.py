@@ -62,6 +62,11 @@ QUADRATURE_NODES = 64
 #: A bend angle at or below this fraction of the segment's deformation (bend angle plus
 #: centreline strain x L / r) is rounding: the segment is LOCKED (taut fibers, no bend).
 BEND_TOLERANCE = 1e-9
+#: Pa: residuals are relative to the loads, and at least to the end-cap load at this pressure.
+_PRESSURE_FLOOR = 1e-6
+#: Pa: pressures below this are the rest state: near the subnormals no relative precision is left,
+#: and the rest state's residual against the floor's load is then below 1e-9.
+_REST_PRESSURE = 1e-15
 #: Newton stops when the relative residual is at or below this.
 _RESIDUAL_TARGET = 1e-14
 #: A solution is accepted when its relative residual is at or below this (or what the
@@ -337,6 +342,10 @@ def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, 
     og = _check_ogden(ogden)
     k = _check_stiffness(seg, stiffness)
     P = _check_real(f"pressure (segment {seg.name!r})", pressure)
+    if P < _REST_PRESSURE:
+        # Far below any sensor, and where subnormal arithmetic leaves no relative precision
+        # (hypothesis found 2.2e-308 Pa): the rest state.
+        P = 0.0
     try:
         lam_free = float(stretch_from_pressure(P, og, seg.inner_radius, seg.wall_thickness))
     except ModelError as exc:
@@ -403,7 +412,8 @@ def equilibrium_residuals(segment: SegmentParams, ogden: OgdenParams | None, sti
     g, _, wall, tension, _, _, load = parts
     R, rho = seg.inner_radius, seg.fiber_radius / seg.inner_radius
     return Residuals(force=float(g[0]), moment_x=-R * float(g[1]), moment_y=-R * float(g[2]),
-                     force_scale=load + float(np.abs(wall).sum()) + float(tension.sum()),
+                     force_scale=max(load + float(np.abs(wall).sum()) + float(tension.sum()),
+                                     _PRESSURE_FLOOR * math.pi * R * R),   # the load at the pressure floor
                      moment_scale=R * (float(np.abs(wall).sum()) + rho * float(tension.sum())))
 
 
