@@ -191,6 +191,37 @@ def sustained(rig: Rig, pub, make, box: list, duration: float, window: int, stal
             "rate_hz": in_window / duration}
 
 
+def flood(rig: Rig, pub, make, commands: list, plans: list, duration: float, rate: float = 2000.0) -> dict:
+    """Targets at ``rate`` per second regardless of answers, for ``duration`` s: how many are planned,
+    how many the planner reports dropped (the newest waiting target wins), and whether the last
+    command answers the last target (its plan's predicted tip is the last target's)."""
+    base_cmd, base_plan = len(commands), len(plans)
+    period = 1.0 / rate
+    sent = 0
+    t_start = time.perf_counter()
+    next_t = t_start
+    while (now := time.perf_counter()) < t_start + duration:
+        if now >= next_t:
+            pub.publish(make(sent))
+            sent += 1
+            next_t += period
+        rig.ex.spin_once(timeout_sec=0.0)
+    t_last = time.perf_counter()
+    try:
+        rig.spin_until(lambda: plans[-1:] and plans[-1][0] >= t_last, 2.0, "the plan of the last target")
+    except TimeoutError:
+        pass
+    rig.spin_for(0.2)
+    last_plan = plans[-1][1] if len(plans) > base_plan else None
+    dropped = (last_plan.targets_dropped - plans[base_plan - 1][1].targets_dropped
+               if last_plan is not None and base_plan > 0 else (last_plan.targets_dropped if last_plan else 0))
+    answered = len(commands) - base_cmd
+    return {"rate_asked_hz": rate, "duration_s": duration, "sent": sent, "sent_rate_hz": sent / duration,
+            "planned": answered, "planned_rate_hz": answered / duration, "dropped": int(dropped),
+            "unaccounted": int(max(0, sent - answered - dropped)),
+            "last_answer_after_last_target_ms": (1e3 * (plans[-1][0] - t_last)) if last_plan is not None else None}
+
+
 def directions(n: int, seed: int = 7):
     import numpy as np
 
@@ -276,8 +307,20 @@ def run(args, log_dir: Path) -> dict:
                     "statuses": statuses,
                     "solve_time_ms": {"median": quantile(solve_ms, 50), "p99": quantile(solve_ms, 99),
                                       "n": len(solve_ms)}}
-        plan_res["sustained"] = sustained(rig, targets, lambda i: vec(warmup + n + i, "jam_base"), plans,
+        # Count answers as new command sequences: a held plan's heartbeat resends its command with
+        # the same sequence, and /jam/plan is latched (depth 1), so neither counts targets.
+        new_commands: list = []
+        seen = {"seq": state["seq"]}
+
+        def on_command(m):
+            if m.sequence > seen["seq"]:
+                seen["seq"] = m.sequence
+                new_commands.append((time.perf_counter(), m))
+        rig.node.create_subscription(ValveCommand, "/jam/valve_command", on_command, 100)
+        plan_res["sustained"] = sustained(rig, targets, lambda i: vec(warmup + n + i, "jam_base"), new_commands,
                                           duration, window)
+        plan_res["flood"] = flood(rig, targets, lambda i: vec(10 * (warmup + n) + i, "jam_base"), new_commands, plans,
+                                  duration)
         out["floor"] = floor
         out["planner"] = plan_res
         fl, pl = floor["latency_ms"], plan_res["latency_ms"]
@@ -315,6 +358,13 @@ def print_table(res: dict) -> None:
           f"p99 x{ra['latency_p99_planner_over_floor']:.2f}, rate x{ra['rate_planner_over_floor']:.3f}")
     print(f"planner solve time (Plan.solve_time) median {pl['solve_time_ms']['median']:.3f} ms; "
           f"statuses {pl['statuses']}")
+    print(f"planner median vs 3 x half the echo round trip: {lm['median']:.3f} ms vs "
+          f"{1.5 * fl['latency_ms']['median']:.3f} ms")
+    f = pl.get("flood")
+    if f:
+        print(f"flood: {f['sent']} targets at {f['sent_rate_hz']:.0f}/s -> {f['planned']} planned "
+              f"({f['planned_rate_hz']:.0f}/s), {f['dropped']} dropped (newest wins), {f['unaccounted']} unaccounted; "
+              f"last target answered after {f['last_answer_after_last_target_ms']} ms")
 
 
 def main(argv=None) -> int:

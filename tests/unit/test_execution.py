@@ -334,3 +334,37 @@ def test_an_outcome_is_given_once_and_hold_trims_carry_none():
     with_outcome = [u for u in board.updates if u.outcome is not None]
     assert [u.outcome for u in with_outcome] == [Outcome.REACHED]
     assert tracker.hold_trims == 1
+
+
+def test_no_pose_is_judged_while_a_fiber_is_not_as_planned():
+    """A sleeve still evacuating: the pose (right by chance here) is not judged until settle_time after
+    the fibers agree with the plan; one that never does fails at the timeout, naming it."""
+    tracker = tracker_for(settle_time=0.2, timeout=2.0)
+    for k in range(1, 60):
+        t = 0.01 * k
+        update = tracker.update(now=t, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                                predict=predict_x, fibers_off_plan=["seg0/f3"] if t < 0.3 else [])
+        if t < 0.485:               # the last mismatch is at 0.29 s: judged from 0.49 s on
+            assert update.phase == Phase.SETTLING, t
+    assert update.phase == Phase.HOLDING
+    tracker = tracker_for(settle_time=0.2, timeout=1.0)
+    for k in range(1, 150):
+        update = tracker.update(now=0.01 * k, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                                predict=predict_x, fibers_off_plan=["seg0/f3"])
+        if update.phase == Phase.FAILED:
+            break
+    assert update.phase == Phase.FAILED and "seg0/f3" in update.report
+
+
+def test_a_fiber_that_leaves_the_plan_while_held_is_reported_once_and_not_trimmed():
+    tracker = tracker_for(tolerance=1e-3)
+    board = ToyBoard(tracker)
+    board.run(1.0)
+    reports = []
+    for k in range(1, 100):
+        u = tracker.update(now=1.0 + 0.01 * k, last_sequence=board.sequence, vented=False, faults=[],
+                           measured={"seg0": 5e3}, predict=predict_x, fibers_off_plan=["seg0/f1"])
+        assert u.new_setpoints is None
+        if u.report:
+            reports.append(u.report)
+    assert len(reports) == 1 and "seg0/f1" in reports[0]

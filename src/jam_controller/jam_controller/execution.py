@@ -165,6 +165,7 @@ class ExecutionTracker:
     _last_state: float | None = None
     _out_of_band_since: float | None = None
     _blind_reported: bool = False
+    _fibers_reported: bool = False
 
     # ------------------------------------------------------------------ commands from the node
     def configure(self, **changes) -> None:
@@ -232,10 +233,11 @@ class ExecutionTracker:
         return TrackerUpdate(self.phase, report, heartbeat=heartbeat)
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
-               measured: Mapping[str, float], predict: Predict) -> TrackerUpdate:
+               measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
         """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
         measured fiber state and the given chamber pressures (Pa gauge), in the order of the
-        planned tips; it is called only when needed."""
+        planned tips; it is called only when needed. ``fibers_off_plan``: the fibers whose measured
+        state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none."""
         if self.phase not in ACTIVE:
             return TrackerUpdate(self.phase)
         alpha = self._smooth(now, measured)
@@ -259,6 +261,19 @@ class ExecutionTracker:
         hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
+        if fibers_off_plan:
+            # A sleeve still evacuating (or venting) changes the pattern: a pressure trim cannot make
+            # up for it, and a pose judged now would be judged on the wrong pattern.
+            self._changed = max(self._changed, now)   # a fiber switching is a change: settle_time after it
+            names = ", ".join(sorted(fibers_off_plan))
+            if self.phase == Phase.SETTLING and now - self.started > self.config.timeout:
+                return self._fail(f"fibers not as planned after {self.config.timeout:g} s: {names}")
+            if self.phase == Phase.HOLDING and not self._fibers_reported:
+                self._fibers_reported = True
+                return TrackerUpdate(self.phase, f"holding: measured fibers differ from the plan: {names} "
+                                                 f"(a sleeve leak or a stuck valve?)")
+            return TrackerUpdate(self.phase)
+        self._fibers_reported = False
         if self.planned_points is None:
             if self.phase == Phase.SETTLING:
                 return self._hold(now, f"reached: command {self.sequence} applied (open loop: no pose to check)",

@@ -514,13 +514,19 @@ class PlannerNode(Node):
         if self.tracker.phase not in ACTIVE:
             return
         try:
+            from jam_model.measurement import measured_inputs
+
+            fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
+                                     self.scene.jam_threshold)
+            off_plan = [name for name, jammed in self.current.fibers.items()
+                        if name in fibers and fibers[name][0] != bool(jammed)]
             update = self.tracker.update(
                 now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented, faults=list(msg.faults),
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
-                predict=self.predictor(msg))
+                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
         except Exception as exc:  # a malformed state must not stop the planner
             self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
-                                   throttle_duration_sec=2.0)
+                                      throttle_duration_sec=2.0)
             return
         self.publish_feedback(msg, force=update.outcome is not None)   # the judgement that ends a goal too
         self.carry_out(update)
@@ -544,12 +550,14 @@ class PlannerNode(Node):
         if end_goal and update.outcome is not None and self.goal is not None:
             self.end_goal(self.goal_outcome(update.outcome), update.report)
 
-    def predictor(self, msg):
+    def predictor(self, msg, fibers=None):
         """predict(chamber pressures) -> the planned chains' tips (scene base frame) for the measured fiber
-        state of ``msg``, as the model node computes them."""
+        state of ``msg`` (``fibers``: measured_inputs of it, if already made), as the model node computes them."""
         from jam_model.measurement import chamber_inputs, measured_inputs
 
-        fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure), self.scene.jam_threshold)
+        if fibers is None:
+            fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
+                                     self.scene.jam_threshold)
         names = list(msg.chamber_names)
         measured = list(msg.chamber_pressure)
 

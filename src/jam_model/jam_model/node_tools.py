@@ -167,6 +167,27 @@ class LiveParameters:
         return SetParametersResult(successful=True)
 
 
+def make_executor(context):
+    """rclpy's EventsExecutor where this rclpy has it (Kilted and newer), else the single-threaded one.
+
+    The single-threaded executor rebuilds its wait set on every spin: with the planner's ~30 entities
+    (parameter services, the action server, QoS event handlers) that is ~0.4 ms per message here,
+    more than its own planning. ``JAM_EXECUTOR=single`` forces the single-threaded executor.
+    """
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get("JAM_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | None = None,
              name: str = "node") -> int:
     """Start rclpy, build the node, spin until SIGINT or SIGTERM; exit 0 then, 2 on bad configuration.
@@ -196,7 +217,7 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
         except ModelError as exc:
             print(f"[FATAL] [{name}]: {exc}", file=sys.stderr, flush=True)
             return 2
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
@@ -210,7 +231,7 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
     code = 0
     try:
         node = make_node(argv, context=context)
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(context)
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
