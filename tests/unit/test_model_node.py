@@ -44,3 +44,66 @@ def test_outgoing_messages_copy_the_header_and_leave_the_state_alone(model_node)
         assert header is not msg.header and header.stamp is not msg.header.stamp
         assert header.frame_id == scene.frame_id
         assert (header.stamp.sec, header.stamp.nanosec) == (12, 345)
+
+
+def _state(scene, t: float):
+    from jam_interfaces.msg import ValveState
+
+    msg = ValveState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t - int(t)) * 1e9))
+    msg.fiber_names = list(scene.fiber_names)
+    msg.fiber_pressure = [-10e3] + [0.0] * (len(msg.fiber_names) - 1)
+    msg.chamber_names = list(scene.chamber_names)
+    msg.chamber_pressure = [8e3] * len(msg.chamber_names)
+    return msg
+
+
+def _capture(node) -> dict:
+    """Replace each publisher's publish with a counter (the node is not spun)."""
+    counts: dict[str, int] = {}
+    for attr in ("fiber_pub", "state_pub", "poses_pub", "path_pub", "marker_pub"):
+        pub = getattr(node, attr)
+        counts[pub.topic_name.rsplit("/", 1)[-1]] = 0
+
+        def publish(msg, name=pub.topic_name.rsplit("/", 1)[-1]):
+            counts[name] += 1
+        pub.publish = publish
+    return counts
+
+
+def test_display_topics_follow_display_rate_and_state_topics_every_state(model_node):
+    counts = _capture(model_node)
+    for i in range(100):                       # one second of state at 100 Hz
+        model_node.on_state(_state(model_node.scene, 50.0 + 0.01 * i))
+    assert counts["fiber_stiffness"] == counts["actuator_state"] == counts["actuator_poses"] == 100
+    assert counts["markers"] == counts["actuator_path"] == 20     # default display_rate 20 Hz
+
+
+def test_display_rate_and_restart_threshold_apply_at_run_time_and_bad_values_are_refused(model_node):
+    from rclpy.parameter import Parameter
+
+    counts = _capture(model_node)
+    result = model_node.set_parameters([Parameter("display_rate", value=0.0)])[0]
+    assert result.successful
+    for i in range(10):
+        model_node.on_state(_state(model_node.scene, 1.0 + 0.01 * i))
+    assert counts["markers"] == 0 and counts["actuator_state"] == 10
+    refused = model_node.set_parameters([Parameter("display_rate", value=-5.0)])[0]
+    assert not refused.successful and refused.reason
+    wrong_type = model_node.set_parameters([Parameter("restart_threshold", value="soon")])[0]
+    assert not wrong_type.successful
+    assert model_node.get_parameter("display_rate").value == 0.0
+    assert model_node.set_parameters([Parameter("restart_threshold", value=10.0)])[0].successful
+    model_node.on_state(_state(model_node.scene, 0.0))      # 1.09 s back, within 10 s: stale
+    assert counts["actuator_state"] == 10
+
+
+def test_a_restarted_state_stream_is_followed_instead_of_ignored(model_node):
+    counts = _capture(model_node)
+    for t in (100.0, 100.01, 100.005):          # the last is 5 ms late: stale, ignored
+        model_node.on_state(_state(model_node.scene, t))
+    assert counts["actuator_state"] == 2
+    for i in range(5):                          # the driver restarted: its clock starts again at 0
+        model_node.on_state(_state(model_node.scene, 0.01 * i))
+    assert counts["actuator_state"] == 7
+    assert counts["markers"] == 2               # the first state and the first after the restart (20 Hz grid)

@@ -3,13 +3,18 @@
 Subscribes ``valve_state``; on every new valid state publishes, for what the scene names:
 
 - ``fiber_stiffness`` (FiberStiffnessArray): every fiber, from its measured vacuum;
-- ``actuator_state`` (ActuatorState), ``actuator_poses`` (PoseArray of segment tips),
-  ``actuator_path`` (nav_msgs/Path, the first chain's centreline) and ``markers``
-  (MarkerArray for RViz) for the ``actuator`` component;
-- ``membrane_state`` (MembraneState) and ``membrane_surface`` (PointCloud2) for ``membrane``.
+- ``actuator_state`` (ActuatorState) and ``actuator_poses`` (PoseArray of segment tips) for
+  the ``actuator`` component;
+- ``membrane_state`` (MembraneState) for ``membrane``;
+
+and, at ``display_rate`` (Hz of state time), the display topics: ``actuator_path`` (nav_msgs/Path,
+the first chain's centreline), ``markers`` (MarkerArray for RViz) and ``membrane_surface``
+(PointCloud2). QoS profiles: ``jam_model.qos``.
 
 A fiber counts as jammed when its vacuum magnitude exceeds ``jam_threshold``; the kinematics
-is binary (docs/model.md). Invalid or stale states are ignored with a throttled warning.
+is binary (docs/model.md). Invalid or stale states are ignored with a throttled warning; a
+state older than the last by more than ``restart_threshold`` starts a new stream
+(``jam_model.stream``).
 """
 
 from __future__ import annotations
@@ -22,8 +27,10 @@ from rclpy.node import Node
 
 from .errors import ModelError
 from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
-from .node_tools import declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
+from .node_tools import LiveParameters, declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
+from .qos import DISPLAY, STATE, STATE_SUB
 from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS
+from .stream import DisplayThrottle, StampGate, Verdict
 
 _WARN_PERIOD = 2.0  # s, throttle of repeated warnings
 
@@ -41,11 +48,19 @@ class ModelNode(Node):
         self.curve_extension = declare(self, "curve_max_extension", 0.012,
                                        "m; the force-displacement curve spans [0, this] (Fig 2A: 12 mm)",
                                        low=1e-6, high=1.0)
-        self.last_stamp = -math.inf
+        live = LiveParameters(self)
+        self.display = DisplayThrottle(live.declare(
+            "display_rate", 20.0, "Hz of state time; rate of the display topics (markers, actuator_path, "
+            "membrane_surface); 0 turns them off; at or above the state rate every state is shown",
+            self._set_display_rate, low=0.0, high=1000.0))
+        self.gate = StampGate(live.declare(
+            "restart_threshold", 1.0, "s; a valve_state older than the last by more than this starts a new "
+            "stream (restarted driver, replayed bag) instead of being ignored as stale",
+            self._set_restart_threshold, low=0.0, high=1e9))
         self._warned: dict[str, float] = {}
         from jam_interfaces.msg import FiberStiffnessArray
 
-        self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", 10)
+        self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", STATE)
         topics = ["fiber_stiffness"]
         if scene.has("actuator"):
             from geometry_msgs.msg import PoseArray
@@ -53,10 +68,10 @@ class ModelNode(Node):
             from nav_msgs.msg import Path
             from visualization_msgs.msg import MarkerArray
 
-            self.state_pub = self.create_publisher(ActuatorState, "actuator_state", 10)
-            self.poses_pub = self.create_publisher(PoseArray, "actuator_poses", 10)
-            self.path_pub = self.create_publisher(Path, "actuator_path", 10)
-            self.marker_pub = self.create_publisher(MarkerArray, "markers", 10)
+            self.state_pub = self.create_publisher(ActuatorState, "actuator_state", STATE)
+            self.poses_pub = self.create_publisher(PoseArray, "actuator_poses", STATE)
+            self.path_pub = self.create_publisher(Path, "actuator_path", DISPLAY)
+            self.marker_pub = self.create_publisher(MarkerArray, "markers", DISPLAY)
             topics += ["actuator_state", "actuator_poses", "actuator_path", "markers"]
             self.chains = [(c, scene.chain_segments(c), c.base) for c in scene.chains]
         if scene.has("membrane"):
@@ -65,14 +80,21 @@ class ModelNode(Node):
 
             from . import membrane  # noqa: F401  (loaded at start-up, only by scenes that have one)
 
-            self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", 10)
-            self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", 10)
+            self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", STATE)
+            self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", DISPLAY)
             topics += ["membrane_state", "membrane_surface"]
         from jam_interfaces.msg import ValveState
 
-        self.create_subscription(ValveState, "valve_state", self.on_state, 10)
+        self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
         self.get_logger().info(f"scene '{scene.name}' components {sorted(scene.components)}: "
                                f"publishing {', '.join(topics)} in frame '{scene.frame_id}'")
+
+    def _set_display_rate(self, rate: float) -> None:
+        self.display.rate = float(rate)
+        self.display.reset()
+
+    def _set_restart_threshold(self, threshold: float) -> None:
+        self.gate.restart_threshold = float(threshold)
 
     def warn(self, key: str, text: str) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
@@ -84,21 +106,29 @@ class ModelNode(Node):
     def on_state(self, msg) -> None:
         try:
             stamp = stamp_to_seconds(msg.header.stamp)
-            if stamp < self.last_stamp:
+            verdict = self.gate.judge(stamp)
+            if verdict is Verdict.STALE:
                 self.warn("stale", f"ignoring a valve_state stamped {stamp:.6f} s, older than the last "
-                                   f"({self.last_stamp:.6f} s)")
+                                   f"({self.gate.last:.6f} s) by at most restart_threshold")
                 return
             fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
                                      self.scene.jam_threshold)
             chambers = chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
-            outputs = self.predict(msg, fibers, chambers)
+            if verdict is Verdict.RESTART:
+                self.display.reset()
+            show = self.display.due(stamp)
+            outputs = self.predict(msg, fibers, chambers, display=show)
         except (StateError, ModelError) as exc:
             self.warn("invalid", f"ignoring a valve_state: {exc}")
             return
         except Exception as exc:  # never die on a message
             self.warn("error", f"ignoring a valve_state: {type(exc).__name__}: {exc}")
             return
-        self.last_stamp = stamp
+        if verdict is Verdict.RESTART:
+            self.get_logger().info(f"valve_state stream restarted: {stamp:.6f} s after {self.gate.last:.6f} s")
+        self.gate.accept(stamp)
+        if show:
+            self.display.shown(stamp)
         for publisher, message in outputs:
             publisher.publish(message)
 
@@ -111,13 +141,14 @@ class ModelNode(Node):
         stamp = msg.header.stamp
         return Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id=self.scene.frame_id)
 
-    def predict(self, msg, fibers, chambers) -> list:
-        """Every message to publish for this state; nothing is published if any part fails."""
+    def predict(self, msg, fibers, chambers, display: bool = True) -> list:
+        """Every message to publish for this state (display topics only if ``display``);
+        nothing is published if any part fails."""
         out = [(self.fiber_pub, self.fiber_message(msg, fibers))]
         if self.scene.has("actuator"):
-            out.extend(self.actuator_messages(msg, fibers, chambers))
+            out.extend(self.actuator_messages(msg, fibers, chambers, display))
         if self.scene.has("membrane"):
-            out.extend(self.membrane_messages(msg, fibers, chambers))
+            out.extend(self.membrane_messages(msg, fibers, chambers, display))
         return out
 
     def fiber_message(self, msg, fibers):
@@ -143,7 +174,7 @@ class ModelNode(Node):
             array.curve_force = np.asarray(fiber_force(params, vacuum_pa=first_vacuum, extension_m=x)).tolist()
         return array
 
-    def actuator_messages(self, msg, fibers, chambers) -> list:
+    def actuator_messages(self, msg, fibers, chambers, display: bool = True) -> list:
         from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
         from jam_interfaces.msg import ActuatorState, SegmentState
         from nav_msgs.msg import Path
@@ -159,7 +190,7 @@ class ModelNode(Node):
         for index, (chain, segments, base) in enumerate(self.chains):
             patterns, pressures = chain_inputs(segments, fibers, chambers)
             fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=base,
-                                    samples_per_segment=self.samples)
+                                    samples_per_segment=self.samples if display else 0)
             for i, seg in enumerate(segments):
                 item = SegmentState(name=seg.name, mode=int(fk.mode[i]), chamber_pressure=float(pressures[i]),
                                     stretch=float(fk.stretch[i]), curvature=float(fk.curvature[i]),
@@ -175,6 +206,9 @@ class ModelNode(Node):
             state.chain_tips.append(chain_tip)
             if index == 0:
                 state.tip = chain_tip
+            if not display:
+                continue
+            if index == 0:
                 for point in fk.centreline:
                     ps = PoseStamped(header=header)
                     ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in point)
@@ -191,10 +225,12 @@ class ModelNode(Node):
             tip.scale.x = tip.scale.y = tip.scale.z = 0.01
             tip.color.g, tip.color.a = 0.8, 1.0
             markers.markers.extend([line, tip])
-        return [(self.state_pub, state), (self.poses_pub, poses), (self.path_pub, path),
-                (self.marker_pub, markers)]
+        out = [(self.state_pub, state), (self.poses_pub, poses)]
+        if display:
+            out += [(self.path_pub, path), (self.marker_pub, markers)]
+        return out
 
-    def membrane_messages(self, msg, fibers, chambers) -> list:
+    def membrane_messages(self, msg, fibers, chambers, display: bool = True) -> list:
         from jam_interfaces.msg import MembraneState
         from sensor_msgs.msg import PointCloud2, PointField
 
@@ -210,6 +246,8 @@ class ModelNode(Node):
         state = MembraneState(header=header, shape_class=case, stretch=float(stretch),
                               principal_curvature_1=float(k1), principal_curvature_2=float(k2),
                               gaussian_curvature=float(shape.gaussian), mean_curvature=float(shape.mean))
+        if not display:
+            return [(self.membrane_pub, state)]
         points = np.ascontiguousarray(shape.points, dtype=np.float32)
         cloud = PointCloud2(header=header, height=1, width=int(points.shape[0]), is_dense=True,
                             is_bigendian=False, point_step=12, row_step=12 * int(points.shape[0]))

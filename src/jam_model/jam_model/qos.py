@@ -1,0 +1,57 @@
+"""Named QoS profiles of the stack's topics: one owner, used by every node, tool and test.
+
+| profile | topics | why |
+|---|---|---|
+| ``COMMAND`` | valve_command, target_* | reliable, volatile, keep last 10: a command must arrive, and a stale command replayed into a restarted driver would move hardware, so a late joiner gets nothing old |
+| ``LATCHED`` | plan, execution_status | reliable, transient local, depth 1: a late subscriber (a tool, RViz, a recorder) receives the last plan and the last outcome at once |
+| ``STATE`` | valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state (publishers) | reliable, volatile, keep last 10: each measured sample carries the ack of the last command (``last_sequence``) and each model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little, and a late joiner only wants the next sample |
+| ``STATE_SUB`` | the same topics (subscribers) | best effort, volatile, keep last 10: compatible with a ``STATE`` publisher and with a sensor-data (best-effort) one, e.g. a hardware driver or a bag player that offers best effort |
+| ``DISPLAY`` | markers, actuator_path, membrane_surface | reliable, volatile, keep last 1: for people and RViz, at ``display_rate``; only the newest picture matters |
+
+A best-effort subscriber is compatible with a reliable publisher (it simply gets no
+retransmissions); a reliable subscriber is *not* compatible with a best-effort publisher.
+Transient local on the subscriber side needs a transient-local publisher, so ``LATCHED``
+subscribers only pair with ``LATCHED`` publishers (every publisher of plan and
+execution_status uses it).
+
+rclpy's ``QoSProfile`` is long-standing API (Humble, Jazzy, Kilted).
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["COMMAND", "DISPLAY", "LATCHED", "PROFILES", "STATE", "STATE_SUB", "TOPIC_PROFILES"]
+
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
+STATE_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+
+PROFILES = {"COMMAND": COMMAND, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB, "DISPLAY": DISPLAY}
+
+#: topic (relative to the namespace) -> (publisher profile, subscriber profile)
+TOPIC_PROFILES = {
+    "valve_command": (COMMAND, COMMAND),
+    "target_direction": (COMMAND, COMMAND),
+    "target_pose": (COMMAND, COMMAND),
+    "target_mode": (COMMAND, COMMAND),
+    "target_stiffness": (COMMAND, COMMAND),
+    "target_shape": (COMMAND, COMMAND),
+    "plan": (LATCHED, LATCHED),
+    "execution_status": (LATCHED, LATCHED),
+    "valve_state": (STATE, STATE_SUB),
+    "actuator_state": (STATE, STATE_SUB),
+    "actuator_poses": (STATE, STATE_SUB),
+    "fiber_stiffness": (STATE, STATE_SUB),
+    "membrane_state": (STATE, STATE_SUB),
+    "actuator_path": (DISPLAY, DISPLAY),
+    "markers": (DISPLAY, DISPLAY),
+    "membrane_surface": (DISPLAY, DISPLAY),
+}
