@@ -36,7 +36,7 @@ test: $(BUILD_STAMP)
 	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests $(PYTEST_ARGS)
 
 demo: $(BUILD_STAMP)
-	$(ENV) python -m jam_controller.demo --scene config/scenes/$(SCENE).yaml
+	$(ENV) python -m jam_controller.demo --scene $(SCENE)
 
 bench: $(BUILD_STAMP)
 	$(ENV) python bench/run_all.py

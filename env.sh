@@ -14,9 +14,18 @@ if [ -f "$_jam_ws/install/setup.bash" ]; then
   . "$_jam_ws/install/setup.bash"
 fi
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
-# Network rule: discovery stays on loopback, in a domain id of this shell's own (0..101 are
-# valid with the default port mapping; tests pick their own per session).
+# Network rule: discovery stays on loopback. One ROS_DOMAIN_ID per workspace, so every shell
+# that sources this file sees the same nodes: picked once (10..99; 0..101 are valid with the
+# default port mapping), kept in .ros_domain_id (git-ignored; edit it to choose another).
+# The test session takes a domain of its own (tests/conftest.py).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 90) + 10 ))}"
+unset ROS_LOCALHOST_ONLY
+_jam_domain_file="$_jam_ws/.ros_domain_id"
+if [ ! -s "$_jam_domain_file" ]; then
+  echo "$(( (${RANDOM:-$$} % 90) + 10 ))" > "$_jam_domain_file"
+fi
+ROS_DOMAIN_ID="$(tr -dc '0-9' < "$_jam_domain_file")"
+export ROS_DOMAIN_ID
+unset _jam_domain_file
 export PYTHONDONTWRITEBYTECODE=1
 unset _jam_ws

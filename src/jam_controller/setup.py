@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'jam_controller'
@@ -9,6 +11,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # Scenes are found by name through the ament index (jam_controller.scene_files).
+        ('share/' + package_name + '/config/scenes', sorted(glob('config/scenes/*.yaml'))),
+        ('share/' + package_name + '/config', sorted(glob('config/*.rviz') + glob('config/*.json'))),
+        ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -21,6 +27,8 @@ setup(
             'planner = jam_controller.planner_node:main',
             'valve_driver = jam_controller.valve_driver_node:main',
             'demo = jam_controller.demo:main',
+            'target = jam_controller.target_cli:main',
+            'replay = jam_controller.replay:main',
         ],
     },
 )

@@ -8,8 +8,9 @@
 
 Each target: publish it, receive the plan, wait until the model's state from the *measured*
 valve state settles, then print a row (target, pattern, pressure, what was achieved, error,
-solve time, settle time). Writes ``results.json`` and a PNG in ``--out`` and ends with a
-one-line summary. Exit 0 when every target was planned and every executed plan settled.
+solve time, settle time). Writes ``results.json``, a PNG and the run as a rosbag2 bag (MCAP:
+valve commands and states, plans, model outputs; ``jam_controller.recording``) in ``--out`` and
+ends with a one-line summary. Exit 0 when every target was planned and every executed plan settled.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -26,9 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from jam_model.errors import ModelError
+from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 
 from .processes import Client, NodeProcess, localhost_env, wait_for
+from .scene_files import SceneNotFound, resolve_scene
 
 STATUS_NAMES = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
 
@@ -51,8 +55,9 @@ class Row:
 class Demo:
     """The nodes as processes, plus a client node that publishes targets and listens."""
 
-    def __init__(self, scene_path: Path, out: Path, timeout: float, planner_args=()):
+    def __init__(self, scene_path: Path, out: Path, timeout: float, planner_args=(), record: Path | None = None):
         self.scene_path, self.out, self.timeout = scene_path, out, timeout
+        self.recorder = None
         self.scene = load_scene(scene_path)
         self.env = localhost_env()
         logs = out / "logs"
@@ -64,6 +69,10 @@ class Demo:
                                                ("jam_controller", "planner", list(planner_args))):
                 self.processes.append(NodeProcess(package, executable, args + extra, self.env, logs))
             self.client = Client("demo")
+            if record is not None:       # before any target: the bag has the whole run
+                from .recording import Recorder
+
+                self.recorder = Recorder(self.client.node, record, scene_file=scene_path)
         except BaseException:
             self.close()      # nothing started is left running
             raise
@@ -72,9 +81,14 @@ class Demo:
 
         self.plans = self.client.collect(Plan, "plan")
         self.status = self.client.collect(String, "execution_status")
-        self.valve_states = self.client.collect(ValveState, "valve_state", qos=20)
+        self.valve_states = self.client.collect(ValveState, "valve_state", qos=STATE_SUB)
 
     def close(self) -> list[int]:
+        if self.recorder is not None:
+            counts = self.recorder.close()
+            print(f"bag: {self.recorder.path} ({', '.join(f'{t} {n}' for t, n in sorted(counts.items()))})",
+                  flush=True)
+            self.recorder = None
         if self.client is not None:
             self.client.close()
             self.client = None
@@ -504,14 +518,19 @@ def summary(scene: str, rows: list[Row]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scene", default="config/scenes/omni.yaml", help="scene file (config/scenes/<name>.yaml)")
+    parser.add_argument("--scene", default="omni",
+                        help="installed scene name (omni, arm, gripper, membrane, fiber) or scene file path")
     parser.add_argument("--quick", action="store_true", help="a few targets only (tests)")
     parser.add_argument("--out", default=None, help="output folder (default out/demo/<scene>)")
     parser.add_argument("--timeout", type=float, default=20.0, help="s; longest wait for one target to settle")
+    parser.add_argument("--record", default=None, metavar="PATH",
+                        help="bag folder to write (rosbag2, MCAP; default <out>/bag, replaced if it exists)")
+    parser.add_argument("--no-record", action="store_true", help="do not record the run")
     args = parser.parse_args(argv)
-    scene_path = Path(args.scene)
-    if not scene_path.is_file():
-        print(f"demo: scene file {scene_path} does not exist", file=sys.stderr)
+    try:
+        scene_path = resolve_scene(args.scene)
+    except SceneNotFound as exc:
+        print(f"demo: {exc}", file=sys.stderr)
         return 2
     try:
         scene = load_scene(scene_path)
@@ -525,10 +544,15 @@ def main(argv=None) -> int:
     out = Path(args.out or Path("out") / "demo" / scene.name)
     out.mkdir(parents=True, exist_ok=True)
     planner_args = ["-p", "direction_mode:=azimuth"] if scene.name == "omni" else []
+    record = None
+    if not args.no_record:
+        record = Path(args.record) if args.record else out / "bag"
+        if args.record is None and record.is_dir():
+            shutil.rmtree(record)         # the default bag is this output folder's own
     print(f"demo: scene '{scene.name}' from {scene_path}; nodes: valve_driver, model, planner "
           f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}, discovery on localhost); output in {out}", flush=True)
     try:
-        demo = Demo(scene_path, out, args.timeout, planner_args)
+        demo = Demo(scene_path, out, args.timeout, planner_args, record)
     except Exception as exc:
         print(f"demo: cannot start the nodes: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
         return 2

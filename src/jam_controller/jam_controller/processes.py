@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-__all__ = ["Client", "NodeProcess", "localhost_env", "resolve_executable", "wait_for"]
+__all__ = ["Client", "NodeProcess", "localhost_env", "package_prefix", "resolve_executable", "wait_for"]
 
 
 def localhost_env(domain_id: int | None = None, base: dict | None = None) -> dict:
@@ -31,23 +31,28 @@ def localhost_env(domain_id: int | None = None, base: dict | None = None) -> dic
     return env
 
 
+def package_prefix(package: str) -> Path:
+    """The install prefix of ``package`` as the ament index finds it: the first prefix of
+    AMENT_PREFIX_PATH with share/ament_index/resource_index/packages/PKG."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for prefix in prefixes:
+        if Path(prefix, "share", "ament_index", "resource_index", "packages", package).is_file():
+            return Path(prefix)
+    raise LookupError(f"package {package!r} not found on AMENT_PREFIX_PATH={prefixes}")
+
+
 def resolve_executable(package: str, executable: str) -> Path:
     """Find an executable exactly as ``ros2 run PKG EXE`` does.
 
-    1. the first prefix of AMENT_PREFIX_PATH with share/ament_index/resource_index/packages/PKG;
+    1. the package's prefix in the ament index (:func:`package_prefix`);
     2. the one executable file named EXE under <prefix>/lib/PKG/.
     """
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    for prefix in prefixes:
-        marker = Path(prefix, "share", "ament_index", "resource_index", "packages", package)
-        if marker.is_file():
-            lib = Path(prefix, "lib", package)
-            found = [Path(root, name) for root, _, files in os.walk(lib) for name in files
-                     if name == executable and os.access(Path(root, name), os.X_OK)]
-            if len(found) != 1:
-                raise LookupError(f"{len(found)} executables named {executable!r} under {lib}: {found}")
-            return found[0]
-    raise LookupError(f"package {package!r} not found on AMENT_PREFIX_PATH={prefixes}")
+    lib = package_prefix(package) / "lib" / package
+    found = [Path(root, name) for root, _, files in os.walk(lib) for name in files
+             if name == executable and os.access(Path(root, name), os.X_OK)]
+    if len(found) != 1:
+        raise LookupError(f"{len(found)} executables named {executable!r} under {lib}: {found}")
+    return found[0]
 
 
 class NodeProcess:
@@ -146,14 +151,14 @@ class Heartbeat:
 class Client:
     """An rclpy node in this process (tests, demo, benchmarks), spun in a background thread."""
 
-    def __init__(self, name: str = "test_client"):
+    def __init__(self, name: str = "test_client", namespace: str = "/jam"):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, namespace="/jam", context=self.context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._lock = threading.Lock()

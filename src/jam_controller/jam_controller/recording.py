@@ -1,0 +1,122 @@
+"""Record a running stack into a rosbag2 bag (MCAP storage) from an rclpy node, with ``rosbags``.
+
+rosbag2 itself is not among the PyPI wheels; ``rosbags`` (pure Python, pinned) writes the same
+format: a folder with ``metadata.yaml`` and one ``.mcap`` file, which ``ros2 bag play``,
+``ros2 bag info`` and Foxglove open. Messages are recorded as the serialized CDR bytes rclpy
+receives (``raw=True`` subscriptions), so nothing is converted. The writer needs the message
+definitions to store them in the file: the standard types come from rosbags' own type store,
+``jam_interfaces`` types are registered from the installed ``.msg`` files.
+
+A connection is added on a topic's first message, so a bag lists only the topics that had data.
+The scene's parameter file is kept in the bag's ``custom_data`` (``scene``, ``scene_file``) so
+a replay can rebuild the same model (``jam_controller.replay``).
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from jam_model.qos import COMMAND, DISPLAY, STATE_SUB
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .processes import package_prefix
+
+__all__ = ["RECORDED_TOPICS", "Recorder", "typestore"]
+
+#: topic (relative to the node's namespace) -> ROS type name; what ``make demo`` and ``target --record`` keep.
+RECORDED_TOPICS = {
+    "valve_command": "jam_interfaces/msg/ValveCommand",
+    "valve_state": "jam_interfaces/msg/ValveState",
+    "plan": "jam_interfaces/msg/Plan",
+    "execution_status": "std_msgs/msg/String",
+    "fiber_stiffness": "jam_interfaces/msg/FiberStiffnessArray",
+    "actuator_state": "jam_interfaces/msg/ActuatorState",
+    "actuator_poses": "geometry_msgs/msg/PoseArray",
+    "actuator_path": "nav_msgs/msg/Path",
+    "markers": "visualization_msgs/msg/MarkerArray",
+    "membrane_state": "jam_interfaces/msg/MembraneState",
+    "membrane_surface": "sensor_msgs/msg/PointCloud2",
+}
+
+# Plan and execution_status are latched (transient local) where the planner publishes them so;
+# a recorder started before the run needs no history, and a volatile reliable reader matches a
+# transient-local or a volatile writer. State topics: best effort, which matches either writer.
+_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+_RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS,
+               "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
+
+
+def typestore():
+    """rosbags' Kilted type store plus every jam_interfaces message, from the installed .msg files."""
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    folder = package_prefix("jam_interfaces") / "share" / "jam_interfaces" / "msg"
+    types = {}
+    for path in sorted(folder.glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"jam_interfaces/msg/{path.stem}"))
+    store.register(types)
+    return store
+
+
+def _message_class(type_name: str):
+    from importlib import import_module
+
+    package, _, name = type_name.split("/")
+    return getattr(import_module(f"{package}.msg"), name)
+
+
+class Recorder:
+    """Subscribe to ``topics`` on ``node`` and write every message to a new bag at ``path``."""
+
+    def __init__(self, node, path: str | Path, topics: dict[str, str] | None = None,
+                 scene_file: str | Path | None = None):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists: a bag is written to a new folder")
+        self._node = node
+        self._store = typestore()
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        if scene_file is not None:
+            self._writer.set_custom_data("scene_file", str(scene_file))
+            self._writer.set_custom_data("scene", Path(scene_file).read_text(encoding="utf-8"))
+        self._writer.open()
+        self._lock = threading.Lock()
+        self._connections: dict[str, object] = {}
+        self.counts: dict[str, int] = {}
+        self._subscriptions = []
+        self._names: dict[str, str] = {}       # topic -> its fully qualified name
+        for topic, type_name in (topics or RECORDED_TOPICS).items():
+            qos = _RECORD_QOS.get(topic, STATE_SUB)
+            subscription = node.create_subscription(
+                _message_class(type_name), topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
+                qos, raw=True)
+            self._names[topic] = subscription.topic_name
+            self._subscriptions.append(subscription)
+
+    def _write(self, topic: str, type_name: str, data: bytes) -> None:
+        stamp = self._node.get_clock().now().nanoseconds
+        with self._lock:
+            if self._writer is None:
+                return
+            connection = self._connections.get(topic)
+            if connection is None:
+                connection = self._connections[topic] = self._writer.add_connection(
+                    self._names[topic], type_name, typestore=self._store)
+            self._writer.write(connection, stamp, bytes(data))
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def close(self) -> dict[str, int]:
+        """Stop recording and finish the bag; returns the number of messages per topic."""
+        with self._lock:
+            writer, self._writer = self._writer, None
+        for subscription in self._subscriptions:
+            self._node.destroy_subscription(subscription)
+        self._subscriptions = []
+        if writer is not None:
+            writer.close()
+        return dict(self.counts)
