@@ -13,7 +13,6 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
-  <depend>sensor_msgs</depend>
   <depend>action_msgs</depend>
   <depend>unique_identifier_msgs</depend>
 

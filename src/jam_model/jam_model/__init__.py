@@ -8,6 +8,9 @@ example ``pneumatics`` and ``scene``) are not imported here: import them explici
 
 from importlib import import_module as _import_module
 
+from .versions import check_versions as _check_versions
+
+_check_versions()   # numpy and scipy at least the oldest supported platform's (jam_model.versions)
 from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 from .actuator import limit_point, pressure_from_stretch, stretch_from_pressure

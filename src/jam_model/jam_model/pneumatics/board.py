@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -19,8 +20,12 @@ from ._checks import (FIBER_STUCK_MODES, METHODS, REGULATOR_STUCK_MODES, RESERVO
 from .config import PneumaticConfig
 from .flow import _flow_scalar
 from .integrators import make_integrator
+from ..versions import LSODA_REENTRANT_SINCE, default_method, lsoda_is_reentrant
 
 __all__ = ["Reading", "PneumaticSim"]
+
+# Boards alive in this process: scipy < 1.17's LSODA can serve only one of them (jam_model.versions).
+_LIVE: "weakref.WeakSet[PneumaticSim]" = weakref.WeakSet()
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,8 @@ class PneumaticSim:
     """The simulated board's engine. Deterministic for a given seed; much faster than real time.
 
     method:
+      "auto"            (default) "LSODA" where scipy's is re-entrant (scipy >= 1.17), else
+                        "implicit": jam_model.versions.default_method();
       "implicit"        this module (see _Implicit): adaptive RODAS3 Rosenbrock on the analytic
                         Jacobian (rtol, atol), or, if ``step`` (s) is given, fixed-step backward
                         Euler with Newton, bounded and monotone at any step;
@@ -59,20 +66,30 @@ class PneumaticSim:
     atol = 1 Pa asks for ~1 Pa per step.
     """
 
-    def __init__(self, config: PneumaticConfig, seed: int = 0, *, method: str = "LSODA",
+    def __init__(self, config: PneumaticConfig, seed: int = 0, *, method: str = "auto",
                  rtol: float = 1e-5, atol: float = 1.0, step: float | None = None):
         if not isinstance(config, PneumaticConfig):
             raise ModelError(f"config = {config!r} must be a PneumaticConfig")
         if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ModelError(f"seed = {seed!r} must be a non-negative integer")
+        if method == "auto":
+            method = default_method()
         if method not in METHODS:
-            raise ModelError(f"method = {method!r} must be one of {METHODS}")
+            raise ModelError(f"method = {method!r} must be one of {METHODS} or 'auto'")
+        if method == "LSODA" and not lsoda_is_reentrant() and any(
+                sim.method == "LSODA" for sim in list(_LIVE)):
+            import scipy
+
+            raise ModelError(f"scipy {scipy.__version__}'s LSODA is not re-entrant (before scipy "
+                             f"{LSODA_REENTRANT_SINCE}): a second PneumaticSim with method='LSODA' in one process "
+                             f"would fail; use method='implicit' or 'auto', or scipy >= {LSODA_REENTRANT_SINCE}")
         rtol = _check_real("rtol", rtol, 1e-14, 1.0, False, False)
         atol = _check_real("atol", atol, 0.0, 1e5, True, False, "Pa")
         if step is not None:
             step = _check_real("step", step, 0.0, 10.0, True, False, "s")
         self.config = cfg = config
         self.method = method
+        _LIVE.add(self)
         self.rtol, self.atol, self.step = rtol, atol, step
         self._rng = np.random.default_rng(int(seed))
 

@@ -1,0 +1,38 @@
+"""The RViz config and the Foxglove layout in config/: fixed frame jam_base, topics the stack publishes,
+QoS an RViz subscriber needs to match the model's publishers (jam_model.qos)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import yaml
+
+from jam_model.qos import TOPIC_PROFILES
+from rclpy.qos import ReliabilityPolicy
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+
+
+def test_the_rviz_config_shows_the_model_topics_in_jam_base_with_matching_qos():
+    rviz = yaml.safe_load((CONFIG / "jam.rviz").read_text())
+    manager = rviz["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == "jam_base"
+    topics = {d["Topic"]["Value"]: d["Topic"] for d in manager["Displays"] if "Topic" in d}
+    assert set(topics) == {"/jam/markers", "/jam/actuator_path", "/jam/actuator_poses", "/jam/membrane_surface"}
+    for name, topic in topics.items():
+        publisher = TOPIC_PROFILES[name.rsplit("/", 1)[-1]][0]
+        if topic["Reliability Policy"] == "Reliable":     # a reliable reader needs a reliable writer
+            assert publisher.reliability == ReliabilityPolicy.RELIABLE, name
+        assert topic["Durability Policy"] == "Volatile"   # matches volatile and transient-local writers
+
+
+def test_the_foxglove_layout_parses_and_names_only_published_topics():
+    layout = json.loads((CONFIG / "foxglove_layout.json").read_text())
+    text = json.dumps(layout)
+    named = set(re.findall(r"/jam/([a-z_]+)", text))
+    assert named and named <= set(TOPIC_PROFILES)
+    panels = set(layout["configById"])
+    assert {"3D!jam", "Plot!pressures"} <= panels
+    assert layout["configById"]["3D!jam"]["followTf"] == "jam_base"
