@@ -14,13 +14,20 @@ setup(
     zip_safe=True,
     maintainer='jam stack developers',
     maintainer_email='dev@jam-stack.invalid',
-    description='Planner (target direction or pose to valve pattern and pressure) and simulated valve driver.',
+    description='Planner (target direction or pose to valve pattern and pressure) valve driver (lifecycle) with simulated, serial and Modbus boards, virtual board.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'planner = jam_controller.planner_node:main',
             'valve_driver = jam_controller.valve_driver_node:main',
             'demo = jam_controller.demo:main',
+            'virtual_board = jam_controller.virtual_board:main',
+        ],
+        # Valve boards by name (board:=<name>); a lab adds its own the same way, in its own package.
+        'jam_controller.boards': [
+            'sim = jam_controller.boards.sim:SimulatedBoard',
+            'serial = jam_controller.boards.serial:SerialBoard',
+            'modbus = jam_controller.boards.modbus:ModbusBoard',
         ],
     },
 )

@@ -6,6 +6,8 @@
   only feeds the watchdog: nothing is re-applied, and it does not leave the vented state: a vent
   (watchdog, ``vent`` service, vent command) sticks until somebody sends a new command.
 - A *vent* command vents at once.
+- A lost link (or a board that restarted) forgets the applied command: the planner's next
+  heartbeat, whose sequence the board no longer holds, is applied again (:meth:`on_link_lost`).
 - The watchdog vents when no valid command (new or heartbeat) came for ``command_timeout``.
   It arms with the first command: a driver starts vented (every channel to atmosphere, the
   board's rest state), which is idle, not a fault.
@@ -34,6 +36,8 @@ class VentReason(enum.Enum):
     COMMAND = "command"              # a vent command (a planner's stop)
     SERVICE = "service"              # the driver's own vent service
     SHUTDOWN = "shutdown"
+    DEACTIVATE = "deactivate"        # the lifecycle deactivated the driver (outputs disabled)
+    LINK = "link"                    # the link to the board was lost or the board restarted its session
 
 
 @dataclass
@@ -82,6 +86,15 @@ class CommandGate:
         self.vented = True
         self.vent_reason = reason
         return Action.VENT
+
+    def on_link_lost(self, now: float) -> None:
+        """The board lost what it held (link down, a new board session, the board's own watchdog):
+        forget it, so that the next command *or heartbeat* of the held plan is applied again.
+        ``last_sequence`` goes to 0 (nothing acknowledged), as for a board that just started."""
+        self.vented = True
+        self.vent_reason = VentReason.LINK
+        self.last_sequence = 0
+        self._last_content = None
 
     def on_tick(self, now: float) -> Action | None:
         """The driver's clock: VENT when the watchdog runs out (once), else None."""

@@ -1,12 +1,18 @@
-"""valve_driver: the valve/pressure board on ROS 2 topics.
+"""valve_driver: the valve/pressure board on ROS 2 topics, as a lifecycle (managed) node.
 
 Subscribes ``valve_command`` (jam_interfaces/ValveCommand), validates each command whole,
-applies it to a :class:`~jam_controller.valve_board.ValveBoard`, and publishes
-``valve_state`` (jam_interfaces/ValveState) at ``publish_rate`` from start-up on.
-A watchdog vents every channel when no valid command (or heartbeat) arrived for
-``command_timeout`` (policy in :mod:`jam_controller.command_gate`); ``vent`` (std_srvs/Trigger)
-and a vent command vent at once; stopping the node vents and closes the board.
-``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz.
+applies it to a :class:`~jam_controller.boards.base.ValveBoard` found by name (``board``,
+entry-point group ``jam_controller.boards``), and publishes ``valve_state``
+(jam_interfaces/ValveState) at ``publish_rate`` once configured. Policies live in pure modules:
+commands (:mod:`~jam_controller.command_gate`: new command vs heartbeat, sticky vents, watchdog,
+link loss) and faults/diagnostics (:mod:`~jam_controller.faults`). ``vent`` (std_srvs/Trigger)
+and a vent command vent at once; deactivating, cleaning up and stopping vent.
+
+Lifecycle, as ros2_control treats hardware: configure opens the board and reads its capabilities
+(checked against the scene), activate enables outputs (commands are applied), deactivate vents
+and refuses commands, cleanup and shutdown vent and close the board. ``autostart`` (default true)
+configures and activates at start-up, so ``ros2 run jam_controller valve_driver`` is an active
+driver. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz.
 """
 
 from __future__ import annotations
@@ -16,22 +22,25 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from jam_interfaces.msg import ValveCommand, ValveState
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from std_srvs.srv import Trigger
 
-from jam_model.node_tools import ConfigurationError, declare, declare_scene, run_node
+from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, run_node
 
+from .boards.base import BoardUnavailable
+from .boards.registry import available_boards, load_board_class
 from .command_gate import Action, CommandGate, VentReason
 from .commands import CommandRejected, validate_command
+from .faults import FaultCode, SettleMonitor, diagnostic_level, diagnostic_message, rejection_fault, vent_fault
+
+_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
 
-class ValveDriver(Node):
+class ValveDriver(LifecycleNode):
     def __init__(self, argv, context=None):
         super().__init__("valve_driver", namespace="/jam", context=context)
-        from std_srvs.srv import Trigger
-
-        from jam_model.node_tools import LiveParameters
-
         self.scene = declare_scene(self, argv)
         live = LiveParameters(self)
         rate = declare(self, "publish_rate", 100.0, "Hz; rate of valve_state and of the board's clock (read-only)",
@@ -40,48 +49,125 @@ class ValveDriver(Node):
             "command_timeout", 1.0,
             "s; with no valid command (or heartbeat) for this long every channel is vented (fail-safe)",
             self._set_command_timeout, low=0.01, high=3600.0)
-        self.settle_timeout = live.declare(
+        self.settle = SettleMonitor(timeout=2.0, tolerance=500.0)
+        self.settle.timeout = live.declare(
             "settle_timeout", 2.0, "s; a chamber off its setpoint for longer is reported (WARN)",
-            lambda v: setattr(self, "settle_timeout", v), low=0.01, high=3600.0)
-        self.settle_tolerance = live.declare(
+            lambda v: setattr(self.settle, "timeout", v), low=0.01, high=3600.0)
+        self.settle.tolerance = live.declare(
             "settle_tolerance", 500.0, "Pa; chamber pressure error counted as off setpoint",
-            lambda v: setattr(self, "settle_tolerance", v), low=1.0, high=1e5)
-        board_kind = declare(self, "board", "sim", "board implementation: 'sim' (simulated pneumatics)")
-        if board_kind != "sim":
-            raise ConfigurationError(f"parameter 'board' = {board_kind!r}: only 'sim' is implemented")
-        from .sim_board import SimulatedBoard, declare_sim_parameters
-
-        self.board = SimulatedBoard(self.scene, **declare_sim_parameters(self, live))
-        self.board.vent()   # the rest state until the first command
+            lambda v: setattr(self.settle, "tolerance", v), low=1.0, high=1e5)
+        self.board_kind = declare(self, "board", "sim", f"board implementation by name: {', '.join(available_boards())} "
+                                                        f"(entry-point group jam_controller.boards)")
+        autostart = declare(self, "autostart", True, "true: configure and activate at start-up (an active driver); "
+                                                     "false: a managed node waiting for its lifecycle transitions")
+        try:
+            board_class = load_board_class(self.board_kind)
+        except LookupError as exc:
+            raise ConfigurationError(f"parameter 'board' = {self.board_kind!r}: {exc}") from exc
+        self.board = None
+        self.board = board_class.from_node(self, self.scene, live)   # parameters only; opened by configure
         self.period = 1.0 / rate
         self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
         self.last_step = self.gate.last_valid
         self.rejection: str | None = None
         self.rejected_count = 0
         self.rejected_since_diag = 0
-        self.off_setpoint_since: dict[str, float] = {}
-        self.last_faults: list[str] = []
+        self.last_faults: list = []
+        self.configured = self.active = False
+        self.session = 0
+        self.connected = True
+        self._board_watchdog = False
+        self._timers = []
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self.state_pub = self.create_publisher(ValveState, "valve_state", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(ValveCommand, "valve_command", self.on_command, qos)
         self.create_service(Trigger, "vent", self.on_vent_service)
-        self.create_timer(self.period, self.on_tick)
-        self.create_timer(1.0, self.on_diagnostics)
-        self.get_logger().info(
-            f"valve board '{board_kind}' ready: {len(self.board.fiber_names)} fibers, "
-            f"{len(self.board.chamber_names)} chambers, safe maximum {self.scene.pressure_max:.0f} Pa, "
-            f"publishing at {rate:g} Hz, watchdog {self.command_timeout:g} s")
+        self._autostart = autostart
+        self._configure_error = None
+        if autostart:
+            self.trigger_configure()
+            if self._configure_error is not None:
+                raise self._configure_error
+            self.trigger_activate()
+        else:
+            self.get_logger().info("valve driver unconfigured (autostart:=false): waiting for configure")
 
     def _set_command_timeout(self, value: float) -> None:
         self.command_timeout = value
         if hasattr(self, "gate"):
             self.gate.command_timeout = value
 
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self.board.open()
+        except ConfigurationError as exc:
+            self._configure_error = exc
+            if not self._autostart:     # autostart: run_node logs it once, as [FATAL], and exits 2
+                self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.board.vent()   # the rest state until the first command
+        reading = self.board.read()
+        self.session, self.connected = reading.session, reading.connected
+        self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
+        self.last_step = time.monotonic()
+        self.configured = True
+        self._timers = [self.create_timer(self.period, self.on_tick), self.create_timer(1.0, self.on_diagnostics)]
+        self.get_logger().info(
+            f"valve board '{self.board_kind}' ready ({self.board.hardware_id}): {len(self.board.fiber_names)} fibers, "
+            f"{len(self.board.chamber_names)} chambers, safe maximum {self.scene.pressure_max:.0f} Pa, "
+            f"publishing at {1.0 / self.period:g} Hz, watchdog {self.command_timeout:g} s")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info("active: commands are applied")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self.active = False
+        self.vent(VentReason.DEACTIVATE, "deactivated", time.monotonic())
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release("cleaned up")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state=None) -> TransitionCallbackReturn:
+        """Lifecycle shutdown, and stopping the process (SIGINT, SIGTERM: run_node calls this)."""
+        self._release("shutting down")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._release("error")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self, what: str) -> None:
+        """Vent, tell the subscribers, release the board (once)."""
+        if not self.configured:
+            return
+        self.configured = self.active = False
+        now = time.monotonic()
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        try:
+            self.gate.on_vent(VentReason.SHUTDOWN, now)
+            self.board.vent(self.gate.last_sequence)
+            self.board.advance(self.period)
+            self.publish_state(now)
+            self.get_logger().info(f"{what}: every channel vented")
+        finally:
+            self.board.close()
+
     # ------------------------------------------------------------------ command
     def on_command(self, msg: ValveCommand) -> None:
         now = time.monotonic()
+        if not self.active:
+            self.reject(msg.sequence, "the driver is not active (lifecycle): outputs disabled")
+            return
         if msg.vent:
             self.vent(VentReason.COMMAND, f"vent command {msg.sequence}", now, sequence=msg.sequence)
             return
@@ -107,7 +193,10 @@ class ValveDriver(Node):
         if action == Action.HEARTBEAT:
             return
         try:
-            self.board.apply(command.fibers, command.vacuum_pressure, command.chambers)
+            self.board.apply(command.fibers, command.vacuum_pressure, command.chambers, sequence=command.sequence)
+        except BoardUnavailable as exc:   # the link is down: nothing applied; the next resend tries again
+            self.reject(msg.sequence, f"board unavailable: {exc}", throttle=True)
+            return
         except Exception as exc:  # the board refused it: nothing applied, the gate as before
             self.reject(msg.sequence, f"{type(exc).__name__}: {exc}")
             return
@@ -117,6 +206,10 @@ class ValveDriver(Node):
             self.get_logger().info(f"command {command.sequence} accepted: leaving the vented state")
 
     def on_vent_service(self, request, response):
+        if not self.configured:
+            response.success = False
+            response.message = "not configured: no board to vent"
+            return response
         self.vent(VentReason.SERVICE, "vent service", time.monotonic())
         response.success = True
         response.message = "every channel vented; a new command leaves the vented state"
@@ -124,15 +217,18 @@ class ValveDriver(Node):
 
     def vent(self, reason: VentReason, what: str, now: float, sequence: int | None = None) -> None:
         self.gate.on_vent(reason, now, sequence)
-        self.board.vent()
+        self.board.vent(self.gate.last_sequence)
         self.get_logger().warn(f"{what}: every channel vented")
         self.publish_state(now)          # the vent shows at once, not one period later
 
-    def reject(self, sequence: int, reason: str) -> None:
+    def reject(self, sequence: int, reason: str, throttle: bool = False) -> None:
         self.rejection = f"command {sequence} rejected: {reason}"
         self.rejected_count += 1
         self.rejected_since_diag += 1
-        self.get_logger().error(self.rejection)
+        if throttle:
+            self.get_logger().error(self.rejection, throttle_duration_sec=2.0)
+        else:
+            self.get_logger().error(self.rejection)
 
     # ------------------------------------------------------------------ clock
     def on_tick(self) -> None:
@@ -142,7 +238,7 @@ class ValveDriver(Node):
         dt = min(max(now - self.last_step, 0.0), 10 * self.period)
         self.last_step = now
         if self.gate.on_tick(now) == Action.VENT:
-            self.board.vent()
+            self.board.vent(self.gate.last_sequence)
             self.get_logger().warn(
                 f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
                 f"{self.command_timeout:g} s): every channel vented")
@@ -150,24 +246,35 @@ class ValveDriver(Node):
             self.board.advance(dt)
         self.publish_state(now)
 
-    def on_shutdown(self) -> None:
-        """Stopping (SIGINT, SIGTERM): vent, tell the subscribers, release the board."""
-        now = time.monotonic()
-        try:
-            self.gate.on_vent(VentReason.SHUTDOWN, now)
-            self.board.vent()
-            self.board.advance(self.period)
-            self.publish_state(now)
-            self.get_logger().info("shutting down: every channel vented")
-        finally:
-            self.board.close()
+    def _follow_link(self, reading, now: float) -> None:
+        """A lost link, a new board session or the board's own watchdog vent: the board no longer
+        holds the applied command; the gate forgets it (the next heartbeat re-applies it)."""
+        board_watchdog = any(getattr(f, "code", None) == FaultCode.BOARD_WATCHDOG for f in reading.faults)
+        lost = (self.connected and not reading.connected) or reading.session != self.session or \
+            (board_watchdog and not self._board_watchdog and not self.gate.vented)
+        if lost and self.gate.vent_reason != VentReason.STARTUP:
+            what = ("link lost" if not reading.connected else
+                    "new board session" if reading.session != self.session else "the board vented on its own watchdog")
+            if self.gate.vent_reason != VentReason.LINK or reading.connected:
+                self.get_logger().warn(f"{what}: the board holds no command now; the next command or heartbeat "
+                                       f"applies again")
+            self.gate.on_link_lost(now)
+            self.settle.reset()
+        elif reading.connected and not self.connected:
+            self.get_logger().info(f"board link back (session {reading.session})")
+        self.connected, self.session, self._board_watchdog = reading.connected, reading.session, board_watchdog
 
     def publish_state(self, now: float) -> None:
         reading = self.board.read()
+        self._follow_link(reading, now)
         msg = ValveState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        if reading.stamp is None:
+            msg.header.stamp = self.get_clock().now().to_msg()
+        else:
+            msg.header.stamp = Time(nanoseconds=int(reading.stamp * 1e9)).to_msg()
         msg.header.frame_id = self.scene.frame_id
-        msg.last_sequence = self.gate.last_sequence
+        msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None else \
+            (reading.acked_sequence if reading.connected else 0)
         msg.fiber_names = list(self.board.fiber_names)
         msg.fiber_valve_open = list(reading.fiber_open)
         msg.fiber_pressure = [float(p) for p in reading.fiber_pressure]
@@ -178,22 +285,13 @@ class ValveDriver(Node):
         msg.vented = self.gate.vented
         msg.command_timeout = float(self.command_timeout)
         faults = list(reading.faults)
-        for name, setpoint, measured in zip(self.board.chamber_names, reading.chamber_setpoint,
-                                            reading.chamber_pressure):
-            if abs(measured - setpoint) > self.settle_tolerance:
-                since = self.off_setpoint_since.setdefault(name, now)
-                if now - since > self.settle_timeout:
-                    faults.append(f"slow: chamber {name} at {measured:.0f} Pa, setpoint {setpoint:.0f} Pa "
-                                  f"for {now - since:.1f} s")
-            else:
-                self.off_setpoint_since.pop(name, None)
-        if self.gate.vent_reason == VentReason.WATCHDOG:
-            faults.append(f"vented: no valid command for more than {self.command_timeout:g} s")
-        elif self.gate.vented and self.gate.vent_reason != VentReason.STARTUP:
-            faults.append(f"vented: by {self.gate.vent_reason.value} (until a new command)")
+        faults += self.settle.update(now, self.board.chamber_names, reading.chamber_setpoint, reading.chamber_pressure)
+        vented = vent_fault(self.gate.vent_reason if self.gate.vented else None, self.command_timeout)
+        if vented is not None:
+            faults.append(vented)
         if self.rejection:
-            faults.append(self.rejection)
-        msg.faults = faults
+            faults.append(rejection_fault(self.rejection))
+        msg.faults = [str(f) for f in faults]
         self.last_faults = faults
         self.state_pub.publish(msg)
 
@@ -202,25 +300,21 @@ class ValveDriver(Node):
         faults = self.last_faults
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: valve board"
-        status.hardware_id = "simulated valve board"
-        # A vent the user asked for is not an error; the watchdog's is.
-        error = self.gate.vent_reason == VentReason.WATCHDOG or self.rejected_since_diag > 0 or any("stuck" in f for f in faults)
-        warn = any(f.startswith(("slow", "leak")) for f in faults)
-        if error:
-            status.level = DiagnosticStatus.ERROR
-        elif warn:
-            status.level = DiagnosticStatus.WARN
-        else:
-            status.level = DiagnosticStatus.OK
-        idle = self.gate.vent_reason == VentReason.STARTUP
-        status.message = "; ".join(faults) if faults else ("OK (idle: vented until the first command)" if idle else "OK")
+        status.hardware_id = self.board.hardware_id
+        status.level = _LEVELS[int(diagnostic_level(faults, self.rejected_since_diag))]
+        status.message = diagnostic_message(faults, idle=self.gate.vent_reason == VentReason.STARTUP)
         status.values = [
             KeyValue(key="last_sequence", value=str(self.gate.last_sequence)),
             KeyValue(key="vented", value=str(self.gate.vented)),
             KeyValue(key="heartbeats", value=str(self.gate.heartbeats)),
             KeyValue(key="rejected_commands", value=str(self.rejected_count)),
             KeyValue(key="command_timeout_s", value=f"{self.command_timeout:g}"),
+            KeyValue(key="active", value=str(self.active)),
+            KeyValue(key="fault_codes", value=",".join(sorted({f.code.value for f in faults if hasattr(f, "code")}))),
         ]
+        link_values = getattr(self.board, "link_values", None)
+        if link_values is not None:
+            status.values += [KeyValue(key=f"link_{k}", value=str(v)) for k, v in link_values().items()]
         self.rejected_since_diag = 0
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

@@ -1,0 +1,124 @@
+"""What the host side of any framed board link shares (pure): the board-clock -> host-clock map,
+the capability check against the scene, and State frame -> BoardReading."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+from ..faults import Fault, FaultCode
+from . import protocol as p
+from .base import BoardReading
+from .channels import SUPPLY_SENSOR, Calibration, ChannelMap
+
+__all__ = ["BoardClock", "ChannelLayout", "check_capabilities", "reading_from_state"]
+
+
+class BoardClock:
+    """Board time (uint32 us, wrapping) -> host time (s): offset = the smallest (receive - board time)
+    seen (the frame with the least transit delay), allowed to drift up by 200 ppm."""
+
+    DRIFT = 2e-4
+
+    def __init__(self):
+        self._last_raw: int | None = None
+        self._wraps = 0
+        self._offset: float | None = None
+        self._last_rx = 0.0
+
+    def stamp(self, board_time_us: int, received: float) -> float:
+        if self._last_raw is not None and board_time_us < self._last_raw and self._last_raw - board_time_us > 2 ** 31:
+            self._wraps += 1
+        self._last_raw = board_time_us
+        board = (board_time_us + self._wraps * 2 ** 32) * 1e-6
+        candidate = received - board
+        if self._offset is None:
+            self._offset = candidate
+        else:
+            self._offset = min(candidate, self._offset + self.DRIFT * max(received - self._last_rx, 0.0))
+        self._last_rx = received
+        return board + self._offset
+
+
+@dataclass(frozen=True)
+class ChannelLayout:
+    """Where each scene channel is in the board's index order."""
+
+    fiber_index: tuple[int, ...]      # scene fiber i -> board fiber index
+    chamber_index: tuple[int, ...]    # scene chamber i -> board chamber index
+
+
+def check_capabilities(caps: p.Capabilities, *, fibers: Sequence[str], chambers: Sequence[str], channel_map: ChannelMap,
+                       pressure_max: float, vacuum_pressure: float, state_rate: int, watchdog_ms: int) -> ChannelLayout:
+    """The board against the scene; ValueError with one sentence naming every difference."""
+    problems = []
+    want_f = [channel_map.board_name(n) for n in fibers]
+    want_c = [channel_map.board_name(n) for n in chambers]
+    if sorted(want_f) != sorted(caps.fibers):
+        problems.append(f"fibers: the scene needs {len(want_f)} {want_f}, the board has {len(caps.fibers)} "
+                        f"{list(caps.fibers)}")
+    if sorted(want_c) != sorted(caps.chambers):
+        problems.append(f"chambers: the scene needs {len(want_c)} {want_c}, the board has {len(caps.chambers)} "
+                        f"{list(caps.chambers)}")
+    if caps.pressure_max_pa < pressure_max:
+        problems.append(f"the board's safe maximum {caps.pressure_max_pa} Pa is below the scene's pressure_max "
+                        f"{pressure_max:.0f} Pa")
+    if not caps.vacuum_min_pa <= vacuum_pressure <= caps.vacuum_max_pa:
+        problems.append(f"the scene's vacuum_pressure {vacuum_pressure:.0f} Pa is outside the board's range "
+                        f"[{caps.vacuum_min_pa}, {caps.vacuum_max_pa}] Pa")
+    if caps.max_state_rate < state_rate:
+        problems.append(f"state rate {state_rate} Hz asked, the board streams at most {caps.max_state_rate} Hz")
+    if caps.min_watchdog_ms > watchdog_ms:
+        problems.append(f"board watchdog {watchdog_ms} ms asked, the board's shortest is {caps.min_watchdog_ms} ms")
+    if problems:
+        raise ValueError(f"board {caps.board!r} does not match the scene: " + "; ".join(problems))
+    return ChannelLayout(tuple(caps.fibers.index(n) for n in want_f), tuple(caps.chambers.index(n) for n in want_c))
+
+
+def _channel_faults(names: Sequence[str], flags: Sequence[int], kind: str) -> list[Fault]:
+    out = []
+    for name, f in zip(names, flags):
+        if f & p.ChannelFlag.STUCK:
+            out.append(Fault(FaultCode.STUCK, f"{'valve' if kind == 'fiber' else 'regulator'} {name} stuck "
+                                              f"(board report)", name))
+        if f & p.ChannelFlag.LEAK:
+            out.append(Fault(FaultCode.LEAK, f"leak on {name} (board report)", name))
+        if f & p.ChannelFlag.SENSOR_FAULT:
+            out.append(Fault(FaultCode.SENSOR, f"sensor of {name} out of range (board report)", name))
+    return out
+
+
+_BOARD_FLAG_FAULTS = [
+    (p.BoardFlag.WATCHDOG, FaultCode.BOARD_WATCHDOG, "board watchdog: the board vented on its own (host silent)"),
+    (p.BoardFlag.OVERPRESSURE, FaultCode.OVERPRESSURE, "overpressure: the board's own limit tripped (it vented)"),
+    (p.BoardFlag.SUPPLY_LOW, FaultCode.SUPPLY, "supply: vacuum or air supply out of range (board report)"),
+    (p.BoardFlag.SENSOR_FAULT, FaultCode.SENSOR, "sensor fault (board report)"),
+    (p.BoardFlag.RX_OVERFLOW, FaultCode.LINK_DROPS, "the board's receive buffer overflowed"),
+]
+
+
+def reading_from_state(state: p.State, layout: ChannelLayout, *, fibers: Sequence[str], chambers: Sequence[str],
+                       calibration: Calibration, stamp: float, session: int,
+                       extra_faults: Sequence[Fault] = ()) -> BoardReading:
+    f_flags = [state.fibers[i][0] for i in layout.fiber_index]
+    c_flags = [state.chambers[i][0] for i in layout.chamber_index]
+    faults = [Fault(code, text) for bit, code, text in _BOARD_FLAG_FAULTS if state.flags & bit]
+    faults += _channel_faults(fibers, f_flags, "fiber") + _channel_faults(chambers, c_flags, "chamber")
+    faults += list(extra_faults)
+    return BoardReading(
+        time=state.board_time_us * 1e-6,
+        fiber_open=tuple(bool(f & p.ChannelFlag.OPEN) for f in f_flags),
+        fiber_pressure=tuple(calibration(n, float(state.fibers[i][1])) for n, i in zip(fibers, layout.fiber_index)),
+        chamber_setpoint=tuple(float(state.chambers[i][1]) for i in layout.chamber_index),
+        chamber_pressure=tuple(calibration(n, float(state.chambers[i][2])) for n, i in zip(chambers, layout.chamber_index)),
+        supply_vacuum=calibration(SUPPLY_SENSOR, float(state.supply_vacuum_pa)),
+        faults=tuple(faults), stamp=stamp, acked_sequence=state.acked_sequence, connected=True, session=session)
+
+
+def placeholder_reading(fibers: Sequence[str], chambers: Sequence[str], fault: Fault, session: int,
+                        clock: Callable[[], float]) -> BoardReading:
+    """No measurement yet (or the link down before the first): zeros, the link fault, not connected."""
+    return BoardReading(time=0.0, fiber_open=(False,) * len(fibers), fiber_pressure=(0.0,) * len(fibers),
+                        chamber_setpoint=(0.0,) * len(chambers), chamber_pressure=(0.0,) * len(chambers),
+                        supply_vacuum=0.0, faults=(fault,), stamp=clock(), acked_sequence=0, connected=False,
+                        session=session)

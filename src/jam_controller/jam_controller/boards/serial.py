@@ -1,0 +1,412 @@
+"""``board:=serial``: a board speaking the valve board protocol (docs/valve-board-protocol.md) on a
+serial port (pyserial: USB CDC, UART, a pty of the virtual board).
+
+One I/O thread per board owns the port: it opens it (and re-opens it after the device disappears,
+every ``serial.reconnect_period``), runs the handshake (HELLO -> CAPABILITIES, checked against the
+scene: a mismatch is fatal), decodes the state stream, feeds the board's watchdog with heartbeats,
+and resends a command until the state stream shows it applied (acknowledged sequence and outputs).
+The driver's thread only queues frames and reads the latest measurement.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+from collections import deque
+from typing import Callable, Mapping
+
+import serial as pyserial
+
+from ..faults import Fault, FaultCode
+from . import protocol as p
+from .base import BoardReading, BoardUnavailable, ValveBoard
+from .channels import Calibration, ChannelMap, declare_channel_parameters
+from .link import BoardClock, check_capabilities, placeholder_reading, reading_from_state
+
+__all__ = ["SerialBoard", "declare_serial_parameters"]
+
+DROP_WINDOW = 1.0     # s: link drops within this window are an active fault
+
+
+def declare_serial_parameters(node) -> dict:
+    from jam_model.node_tools import ConfigurationError, declare
+
+    cfg = {
+        "port": declare(node, "serial.port", "", "serial device of the board (e.g. /dev/ttyACM0, a virtual board's link)"),
+        "baud": declare(node, "serial.baud", 921600, "bit/s; UART speed (ignored by USB CDC and ptys)",
+                        low=1200, high=12_000_000, integer=True),
+        "state_rate": declare(node, "serial.state_rate", 100, "Hz; state frames the board streams",
+                              low=1, high=p.MAX_STATE_RATE, integer=True),
+        "board_watchdog": declare(node, "serial.board_watchdog", 0.25,
+                                  "s; the board vents by itself when no frame came from the host for this long",
+                                  low=0.01, high=60.0),
+        "link_timeout": declare(node, "serial.link_timeout", 0.1,
+                                "s; no state frame for this long is a link fault (LINK_SILENT)", low=0.005, high=10.0),
+        "reconnect_period": declare(node, "serial.reconnect_period", 0.2,
+                                    "s; retry opening a vanished port (and re-handshake a silent board) this often",
+                                    low=0.01, high=60.0),
+        "connect_timeout": declare(node, "serial.connect_timeout", 5.0,
+                                   "s; configure fails when no board answered the handshake within this", low=0.1,
+                                   high=600.0),
+        "resend_period": declare(node, "serial.resend_period", 0.05,
+                                 "s; resend a command the state stream does not show applied after this",
+                                 low=0.005, high=10.0),
+    }
+    if not cfg["port"]:
+        raise ConfigurationError("parameter 'serial.port' is empty: board:=serial needs the board's device "
+                                 "(e.g. serial.port:=/dev/ttyACM0)")
+    return cfg
+
+
+class SerialBoard(ValveBoard):
+    hardware_id = "serial valve board"
+
+    @classmethod
+    def from_node(cls, node, scene, live=None) -> "SerialBoard":
+        cfg = declare_serial_parameters(node)
+        channel_map, calibration = declare_channel_parameters(node, [*scene.fiber_names, *scene.chamber_names])
+        return cls(scene, channel_map=channel_map, calibration=calibration, **cfg)
+
+    def __init__(self, scene, *, port: str, baud: int = 921600, state_rate: int = 100, board_watchdog: float = 0.25,
+                 link_timeout: float = 0.1, reconnect_period: float = 0.2, connect_timeout: float = 5.0,
+                 resend_period: float = 0.05, channel_map: ChannelMap | None = None,
+                 calibration: Calibration | None = None, clock: Callable[[], float] = time.time):
+        self.scene = scene
+        self.fiber_names = tuple(scene.fiber_names)
+        self.chamber_names = tuple(scene.chamber_names)
+        self.port, self.baud, self.state_rate = port, int(baud), int(state_rate)
+        self.watchdog_ms = max(p.WATCHDOG_RANGE[0], min(p.WATCHDOG_RANGE[1], int(round(board_watchdog * 1e3))))
+        self.link_timeout, self.reconnect_period = link_timeout, reconnect_period
+        self.connect_timeout, self.resend_period = connect_timeout, resend_period
+        self.channel_map = channel_map or ChannelMap()
+        self.calibration = calibration or Calibration()
+        self.clock = clock
+        self.hardware_id = f"serial valve board on {port}"
+        self._lock = threading.Lock()
+        self._outbox: deque[bytes] = deque()
+        self._wake_r, self._wake_w = os.pipe()
+        self._pending: tuple[int, list, dict, dict, float] | None = None   # seq, frames, fibers, chambers, sent at
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._connected = False
+        self._session = 0
+        self._layout = None
+        self._capabilities: p.Capabilities | None = None
+        self._fatal: str | None = None
+        self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {port} not opened yet")
+        self._reading = placeholder_reading(self.fiber_names, self.chamber_names, self._problem, 0, clock)
+        self._last_state = 0.0
+        self._last_counter: int | None = None
+        self.decoder = p.Decoder()
+        self.stats = {"frames": 0, "missing_frames": 0, "link_errors": 0, "reconnects": 0, "resends": 0,
+                      "board_dropped": 0, "board_refused": 0}
+        self._drop_times: deque[float] = deque()
+        self._refusal: tuple[float, str] | None = None
+
+    # ------------------------------------------------------------------ life cycle
+    def open(self) -> None:
+        from jam_model.node_tools import ConfigurationError
+
+        self._thread = threading.Thread(target=self._run, name=f"serial board {self.port}", daemon=True)
+        self._thread.start()
+        deadline = time.monotonic() + self.connect_timeout
+        while time.monotonic() < deadline and not self._fatal:
+            if self._connected:
+                return
+            time.sleep(0.01)
+        problem = self._fatal or f"no board answered the handshake on {self.port} within {self.connect_timeout:g} s " \
+                                 f"({self._problem})"
+        self.close()
+        raise ConfigurationError(problem)
+
+    @property
+    def capabilities(self) -> p.Capabilities | None:
+        return self._capabilities
+
+    def close(self) -> None:
+        if self._thread is not None:
+            deadline = time.monotonic() + 0.5          # let the last frames (the vent) go out
+            while self._outbox and self._connected and time.monotonic() < deadline:
+                time.sleep(0.005)
+            self._stop.set()
+            self._wake()
+            self._thread.join(2.0)
+            self._thread = None
+        for fd in (self._wake_r, self._wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._wake_r = self._wake_w = -1
+
+    # ------------------------------------------------------------------ commands (driver thread)
+    def _board_indices(self):
+        caps, layout = self._capabilities, self._layout
+        return dict(zip(self.fiber_names, layout.fiber_index)), dict(zip(self.chamber_names, layout.chamber_index)), caps
+
+    def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None, setpoints: Mapping[str, float],
+              sequence: int = 0) -> None:
+        with self._lock:
+            if not self._connected:
+                raise BoardUnavailable(f"{self._problem}")
+            fiber_index, chamber_index, caps = self._board_indices()
+            chambers = {n: int(round(v)) for n, v in setpoints.items()}
+            frames = []
+            if chambers:
+                frames.append(p.SetChambers(sequence, tuple((chamber_index[n], v) for n, v in chambers.items())))
+            vacuum = 0 if vacuum_pressure is None else int(round(vacuum_pressure))
+            frames.append(p.SetFibers(sequence, vacuum, tuple((fiber_index[n], bool(on)) for n, on in jammed.items())))
+            encoded = [p.encode(f) for f in frames]
+            self._pending = (sequence, encoded, dict(jammed), chambers, self.clock())
+            self._outbox.extend(encoded)
+        self._wake()
+
+    def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
+        self.apply(jammed, vacuum_pressure, {})
+
+    def set_chambers(self, setpoints: Mapping[str, float]) -> None:
+        self.apply({}, None, setpoints)
+
+    def vent(self, sequence: int = 0) -> None:
+        """Queue a VENT (when the link is down the board vents on its own watchdog)."""
+        with self._lock:
+            self._pending = None
+            if self._connected:
+                self._outbox.append(p.encode(p.Vent(sequence)))
+        self._wake()
+
+    def read(self) -> BoardReading:
+        with self._lock:
+            return self._reading
+
+    def link_values(self) -> dict:
+        """Counters for /diagnostics."""
+        with self._lock:
+            values = dict(self.stats)
+            values["dropped"] = self.decoder.dropped_total
+            values.update({f"dropped_{r.value}": n for r, n in self.decoder.dropped.items()})
+            values["session"] = self._session
+            return values
+
+    # ------------------------------------------------------------------ I/O thread
+    def _wake(self) -> None:
+        try:
+            os.write(self._wake_w, b"x")
+        except OSError:
+            pass
+
+    def _set_down(self, text: str) -> None:
+        with self._lock:
+            was = self._connected
+            self._connected = False
+            self._pending = None
+            self._outbox.clear()
+            self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {text}")
+            last = self._reading
+            self._reading = BoardReading(
+                time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
+                chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
+                supply_vacuum=last.supply_vacuum, faults=(self._problem,), stamp=self.clock(), acked_sequence=0,
+                connected=False, session=self._session)
+            if was:
+                self.stats["link_errors"] += 1
+
+    def _run(self) -> None:
+        port = None
+        while not self._stop.is_set():
+            if port is None:
+                try:
+                    port = pyserial.Serial(self.port, self.baud, timeout=0, write_timeout=0.2)
+                except (pyserial.SerialException, OSError, ValueError) as exc:
+                    self._set_down(f"cannot open {self.port}: {exc}".splitlines()[0])
+                    self._stop.wait(self.reconnect_period)
+                    continue
+            try:
+                self._session_loop(port)
+            except (pyserial.SerialException, OSError, TypeError) as exc:
+                # TypeError: pyserial on a pty whose other end vanished mid-call.
+                self._set_down(f"{self.port}: {type(exc).__name__}: {exc}".splitlines()[0])
+            try:
+                port.close()
+            except Exception:
+                pass
+            port = None
+            if self._fatal:
+                return
+            if not self._stop.is_set():
+                self._stop.wait(self.reconnect_period)
+
+    def _read_some(self, port, timeout: float) -> bytes:
+        fd = port.fileno()
+        ready, _, _ = select.select([fd, self._wake_r], [], [], max(timeout, 0.0))
+        if self._wake_r in ready:
+            os.read(self._wake_r, 4096)
+        if fd in ready:
+            data = os.read(fd, 65536)
+            if not data:
+                raise pyserial.SerialException("device disconnected (read returned no data)")
+            return data
+        return b""
+
+    def _handshake(self, port) -> bool:
+        """HELLO until CAPABILITIES (or a reconnect period passes); True when the session is up."""
+        self.decoder = p.Decoder() if self.decoder is None else self.decoder
+        hello = p.encode(p.Hello(self.state_rate, self.watchdog_ms))
+        deadline = time.monotonic() + max(self.reconnect_period, 0.2)
+        port.reset_input_buffer()
+        port.write(hello)
+        next_hello = time.monotonic() + 0.05
+        while time.monotonic() < deadline and not self._stop.is_set():
+            for frame in self.decoder.feed(self._read_some(port, 0.02)):
+                if isinstance(frame, p.Capabilities):
+                    try:
+                        layout = check_capabilities(
+                            frame, fibers=self.fiber_names, chambers=self.chamber_names, channel_map=self.channel_map,
+                            pressure_max=self.scene.pressure_max, vacuum_pressure=self.scene.vacuum_pressure,
+                            state_rate=self.state_rate, watchdog_ms=self.watchdog_ms)
+                    except ValueError as exc:
+                        self._fatal = str(exc)
+                        self._stop.set()
+                        return False
+                    with self._lock:
+                        self._capabilities, self._layout = frame, layout
+                        self._session += 1
+                        if self._session > 1:
+                            self.stats["reconnects"] += 1
+                        self._connected = True
+                        self._pending = None
+                        self._outbox.clear()
+                        self._last_state = self.clock()
+                        self._last_counter = None
+                        self._clock = BoardClock()
+                        self._problem = None
+                    return True
+                if isinstance(frame, p.Error) and frame.code == p.ErrorCode.UNSUPPORTED_VERSION:
+                    self._fatal = f"the board on {self.port} speaks protocol version {frame.detail}, this driver {p.VERSION}"
+                    self._stop.set()
+                    return False
+            if time.monotonic() >= next_hello:
+                port.write(hello)
+                next_hello = time.monotonic() + 0.05
+        self._set_down(f"no CAPABILITIES from {self.port} in answer to HELLO")
+        return False
+
+    def _session_loop(self, port) -> None:
+        if not self._handshake(port):
+            return
+        heartbeat_period = self.watchdog_ms * 1e-3 / 4
+        last_tx = time.monotonic()
+        last_hello = 0.0
+        while not self._stop.is_set():
+            data = self._read_some(port, min(heartbeat_period, self.link_timeout / 2))
+            now = self.clock()
+            if data:
+                for frame in self.decoder.feed(data):
+                    self._on_frame(frame, now)
+            self._note_drops(now)
+            with self._lock:
+                out = b"".join(self._outbox)
+                self._outbox.clear()
+                pending = self._pending
+            if pending is not None and now - pending[4] > self.resend_period:
+                out += b"".join(pending[1])
+                with self._lock:
+                    if self._pending is pending:
+                        self._pending = (*pending[:4], now)
+                    self.stats["resends"] += 1
+            mono = time.monotonic()
+            if not out and mono - last_tx >= heartbeat_period:
+                out = p.encode(p.Heartbeat())
+            if out:
+                port.write(out)
+                last_tx = mono
+            silent = now - self._last_state
+            if silent > self.link_timeout:
+                self._mark_silent(silent, now)
+                if mono - last_hello > self.reconnect_period and silent > 2 * self.link_timeout:
+                    last_hello = mono
+                    return           # re-handshake a board that stopped talking (reset, hung)
+        # stopping: the queued frames (a vent) go out before the port closes
+        with self._lock:
+            out = b"".join(self._outbox)
+            self._outbox.clear()
+        if out:
+            port.write(out)
+            port.flush()
+
+    def _mark_silent(self, silent: float, now: float) -> None:
+        with self._lock:
+            fault = Fault(FaultCode.LINK_SILENT, f"link silent: no state frame from the board for {silent:.3f} s "
+                                                 f"(> serial.link_timeout {self.link_timeout:g} s)")
+            last = self._reading
+            self._reading = BoardReading(
+                time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
+                chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
+                supply_vacuum=last.supply_vacuum, faults=(fault,), stamp=last.stamp, acked_sequence=0,
+                connected=False, session=self._session)
+            self._connected = False
+            self._problem = fault
+            self._pending = None
+
+    def _note_drops(self, now: float) -> None:
+        total = self.decoder.dropped_total + self.stats["board_dropped"]
+        if total > getattr(self, "_drops_seen", 0):
+            self._drop_times.extend([now] * (total - getattr(self, "_drops_seen", 0)))
+            self._drops_seen = total
+        while self._drop_times and now - self._drop_times[0] > DROP_WINDOW:
+            self._drop_times.popleft()
+
+    def _extra_faults(self, now: float) -> list[Fault]:
+        out = []
+        if self._drop_times:
+            reasons = ", ".join(f"{r.value} {n}" for r, n in sorted(self.decoder.dropped.items(), key=lambda x: x[0].value))
+            out.append(Fault(FaultCode.LINK_DROPS, f"link drops: {len(self._drop_times)} frames dropped in the last "
+                                                   f"{DROP_WINDOW:g} s (received, by reason: {reasons or 'none'}; "
+                                                   f"the board dropped {self.stats['board_dropped']} in total)"))
+        if self._refusal is not None and now - self._refusal[0] < DROP_WINDOW:
+            out.append(Fault(FaultCode.BOARD_REFUSED, self._refusal[1]))
+        return out
+
+    def _on_frame(self, frame, now: float) -> None:
+        if isinstance(frame, p.State):
+            if len(frame.fibers) != len(self._capabilities.fibers) or len(frame.chambers) != len(self._capabilities.chambers):
+                self.stats["link_errors"] += 1
+                return
+            if self._last_counter is not None:
+                gap = (frame.counter - self._last_counter - 1) & 0xFFFF
+                if gap < 0x8000:
+                    self.stats["missing_frames"] += gap
+            self._last_counter = frame.counter
+            self.stats["frames"] += 1
+            self.stats["board_dropped"] = max(self.stats["board_dropped"], frame.rx_dropped)
+            stamp = self._clock.stamp(frame.board_time_us, now)
+            reading = reading_from_state(frame, self._layout, fibers=self.fiber_names, chambers=self.chamber_names,
+                                         calibration=self.calibration, stamp=stamp, session=self._session,
+                                         extra_faults=self._extra_faults(now))
+            with self._lock:
+                self._reading = reading
+                self._last_state = now
+                pending = self._pending
+                if pending is not None and self._applied(pending, reading):
+                    self._pending = None
+        elif isinstance(frame, p.Error):
+            self.stats["board_refused"] += 1
+            text = (f"board refused a frame of sequence {frame.sequence}: "
+                    f"{p.ErrorCode(frame.code).name if frame.code in p.ErrorCode._value2member_map_ else frame.code} "
+                    f"(detail {frame.detail})")
+            with self._lock:
+                self._refusal = (now, text)
+                if self._pending is not None and self._pending[0] == frame.sequence:
+                    self._pending = None
+
+    def _applied(self, pending, reading: BoardReading) -> bool:
+        sequence, _, fibers, chambers, _ = pending
+        if reading.acked_sequence != sequence:
+            return False
+        # Setpoints are what the board holds, not what a (possibly stuck) valve does: compare those.
+        for name, value in chambers.items():
+            if reading.chamber_setpoint[self.chamber_names.index(name)] != value:
+                return False
+        return True

@@ -1,0 +1,187 @@
+"""The simulated valve board (``board:=sim``): :class:`ValveBoard` on ``jam_model.pneumatics``.
+
+Only the channels the scene has are simulated: one chamber per segment (plus the membrane's),
+one vacuum line per fiber. Chamber volumes come from the scene's actuator geometry.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim
+from jam_model.scene import MEMBRANE_CHAMBER, Scene
+
+from ..faults import Fault, FaultCode
+from .base import BoardReading, ValveBoard
+
+__all__ = ["SimulatedBoard", "declare_sim_parameters"]
+
+
+_FAULT_KEYS = {"sim.fault.leak_channel": "leak_channel", "sim.fault.leak_conductance": "leak_conductance",
+               "sim.fault.stuck_channel": "stuck_channel", "sim.fault.stuck_mode": "stuck_mode"}
+
+
+def fault_problem(scene: Scene, faults: Mapping[str, object]) -> str | None:
+    """Why a set of injected faults cannot be applied to the scene's board (None: it can)."""
+    from jam_model.pneumatics import FIBER_STUCK_MODES, REGULATOR_STUCK_MODES, RESERVOIR
+
+    chambers = [seg.name for seg in scene.segments] + ([MEMBRANE_CHAMBER] if scene.membrane is not None else [])
+    fibers = list(scene.fiber_names)
+    leak, stuck, mode = faults["leak_channel"], faults["stuck_channel"], faults["stuck_mode"]
+    if leak and leak not in chambers + fibers + [RESERVOIR]:
+        return f"unknown leak channel {leak!r}; the board has {chambers + fibers + [RESERVOIR]}"
+    if stuck:
+        if stuck in fibers and mode not in FIBER_STUCK_MODES:
+            return f"a fiber valve sticks at {' or '.join(FIBER_STUCK_MODES)}, not {mode!r}"
+        if stuck in chambers and mode not in REGULATOR_STUCK_MODES:
+            return f"a chamber regulator sticks {' or '.join(REGULATOR_STUCK_MODES)}, not {mode!r}"
+        if stuck not in fibers + chambers:
+            return f"unknown stuck channel {stuck!r}; the board has {chambers + fibers}"
+    return None
+
+
+def declare_sim_parameters(node, live=None) -> dict:
+    """The simulation's node parameters (descriptors with units and ranges). With ``live``
+    (jam_model.node_tools.LiveParameters) the fault switches apply at run time to ``node.board``."""
+    from jam_model.node_tools import ConfigurationError, declare
+
+    p = {
+        "seed": declare(node, "sim.seed", 0, "1; seed of the sensor noise (deterministic runs)",
+                        low=0, high=2**31 - 1, integer=True),
+        "noise_std": declare(node, "sim.noise_std", 20.0, "Pa; standard deviation of the pressure sensor noise",
+                             low=0.0, high=1e4),
+        "valve_delay": declare(node, "sim.valve_delay", 4e-3, "s; valve switching delay (miniature solenoid)",
+                               low=0.0, high=1.0),
+        "supply_pressure": declare(node, "sim.supply_pressure", 50e3,
+                                   "Pa gauge; pressure of the chambers' air supply", low=1e3, high=1e6),
+        "reservoir_volume": declare(node, "sim.reservoir_volume", 2e-4,
+                                    "m^3; vacuum reservoir volume (0.2 L)", low=1e-7, high=1.0),
+        "pump_speed": declare(node, "sim.pump_speed", 2e-4,
+                              "m^3/s; vacuum pump volumetric speed (12 L/min)", low=0.0, high=1.0),
+        "method": declare(node, "sim.method", "LSODA",
+                          "integrator: LSODA (default, fastest at equal error here), implicit (Rosenbrock), "
+                          "Radau, BDF"),
+    }
+    faults = {}
+
+    def switch(key: str):
+        def check(value):
+            return fault_problem(node.scene, {**faults, key: value})
+
+        def apply(value):
+            faults[key] = value
+            if getattr(node, "board", None) is not None:
+                node.board.set_faults(**faults)
+        return check, apply
+
+    descriptions = {
+        "leak_channel": ("", "fault for tests: channel with a leak to atmosphere ('' none)", {}),
+        "leak_conductance": (2e-10, "m^3/(s Pa); sonic conductance of the injected leak", dict(low=0.0, high=1e-5)),
+        "stuck_channel": ("", "fault for tests: channel whose valve is stuck ('' none)", {}),
+        "stuck_mode": ("vent", "fiber: vacuum | vent; chamber: closed | supply | exhaust", {}),
+    }
+    for name, key in _FAULT_KEYS.items():
+        default, text, limits = descriptions[key]
+        if live is None:
+            faults[key] = declare(node, name, default, text, **limits)
+        else:
+            check, apply = switch(key)
+            faults[key] = live.declare(name, default, text, apply, **limits)
+    p.update(faults)
+    if p["method"] not in ("implicit", "Radau", "BDF", "LSODA"):
+        raise ConfigurationError(f"parameter 'sim.method' = {p['method']!r}: use implicit, Radau, BDF or LSODA "
+                                 f"(explicit methods are unstable at the publish step)")
+    if live is not None:
+        for name, key in _FAULT_KEYS.items():      # checked once all four are known
+            live.add_check(name, switch(key)[0])
+    return p
+
+
+class SimulatedBoard(ValveBoard):
+    hardware_id = "simulated valve board"
+
+    @classmethod
+    def from_node(cls, node, scene, live=None) -> "SimulatedBoard":
+        return cls(scene, **declare_sim_parameters(node, live))
+
+    def __init__(self, scene: Scene, *, seed: int = 0, noise_std: float = 20.0, valve_delay: float = 4e-3,
+                 supply_pressure: float = 50e3, reservoir_volume: float = 2e-4, pump_speed: float = 2e-4,
+                 method: str = "LSODA", leak_channel: str = "",
+                 leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent"):
+        from jam_model.errors import ModelError
+
+        chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length)
+                    for seg in scene.segments]
+        if scene.membrane is not None:
+            chambers.append(ChamberSpec(name=MEMBRANE_CHAMBER, inner_radius=scene.membrane.radius,
+                                        length=scene.membrane.thickness))
+        fibers = [FiberSpec(name=name) for name in scene.fiber_names]
+        config = PneumaticConfig(chambers=tuple(chambers), fibers=tuple(fibers), noise_std=noise_std,
+                                 valve_delay=valve_delay, supply_pressure=supply_pressure,
+                                 reservoir_volume=reservoir_volume, pump_speed=pump_speed,
+                                 pump_ultimate=scene.vacuum_pressure, reservoir_initial=scene.vacuum_pressure)
+        self.sim = PneumaticSim(config, seed=seed, method=method)
+        self.fiber_names = tuple(self.sim.fiber_names)
+        self.chamber_names = tuple(self.sim.chamber_names)
+        self._fault_channels: dict[str, list[str]] = {"leak": [], "stuck": []}
+        self._faults: tuple[Fault, ...] = ()
+        try:
+            self.set_faults(leak_channel=leak_channel, leak_conductance=leak_conductance,
+                            stuck_channel=stuck_channel, stuck_mode=stuck_mode)
+        except ModelError as exc:
+            from jam_model.node_tools import ConfigurationError
+
+            raise ConfigurationError(f"fault injection: {exc}") from exc
+
+    def set_faults(self, *, leak_channel: str = "", leak_conductance: float = 0.0, stuck_channel: str = "",
+                   stuck_mode: str = "vent") -> None:
+        """Replace the injected faults (the fault switches of tests); '' removes one."""
+        for channel in self._fault_channels["leak"]:
+            self.sim.set_leak(channel, 0.0)
+        for channel in self._fault_channels["stuck"]:
+            self.sim.set_stuck(channel, None)
+        self._fault_channels = {"leak": [], "stuck": []}
+        faults = []
+        if leak_channel:
+            self.sim.set_leak(leak_channel, leak_conductance)
+            self._fault_channels["leak"].append(leak_channel)
+            if leak_conductance > 0:
+                faults.append(Fault(FaultCode.LEAK, f"leak on {leak_channel}: C = {leak_conductance:.3g} m^3/(s Pa) "
+                                                    f"to atmosphere", leak_channel))
+        if stuck_channel:
+            self.sim.set_stuck(stuck_channel, stuck_mode)
+            self._fault_channels["stuck"].append(stuck_channel)
+            what = "valve" if stuck_channel in self.fiber_names else "regulator"
+            at = " at" if what == "valve" else ""
+            faults.append(Fault(FaultCode.STUCK, f"{what} {stuck_channel} stuck{at} {stuck_mode}", stuck_channel))
+        self._faults = tuple(faults)
+
+    def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
+        self.sim.command(fibers_jammed=dict(jammed) if jammed else None, vacuum_level=vacuum_pressure)
+
+    def set_chambers(self, setpoints: Mapping[str, float]) -> None:
+        if setpoints:
+            self.sim.command(chamber_setpoints=dict(setpoints))
+
+    def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None,
+              setpoints: Mapping[str, float], sequence: int = 0) -> None:
+        # One sim.command call: it validates everything before it schedules anything.
+        self.sim.command(fibers_jammed=dict(jammed) if jammed else None,
+                         chamber_setpoints=dict(setpoints) if setpoints else None, vacuum_level=vacuum_pressure)
+
+    def vent(self, sequence: int = 0) -> None:
+        self.sim.vent_all()
+
+    def advance(self, dt: float) -> None:
+        self.sim.advance(dt)
+
+    def read(self) -> BoardReading:
+        r = self.sim.read()
+        return BoardReading(
+            time=r.time,
+            fiber_open=tuple(bool(r.fiber_jammed[n]) for n in self.fiber_names),
+            fiber_pressure=tuple(float(r.fiber_pressure[n]) for n in self.fiber_names),
+            chamber_setpoint=tuple(float(r.chamber_setpoint[n]) for n in self.chamber_names),
+            chamber_pressure=tuple(float(r.chamber_pressure[n]) for n in self.chamber_names),
+            supply_vacuum=float(r.reservoir_pressure),
+            faults=self._faults)

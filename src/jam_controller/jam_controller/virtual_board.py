@@ -1,0 +1,216 @@
+"""virtual_board: the valve board protocol on a pseudo-terminal, backed by the simulated board.
+
+    ros2 run jam_controller virtual_board --ros-args --params-file config/scenes/omni.yaml -p link:=/tmp/jam-board
+
+puts a symlink to its pty at ``link``; point the driver at it (``board:=serial serial.port:=/tmp/jam-board``).
+The pneumatics are the same as ``board:=sim`` (``sim.*`` parameters, fault injection included).
+Link faults, applied at run time: ``fault.drop_rate`` and ``fault.flip_rate`` (per byte, both
+directions), ``fault.silent`` (stop transmitting), ``fault.disappear`` (close the pty and remove
+the link, as an unplugged USB device; false brings a new pty back at the same link).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import select
+import sys
+import threading
+import time
+import tty
+
+from rclpy.node import Node
+
+from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, run_node
+
+from .boards import protocol as p
+from .boards.sim import SimulatedBoard, declare_sim_parameters
+from .boards.virtual import BoardCore
+
+__all__ = ["VirtualBoard", "PtyLink", "main"]
+
+
+class PtyLink:
+    """A pty whose slave end is reachable at ``link`` (a symlink), with byte-level fault switches."""
+
+    def __init__(self, link: str, seed: int = 0):
+        self.link = link
+        self.master = self.slave = -1
+        self.rng = random.Random(seed)
+        self.drop_rate = self.flip_rate = 0.0
+        self.silent = False
+        self.tx_lost = 0              # bytes not written (pty buffer full: the host does not read)
+        self.open()
+
+    @property
+    def is_open(self) -> bool:
+        return self.master >= 0
+
+    def open(self) -> None:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)                    # no echo, no line discipline
+        os.set_blocking(self.master, False)
+        tmp = f"{self.link}.{os.getpid()}.tmp"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(self.slave), tmp)
+        os.replace(tmp, self.link)
+
+    def close(self) -> None:
+        try:
+            if os.path.islink(self.link):
+                os.unlink(self.link)
+        except OSError:
+            pass
+        for fd in (self.master, self.slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.master = self.slave = -1
+
+    def _corrupt(self, data: bytes) -> bytes:
+        if not data or (self.drop_rate <= 0 and self.flip_rate <= 0):
+            return data
+        out = bytearray()
+        for byte in data:
+            if self.drop_rate > 0 and self.rng.random() < self.drop_rate:
+                continue
+            if self.flip_rate > 0 and self.rng.random() < self.flip_rate:
+                byte ^= 1 << self.rng.randrange(8)
+            out.append(byte)
+        return bytes(out)
+
+    def read(self, timeout: float) -> bytes:
+        ready, _, _ = select.select([self.master], [], [], max(timeout, 0.0))
+        if not ready:
+            return b""
+        try:
+            data = os.read(self.master, 65536)
+        except (BlockingIOError, OSError):      # EIO: no process has the slave open besides us
+            return b""
+        return self._corrupt(data)
+
+    def write(self, data: bytes) -> None:
+        if self.silent or not data:
+            return
+        data = self._corrupt(data)
+        try:
+            written = os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            written = 0
+        self.tx_lost += len(data) - written
+
+
+class VirtualBoard(Node):
+    def __init__(self, argv, context=None):
+        super().__init__("virtual_board", namespace="/jam", context=context)
+        self.scene = declare_scene(self, argv)
+        live = LiveParameters(self)
+        self.lock = threading.Lock()
+        link = declare(self, "link", "", "path of the symlink to this board's pty (serial.port of the driver)")
+        if not link:
+            raise ConfigurationError("parameter 'link' is empty: give the path for the pty's symlink, "
+                                     "e.g. -p link:=/tmp/jam-board")
+        seed = declare(self, "fault.seed", 0, "1; seed of the link fault switches", low=0, high=2**31 - 1, integer=True)
+        self.max_rate = declare(self, "max_state_rate", p.MAX_STATE_RATE, "Hz; fastest state stream offered",
+                                low=1, high=p.MAX_STATE_RATE, integer=True)
+        self.board = _Locked(SimulatedBoard(self.scene, **declare_sim_parameters(self, live)), self.lock)
+        self.core = BoardCore(self.board, pressure_max=self.scene.pressure_max, vacuum_min=-self.scene.fiber.E + 1.0,
+                              max_state_rate=self.max_rate)
+        try:
+            self.pty = PtyLink(os.path.abspath(os.path.expanduser(link)), seed)
+        except OSError as exc:
+            raise ConfigurationError(f"cannot create the pty link {link!r}: {exc}") from exc
+
+        def setter(attr):
+            return lambda v: setattr(self.pty, attr, v)
+        self.pty.drop_rate = live.declare("fault.drop_rate", 0.0, "1; probability that a byte is lost (each direction)",
+                                          setter("drop_rate"), low=0.0, high=1.0)
+        self.pty.flip_rate = live.declare("fault.flip_rate", 0.0, "1; probability that a byte has one bit flipped",
+                                          setter("flip_rate"), low=0.0, high=1.0)
+        self.pty.silent = live.declare("fault.silent", False, "true: the board stops transmitting (it still listens)",
+                                       setter("silent"))
+        self.disappear = live.declare("fault.disappear", False,
+                                      "true: close the pty and remove the link (device unplugged); false: back",
+                                      lambda v: setattr(self, "disappear", v))
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.run_board, name="virtual board", daemon=True)
+        self.thread.start()
+        self.get_logger().info(f"virtual board on {self.pty.link} -> {os.readlink(self.pty.link)}: "
+                               f"{len(self.board.fiber_names)} fibers, {len(self.board.chamber_names)} chambers, "
+                               f"up to {self.max_rate} Hz")
+
+    def run_board(self) -> None:
+        t0 = time.monotonic()
+        last_step = 0.0
+        next_state = 0.0
+        try:
+            while not self.stop.is_set():
+                now = time.monotonic() - t0
+                if self.disappear and self.pty.is_open:
+                    self.pty.close()
+                    self.get_logger().warn("fault.disappear: pty closed, link removed")
+                elif not self.disappear and not self.pty.is_open:
+                    self.pty.open()
+                    self.get_logger().info(f"back: {self.pty.link} -> {os.readlink(self.pty.link)}")
+                period = 1.0 / self.core.state_rate if self.core.session else 0.01
+                if self.pty.is_open:
+                    data = self.pty.read(max(0.0, next_state - now) if self.core.session else 0.01)
+                    now = time.monotonic() - t0
+                    if data:
+                        with self.lock:
+                            answer = self.core.receive(data, now)
+                        self.pty.write(answer)
+                else:
+                    if self.core.session:
+                        with self.lock:
+                            self.core.end_session()
+                    time.sleep(0.01)
+                    now = time.monotonic() - t0
+                with self.lock:
+                    self.core.tick(now)
+                    if now - last_step > 0.0:
+                        self.board.advance(min(now - last_step, 0.05))
+                        last_step = now
+                    frame = None
+                    if self.core.session and now >= next_state:
+                        frame = p.encode(self.core.state(now))
+                        next_state += period
+                        if next_state < now:            # late: keep the cadence, do not burst
+                            next_state = now + period
+                if frame is not None and self.pty.is_open:
+                    self.pty.write(frame)
+        except Exception as exc:      # report, never a silent dead board
+            self.get_logger().error(f"board thread stopped: {type(exc).__name__}: {exc}")
+
+    def on_shutdown(self) -> None:
+        self.stop.set()
+        self.thread.join(2.0)
+        with self.lock:
+            self.board.vent()
+        self.pty.close()
+        self.get_logger().info("virtual board stopped: vented, link removed")
+
+
+class _Locked:
+    """The simulated board with the fault switches (set from the executor) under the board thread's lock."""
+
+    def __init__(self, board, lock):
+        self._board, self._lock = board, lock
+
+    def set_faults(self, **faults):
+        with self._lock:
+            self._board.set_faults(**faults)
+
+    def __getattr__(self, name):
+        return getattr(self._board, name)
+
+
+def main(args=None) -> int:
+    return run_node(VirtualBoard, args, name="virtual_board")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
