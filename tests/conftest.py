@@ -69,19 +69,60 @@ def ros_env() -> dict:
     return env
 
 
-@pytest.fixture
-def launch(request, ros_env, tmp_path):
-    """Start nodes as separate processes; stop them all afterwards and show their logs on failure."""
-    from harness import NodeProcess
+def pytest_addoption(parser):
+    parser.addoption("--board", choices=("sim", "serial"), default=os.environ.get("JAM_TEST_BOARD", "sim"),
+                     help="board of every valve_driver the tests start: sim (default), or serial against a "
+                          "virtual board on a pty started beside each driver (env JAM_TEST_BOARD)")
+
+
+def _launcher(request, ros_env, tmp_path, board: str):
+    from harness import NodeProcess, wait_for
 
     started: list[NodeProcess] = []
     request.node.jam_processes = started
 
     def start(package: str, executable: str, *args: str, env: dict | None = None) -> NodeProcess:
+        args = list(args)
+        board_proc = None
+        if board == "serial" and (package, executable) == ("jam_controller", "valve_driver") and \
+                not any(a.startswith("board:=") for a in args):
+            # The same scene and sim.* parameters go to the virtual board (the driver ignores what it
+            # does not declare); the driver talks to it through its pty.
+            if "--ros-args" not in args:
+                args = ["--ros-args", *args]
+            link = tmp_path / f"board{len(started)}.link"
+            board_proc = NodeProcess("jam_controller", "virtual_board", [*args, "-p", f"link:={link}"],
+                                     env or ros_env, tmp_path / "logs")
+            started.append(board_proc)
+            try:
+                wait_for(link.exists, 30, f"the virtual board's pty link {link}")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}; log:\n{board_proc.log()}") from None
+            args += ["-p", "board:=serial", "-p", f"serial.port:={link}"]
         proc = NodeProcess(package, executable, args, env or ros_env, tmp_path / "logs")
-        started.append(proc)
+        if board_proc is not None:      # the driver stops first (it vents through the link), then the board
+            started.insert(started.index(board_proc), proc)
+        else:
+            started.append(proc)
         return proc
 
+    return start, started
+
+
+@pytest.fixture
+def launch(request, ros_env, tmp_path):
+    """Start nodes as separate processes; stop them all afterwards and show their logs on failure.
+    With ``--board serial`` every valve_driver runs board:=serial against a virtual board of its own."""
+    start, started = _launcher(request, ros_env, tmp_path, request.config.getoption("--board"))
+    yield start
+    for proc in started:
+        proc.stop()
+
+
+@pytest.fixture
+def serial_launch(request, ros_env, tmp_path):
+    """``launch`` with every valve_driver on board:=serial against a virtual board (whatever --board says)."""
+    start, started = _launcher(request, ros_env, tmp_path, "serial")
     yield start
     for proc in started:
         proc.stop()

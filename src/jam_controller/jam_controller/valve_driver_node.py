@@ -77,6 +77,7 @@ class ValveDriver(LifecycleNode):
         self.session = 0
         self.connected = True
         self._board_watchdog = False
+        self._vent_wall = 0.0         # s since the epoch: when the driver last vented (0: at start-up)
         self._timers = []
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -155,8 +156,13 @@ class ValveDriver(LifecycleNode):
         self._timers = []
         try:
             self.gate.on_vent(VentReason.SHUTDOWN, now)
+            self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
             self.board.advance(self.period)
+            deadline = time.monotonic() + 5 * self.period      # a board with its own clock: its vented state
+            while self.board.read().stamp is not None and self.board.read().connected and \
+                    self.board.read().stamp < self._vent_wall and time.monotonic() < deadline:
+                time.sleep(0.002)
             self.publish_state(now)
             self.get_logger().info(f"{what}: every channel vented")
         finally:
@@ -217,6 +223,7 @@ class ValveDriver(LifecycleNode):
 
     def vent(self, reason: VentReason, what: str, now: float, sequence: int | None = None) -> None:
         self.gate.on_vent(reason, now, sequence)
+        self._vent_wall = time.time()
         self.board.vent(self.gate.last_sequence)
         self.get_logger().warn(f"{what}: every channel vented")
         self.publish_state(now)          # the vent shows at once, not one period later
@@ -238,6 +245,7 @@ class ValveDriver(LifecycleNode):
         dt = min(max(now - self.last_step, 0.0), 10 * self.period)
         self.last_step = now
         if self.gate.on_tick(now) == Action.VENT:
+            self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
             self.get_logger().warn(
                 f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
@@ -259,6 +267,7 @@ class ValveDriver(LifecycleNode):
                 self.get_logger().warn(f"{what}: the board holds no command now; the next command or heartbeat "
                                        f"applies again")
             self.gate.on_link_lost(now)
+            self._vent_wall = 0.0       # the board lost it already
             self.settle.reset()
         elif reading.connected and not self.connected:
             self.get_logger().info(f"board link back (session {reading.session})")
@@ -282,7 +291,9 @@ class ValveDriver(LifecycleNode):
         msg.chamber_setpoint = [float(p) for p in reading.chamber_setpoint]
         msg.chamber_pressure = [float(p) for p in reading.chamber_pressure]
         msg.supply_vacuum_pressure = float(reading.supply_vacuum)
-        msg.vented = self.gate.vented
+        # A measurement older than the vent shows the board before it vented (boards with their own
+        # reading time): the vent shows from the first measurement after it.
+        msg.vented = self.gate.vented and (reading.stamp is None or reading.stamp >= self._vent_wall)
         msg.command_timeout = float(self.command_timeout)
         faults = list(reading.faults)
         faults += self.settle.update(now, self.board.chamber_names, reading.chamber_setpoint, reading.chamber_pressure)

@@ -163,14 +163,15 @@ class VirtualBoard(Node):
                         with self.lock:
                             answer = self.core.receive(data, now)
                         self.pty.write(answer)
-                else:
-                    if self.core.session:
-                        with self.lock:
-                            self.core.end_session()
+                else:                   # unplugged: the board runs on and its watchdog vents
                     time.sleep(0.01)
                     now = time.monotonic() - t0
                 with self.lock:
+                    was = self.core.watchdog_vented
                     self.core.tick(now)
+                    if self.core.watchdog_vented and not was:
+                        self.get_logger().warn(f"board watchdog: no frame from the host for more than "
+                                               f"{self.core.watchdog:g} s: every channel vented")
                     if now - last_step > 0.0:
                         self.board.advance(min(now - last_step, 0.05))
                         last_step = now

@@ -27,7 +27,8 @@ from .link import BoardClock, check_capabilities, placeholder_reading, reading_f
 
 __all__ = ["SerialBoard", "declare_serial_parameters"]
 
-DROP_WINDOW = 1.0     # s: link drops within this window are an active fault
+DROP_WINDOW = 1.0        # s: link drops within this window are an active fault
+REHANDSHAKE_AFTER = 1.0  # s: a board silent for this long (and 4 link timeouts) gets a new HELLO
 
 
 def declare_serial_parameters(node) -> dict:
@@ -39,7 +40,7 @@ def declare_serial_parameters(node) -> dict:
                         low=1200, high=12_000_000, integer=True),
         "state_rate": declare(node, "serial.state_rate", 100, "Hz; state frames the board streams",
                               low=1, high=p.MAX_STATE_RATE, integer=True),
-        "board_watchdog": declare(node, "serial.board_watchdog", 0.25,
+        "board_watchdog": declare(node, "serial.board_watchdog", 0.5,
                                   "s; the board vents by itself when no frame came from the host for this long",
                                   low=0.01, high=60.0),
         "link_timeout": declare(node, "serial.link_timeout", 0.1,
@@ -69,7 +70,7 @@ class SerialBoard(ValveBoard):
         channel_map, calibration = declare_channel_parameters(node, [*scene.fiber_names, *scene.chamber_names])
         return cls(scene, channel_map=channel_map, calibration=calibration, **cfg)
 
-    def __init__(self, scene, *, port: str, baud: int = 921600, state_rate: int = 100, board_watchdog: float = 0.25,
+    def __init__(self, scene, *, port: str, baud: int = 921600, state_rate: int = 100, board_watchdog: float = 0.5,
                  link_timeout: float = 0.1, reconnect_period: float = 0.2, connect_timeout: float = 5.0,
                  resend_period: float = 0.05, channel_map: ChannelMap | None = None,
                  calibration: Calibration | None = None, clock: Callable[[], float] = time.time):
@@ -298,7 +299,6 @@ class SerialBoard(ValveBoard):
             return
         heartbeat_period = self.watchdog_ms * 1e-3 / 4
         last_tx = time.monotonic()
-        last_hello = 0.0
         while not self._stop.is_set():
             data = self._read_some(port, min(heartbeat_period, self.link_timeout / 2))
             now = self.clock()
@@ -325,8 +325,8 @@ class SerialBoard(ValveBoard):
             silent = now - self._last_state
             if silent > self.link_timeout:
                 self._mark_silent(silent, now)
-                if mono - last_hello > self.reconnect_period and silent > 2 * self.link_timeout:
-                    last_hello = mono
+                if silent > max(REHANDSHAKE_AFTER, 4 * self.link_timeout):
+                    self._set_down(f"no state frame for {silent:.2f} s: handshake again")
                     return           # re-handshake a board that stopped talking (reset, hung)
         # stopping: the queued frames (a vent) go out before the port closes
         with self._lock:
@@ -337,18 +337,18 @@ class SerialBoard(ValveBoard):
             port.flush()
 
     def _mark_silent(self, silent: float, now: float) -> None:
+        """No state frame for longer than link_timeout: a fault, the connection kept (a hiccup of a
+        loaded host or a busy board loses nothing; a board that vented meanwhile says so itself)."""
         with self._lock:
             fault = Fault(FaultCode.LINK_SILENT, f"link silent: no state frame from the board for {silent:.3f} s "
                                                  f"(> serial.link_timeout {self.link_timeout:g} s)")
             last = self._reading
+            others = tuple(f for f in last.faults if getattr(f, "code", None) != FaultCode.LINK_SILENT)
             self._reading = BoardReading(
                 time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
                 chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
-                supply_vacuum=last.supply_vacuum, faults=(fault,), stamp=last.stamp, acked_sequence=0,
-                connected=False, session=self._session)
-            self._connected = False
-            self._problem = fault
-            self._pending = None
+                supply_vacuum=last.supply_vacuum, faults=others + (fault,), stamp=last.stamp,
+                acked_sequence=last.acked_sequence, connected=True, session=self._session)
 
     def _note_drops(self, now: float) -> None:
         total = self.decoder.dropped_total + self.stats["board_dropped"]

@@ -1,0 +1,175 @@
+"""board:=serial over a pty, against the virtual board: the topic tests unchanged, the handshake,
+pulling the device mid-run and getting the held plan back, lifecycle by its services."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from harness import SCENES, wait_for
+
+import test_closed_loop as closed_loop
+import test_planner as planner_tests
+
+pytestmark = pytest.mark.integration
+
+OMNI = ["--ros-args", "--params-file", str(SCENES / "omni.yaml")]
+
+
+# The unchanged topic tests, with every valve_driver on board:=serial against a virtual board.
+def test_serial_command_settles_and_is_echoed(serial_launch, client):
+    closed_loop.test_command_settles_and_is_echoed(serial_launch, client)
+
+
+def test_serial_jamming_fiber_k_bends_toward_it_and_matches_the_library(serial_launch, client):
+    closed_loop.test_jamming_fiber_k_bends_toward_it_and_matches_the_library(serial_launch, client)
+
+
+def test_serial_a_stuck_valve_shows_in_the_measured_state(serial_launch, client):
+    closed_loop.test_a_stuck_valve_shows_in_the_measured_state(serial_launch, client)
+
+
+def test_a_board_that_does_not_match_the_scene_stops_the_driver_with_one_fatal_line(launch, tmp_path):
+    link = tmp_path / "arm-board"
+    launch("jam_controller", "virtual_board", "--ros-args", "--params-file", str(SCENES / "arm.yaml"), "-p",
+           f"link:={link}")
+    wait_for(link.exists, 30, "the virtual board's link")
+    driver = launch("jam_controller", "valve_driver", *OMNI, "-p", "board:=serial", "-p", f"serial.port:={link}")
+    assert driver.wait_exit(30) == 2
+    log = driver.log()
+    fatal = [line for line in log.splitlines() if "[FATAL]" in line]
+    assert len(fatal) == 1 and "does not match the scene" in fatal[0] and "chambers" in fatal[0], log
+    assert "Traceback" not in log
+
+
+def set_parameter(client, node: str, name: str, value) -> None:
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    setter = client.node.create_client(SetParameters, f"{node}/set_parameters")
+    wait_for(setter.service_is_ready, 30, f"{node}/set_parameters")
+    future = setter.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    wait_for(future.done, 10, f"setting {name}")
+    assert future.result().results[0].successful, future.result().results[0].reason
+
+
+def test_pulling_the_device_mid_run_vents_the_board_and_the_held_plan_comes_back(launch, client, tmp_path):
+    from geometry_msgs.msg import Vector3Stamped
+    from jam_interfaces.msg import ValveCommand, ValveState
+    from std_msgs.msg import String
+
+    link = tmp_path / "board"
+    board = launch("jam_controller", "virtual_board", *OMNI, "-p", f"link:={link}")
+    wait_for(link.exists, 30, "the virtual board's link")
+    driver = launch("jam_controller", "valve_driver", *OMNI, "-p", "board:=serial", "-p", f"serial.port:={link}")
+    launch("jam_model", "model", *OMNI)
+    launch("jam_controller", "planner", *OMNI)
+    states = client.collect(ValveState, "valve_state", qos=2000)
+    commands = client.collect(ValveCommand, "valve_command")
+    status = client.collect(String, "execution_status")
+    pub = client.publisher(Vector3Stamped, "target_direction")
+    client.wait_for_subscribers(pub)
+    wait_for(lambda: states, 30, "valve_state")
+    msg = Vector3Stamped()
+    msg.vector.x, msg.vector.z = 0.5, 0.8
+    pub.publish(msg)
+    wait_for(lambda: [m for m in status if m.data.startswith("reached")], 20, "reached")
+    held = list(states)[-1]
+    sequence, setpoint = held.last_sequence, held.chamber_setpoint[0]
+    assert sequence > 0 and setpoint > 1e3 and not held.vented
+
+    set_parameter(client, "virtual_board", "fault.disappear", True)        # unplug
+    wait_for(lambda: not os.path.lexists(link), 5, "the link to vanish")
+    gone_at = len(states)
+    down = wait_for(lambda: [s for s in list(states)[gone_at:] if any(f.startswith("link down") for f in s.faults)],
+                    5, "the link fault in valve_state")
+    # Within one state period: at most the state in flight when the pty closed comes first.
+    first = list(states).index(down[0])
+    assert first - gone_at <= 2, [s.faults for s in list(states)[gone_at:first + 1]]
+    assert down[0].last_sequence == 0 and down[0].vented
+    board.wait_for_log("board watchdog: no frame from the host", 5)          # it vents by itself
+    set_parameter(client, "virtual_board", "fault.disappear", False)       # plug back in
+    status.clear()
+    # The planner's heartbeat resends the held command (same sequence): the driver applies it again
+    # on the new board session (its gate forgot it when the link went), then the loop judges it.
+    back = wait_for(lambda: [s for s in list(states)[first:] if s.last_sequence == sequence and not s.vented
+                             and not any(f.startswith(("link", "vented")) for f in s.faults)], 15,
+                    "the held command applied again after the reconnect")
+    assert back and "new board session" in driver.log()
+    wait_for(lambda: [m for m in status if m.data.startswith(("reached", "failed"))], 20, "reached again")
+    assert [m.data for m in status if m.data.startswith(("reached", "failed"))][0].startswith("reached"), \
+        [m.data for m in status]
+    reached_state = list(states)[-1]
+    assert not reached_state.vented and abs(reached_state.chamber_pressure[0] - setpoint) < 1e3
+    assert "Traceback" not in driver.log() + board.log()
+
+
+def test_link_corruption_is_counted_and_reported_and_the_loop_goes_on(launch, client, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from jam_interfaces.msg import ValveState
+
+    link = tmp_path / "board"
+    launch("jam_controller", "virtual_board", *OMNI, "-p", f"link:={link}", "-p", "fault.flip_rate:=0.002")
+    wait_for(link.exists, 30, "the virtual board's link")
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "board:=serial", "-p", f"serial.port:={link}")
+    states = client.collect(ValveState, "valve_state", qos=500)
+    diagnostics = client.collect(DiagnosticArray, "/diagnostics")
+    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    client.heartbeat(pub).publish(closed_loop.command(3, jammed=(2,), pressure=6e3))
+    wait_for(lambda: [s for s in list(states) if s.last_sequence == 3 and abs(s.chamber_pressure[0] - 6e3) < 300],
+             10, "the command applied over a noisy link")
+    drops = wait_for(lambda: [s for s in list(states) if any(f.startswith("link drops") for f in s.faults)], 10,
+                     "CRC drops reported in faults")
+    assert "crc" in next(f for f in drops[-1].faults if f.startswith("link drops"))
+    warn = wait_for(lambda: [d for d in list(diagnostics) if d.status[0].level >= DiagnosticStatus.WARN and
+                             "link drops" in d.status[0].message], 10, "a WARN diagnostic for the drops")
+    values = {kv.key: kv.value for kv in warn[-1].status[0].values}
+    assert int(values["link_dropped"]) > 0 and "link_drops" in values["fault_codes"]
+
+
+def test_a_managed_driver_follows_its_lifecycle_services(launch, client):
+    from jam_interfaces.msg import ValveState
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    launch("jam_controller", "valve_driver", *OMNI, "-p", "autostart:=false")
+    states = client.collect(ValveState, "valve_state", qos=500)
+    get = client.node.create_client(GetState, "valve_driver/get_state")
+    change = client.node.create_client(ChangeState, "valve_driver/change_state")
+    wait_for(change.service_is_ready, 30, "valve_driver/change_state")
+
+    def state() -> str:
+        future = get.call_async(GetState.Request())
+        wait_for(future.done, 10, "get_state")
+        return future.result().current_state.label
+
+    def transition(tid: int) -> None:
+        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        wait_for(future.done, 10, f"transition {tid}")
+        assert future.result().success
+
+    assert state() == "unconfigured"
+    time.sleep(0.3)
+    assert not states                                    # nothing published before configure
+    transition(Transition.TRANSITION_CONFIGURE)
+    assert state() == "inactive"
+    wait_for(lambda: states, 10, "valve_state once configured")
+    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    heartbeat = client.heartbeat(pub)
+    heartbeat.publish(closed_loop.command(1, jammed=(0,), pressure=5e3))
+    wait_for(lambda: [s for s in list(states) if any("not active" in f for f in s.faults)], 5,
+             "the command refused while inactive")
+    transition(Transition.TRANSITION_ACTIVATE)
+    assert state() == "active"
+    heartbeat.publish(closed_loop.command(2, jammed=(0,), pressure=5e3))
+    wait_for(lambda: [s for s in list(states) if s.last_sequence == 2 and not s.vented], 5, "applied once active")
+    transition(Transition.TRANSITION_DEACTIVATE)
+    wait_for(lambda: [s for s in list(states) if s.vented and any("deactivate" in f for f in s.faults)], 5,
+             "vented by deactivate")
+    heartbeat.stop()
+    transition(Transition.TRANSITION_CLEANUP)
+    assert state() == "unconfigured"
