@@ -35,11 +35,15 @@ def load_board_class(name: str):
     from .base import ValveBoard
 
     declared = _declared()
-    if name in declared:
-        cls = declared[name].load()
-    elif name in _BUILTIN:
-        module, attr = _BUILTIN[name].split(":")
-        cls = getattr(import_module(module), attr)
+    if name in declared or name in _BUILTIN:
+        try:
+            if name in declared:
+                cls = declared[name].load()
+            else:
+                module, attr = _BUILTIN[name].split(":")
+                cls = getattr(import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise LookupError(f"board {name!r} is registered but cannot be loaded: {exc}") from exc
     else:
         raise LookupError(f"no valve board named {name!r}; known: {', '.join(available_boards())} "
                           f"(entry-point group {GROUP!r})")
