@@ -30,7 +30,8 @@ import numpy as np
 from rclpy.node import Node
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from jam_model.qos import COMMAND, LATCHED, STATE_SUB
 
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
@@ -126,12 +127,10 @@ class PlannerNode(Node):
         # QoS: a late subscriber gets the last plan and status (transient local, depth 1); commands are
         # reliable and volatile (a stale command replayed into a restarted driver would move hardware);
         # the measured state is read best-effort, which matches reliable and best-effort publishers.
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        commands = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-        state = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-        self.plan_pub = self.create_publisher(Plan, "plan", latched)
-        self.command_pub = self.create_publisher(ValveCommand, "valve_command", commands)
-        self.status_pub = self.create_publisher(String, "execution_status", latched)
+        # (jam_model.qos, README "QoS").
+        self.plan_pub = self.create_publisher(Plan, "plan", LATCHED)
+        self.command_pub = self.create_publisher(ValveCommand, "valve_command", COMMAND)
+        self.status_pub = self.create_publisher(String, "execution_status", LATCHED)
         targets = []
         if scene.has("actuator"):
             from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -153,7 +152,7 @@ class PlannerNode(Node):
 
             self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
             targets.append("target_shape")
-        self.create_subscription(ValveState, "valve_state", self.on_state, state)
+        self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
         self.cancel_action = declare(
             self, "cancel_action", "release",
             "what canceling a reach_target goal does to the plan: release (end the heartbeat; the driver vents "
@@ -301,7 +300,7 @@ class PlannerNode(Node):
             msg = self.newest(holder["subscription"], msg)
             self.execute(self.safely(lambda: make_plan(msg)))
 
-        holder["subscription"] = self.create_subscription(msg_type, topic, on_target, 10)
+        holder["subscription"] = self.create_subscription(msg_type, topic, on_target, COMMAND)
 
     def newest(self, subscription, msg):
         """The newest message waiting on ``subscription``. The executor hands over one message per
