@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -129,6 +130,7 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client):
                   "pose": client.publisher(PoseStamped, "target_pose")}
     for pub in publishers.values():
         client.wait_for_subscribers(pub)
+    wait_for(lambda: client.node.count_publishers("/jam/valve_command") >= 1, 15, "the planner's valve_command")
 
     def call(request):
         future = solve.call_async(request)
@@ -157,18 +159,41 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client):
     request = Solve.Request(target_type=Solve.Request.TARGET_DIRECTION)
     request.direction.z = 1.0
     assert call(request).status == Plan.OK       # still answering
-    assert commands == []                        # and nothing was ever sent
+    assert commands == []                        # and nothing was sent (the service does not execute)
+    assert_one_command_for_a_valid_target(client, commands, publishers["direction"])
     assert planner.proc.poll() is None
+
+
+def assert_one_command_for_a_valid_target(client, commands, direction_pub):
+    """The end of a "sends nothing" test: a valid direction target on the same topics gives exactly one
+    command (one sequence; the heartbeat resends it, unacknowledged with no driver running), so the
+    subscription that saw nothing before was matched."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    msg = Vector3Stamped()
+    msg.vector.x, msg.vector.z = 0.3, 1.0
+    direction_pub.publish(msg)
+    wait_for(lambda: commands[:1], 10, "the valve command of a valid target")
+    time.sleep(0.5)
+    assert len({c.sequence for c in commands}) == 1, [c.sequence for c in commands]
+    first = commands[0]
+    assert all(list(c.fiber_jammed) == list(first.fiber_jammed) and
+               list(c.chamber_pressure) == list(first.chamber_pressure) for c in commands)
 
 
 def test_solve_service_plans_without_executing(launch, client):
     from jam_interfaces.msg import Plan, ValveCommand
     from jam_interfaces.srv import Solve
 
+    from geometry_msgs.msg import Vector3Stamped
+
     launch("jam_controller", "planner", *scene_args("arm"))
     commands = client.collect(ValveCommand, "valve_command")
+    direction = client.publisher(Vector3Stamped, "target_direction")
     solve = client.node.create_client(Solve, "solve")
     wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
+    client.wait_for_subscribers(direction)
+    wait_for(lambda: client.node.count_publishers("/jam/valve_command") >= 1, 15, "the planner's valve_command")
     request = Solve.Request(target_type=Solve.Request.TARGET_POSE)
     request.pose.position.x, request.pose.position.z = 2.0, 0.0   # far outside the ~0.5 m reach
     future = solve.call_async(request)
@@ -177,7 +202,14 @@ def test_solve_service_plans_without_executing(launch, client):
     assert plan.status == Plan.UNREACHABLE
     assert plan.position_error > 1.0
     assert plan.candidates >= 1 and plan.solve_time > 0
+    ok = Solve.Request(target_type=Solve.Request.TARGET_DIRECTION)
+    ok.direction.x, ok.direction.z = 0.3, 1.0
+    future = solve.call_async(ok)
+    wait_for(lambda: future.done(), 10, "the solve response")
+    assert future.result().plan.status == Plan.OK   # a plan the topic would execute: the service does not
+    time.sleep(0.3)
     assert commands == []
+    assert_one_command_for_a_valid_target(client, commands, direction)
 
 
 def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, client):

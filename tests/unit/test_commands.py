@@ -42,11 +42,15 @@ def test_zero_vacuum_without_jamming_keeps_the_level():
     ({"chamber_names": ["seg3"]}, ["unknown chamber", "seg3"]),
     ({"fiber_names": ["seg0/f1", "seg0/f1"], "fiber_jammed": [True, True]}, ["twice"]),
     ({"vacuum_pressure": float("nan")}, ["vacuum_pressure", "finite"]),
-    ({"vacuum_pressure": -82e3}, ["vacuum_pressure", "-82000", "0 Pa past -E"]),
+    ({"vacuum_pressure": float("inf")}, ["vacuum_pressure", "finite"]),
+    ({"vacuum_pressure": -82e3}, ["vacuum_pressure", "-82000", ", 0 Pa past -E"]),
+    ({"vacuum_pressure": -90e3}, ["vacuum_pressure", "got -90000 Pa, 8000 Pa past -E"]),
     ({"vacuum_pressure": 5e3}, ["vacuum_pressure", "(-82000, 0)"]),
     ({"vacuum_pressure": 0.0}, ["vacuum_pressure"]),
     ({"chamber_pressure": [float("inf")]}, ["seg0", "finite"]),
-    ({"chamber_pressure": [16e3]}, ["seg0", "[0, 15000]", "1000 Pa over"]),
+    ({"chamber_pressure": [float("nan")]}, ["seg0", "finite"]),
+    ({"chamber_pressure": [float("-inf")]}, ["seg0", "finite"]),
+    ({"chamber_pressure": [16e3]}, ["seg0", "[0, 15000]", "got 16000 Pa, 1000 Pa over"]),
     ({"chamber_pressure": [-1.0]}, ["seg0", "[0, 15000]"]),
 ])
 def test_bad_commands_are_rejected_with_the_reason(changes, words):
@@ -56,17 +60,62 @@ def test_bad_commands_are_rejected_with_the_reason(changes, words):
         assert word in str(info.value)
 
 
-@settings(max_examples=200, deadline=None)
-@given(vacuum=st.floats(allow_nan=True, allow_infinity=True),
-       pressure=st.floats(allow_nan=True, allow_infinity=True),
-       jam=st.booleans())
-def test_anything_accepted_is_within_the_limits(vacuum, pressure, jam):
+@pytest.mark.parametrize("changes, ending", [
+    ({"vacuum_pressure": 5e3}, "got 5000 Pa"),                 # inside -E: no "past -E" clause
+    ({"vacuum_pressure": 0.0}, "got 0 Pa"),
+    ({"chamber_pressure": [-1.0]}, "got -1 Pa"),               # under 0: no "over" clause
+])
+def test_a_value_on_the_safe_side_of_a_limit_is_not_said_to_be_past_it(changes, ending):
+    with pytest.raises(CommandRejected) as info:
+        command(**changes)
+    assert str(info.value).endswith(ending), str(info.value)
+
+
+@pytest.mark.parametrize("pressure", [0.0, -0.0, 5e-324, 0.5, 1.0, 15e3 - 1e-9, 15e3])
+def test_chamber_pressures_on_and_inside_the_closed_limits_are_accepted(pressure):
+    assert command(chamber_pressure=[pressure]).chambers == {"seg0": pressure}
+
+
+@pytest.mark.parametrize("vacuum", [math.nextafter(-E, 0.0), -1.0, -5e-324])
+def test_vacuum_just_inside_the_open_limits_is_accepted(vacuum):
+    assert command(vacuum_pressure=vacuum).vacuum_pressure == vacuum
+
+
+PMAX = 15e3
+SPECIAL = [float("nan"), float("inf"), float("-inf"), 0.0, -0.0, 5e-324, -5e-324, 1e300, -1e300]
+
+
+def around(low, high):
+    """The range, its boundaries and their float neighbours, special values and anything else."""
+    edges = [low, high, math.nextafter(low, -math.inf), math.nextafter(low, math.inf),
+             math.nextafter(high, -math.inf), math.nextafter(high, math.inf)]
+    return st.one_of(st.floats(low, high), st.sampled_from(edges + SPECIAL), st.floats())
+
+
+def should_accept(vacuum, pressure, jam):
+    """The documented rule, written independently of the validator."""
+    pressure_ok = math.isfinite(pressure) and 0.0 <= pressure <= PMAX
+    vacuum_ok = (vacuum == 0.0 and not jam) or (math.isfinite(vacuum) and -E < vacuum < 0.0)
+    return pressure_ok and vacuum_ok
+
+
+@settings(max_examples=400, deadline=None)
+@given(vacuum=around(-E, 0.0), pressure=around(0.0, PMAX), jam=st.booleans())
+def test_accepted_if_and_only_if_within_the_limits(vacuum, pressure, jam):
     try:
         cmd = command(vacuum_pressure=vacuum, chamber_pressure=[pressure], fiber_jammed=[jam])
     except CommandRejected:
+        assert not should_accept(vacuum, pressure, jam), (vacuum, pressure, jam)
         return
-    assert 0.0 <= cmd.chambers["seg0"] <= 15e3
-    if cmd.vacuum_pressure is not None:
-        assert -E < cmd.vacuum_pressure < 0.0 and math.isfinite(cmd.vacuum_pressure)
-    else:
-        assert not jam
+    assert should_accept(vacuum, pressure, jam), (vacuum, pressure, jam)
+    assert cmd.chambers == {"seg0": pressure}
+    assert cmd.fibers == {"seg0/f1": jam}
+    assert cmd.vacuum_pressure == (None if vacuum == 0.0 else vacuum)
+
+
+@settings(max_examples=100, deadline=None)
+@given(vacuum=st.floats(-E, 0.0, exclude_min=True, exclude_max=True), pressure=st.floats(0.0, PMAX))
+def test_every_value_strictly_inside_the_range_is_accepted(vacuum, pressure):
+    """The half of the property that a validator rejecting everything fails."""
+    cmd = command(vacuum_pressure=vacuum, chamber_pressure=[pressure])
+    assert cmd.vacuum_pressure == vacuum and cmd.chambers == {"seg0": pressure}

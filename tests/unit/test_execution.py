@@ -322,3 +322,24 @@ def test_a_heartbeat_slower_than_half_the_watchdog_is_refused(period, timeout, o
     assert (problem is None) == ok, problem
     if timeout is not None and not ok and math.isfinite(period) and period > 0:
         assert "too slow" in problem
+
+
+@pytest.mark.parametrize("phase_filter", ["settling", "holding"])
+def test_each_phase_filters_with_its_own_time_constant(phase_filter):
+    """A 1000 Pa step in the measured pressure moves the filtered pressure by alpha x 1000 Pa in one
+    10 ms sample, alpha = 1 - exp(-dt / tau), with tau = filter_time while settling and
+    hold_filter_time while holding; the pose error reported is GAIN x that."""
+    tracker = tracker_for(tolerance=1e-3, settle_time=0.5, filter_time=0.05, hold_filter_time=0.2)
+    board = ToyBoard(tracker)
+    if phase_filter == "settling":
+        board.run(0.49)          # 49 samples, not yet settled: the step comes with the first judgement
+        assert tracker.phase == Phase.SETTLING
+        tau = 0.05
+    else:
+        board.run(2.0)
+        assert tracker.phase == Phase.HOLDING
+        tau = 0.2
+    update = tracker.update(now=round(board.t + 0.01, 9), last_sequence=board.sequence, vented=False, faults=[],
+                            measured={"seg0": 10e3 - 1000.0}, predict=predict_x)
+    alpha = 1.0 - math.exp(-0.01 / tau)
+    assert update.pose_error == pytest.approx(GAIN * 1000.0 * alpha, rel=1e-9)

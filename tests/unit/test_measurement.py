@@ -42,3 +42,33 @@ def test_bad_chamber_states_are_refused():
         chamber_inputs(SCENE, ["seg0"], [math.inf])
     with pytest.raises(StateError, match="unknown chamber"):
         chamber_inputs(SCENE, ["seg0", "seg1"], [0.0, 0.0])
+
+
+def test_chain_inputs_keep_the_fiber_order_of_each_segment_and_the_segment_order():
+    """Two segments of 3 and 5 fibers, each with a pattern that reads differently backwards."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from jam_model.measurement import chain_inputs
+
+    segments = [SimpleNamespace(name="b", fiber_angles=(0.0, 1.0, 2.0)),
+                SimpleNamespace(name="a", fiber_angles=(0.0, 1.0, 2.0, 3.0, 4.0))]
+    jam_b, jam_a = [True, False, False], [False, False, True, True, False]
+    fibers = {f"b/f{j}": (v, 9e3 if v else 0.0) for j, v in enumerate(jam_b)}
+    fibers.update({f"a/f{j}": (v, 9e3 if v else 0.0) for j, v in enumerate(jam_a)})
+    patterns, pressures = chain_inputs(segments, fibers, {"a": 3e3, "b": 7e3})
+    assert [p.tolist() for p in patterns] == [jam_b, jam_a]
+    assert all(p.dtype == bool for p in patterns)
+    assert isinstance(pressures, np.ndarray) and pressures.tolist() == [7e3, 3e3]
+
+
+def test_chain_inputs_of_the_default_scene_from_a_measured_state():
+    from jam_model.measurement import chain_inputs
+
+    pressures = [-10e3, 0.0, 0.0, -9e3, 0.0, 0.0, 0.0, 0.0]
+    fibers = measured_inputs(SCENE, FIBERS, pressures, threshold=5e3)
+    chambers = chamber_inputs(SCENE, ["seg0"], [8e3])
+    (pattern,), p = chain_inputs(SCENE.segments, fibers, chambers)
+    assert pattern.tolist() == [True, False, False, True, False, False, False, False]
+    assert p.tolist() == [8e3]

@@ -685,7 +685,7 @@ def test_chamber_volume_callable_replaces_the_linear_law():
 
 
 def test_ogden_volume_law_plugs_in():
-    actuator = pytest.importorskip("jam_model.actuator")
+    from jam_model import actuator
     from jam_model.params import OgdenParams
 
     og = OgdenParams()

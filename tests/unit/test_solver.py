@@ -311,7 +311,7 @@ def test_pose_recovers_reachable_targets(arm):
         assert err <= 1e-4
         assert r.position_error == pytest.approx(err, abs=1e-12)
         assert r.status == Status.OK
-        assert r.n_jammed <= sum(int(p.sum()) for p in pats) or err <= 1e-4
+        assert r.n_jammed <= sum(int(p.sum()) for p in pats), (r.n_jammed, [p.astype(int).tolist() for p in pats])
 
 
 def test_pose_with_orientation_recovers_plan(arm):

@@ -1,0 +1,133 @@
+"""The valve driver node in-process (no spin, a clock of the test's own): the watchdog vents the
+board, not only the gate; a heartbeat while vented stays vented; a new valid command leaves it.
+
+The node carries out what :mod:`jam_controller.command_gate` decides; these tests check that it
+does, by the board's own reading (valve states, setpoints) and the published ``vented`` flag.
+"""
+
+from __future__ import annotations
+
+import types
+
+import pytest
+
+
+class Clock:
+    def __init__(self):
+        self.t = 1000.0
+
+    def monotonic(self):
+        return self.t
+
+
+@pytest.fixture
+def driver(monkeypatch):
+    import rclpy
+
+    from jam_controller import valve_driver_node
+
+    clock = Clock()
+    monkeypatch.setattr(valve_driver_node, "time", types.SimpleNamespace(monotonic=clock.monotonic))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = valve_driver_node.ValveDriver(["-p", "command_timeout:=1.0"], context=context)
+    published = []
+    node.state_pub = types.SimpleNamespace(publish=published.append)
+    logged = []
+    # rclpy caches a throttled log call's filters per call site, with the node's clock: a second
+    # node in this process would be refused, so the test collects the log lines itself.
+    node.get_logger = lambda: types.SimpleNamespace(
+        **{level: (lambda text, level=level, **_: logged.append((level, text)))
+           for level in ("debug", "info", "warn", "warning", "error")})
+    vents = []
+    board_vent = node.board.vent
+    node.board.vent = lambda: (vents.append(clock.t), board_vent())[1]
+    yield types.SimpleNamespace(node=node, clock=clock, published=published, vents=vents, logged=logged)
+    node.destroy_node()
+    context.try_shutdown()
+
+
+def command(sequence, pressure=5e3):
+    from jam_interfaces.msg import ValveCommand
+
+    msg = ValveCommand()
+    msg.sequence = sequence
+    msg.fiber_names = ["seg0/f1"]
+    msg.fiber_jammed = [True]
+    msg.vacuum_pressure = -10e3
+    msg.chamber_names = ["seg0"]
+    msg.chamber_pressure = [pressure]
+    return msg
+
+
+def tick(d, at):
+    d.clock.t = at
+    d.node.on_tick()
+    return d.published[-1]
+
+
+def applied(d):
+    """The board's commanded state: (fiber f1 valve open to vacuum, chamber setpoint Pa)."""
+    reading = d.node.board.read()
+    return reading.fiber_open[d.node.board.fiber_names.index("seg0/f1")], reading.chamber_setpoint[0]
+
+
+def test_the_watchdog_vents_the_board_once_and_reports_it(driver):
+    d = driver
+    d.node.on_command(command(1))
+    state = tick(d, 1000.01)
+    assert not state.vented and state.last_sequence == 1
+    assert applied(d) == (True, 5e3)
+    for k in range(1, 10):
+        assert not tick(d, 1000.0 + 0.1 * k).vented
+    assert d.vents == []                           # (the start-up vent came before the spy)
+    state = tick(d, 1001.02)                       # 1.02 s without a valid command
+    assert state.vented
+    assert d.vents == [1001.02]
+    assert any(f.startswith("vented: no valid command") for f in state.faults)
+    assert any(level == "warn" and "every channel vented" in text for level, text in d.logged)
+    tick(d, 1001.1)
+    assert applied(d) == (False, 0.0)              # every valve to atmosphere, the chamber exhausted
+    tick(d, 1005.0)
+    assert d.vents == [1001.02]                    # once
+
+
+def test_heartbeats_keep_the_command_alive(driver):
+    d = driver
+    d.node.on_command(command(1))
+    for k in range(1, 30):
+        d.clock.t = 1000.0 + 0.3 * k
+        d.node.on_command(command(1))              # the planner's heartbeat: same sequence and content
+        assert not tick(d, d.clock.t + 0.01).vented
+    assert applied(d) == (True, 5e3) and d.node.gate.heartbeats == 29
+
+
+def vented_by_the_watchdog(d, sequence):
+    """Command ``sequence`` applied at t0, then 1.5 s of silence: the watchdog vented; now t0 + 1.6 s."""
+    d.node.on_command(command(sequence))
+    tick(d, 1000.01)
+    assert tick(d, 1001.5).vented
+    d.clock.t = 1001.6
+
+
+def test_a_heartbeat_while_vented_stays_vented_and_a_new_command_leaves_it(driver):
+    d = driver
+    vented_by_the_watchdog(d, 3)
+    d.node.on_command(command(3))                  # heartbeat of the vented command
+    state = tick(d, 1001.7)
+    assert state.vented and applied(d) == (False, 0.0)
+    d.clock.t = 1001.8
+    d.node.on_command(command(4, pressure=6e3))    # a new valid command
+    state = tick(d, 1001.9)
+    assert not state.vented and state.last_sequence == 4
+    assert not any(f.startswith("vented") for f in state.faults)
+    assert applied(d) == (True, 6e3)
+
+
+def test_a_rejected_command_does_not_leave_the_vented_state(driver):
+    d = driver
+    vented_by_the_watchdog(d, 1)
+    d.node.on_command(command(2, pressure=1e9))    # over pressure_max: rejected whole
+    state = tick(d, 1001.7)
+    assert state.vented and applied(d) == (False, 0.0)
+    assert any("command 2 rejected" in f for f in state.faults)
