@@ -75,3 +75,23 @@ def test_a_refused_command_leaves_the_gate_as_it_was():
     gate.on_tick(1.5)
     assert gate.on_command(cmd(2), 1.6) == Action.APPLY     # the board then refuses it: no applied()
     assert gate.vented and gate.last_sequence == 1
+
+
+def test_every_heartbeat_is_counted_and_the_gate_leaves_the_vent_as_a_plain_false():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    assert gate.vented is False                  # the node publishes it in a bool field
+    for k in range(1, 4):
+        applied(gate, cmd(1), 0.1 * k)
+    assert gate.heartbeats == 3
+
+
+def test_silence_counts_from_the_last_valid_command_or_vent_command():
+    gate = CommandGate(command_timeout=1.0, last_valid=5.0)
+    assert gate.silence(5.25) == 0.25
+    applied(gate, cmd(1), 6.0)
+    assert gate.silence(6.5) == 0.5
+    gate.on_vent(VentReason.COMMAND, 7.0, sequence=2)
+    assert gate.silence(7.5) == 0.5
+    gate.on_vent(VentReason.SERVICE, 8.0)        # the service names no sequence: not a command
+    assert gate.silence(8.5) == 1.5

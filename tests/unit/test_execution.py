@@ -45,6 +45,7 @@ class ToyBoard:
         for _ in range(int(round(seconds / dt))):
             self.t = round(self.t + dt, 9)
             tick = self.tracker.tick(self.t)
+            assert tick.phase == self.tracker.phase
             if tick.heartbeat:
                 self.heartbeats.append(self.t)
             if tick.report:
@@ -53,6 +54,13 @@ class ToyBoard:
             update = self.tracker.update(now=self.t, last_sequence=self.sequence if self.apply else self.sequence - 1,
                                          vented=self.vented, faults=self.faults, measured={"seg0": p},
                                          predict=predict_x)
+            # What the node reads off every update: its phase is the tracker's, and a judged error is
+            # the toy model's error at the filtered pressure.
+            assert update.phase == self.tracker.phase, (update, self.tracker.phase)
+            if update.pose_error is not None:
+                filtered = self.tracker._filters["seg0"].value
+                assert update.pose_error == pytest.approx(GAIN * abs(filtered - self.tracker.planned_pressures["seg0"]),
+                                                          rel=1e-9, abs=1e-15)
             if update.new_setpoints is not None:
                 self.setpoint = dict(update.new_setpoints)
                 self.sequence += 1
@@ -343,3 +351,111 @@ def test_each_phase_filters_with_its_own_time_constant(phase_filter):
                             measured={"seg0": 10e3 - 1000.0}, predict=predict_x)
     alpha = 1.0 - math.exp(-0.01 / tau)
     assert update.pose_error == pytest.approx(GAIN * 1000.0 * alpha, rel=1e-9)
+
+
+@pytest.mark.parametrize("period, timeout, slow", [(0.51, 1.0, "0.01 s too slow"), (2.0, 3.0, "0.5 s too slow")])
+def test_a_refused_heartbeat_says_by_how_much_it_is_too_slow(period, timeout, slow):
+    assert f"({slow})" in heartbeat_problem(period, timeout)
+
+
+def test_a_driver_that_reports_no_watchdog_refuses_no_heartbeat():
+    """command_timeout 0 is what a state says before the driver filled it in: nothing to fit."""
+    assert heartbeat_problem(5.0, 0.0) is None
+
+
+def test_configure_changes_the_rule_at_run_time():
+    tracker = tracker_for(tolerance=1e-4)
+    tracker.configure(position_tolerance=1e-3)
+    assert tracker.config.position_tolerance == 1e-3 and tracker.config.settle_time == 0.2
+    update = ToyBoard(tracker, offset=400.0).run(2.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.report.startswith("reached") and tracker.trims == 0   # 0.4 mm: within the new tolerance
+
+
+def test_stop_and_release_say_what_they_ended():
+    tracker = tracker_for()
+    ToyBoard(tracker).run(1.0)
+    update = tracker.stop()
+    assert tracker.phase == Phase.STOPPED and update.phase == Phase.STOPPED
+    assert update.report == "stopped: every channel vented on request (was holding, command 1)"
+    assert tracker.stop().report == "stopped: every channel vented on request"
+    update = tracker.release()
+    assert update.phase == Phase.STOPPED and tracker.phase == Phase.STOPPED
+    assert update.report == "released: nothing was held (phase stopped)"
+    tracker = tracker_for()
+    update = tracker.release()
+    assert update.phase == Phase.IDLE and tracker.phase == Phase.IDLE
+    assert update.report.startswith("released: command 1 no longer held")
+
+
+def test_a_plan_held_at_zero_pressure_is_reached_within_the_achievable():
+    """The chamber reads 400 Pa above a 0 Pa plan: a trim would go below 0, so nothing can change."""
+    tracker = tracker_for(pressure=0.0, tolerance=1e-4)
+    update = ToyBoard(tracker, offset=-400.0).run(2.0, until=(Phase.HOLDING, Phase.FAILED))
+    assert update.phase == Phase.HOLDING and tracker.limited
+    assert update.report.endswith("from the plan, setpoints cannot be trimmed further")
+
+
+def test_a_failure_reports_the_last_pose_error():
+    tracker = tracker_for(max_trims=0, timeout=60.0)
+    update = ToyBoard(tracker, offset=400.0).run(2.0, until=(Phase.FAILED, Phase.HOLDING))
+    assert update.phase == Phase.FAILED and update.pose_error == pytest.approx(400.0 * GAIN, rel=1e-9)
+
+
+def test_a_trim_says_how_far_off_the_pose_was_and_carries_the_error():
+    tracker = tracker_for()
+    board = ToyBoard(tracker, offset=400.0)
+    board.run(3.0, until=(Phase.HOLDING, Phase.FAILED))
+    trims = [u for u in board.updates if u.new_setpoints is not None]
+    assert len(trims) == 1 and trims[0].phase == Phase.SETTLING
+    assert trims[0].report == "trim 1: predicted pose 0.400 mm off the plan"
+    assert trims[0].pose_error == pytest.approx(400.0 * GAIN, rel=1e-9)
+    reached = board.updates[-1]
+    assert reached.report.startswith(f"reached: predicted pose within {reached.pose_error * 1e3:.3f} +- 0.000 mm")
+    assert reached.report.endswith(" of the plan") and tracker.held_since == pytest.approx(board.t)
+
+
+def test_a_pose_not_reached_in_time_fails_with_its_error():
+    """A regulator 400 Pa low that the trims cannot touch (closed loop, no trims left after the timeout)."""
+    tracker = tracker_for(timeout=1.0, max_trims=100)
+    board = ToyBoard(tracker)
+    board.offset = lambda t: 400.0 + (board.setpoint["seg0"] - 10e3)     # the pressure never moves
+    update = board.run(3.0, until=(Phase.FAILED, Phase.HOLDING))
+    assert update.phase == Phase.FAILED
+    assert update.report.startswith("failed: pressure not reached: predicted pose still 0.40 mm off the plan "
+                                    "after 1 s")
+    assert update.pose_error == pytest.approx(400.0 * GAIN, rel=1e-9)
+    assert 1.0 < board.t <= 1.02
+
+
+def test_max_trims_failure_says_how_far_off():
+    tracker = tracker_for(max_trims=0, timeout=60.0)
+    update = ToyBoard(tracker, offset=400.0).run(2.0, until=(Phase.FAILED,))
+    assert "pressure not reached after 0 trims: predicted pose 0.40 mm off the plan" in update.report
+
+
+def test_the_error_is_the_worst_of_several_planned_tips():
+    """Two chains, one chamber each: tip k moves with chamber k; the error is the larger tip error
+    (max over tips, not the norm over all), and its std takes the more sensitive tip."""
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3, position_tolerance=1e-5, settle_time=0.1,
+                                               max_trims=0, timeout=60.0))
+    plan = {"a": 10e3, "b": 8e3}
+
+    def predict(pressures):     # tip a = GAIN pa; tip b = GAIN pa + 2 GAIN pb (chamber a moves both)
+        return [tip_at(GAIN * pressures["a"]), tip_at(GAIN * pressures["a"] + 2 * GAIN * pressures["b"])]
+
+    tracker.start(1, plan, predict(plan), now=0.0)
+    for k in range(1, 40):
+        update = tracker.update(now=0.01 * k, last_sequence=1, vented=False, faults=[],
+                                measured={"a": 10e3 - 300.0, "b": 8e3 + 200.0}, predict=predict)
+        if update.phase == Phase.FAILED:
+            break
+    assert update.phase == Phase.FAILED
+    # tip errors 0.3 mm and |-0.3 + 0.4| = 0.1 mm: the worst is 0.3 mm (the norm over both would be 0.32)
+    assert update.pose_error == pytest.approx(300.0 * GAIN, rel=1e-9)
+    filtered = {n: f.value for n, f in tracker._filters.items()}
+    tracker._filters["a"].noise_variance = tracker._filters["b"].noise_variance = 100.0 ** 2
+    alpha = 0.5
+    one = 100.0 * math.sqrt(alpha / (2 - alpha))
+    # chamber a: slope GAIN on both tips -> GAIN^2 (the worst tip, not the sum 2 GAIN^2); chamber b: (2 GAIN)^2
+    expected = math.sqrt(GAIN ** 2 * one ** 2 + 4 * GAIN ** 2 * one ** 2)
+    assert tracker.error_std(predict, filtered, alpha) == pytest.approx(expected, rel=1e-6)

@@ -104,3 +104,70 @@ def test_node_sections_are_kept_apart(tmp_path):
     assert node_part == {"publish_rate": 50.0}
     assert "publish_rate" not in scene_part
     assert load_scene(path).name == "omni"
+
+
+# ------------------------------------------------------------------ the limits, on their boundaries
+# omni: pressure_max 15 kPa, nominal 10 kPa, vacuum -10 kPa, jam_threshold 5 kPa, E 82 kPa, margin 0.1.
+@pytest.mark.parametrize("changes", [
+    {"limit_margin": 0.0},
+    {"pressure_max": 0.5, "nominal_pressure": 0.0},
+    {"nominal_pressure": 0.0},
+    {"nominal_pressure": 0.5},
+    {"nominal_pressure": 15e3},
+    {"vacuum_pressure": math.nextafter(-82e3, 0.0)},
+    {"vacuum_pressure": -1.0, "jam_threshold": 0.5},
+    {"jam_threshold": 0.5},
+    {"jam_threshold": math.nextafter(10e3, 0.0)},
+])
+def test_values_on_and_just_inside_the_limits_are_accepted(changes):
+    scene = scene_from_parameters(omni_params(**changes))
+    for key, value in changes.items():
+        assert getattr(scene, key) == value
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"limit_margin": 1.0}, ["limit_margin must be in [0, 1), got 1.0"]),
+    ({"limit_margin": 1.5}, ["limit_margin must be in [0, 1), got 1.5"]),
+    ({"limit_margin": -0.1}, ["limit_margin must be in [0, 1)"]),
+    ({"pressure_max": 0.0, "nominal_pressure": 0.0}, ["pressure_max must be > 0 Pa", "got 0 Pa"]),
+    ({"nominal_pressure": -0.5}, ["nominal_pressure must be in [0, pressure_max = 15000] Pa, got -0.5 Pa"]),
+    ({"nominal_pressure": 15e3 + 0.5}, ["nominal_pressure must be in [0, pressure_max"]),
+    ({"vacuum_pressure": -82e3}, ["vacuum_pressure must be in (-E, 0) = (-82000, 0) Pa gauge, got -82000 Pa"]),
+    ({"vacuum_pressure": 0.0}, ["vacuum_pressure must be in (-E, 0)"]),
+    ({"vacuum_pressure": 0.5}, ["vacuum_pressure must be in (-E, 0)"]),
+    ({"jam_threshold": 0.0}, ["jam_threshold must be in (0, |vacuum_pressure| = 10000) Pa, got 0 Pa"]),
+    ({"jam_threshold": 10e3}, ["jam_threshold must be in (0, |vacuum_pressure| = 10000) Pa, got 10000 Pa"]),
+])
+def test_values_on_and_just_outside_the_limits_are_refused_with_the_limit(changes, words):
+    with pytest.raises(ModelError) as info:
+        scene_from_parameters(omni_params(**changes))
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_pressure_max_exactly_at_the_allowed_limit_is_accepted_and_above_it_says_by_how_much():
+    _, p_limit = limit_point(None, 0.0113, 0.0012)
+    allowed = (1.0 - 0.1) * p_limit
+    assert scene_from_parameters(omni_params(pressure_max=allowed)).pressure_max == allowed
+    with pytest.raises(ModelError) as info:
+        scene_from_parameters(omni_params(pressure_max=40e3))
+    assert f"lower it by {40e3 - allowed:.6g} Pa" in str(info.value)
+
+
+@pytest.mark.parametrize("changes", [
+    {"seg0.wall_thickness": 0.0024},                         # a thicker wall
+    {"ogden.coefficients": [2 * 3.842, 2 * -0.3533]},        # a stiffer silicone
+])
+def test_the_limit_point_is_the_segments_own(changes):
+    """The limit is computed from each segment's wall and the scene's silicone, not the defaults."""
+    from jam_model.params import OgdenParams
+
+    scene = scene_from_parameters(omni_params(**changes))
+    (seg,) = scene.segments
+    _, own = limit_point(scene.ogden, seg.inner_radius, seg.wall_thickness)
+    _, default = limit_point(OgdenParams(), 0.0113, 0.0012)
+    assert own > 1.2 * default
+    pressure = 0.95 * 0.9 * own                               # allowed for this segment, not for the default one
+    assert scene_from_parameters(omni_params(pressure_max=pressure, **changes)).pressure_max == pressure
+    with pytest.raises(ModelError, match="limit-point"):
+        scene_from_parameters(omni_params(pressure_max=pressure))

@@ -15,6 +15,7 @@ from jam_controller.solver import ChainSolver
 from jam_model import forward_kinematics
 from jam_model.fiber import fiber_stiffness
 from jam_model.membrane import membrane_shape_for_pattern
+from jam_model.membrane_patterns import shape_class
 from jam_model.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
@@ -89,6 +90,8 @@ def test_shape_plans_give_the_class_and_the_curvature(shape, sign):
     pressure = plan.chambers["membrane"]
     assert 0.0 <= pressure <= MEMBRANE.pressure_max
     case = {"dome": "cap"}.get(shape, shape)
+    assert set(plan.fibers) == set(MEMBRANE.fiber_names)
+    assert shape_class(plan.fibers) == case          # the plan's own fibers, read before the model
     s = membrane_shape_for_pattern(plan.fibers, 1 + MEMBRANE.membrane.gain * pressure, MEMBRANE.membrane.thickness)
     assert s.case == case
     assert np.sign(round(s.gaussian, 9)) == sign
