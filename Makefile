@@ -11,7 +11,7 @@ SCENE ?= omni
 PYTEST_ARGS ?=
 ENV := source ./env.sh &&
 
-.PHONY: setup build test demo bench bench-quick clean
+.PHONY: setup build test demo bench bench-quick mutate clean
 
 setup: $(BUILD_STAMP)
 
@@ -43,6 +43,11 @@ bench: $(BUILD_STAMP)
 
 bench-quick: $(BUILD_STAMP)
 	$(ENV) python bench/run_all.py --quick --out out/bench-quick
+
+# Mutation testing (mutmut) of the safety-critical modules on their unit tests; writes docs/mutation.md.
+# Modules and their tests: TARGETS in tools/mutate.py. Not part of `make test`.
+mutate: $(BUILD_STAMP)
+	$(ENV) nice -n 10 python tools/mutate.py
 
 clean:
 	rm -rf build install log out

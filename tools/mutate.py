@@ -1,0 +1,167 @@
+"""`make mutate`: mutation testing (mutmut) of the safety-critical modules, report in docs/mutation.md.
+
+The tests import the colcon-installed packages, in a `src/<pkg>/<pkg>/` layout that mutmut does not
+map to module names. So the packages are staged as `out/mutate/src/<pkg>/` (plus tests, config,
+pytest.ini): mutmut then copies them into `out/mutate/mutants/src/`, puts that first on sys.path
+(before install/), and a mutant in `src/jam_controller/commands.py` is `jam_controller.commands`,
+the module the tests import. Its forced-fail check proves that the mutated copy is the one used.
+
+Add a module: one line in TARGETS (its file under a package, the mutant names to run, the fast
+unit tests that pin it). Accepted survivors (equivalent mutants) are in EQUIVALENT, keyed by the
+module, the function and the mutated line, each with the reason it is equivalent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# (source file, as package/module.py; mutant-name glob; unit tests that pin it)
+TARGETS = [
+    ("jam_controller/commands.py", "jam_controller.commands.*", ["tests/unit/test_commands.py"]),
+    ("jam_controller/execution.py", "jam_controller.execution.*", ["tests/unit/test_execution.py"]),
+    ("jam_controller/command_gate.py", "jam_controller.command_gate.*",
+     ["tests/unit/test_command_gate.py"]),  # (the node test: rclpy does not survive mutmut's fork)
+    ("jam_model/scene.py", "jam_model.scene.x__check_limits*", ["tests/unit/test_scene.py"]),
+]
+
+PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",
+            "jam_model": ROOT / "src/jam_model/jam_model"}
+
+# (module, function, the mutated line as mutmut writes it, stripped) -> why the mutant is equivalent
+EQUIVALENT: dict[tuple[str, str, str], str] = {}
+
+
+def stage(work: Path) -> None:
+    if work.exists():
+        shutil.rmtree(work)
+    (work / "src").mkdir(parents=True)
+    for name, path in PACKAGES.items():
+        shutil.copytree(path, work / "src" / name, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "tests", work / "tests", ignore=shutil.ignore_patterns("__pycache__", ".hypothesis"))
+    shutil.copytree(ROOT / "config", work / "config")
+    shutil.copy2(ROOT / "pytest.ini", work / "pytest.ini")
+    tests = sorted({t for _, _, files in TARGETS for t in files})
+    quoted = lambda items: "[" + ", ".join(json.dumps(i) for i in items) + "]"  # noqa: E731
+    (work / "pyproject.toml").write_text(
+        "[tool.mutmut]\n"
+        'source_paths = ["src"]\n'
+        f"only_mutate = {quoted('src/' + f for f, _, _ in TARGETS)}\n"
+        f"pytest_add_cli_args_test_selection = {quoted(tests)}\n"
+        'pytest_add_cli_args = ["-p", "no:randomly", "-x", "-q"]\n'
+        'also_copy = ["config", "pytest.ini"]\n'
+        "use_git_change_detection = false\n")
+
+
+def mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.CompletedProcess:
+    return subprocess.run(["nice", "-n", "10", sys.executable, "-m", "mutmut", *args], cwd=work,
+                          text=True, capture_output=capture, check=False)
+
+
+def diff_lines(show: str) -> tuple[list[str], list[str]]:
+    body = [ln for ln in show.splitlines() if not ln.startswith(("---", "+++", "#"))]
+    return ([ln[1:].strip() for ln in body if ln.startswith("-")],
+            [ln[1:].strip() for ln in body if ln.startswith("+")])
+
+
+def function_of(name: str) -> str:
+    tail = name.split(".")[-1]
+    tail = tail.partition("__mutmut_")[0]
+    return tail.removeprefix("x_").replace("ǁ", ".").strip(".")
+
+
+def collect(work: Path) -> list[dict]:
+    from mutmut.stats import status_by_exit_code
+
+    rows = []
+    for file, pattern, tests in TARGETS:
+        meta = work / "mutants" / "src" / (file + ".meta")
+        codes = json.loads(meta.read_text())["exit_code_by_key"]
+        module = file[:-3].replace("/", ".")
+        for name, code in sorted(codes.items(), key=lambda kv: (kv[0].partition("__mutmut_")[0],
+                                                               int(kv[0].rpartition("_")[2]))):
+            if not fnmatch.fnmatch(name, pattern):
+                continue
+            row = {"module": module, "name": name, "function": function_of(name),
+                   "status": status_by_exit_code[code]}
+            if row["status"] != "killed":
+                out = mutmut(work, "show", name, capture=True).stdout
+                row["removed"], row["added"] = diff_lines(out)
+                key = (module, row["function"], row["added"][0] if row["added"] else "")
+                row["equivalent"] = EQUIVALENT.get(key)
+            rows.append(row)
+    return rows
+
+
+def report(rows: list[dict], seconds: float, path: Path) -> None:
+    lines = ["# Mutation testing of the safety-critical modules", "",
+             f"`make mutate` (mutmut, `tools/mutate.py`), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+             f"{seconds:.0f} s on {os.cpu_count()} cores at nice 10. Each mutant runs only the unit tests "
+             "that cover its function (`TARGETS` in tools/mutate.py names the test files per module). "
+             "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
+             "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
+             "|---|---|---|---|---|---|---|"]
+    for file, pattern, tests in TARGETS:
+        module = file[:-3].replace("/", ".")
+        mine = [r for r in rows if r["module"] == module]
+        killed = sum(r["status"] == "killed" for r in mine)
+        survived = [r for r in mine if r["status"] == "survived"]
+        equivalent = sum(bool(r.get("equivalent")) for r in survived)
+        other = len(mine) - killed - len(survived)
+        rate = killed / len(mine) if mine else float("nan")
+        rate_eq = killed / (len(mine) - equivalent) if len(mine) > equivalent else float("nan")
+        scope = "" if pattern.endswith(".*") else f" (`{pattern.split('.')[-1].removesuffix('*')}`)"
+        lines.append(f"| `{module}`{scope} | {len(mine)} | {killed} | {len(survived)} ({equivalent}) | {other} | "
+                     f"{rate:.1%} | {rate_eq:.1%} |")
+    open_rows = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
+    eq_rows = [r for r in rows if r["status"] != "killed" and r.get("equivalent")]
+    lines += ["", "## Survivors not accepted (a test is missing)", ""]
+    if not open_rows:
+        lines.append("None.")
+    for r in open_rows:
+        lines.append(f"- `{r['name']}` ({r['status']}): `{' / '.join(r['removed'])}` -> `{' / '.join(r['added'])}`")
+    lines += ["", "## Accepted survivors (equivalent mutants)", ""]
+    if not eq_rows:
+        lines.append("None.")
+    for r in eq_rows:
+        lines.append(f"- `{r['module']}.{r['function']}`: `{' / '.join(r['added'])}`: {r['equivalent']}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", default=str(ROOT / "out" / "mutate"))
+    parser.add_argument("--report", default=str(ROOT / "docs" / "mutation.md"))
+    parser.add_argument("--max-children", default="2")
+    parser.add_argument("patterns", nargs="*", help="mutant-name globs (default: every target's)")
+    args = parser.parse_args()
+    work = Path(args.work)
+    stage(work)
+    start = time.monotonic()
+    patterns = args.patterns or [p for _, p, _ in TARGETS]
+    run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
+    seconds = time.monotonic() - start
+    if run.returncode != 0:
+        sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
+        return run.returncode
+    rows = collect(work)
+    report(rows, seconds, Path(args.report))
+    bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
+    print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
+          f"{len(bad)} survivors not accepted; report: {args.report}")
+    for r in bad:
+        print(f"  {r['name']}: {' / '.join(r['removed'])} -> {' / '.join(r['added'])}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
