@@ -38,7 +38,27 @@ PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",
             "jam_model": ROOT / "src/jam_model/jam_model"}
 
 # (module, function, the mutated line as mutmut writes it, stripped) -> why the mutant is equivalent
-EQUIVALENT: dict[tuple[str, str, str], str] = {}
+_EXACT_TOLERANCE = ("differs from the original only when a difference is exactly 1e-6 Pa: the tolerance is there "
+                    "for float rounding of a clipped value, and no pressure lands on it exactly")
+EQUIVALENT: dict[tuple[str, str, str], str] = {
+    ("jam_controller.commands", "validate_command",
+     '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):
+        "the clause is built only for a value outside [0, pressure_max], where >= and > agree",
+    ("jam_controller.command_gate", "CommandGate.on_tick", "self.on_vent(VentReason.WATCHDOG, None)"):
+        "on_vent reads `now` only with a sequence (a vent command); the watchdog passes none",
+    ("jam_controller.execution", "ExecutionTracker.start", 'self.held_since = ""'):
+        "held_since is read only as `held_since or now`, and _hold sets it before any hold is judged",
+    ("jam_controller.execution", "ExecutionTracker._trimmed",
+     "if all(abs(trimmed[n] - self.setpoints[n]) <= 1e-6 for n in trimmed):"): _EXACT_TOLERANCE,
+    ("jam_controller.execution", "ExecutionTracker._trimmed",
+     "self.limited = any(abs(v - self.config.pressure_max) <= 1e-6 or v == 0.0 for v in trimmed.values())"):
+        _EXACT_TOLERANCE,
+    ("jam_controller.execution", "ExecutionTracker._limit_text",
+     "at = [n for n, v in self.setpoints.items() if abs(v - self.config.pressure_max) <= 1e-6]"): _EXACT_TOLERANCE,
+    ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
+        "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
+        "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",
+}
 
 
 def stage(work: Path) -> None:
@@ -76,10 +96,12 @@ def diff_lines(show: str) -> tuple[list[str], list[str]]:
 def function_of(name: str) -> str:
     tail = name.split(".")[-1]
     tail = tail.partition("__mutmut_")[0]
-    return tail.removeprefix("x_").replace("ǁ", ".").strip(".")
+    return tail.removeprefix("x_").removeprefix("xǁ").replace("ǁ", ".")
 
 
 def collect(work: Path) -> list[dict]:
+    os.chdir(work)                       # mutmut reads its configuration from the working directory
+    from mutmut.mutation.diff_apply import get_diff_for_mutant
     from mutmut.stats import status_by_exit_code
 
     rows = []
@@ -94,7 +116,7 @@ def collect(work: Path) -> list[dict]:
             row = {"module": module, "name": name, "function": function_of(name),
                    "status": status_by_exit_code[code]}
             if row["status"] != "killed":
-                out = mutmut(work, "show", name, capture=True).stdout
+                out = get_diff_for_mutant(name, path=Path("src") / file)
                 row["removed"], row["added"] = diff_lines(out)
                 key = (module, row["function"], row["added"][0] if row["added"] else "")
                 row["equivalent"] = EQUIVALENT.get(key)
@@ -142,19 +164,26 @@ def main() -> int:
     parser.add_argument("--work", default=str(ROOT / "out" / "mutate"))
     parser.add_argument("--report", default=str(ROOT / "docs" / "mutation.md"))
     parser.add_argument("--max-children", default="2")
+    parser.add_argument("--report-only", action="store_true", help="rewrite the report from the last run")
     parser.add_argument("patterns", nargs="*", help="mutant-name globs (default: every target's)")
     args = parser.parse_args()
-    work = Path(args.work)
-    stage(work)
-    start = time.monotonic()
-    patterns = args.patterns or [p for _, p, _ in TARGETS]
-    run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
-    seconds = time.monotonic() - start
-    if run.returncode != 0:
-        sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
-        return run.returncode
+    work = Path(args.work).resolve()
+    report_path = Path(args.report).resolve()
+    seconds = float("nan")
+    if not args.report_only:
+        stage(work)
+        start = time.monotonic()
+        patterns = args.patterns or [p for _, p, _ in TARGETS]
+        run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
+        seconds = time.monotonic() - start
+        (work / "seconds").write_text(f"{seconds:.1f}\n")
+        if run.returncode != 0:
+            sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
+            return run.returncode
+    else:
+        seconds = float((work / "seconds").read_text())
     rows = collect(work)
-    report(rows, seconds, Path(args.report))
+    report(rows, seconds, report_path)
     bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
           f"{len(bad)} survivors not accepted; report: {args.report}")

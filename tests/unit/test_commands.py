@@ -115,7 +115,8 @@ def test_accepted_if_and_only_if_within_the_limits(vacuum, pressure, jam):
 
 @settings(max_examples=100, deadline=None)
 @given(vacuum=st.floats(-E, 0.0, exclude_min=True, exclude_max=True), pressure=st.floats(0.0, PMAX))
-def test_every_value_strictly_inside_the_range_is_accepted(vacuum, pressure):
-    """The half of the property that a validator rejecting everything fails."""
+def test_every_value_in_the_range_is_accepted(vacuum, pressure):
+    """Vacuum in the open (-E, 0), chamber pressure in the closed [0, pressure_max]: the half of the
+    property that a validator rejecting everything fails."""
     cmd = command(vacuum_pressure=vacuum, chamber_pressure=[pressure])
     assert cmd.vacuum_pressure == vacuum and cmd.chambers == {"seg0": pressure}
