@@ -1,7 +1,7 @@
 """`make bench` still builds its report: bench/run_all.py in quick mode, into a temporary directory.
 
 Benchmarks are not tests: nothing here looks at a timing. What is checked is the report itself:
-it exists, names the machine, has sections 1-5 with valid PNG plots, compares with the previous
+it exists, names the machine, has sections 1-6 with valid PNG plots, compares with the previous
 run when there is one, and a failing sub-benchmark is shown as failed instead of stopping it.
 """
 
@@ -22,7 +22,8 @@ pytestmark = pytest.mark.integration
 REPO = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SECTIONS = ["1. Planner work-precision", "2. Simulation work-precision", "3. Model throughput",
-            "4. End to end over ROS 2", "5. Stability table"]
+            "4. End to end over ROS 2", "5. Stability table",
+            "6. Equilibrium segment model, fiber tension and vacuum as a control"]
 
 
 def run_all(out: Path, env: dict, *extra: str) -> subprocess.CompletedProcess:
@@ -64,11 +65,11 @@ def test_quick_bench_writes_the_report_and_then_compares_with_the_previous_run(r
     results = json.loads((tmp_path / "benchmarks.json").read_text())
     assert results["machine"]["name"] == machine and results["quick"] is True
     assert {name: part["status"] for name, part in results["parts"].items()} == {
-        "planner": "ok", "pneumatics": "ok", "model": "ok", "ros": "ok", "stability": "ok"}
+        "planner": "ok", "pneumatics": "ok", "model": "ok", "ros": "ok", "stability": "ok", "equilibrium": "ok"}
     assert results["metrics"], "no figure was registered for the previous-run comparison"
     headline = (tmp_path / "benchmarks_headline.md").read_text()
     assert machine in headline and results["date_utc"] in headline
-    assert "## Headline figures" in report and headline.count("\n- **") == 5
+    assert "## Headline figures" in report and headline.count("\n- **") == 6
 
     # the second run (a cheap subset) reads the first run's JSON before replacing it
     second = run_all(tmp_path, ros_env, "--parts", "model,stability")

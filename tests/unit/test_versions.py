@@ -51,6 +51,10 @@ def _config():
 def test_on_an_old_scipy_the_default_boards_share_a_process_and_a_second_lsoda_is_refused(monkeypatch):
     monkeypatch.setattr(board_module, "lsoda_is_reentrant", lambda: False)
     monkeypatch.setattr(board_module, "default_method", lambda: "implicit")
+    import weakref
+
+    # The boards other tests left alive in this process are not this test's: a fresh registry.
+    monkeypatch.setattr(board_module, "_LIVE", weakref.WeakSet())
     first, second = PneumaticSim(_config()), PneumaticSim(_config())     # the default: "auto"
     assert first.method == second.method == "implicit"
     for sim in (first, second):
