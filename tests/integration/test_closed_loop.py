@@ -236,16 +236,22 @@ def test_model_ignores_invalid_and_stale_states(launch, client):
         msg.chamber_pressure = [chamber]
         return msg
 
-    pub.publish(state(100))
-    wait_for(lambda: [p for p in poses if p.header.stamp.sec == 100], 10, "the pose of a valid state")
+    def delivered(msg, sec):
+        """Publish until its pose arrives: the model reads valve_state best effort (QoS STATE_SUB), and the
+        first sample right after matching can be lost."""
+        def arrived():
+            pub.publish(msg)
+            return [p for p in list(poses) if p.header.stamp.sec == sec]
+        wait_for(arrived, 10, f"the pose of the valid state stamped {sec} s", poll=0.2)
+
+    delivered(state(100), 100)
     bad = [state(101, fiber_pressure=[float("nan")] + [0.0] * 7),
            state(102, names=[f"seg0/f{j}" for j in range(7)] + ["seg5/f0"]),
            state(103, chamber=float("inf")),
            state(50)]                                   # older than the last one used
     for msg in bad:
         pub.publish(msg)
-    pub.publish(state(104))
-    wait_for(lambda: [p for p in poses if p.header.stamp.sec == 104], 10, "the pose of the next valid state")
+    delivered(state(104), 104)
     assert sorted({p.header.stamp.sec for p in poses}) == [100, 104]
     assert model.proc.poll() is None
     log = model.log()

@@ -120,3 +120,30 @@ def test_every_value_in_the_range_is_accepted(vacuum, pressure):
     property that a validator rejecting everything fails."""
     cmd = command(vacuum_pressure=vacuum, chamber_pressure=[pressure])
     assert cmd.vacuum_pressure == vacuum and cmd.chambers == {"seg0": pressure}
+
+
+def _per_fiber(**kw):
+    from jam_controller.commands import validate_command
+
+    args = dict(sequence=1, fiber_names=["seg0/f0", "seg0/f1"], fiber_jammed=[True, False], vacuum_pressure=-10e3,
+                chamber_names=["seg0"], chamber_pressure=[5e3], known_fibers=["seg0/f0", "seg0/f1"],
+                known_chambers=["seg0"], vacuum_limit=82e3, pressure_max=15e3)
+    args.update(kw)
+    return validate_command(**args)
+
+
+def test_per_fiber_vacuum_only_where_the_board_has_it_and_within_its_range():
+    import pytest
+
+    from jam_controller.commands import CommandRejected
+
+    assert _per_fiber().fiber_vacuum == {}
+    with pytest.raises(CommandRejected, match="one vacuum supply"):
+        _per_fiber(fiber_vacuum=[-20e3, 0.0])
+    ok = _per_fiber(fiber_vacuum=[-20e3, 0.0], per_fiber_vacuum=True)
+    assert ok.fiber_vacuum == {"seg0/f0": -20e3}
+    for bad, words in (([-20e3], "has 1 entries"), ([-82e3, 0.0], "must be in (-82000, 0)"),
+                       ([0.0, 0.0], "must be in"), ([-20e3, -5e3], "free fiber"), ([float("nan"), 0.0], "must be in")):
+        with pytest.raises(CommandRejected, match=None) as info:
+            _per_fiber(fiber_vacuum=bad, per_fiber_vacuum=True)
+        assert words in str(info.value), (bad, str(info.value))

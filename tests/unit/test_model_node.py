@@ -107,3 +107,31 @@ def test_a_restarted_state_stream_is_followed_instead_of_ignored(model_node):
         model_node.on_state(_state(model_node.scene, 0.01 * i))
     assert counts["actuator_state"] == 7
     assert counts["markers"] == 2               # the first state and the first after the restart (20 Hz grid)
+
+
+def test_fiber_stiffness_carries_each_chain_fiber_s_tension_and_slip_usage(model_node):
+    """The default scene (kinematic poses): the jammed fiber of a pressurized segment is taut, and its
+    tension and slip usage are the equilibrium model's (jam_model.chain_model), published per fiber."""
+    from jam_interfaces.msg import FiberStiffnessArray, ValveState
+
+    from jam_model.chain_model import chain_model, chain_vacuums
+    from jam_model.measurement import chain_inputs, chamber_inputs, measured_inputs
+
+    scene = model_node.scene
+    msg = ValveState()
+    msg.fiber_names = list(scene.fiber_names)
+    msg.fiber_pressure = [-10e3] + [0.0] * (len(msg.fiber_names) - 1)
+    msg.chamber_names = list(scene.chamber_names)
+    msg.chamber_pressure = [8e3] * len(msg.chamber_names)
+    fibers = measured_inputs(scene, msg.fiber_names, msg.fiber_pressure, scene.jam_threshold)
+    chambers = chamber_inputs(scene, msg.chamber_names, msg.chamber_pressure)
+    array = next(m for _, m in model_node.predict(msg, fibers, chambers) if isinstance(m, FiberStiffnessArray))
+    assert array.segment_model == "kinematic"
+    by_name = {f.name: f for f in array.fibers}
+    segs = scene.chain_segments(scene.chains[0])
+    patterns, pressures = chain_inputs(segs, fibers, chambers)
+    loads = chain_model(scene, segs, patterns, pressures, chain_vacuums(segs, fibers), with_loads=True).loads
+    f0 = by_name["seg0/f0"]
+    assert f0.taut and f0.tension > 0.1 and 0.0 < f0.slip_usage < 1.0 - scene.slip_margin
+    assert f0.tension == loads["seg0/f0"].tension and f0.slip_tension == loads["seg0/f0"].slip_tension
+    assert not by_name["seg0/f4"].taut and by_name["seg0/f4"].tension == 0.0

@@ -53,7 +53,7 @@ class CommandGate:
     @staticmethod
     def content(command: BoardCommand) -> tuple:
         return (tuple(sorted(command.fibers.items())), command.vacuum_pressure,
-                tuple(sorted(command.chambers.items())))
+                tuple(sorted(command.chambers.items())), tuple(sorted(command.fiber_vacuum.items())))
 
     def classify(self, command: BoardCommand) -> Action:
         """What a validated command is, without changing anything."""

@@ -25,6 +25,7 @@ class BoardCommand:
     fibers: Mapping[str, bool] = field(default_factory=dict)      # name -> connect to vacuum
     vacuum_pressure: float | None = None                          # Pa gauge, None: keep the level
     chambers: Mapping[str, float] = field(default_factory=dict)   # name -> setpoint, Pa gauge
+    fiber_vacuum: Mapping[str, float] = field(default_factory=dict)  # jammed fiber -> its own vacuum, Pa gauge
 
 
 def _unique_known(kind: str, names: Sequence[str], known: Sequence[str]) -> None:
@@ -42,7 +43,8 @@ def validate_command(*, sequence: int, fiber_names: Sequence[str], fiber_jammed:
                      vacuum_pressure: float, chamber_names: Sequence[str],
                      chamber_pressure: Sequence[float], known_fibers: Sequence[str],
                      known_chambers: Sequence[str], vacuum_limit: float,
-                     pressure_max: float) -> BoardCommand:
+                     pressure_max: float, fiber_vacuum: Sequence[float] = (),
+                     per_fiber_vacuum: bool = False) -> BoardCommand:
     """Check a command against the board; return it as a :class:`BoardCommand` or raise.
 
     - names known and unique, parallel arrays of equal length;
@@ -85,5 +87,22 @@ def validate_command(*, sequence: int, fiber_names: Sequence[str], fiber_jammed:
                 + (f", {value - pressure_max:.6g} Pa over" if value > pressure_max else ""))
         chambers[name] = value
     fibers = {name: bool(j) for name, j in zip(fiber_names, fiber_jammed)}
+    vacuums = {}
+    if len(fiber_vacuum):
+        if not per_fiber_vacuum:
+            raise CommandRejected(f"fiber_vacuum has {len(fiber_vacuum)} entries but this board has one vacuum "
+                                  f"supply (no per-fiber vacuum): send it empty")
+        if len(fiber_vacuum) != len(fiber_names):
+            raise CommandRejected(f"fiber_vacuum has {len(fiber_vacuum)} entries but fiber_names has "
+                                  f"{len(fiber_names)}")
+        for name, value in zip(fiber_names, fiber_vacuum):
+            value = float(value)
+            if fibers[name] and not -vacuum_limit < value < 0.0:
+                raise CommandRejected(f"fiber_vacuum of jammed fiber {name!r} must be in ({-vacuum_limit:.6g}, 0) "
+                                      f"Pa gauge, got {value:.6g} Pa")
+            if not fibers[name] and value != 0.0:
+                raise CommandRejected(f"fiber_vacuum of free fiber {name!r} must be 0, got {value:.6g} Pa")
+            if fibers[name]:
+                vacuums[name] = value
     return BoardCommand(sequence=int(sequence), fibers=fibers, vacuum_pressure=vacuum_level,
-                        chambers=chambers)
+                        chambers=chambers, fiber_vacuum=vacuums)

@@ -81,6 +81,21 @@ class PlannerNode(Node):
             "Pa; plans stay within [0, pressure_max - this] so that the closed loop can trim a regulator that "
             "settles below its setpoint (default: the driver's settle_tolerance) (read-only)",
             low=0.0, high=0.5 * scene.pressure_max)
+        from .equilibrium_plans import SLIP_POLICIES
+
+        self.slip_policy = live.declare(
+            "slip_policy", "refuse",
+            "refuse | report | off: a plan whose taut fibers would carry more than (1 - slip_margin) of their "
+            "slip tension (eq 17; equilibrium scenes and per-fiber vacuum) is refused (INVALID) or reported",
+            lambda v: setattr(self, "slip_policy", v),
+            check=lambda v: None if v in SLIP_POLICIES else f"use one of {list(SLIP_POLICIES)}")
+        # The margin is the scene's (its loader already proved that with one vacuum level no pattern
+        # slips up to pressure_max with it): one value for the loader, the planner and the tests.
+        self.slip_margin = scene.slip_margin
+        self.per_fiber_vacuum = declare(
+            self, "per_fiber_vacuum", False,
+            "the board regulates one vacuum per fiber (equilibrium scenes then grade the vacuums); the simulated "
+            "board has one supply (read-only)")
         config = ExecutionConfig(pressure_max=scene.pressure_max)
         closed_loop = live.declare("closed_loop", True,
                                    "trim chamber pressures until the model's measured pose matches the plan, "
@@ -215,22 +230,45 @@ class PlannerNode(Node):
             return f"target frame '{frame_id}' is not the base frame '{self.scene.frame_id}' (no tf lookup here)"
         return None
 
-    def _from_chain(self, index: int, result):
-        """A ChainSolver result -> ScenePlan (only that chain's channels are commanded)."""
-        plan = self.ScenePlan(result.status, message=result.message, position_error=float(result.position_error),
-                              orientation_error=float(result.orientation_error), solve_time=float(result.solve_time),
-                              candidates=int(result.candidates))
-        if result.status == self.Status.INVALID:
-            return plan
+    def _from_chain(self, index: int, result, refine=None):
+        """A ChainSolver result -> ScenePlan (only that chain's channels are commanded). ``refine``:
+        for an equilibrium scene, result -> ChainPlan re-solved (and slip-checked) in that model."""
+        if refine is not None and result.status not in (self.Status.INVALID, self.Status.UNREACHABLE):
+            from .equilibrium_plans import check_slip
+
+            started = time.perf_counter()
+            chain = self.scene.chains[index]
+            refined = check_slip(self.scene, self.scene.chain_segments(chain), refine(chain, result),
+                                 self.slip_policy, self.slip_margin)
+            plan = self.ScenePlan(refined.status, message=refined.message,
+                                  position_error=refined.position_error, orientation_error=refined.orientation_error,
+                                  solve_time=float(result.solve_time) + time.perf_counter() - started,
+                                  candidates=int(result.candidates), slip_usage=refined.slip_usage)
+            if refined.status == self.Status.INVALID:
+                return plan
+            patterns, pressures, tip, vacuums = refined.patterns, refined.pressures, refined.tip, refined.vacuums
+        else:
+            plan = self.ScenePlan(result.status, message=result.message,
+                                  position_error=float(result.position_error),
+                                  orientation_error=float(result.orientation_error),
+                                  solve_time=float(result.solve_time), candidates=int(result.candidates))
+            if result.status == self.Status.INVALID:
+                return plan
+            patterns, pressures, tip, vacuums = result.patterns, result.pressures, result.tip, None
         chain = self.scene.chains[index]
-        for seg, pattern, pressure in zip(self.scene.chain_segments(chain), result.patterns, result.pressures):
+        for i, (seg, pattern, pressure) in enumerate(zip(self.scene.chain_segments(chain), patterns, pressures)):
             for j, jam in enumerate(pattern):
                 plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
+                if vacuums is not None:
+                    plan.fiber_vacuum[f"{seg.name}/f{j}"] = -float(vacuums[i][j]) if jam else 0.0
             plan.chambers[seg.name] = float(pressure)
         plan.vacuum_pressure = self.scene.vacuum_pressure if any(plan.fibers.values()) else 0.0
-        plan.chain_tips = [np.asarray(result.tip, dtype=float)]
+        plan.chain_tips = [np.asarray(tip, dtype=float)]
         plan.chain_indices = [index]
         return plan
+
+    def _equilibrium(self) -> bool:
+        return self.scene.segment_model == "equilibrium"
 
     def plan_direction(self, frame_id: str, vector):
         if not self.solvers:
@@ -239,9 +277,16 @@ class PlannerNode(Node):
         if reason:
             return self._invalid(reason)
         solver = self.solvers[self.chain_index]
-        result = solver.solve_direction([vector.x, vector.y, vector.z],
-                                        use_nominal_pressure=self.direction_mode == "azimuth")
-        return self._from_chain(self.chain_index, result)
+        target = [vector.x, vector.y, vector.z]
+        result = solver.solve_direction(target, use_nominal_pressure=self.direction_mode == "azimuth")
+        refine = None
+        if self._equilibrium():
+            from .equilibrium_plans import equilibrium_direction
+
+            def refine(chain, r):
+                return equilibrium_direction(self.scene, chain, r, target, self.direction_mode == "azimuth",
+                                             self.orientation_tolerance, self.per_fiber_vacuum)
+        return self._from_chain(self.chain_index, result, refine)
 
     def plan_pose(self, frame_id: str, pose, orientation_weight: float = 0.0):
         if not self.solvers:
@@ -256,7 +301,14 @@ class PlannerNode(Node):
         result = self.solvers[self.chain_index].solve_pose([p.x, p.y, p.z], orientation,
                                                            orientation_weight=orientation_weight,
                                                            max_time=self.max_solve_time)
-        return self._from_chain(self.chain_index, result)
+        refine = None
+        if self._equilibrium():
+            from .equilibrium_plans import equilibrium_pose
+
+            def refine(chain, r):
+                return equilibrium_pose(self.scene, chain, r, [p.x, p.y, p.z], self.position_tolerance,
+                                        self.per_fiber_vacuum)
+        return self._from_chain(self.chain_index, result, refine)
 
     def plan_mode(self, mode: str):
         if len(self.solvers) < 2:
@@ -426,6 +478,8 @@ class PlannerNode(Node):
         cmd.fiber_names = list(plan.fibers)
         cmd.fiber_jammed = [bool(v) for v in plan.fibers.values()]
         cmd.vacuum_pressure = float(plan.vacuum_pressure)
+        if plan.fiber_vacuum:
+            cmd.fiber_vacuum = [float(plan.fiber_vacuum.get(n, 0.0)) for n in cmd.fiber_names]
         values = chambers if chambers is not None else plan.chambers
         cmd.chamber_names = list(values)
         cmd.chamber_pressure = [float(v) for v in values.values()]
@@ -453,6 +507,8 @@ class PlannerNode(Node):
         msg.candidates = int(plan.candidates)
         msg.message = plan.message
         msg.targets_dropped = self.targets_dropped
+        msg.segment_model = self.scene.segment_model
+        msg.slip_usage = float(plan.slip_usage)
         return msg
 
     def execute(self, plan) -> None:
@@ -566,7 +622,8 @@ class PlannerNode(Node):
         return predict
 
     def predict_tips(self, fibers, chambers) -> np.ndarray:
-        from jam_model.kinematics import forward_kinematics
+        """The planned chains' tips with the scene's segment model, as the model node computes them."""
+        from jam_model.chain_model import chain_model, chain_vacuums
         from jam_model.measurement import chain_inputs
 
         tips = []
@@ -574,8 +631,13 @@ class PlannerNode(Node):
             chain = self.scene.chains[index]
             segments = self.scene.chain_segments(chain)
             patterns, pressures = chain_inputs(segments, fibers, chambers)
-            fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=chain.base)
-            tips.append(fk.tip)
+            vacuums = chain_vacuums(segments, fibers) if self._equilibrium() else None
+            if vacuums is None:
+                from jam_model.kinematics import forward_kinematics
+
+                tips.append(forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=chain.base).tip)
+            else:
+                tips.append(chain_model(self.scene, segments, patterns, pressures, vacuums, base=chain.base).pose.tips[-1])
         return np.array(tips)
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from jam_model.qos import COMMAND, DISPLAY, STATE_SUB
+from jam_model.qos import COMMAND, DISPLAY
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .processes import package_prefix
@@ -41,9 +41,13 @@ RECORDED_TOPICS = {
 
 # Plan and execution_status are latched (transient local) where the planner publishes them so;
 # a recorder started before the run needs no history, and a volatile reliable reader matches a
-# transient-local or a volatile writer. State topics: best effort, which matches either writer.
+# transient-local or a volatile writer. State topics: reliable with a deep queue, like rosbag2 does
+# for reliable writers (every STATE publisher of the stack is reliable): a best-effort reader lost
+# samples on a loaded machine, and the replay can reproduce only the states that were recorded.
 _EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 _RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS,
                "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
 
@@ -91,7 +95,7 @@ class Recorder:
         self._subscriptions = []
         self._names: dict[str, str] = {}       # topic -> its fully qualified name
         for topic, type_name in (topics or RECORDED_TOPICS).items():
-            qos = _RECORD_QOS.get(topic, STATE_SUB)
+            qos = _RECORD_QOS.get(topic, _SAMPLES)
             subscription = node.create_subscription(
                 _message_class(type_name), topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)

@@ -37,6 +37,8 @@ class ScenePlan:
     solve_time: float = 0.0                                      # s
     candidates: int = 0
     message: str = ""
+    fiber_vacuum: dict[str, float] = field(default_factory=dict)  # channel -> Pa gauge (per-fiber boards only)
+    slip_usage: float = 0.0                                      # 1, largest tension / slip tension (0: not checked)
 
 
 def invalid(reason: str, started: float | None = None) -> ScenePlan:

@@ -184,7 +184,9 @@ class ValveDriver(LifecycleNode):
                 fiber_jammed=list(msg.fiber_jammed), vacuum_pressure=msg.vacuum_pressure,
                 chamber_names=list(msg.chamber_names), chamber_pressure=list(msg.chamber_pressure),
                 known_fibers=self.board.fiber_names, known_chambers=self.board.chamber_names,
-                vacuum_limit=self.scene.fiber.E, pressure_max=self.scene.pressure_max)
+                vacuum_limit=self.scene.fiber.E, pressure_max=self.scene.pressure_max,
+                fiber_vacuum=list(msg.fiber_vacuum),
+                per_fiber_vacuum=bool(getattr(self.board, "per_fiber_vacuum", False)))
         except CommandRejected as exc:
             self.reject(msg.sequence, str(exc))
             return

@@ -15,4 +15,6 @@ float64 target_error            # in the target's own unit: N/m (stiffness), 1/m
 float64 solve_time              # s, wall time spent in the solver
 uint32 candidates               # number of candidates evaluated
 string message                  # human-readable summary or the reason for INVALID
+string segment_model            # kinematic | equilibrium: the segment model the plan was made with
+float64 slip_usage              # 1, largest fiber tension / slip tension of the plan (equilibrium model; 0: not checked)
 uint32 targets_dropped          # targets (topics) replaced by a newer one before planning, since start-up

@@ -10,6 +10,8 @@ bool vent                       # true: vent every channel now (stop); the field
 string[] fiber_names
 bool[] fiber_jammed
 float64 vacuum_pressure         # Pa gauge, vacuum level requested for jammed fibers, in [-E, 0)
+float64[] fiber_vacuum          # Pa gauge, optional per-fiber vacuum, parallel to fiber_names (empty: vacuum_pressure
+                                # for every jammed fiber); only for boards that report per-fiber vacuum
 
 # Chamber pressure setpoints, names "<segment>" (seg0, seg1, ...). A chamber not named keeps its setpoint.
 string[] chamber_names

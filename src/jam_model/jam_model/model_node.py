@@ -144,19 +144,33 @@ class ModelNode(Node):
     def predict(self, msg, fibers, chambers, display: bool = True) -> list:
         """Every message to publish for this state (display topics only if ``display``);
         nothing is published if any part fails."""
-        out = [(self.fiber_pub, self.fiber_message(msg, fibers))]
+        models = self.chain_models(fibers, chambers, display) if self.scene.has("actuator") else []
+        loads = {name: load for m in models for name, load in m.loads.items()}
+        out = [(self.fiber_pub, self.fiber_message(msg, fibers, loads))]
         if self.scene.has("actuator"):
-            out.extend(self.actuator_messages(msg, fibers, chambers, display))
+            out.extend(self.actuator_messages(msg, fibers, chambers, display, models))
         if self.scene.has("membrane"):
             out.extend(self.membrane_messages(msg, fibers, chambers, display))
         return out
 
-    def fiber_message(self, msg, fibers):
+    def chain_models(self, fibers, chambers, display: bool) -> list:
+        """Every chain's pose (the scene's segment model) and its fibers' loads (equilibrium model)."""
+        from .chain_model import chain_model, chain_vacuums
+
+        models = []
+        for chain, segments, base in self.chains:
+            patterns, pressures = chain_inputs(segments, fibers, chambers)
+            models.append(chain_model(self.scene, segments, patterns, pressures, chain_vacuums(segments, fibers),
+                                      base=base, samples_per_segment=self.samples if display else 0,
+                                      with_loads=True))
+        return models
+
+    def fiber_message(self, msg, fibers, loads=None):
         from jam_interfaces.msg import FiberStiffness, FiberStiffnessArray
 
         from .fiber import fiber_force, fiber_stiffness
 
-        array = FiberStiffnessArray(header=self.header_of(msg))
+        array = FiberStiffnessArray(header=self.header_of(msg), segment_model=self.scene.segment_model)
         params = self.scene.fiber
         first_vacuum = None
         for name, (jammed, vacuum) in fibers.items():
@@ -165,6 +179,14 @@ class ModelNode(Node):
                                   jammed_stiffness=k.jammed, unjammed_stiffness=k.unjammed,
                                   slip_force=k.slip_force, post_slip_stiffness=k.post_slip,
                                   stiffness=k.jammed if jammed else k.unjammed)
+            load = (loads or {}).get(name)
+            if load is not None:
+                item.taut, item.extension, item.tension = load.taut, load.extension, load.tension
+                item.slip_tension, item.slip_usage = load.slip_tension, load.usage
+            else:   # not in a chain (fiber scene, membrane): unloaded
+                from .slip import slip_tension
+
+                item.slip_tension = float(slip_tension(params, vacuum if jammed else 0.0))
             array.fibers.append(item)
             if first_vacuum is None:
                 first_vacuum = vacuum if jammed else 0.0
@@ -174,23 +196,22 @@ class ModelNode(Node):
             array.curve_force = np.asarray(fiber_force(params, vacuum_pa=first_vacuum, extension_m=x)).tolist()
         return array
 
-    def actuator_messages(self, msg, fibers, chambers, display: bool = True) -> list:
+    def actuator_messages(self, msg, fibers, chambers, display: bool = True, models=None) -> list:
         from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
         from jam_interfaces.msg import ActuatorState, SegmentState
         from nav_msgs.msg import Path
         from visualization_msgs.msg import Marker, MarkerArray
 
-        from .kinematics import forward_kinematics
-
         header = self.header_of(msg)
-        state = ActuatorState(header=header)
+        if models is None:
+            models = self.chain_models(fibers, chambers, display)
+        state = ActuatorState(header=header, segment_model=self.scene.segment_model)
         poses = PoseArray(header=header)
         path = Path(header=header)
         markers = MarkerArray()
         for index, (chain, segments, base) in enumerate(self.chains):
-            patterns, pressures = chain_inputs(segments, fibers, chambers)
-            fk = forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=base,
-                                    samples_per_segment=self.samples if display else 0)
+            fk = models[index].pose
+            pressures = [chambers[seg.name] for seg in segments]
             for i, seg in enumerate(segments):
                 item = SegmentState(name=seg.name, mode=int(fk.mode[i]), chamber_pressure=float(pressures[i]),
                                     stretch=float(fk.stretch[i]), curvature=float(fk.curvature[i]),
