@@ -245,10 +245,12 @@ def test_model_ignores_invalid_and_stale_states(launch, client):
         wait_for(arrived, 10, f"the pose of the valid state stamped {sec} s", poll=0.2)
 
     delivered(state(100), 100)
+    stale = state(99)
+    stale.header.stamp.nanosec = 500_000_000          # 0.5 s before the last valid state: stale, not a restart
     bad = [state(101, fiber_pressure=[float("nan")] + [0.0] * 7),
            state(102, names=[f"seg0/f{j}" for j in range(7)] + ["seg5/f0"]),
            state(103, chamber=float("inf")),
-           state(50)]                                   # older than the last one used
+           stale]                                       # older than the last one used (by less than restart_threshold)
     for msg in bad:
         pub.publish(msg)
     delivered(state(104), 104)

@@ -81,7 +81,7 @@ class PlannerNode(Node):
             "Pa; plans stay within [0, pressure_max - this] so that the closed loop can trim a regulator that "
             "settles below its setpoint (default: the driver's settle_tolerance) (read-only)",
             low=0.0, high=0.5 * scene.pressure_max)
-        from .equilibrium_plans import SLIP_POLICIES
+        from jam_model.slip import SLIP_POLICIES
 
         self.slip_policy = live.declare(
             "slip_policy", "refuse",

@@ -26,8 +26,7 @@ from .solver.result import PlanResult
 
 __all__ = ["SLIP_POLICIES", "plan_fiber_loads", "plan_slip_reason", "apply_slip_policy"]
 
-#: What the planner does with a plan whose fibers would slip.
-SLIP_POLICIES = ("refuse", "report", "off")
+from jam_model.slip import SLIP_POLICIES  # noqa: E402  (one owner; re-exported here)
 
 
 def _vacuum_of(scene: Scene, vacuums, i: int, q: int):

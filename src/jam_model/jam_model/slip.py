@@ -26,7 +26,11 @@ from .errors import ModelError
 from .fiber import fiber_stiffness
 from .params import FiberParams, _as_float_array, _check_range, _fmt
 
-__all__ = ["slip_tension", "FiberLoads", "fiber_loads", "slip_reason", "minimum_safe_vacuum", "worst_pattern_load"]
+__all__ = ["SLIP_POLICIES", "slip_tension", "FiberLoads", "fiber_loads", "slip_reason", "minimum_safe_vacuum",
+           "worst_pattern_load"]
+
+#: What a planner does with a plan whose fibers would slip: refuse it, report it, or not check.
+SLIP_POLICIES = ("refuse", "report", "off")
 
 
 @functools.lru_cache(maxsize=4096)
