@@ -594,6 +594,8 @@ class PlannerNode(Node):
             self.command_pub.publish(self.last_command)
             self.tracker.retarget(self.sequence, time.monotonic())
         elif update.heartbeat and self.last_command is not None:
+            # The same command (sequence and content), stamped when it is sent again.
+            self.last_command.header.stamp = self.get_clock().now().to_msg()
             self.command_pub.publish(self.last_command)
         if update.report:
             # One call site per severity: rclpy refuses a call site whose severity changes between calls.
