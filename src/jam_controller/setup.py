@@ -13,6 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # Scenes are found by name through the ament index (jam_controller.scene_files).
         ('share/' + package_name + '/config/scenes', sorted(glob('config/scenes/*.yaml'))),
+        ('share/' + package_name + '/config/boards', sorted(glob('config/boards/*.yaml'))),
         ('share/' + package_name + '/config', sorted(glob('config/*.rviz') + glob('config/*.json'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],

@@ -18,7 +18,7 @@ from typing import Mapping
 
 from ..faults import Fault
 
-__all__ = ["BoardReading", "BoardUnavailable", "ValveBoard"]
+__all__ = ["BoardReading", "BoardUnavailable", "ValveBoard", "WholeCommandBoard"]
 
 
 class BoardUnavailable(RuntimeError):
@@ -86,3 +86,14 @@ class ValveBoard(abc.ABC):
 
     def close(self) -> None:
         """Release the hardware (after a vent)."""
+
+
+class WholeCommandBoard(ValveBoard):
+    """A board whose primitive is :meth:`apply` (a command sent whole): fibers or chambers alone
+    are a command with the other part empty."""
+
+    def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
+        self.apply(jammed, vacuum_pressure, {})
+
+    def set_chambers(self, setpoints: Mapping[str, float]) -> None:
+        self.apply({}, None, setpoints)

@@ -122,3 +122,36 @@ def placeholder_reading(fibers: Sequence[str], chambers: Sequence[str], fault: F
                         chamber_setpoint=(0.0,) * len(chambers), chamber_pressure=(0.0,) * len(chambers),
                         supply_vacuum=0.0, faults=(fault,), stamp=clock(), acked_sequence=0, connected=False,
                         session=session)
+
+
+def reading_with_link_fault(last: BoardReading, fault: Fault, *, connected: bool, session: int,
+                            stamp: float | None, acked_sequence: int | None) -> BoardReading:
+    """The last measurement with a link fault: down (only that fault) or silent (added to the others)."""
+    if connected:
+        faults = tuple(f for f in last.faults if getattr(f, "code", None) != fault.code) + (fault,)
+    else:
+        faults = (fault,)
+    return BoardReading(time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
+                        chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
+                        supply_vacuum=last.supply_vacuum, faults=faults, stamp=stamp,
+                        acked_sequence=acked_sequence, connected=connected, session=session)
+
+
+def start_and_wait(board, target: Callable[[], None], name: str, no_answer: Callable[[], str]) -> None:
+    """Start a board's I/O thread and wait until it is connected (``board._connected``), fatal
+    (``board._fatal``) or ``board.connect_timeout`` passed; then ConfigurationError with the reason."""
+    import threading
+    import time
+
+    from jam_model.node_tools import ConfigurationError
+
+    board._thread = threading.Thread(target=target, name=name, daemon=True)
+    board._thread.start()
+    deadline = time.monotonic() + board.connect_timeout
+    while time.monotonic() < deadline and not board._fatal:
+        if board._connected:
+            return
+        time.sleep(0.01)
+    problem = board._fatal or no_answer()
+    board.close()
+    raise ConfigurationError(problem)

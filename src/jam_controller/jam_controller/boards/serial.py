@@ -21,9 +21,10 @@ import serial as pyserial
 
 from ..faults import Fault, FaultCode
 from . import protocol as p
-from .base import BoardReading, BoardUnavailable, ValveBoard
+from .base import BoardReading, BoardUnavailable, WholeCommandBoard
 from .channels import Calibration, ChannelMap, declare_channel_parameters
-from .link import BoardClock, check_capabilities, placeholder_reading, reading_from_state
+from .link import (BoardClock, check_capabilities, placeholder_reading, reading_from_state,
+                   reading_with_link_fault, start_and_wait)
 
 __all__ = ["SerialBoard", "declare_serial_parameters"]
 
@@ -61,7 +62,7 @@ def declare_serial_parameters(node) -> dict:
     return cfg
 
 
-class SerialBoard(ValveBoard):
+class SerialBoard(WholeCommandBoard):
     hardware_id = "serial valve board"
 
     @classmethod
@@ -108,19 +109,8 @@ class SerialBoard(ValveBoard):
 
     # ------------------------------------------------------------------ life cycle
     def open(self) -> None:
-        from jam_model.node_tools import ConfigurationError
-
-        self._thread = threading.Thread(target=self._run, name=f"serial board {self.port}", daemon=True)
-        self._thread.start()
-        deadline = time.monotonic() + self.connect_timeout
-        while time.monotonic() < deadline and not self._fatal:
-            if self._connected:
-                return
-            time.sleep(0.01)
-        problem = self._fatal or f"no board answered the handshake on {self.port} within {self.connect_timeout:g} s " \
-                                 f"({self._problem})"
-        self.close()
-        raise ConfigurationError(problem)
+        start_and_wait(self, self._run, f"serial board {self.port}", lambda: (
+            f"no board answered the handshake on {self.port} within {self.connect_timeout:g} s ({self._problem})"))
 
     @property
     def capabilities(self) -> p.Capabilities | None:
@@ -164,12 +154,6 @@ class SerialBoard(ValveBoard):
             self._outbox.extend(encoded)
         self._wake()
 
-    def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
-        self.apply(jammed, vacuum_pressure, {})
-
-    def set_chambers(self, setpoints: Mapping[str, float]) -> None:
-        self.apply({}, None, setpoints)
-
     def vent(self, sequence: int = 0) -> None:
         """Queue a VENT (when the link is down the board vents on its own watchdog)."""
         with self._lock:
@@ -205,12 +189,8 @@ class SerialBoard(ValveBoard):
             self._pending = None
             self._outbox.clear()
             self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {text}")
-            last = self._reading
-            self._reading = BoardReading(
-                time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
-                chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
-                supply_vacuum=last.supply_vacuum, faults=(self._problem,), stamp=self.clock(), acked_sequence=0,
-                connected=False, session=self._session)
+            self._reading = reading_with_link_fault(self._reading, self._problem, connected=False, session=self._session,
+                                                    stamp=self.clock(), acked_sequence=0)
             if was:
                 self.stats["link_errors"] += 1
 
@@ -342,13 +322,9 @@ class SerialBoard(ValveBoard):
         with self._lock:
             fault = Fault(FaultCode.LINK_SILENT, f"link silent: no state frame from the board for {silent:.3f} s "
                                                  f"(> serial.link_timeout {self.link_timeout:g} s)")
-            last = self._reading
-            others = tuple(f for f in last.faults if getattr(f, "code", None) != FaultCode.LINK_SILENT)
-            self._reading = BoardReading(
-                time=last.time, fiber_open=last.fiber_open, fiber_pressure=last.fiber_pressure,
-                chamber_setpoint=last.chamber_setpoint, chamber_pressure=last.chamber_pressure,
-                supply_vacuum=last.supply_vacuum, faults=others + (fault,), stamp=last.stamp,
-                acked_sequence=last.acked_sequence, connected=True, session=self._session)
+            self._reading = reading_with_link_fault(self._reading, fault, connected=True, session=self._session,
+                                                    stamp=self._reading.stamp,
+                                                    acked_sequence=self._reading.acked_sequence)
 
     def _note_drops(self, now: float) -> None:
         total = self.decoder.dropped_total + self.stats["board_dropped"]

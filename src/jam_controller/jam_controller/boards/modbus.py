@@ -1,0 +1,432 @@
+"""``board:=modbus``: industrial valve terminals and proportional pressure regulators on Modbus
+(pymodbus: TCP, or RTU on a serial port), through the register map of the parameter file
+(:mod:`.modbus_map`, docs/modbus.md).
+
+One I/O thread per board owns the client, as in :mod:`.serial`: it connects (and reconnects every
+``modbus.reconnect_period`` after the link is lost), starts every session by writing the safe state
+(the device's outputs are unknown after a reconnect), writes the newest command (the newest wins;
+a write the device answered is applied), and polls coils, holding and input registers at
+``modbus.poll_rate``. The driver's thread only queues commands and reads the latest measurement.
+Modbus has no device clock: a measurement is stamped with the host time half-way through its poll.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Callable, Mapping
+
+from ..faults import Fault, FaultCode
+from .base import BoardReading, BoardUnavailable, WholeCommandBoard
+from .channels import SUPPLY_SENSOR, Calibration, ChannelMap, declare_channel_parameters
+from .link import placeholder_reading, reading_with_link_fault, start_and_wait
+from .modbus_map import (MAX_READ_COILS, MAX_READ_REGISTERS, MAX_WRITE_COILS, MAX_WRITE_REGISTERS, MapError,
+                         RegisterMap, spans)
+
+__all__ = ["DeviceRefused", "LinkError", "ModbusBoard", "declare_modbus_parameters"]
+
+REFUSAL_WINDOW = 1.0      # s: a refused request stays an active fault this long
+REHANDSHAKE_AFTER = 1.0   # s: no answer for this long (and 4 link timeouts): reconnect, a new session
+
+_MAP_ARRAYS = {  # key -> (type, description); SI units in every description
+    "fibers": ("s", "scene fiber names, every one once; the lists below are in this order"),
+    "fiber_coils": ("i", "coil address per fiber (0-based): 1 = sleeve to vacuum, 0 = vent"),
+    "fiber_pressure_registers": ("i", "input register per fiber: measured sleeve pressure"),
+    "fiber_pressure_scale": ("d", "Pa per count of the sleeve pressure registers (1 value or 1 per fiber)"),
+    "fiber_pressure_offset": ("d", "Pa at count 0 of the sleeve pressure registers (Pa = offset + scale * count)"),
+    "chambers": ("s", "scene chamber names, every one once; the lists below are in this order"),
+    "chamber_setpoint_registers": ("i", "holding register per chamber: pressure setpoint"),
+    "chamber_setpoint_scale": ("d", "Pa per count of the setpoint registers (1 value or 1 per chamber)"),
+    "chamber_setpoint_offset": ("d", "Pa at count 0 of the setpoint registers"),
+    "chamber_pressure_registers": ("i", "input register per chamber: measured chamber pressure"),
+    "chamber_pressure_scale": ("d", "Pa per count of the chamber pressure registers"),
+    "chamber_pressure_offset": ("d", "Pa at count 0 of the chamber pressure registers"),
+    "vacuum_setpoint_scale": ("d", "Pa per count of the vacuum setpoint register (1 value)"),
+    "vacuum_setpoint_offset": ("d", "Pa at count 0 of the vacuum setpoint register (1 value)"),
+    "supply_pressure_scale": ("d", "Pa per count of the supply (reservoir) pressure register (1 value)"),
+    "supply_pressure_offset": ("d", "Pa at count 0 of the supply pressure register (1 value)"),
+}
+
+
+class LinkError(Exception):
+    """No answer (connection lost, timeout): nothing is known to be applied."""
+
+
+class DeviceRefused(Exception):
+    """The device answered with a Modbus exception (illegal address, value, device failure)."""
+
+
+def _declare_map(node, scene) -> RegisterMap:
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.parameter import Parameter
+
+    from jam_model.node_tools import ConfigurationError, declare
+
+    kinds = {"s": Parameter.Type.STRING_ARRAY, "i": Parameter.Type.INTEGER_ARRAY, "d": Parameter.Type.DOUBLE_ARRAY}
+    values = {}
+    for key, (kind, text) in _MAP_ARRAYS.items():
+        name = f"modbus.map.{key}"
+        try:
+            value = node.declare_parameter(name, kinds[kind], ParameterDescriptor(description=text,
+                                                                                  read_only=True)).value
+        except Exception as exc:
+            raise ConfigurationError(f"parameter {name!r}: {exc}".splitlines()[0]) from exc
+        values[key] = list(value) if value is not None else []
+    for key in ("vacuum_setpoint_scale", "supply_pressure_scale"):
+        values[key] = values[key] or [1.0]
+    for key in ("vacuum_setpoint_offset", "supply_pressure_offset"):
+        values[key] = values[key] or [0.0]
+    values["vacuum_setpoint_register"] = declare(
+        node, "modbus.map.vacuum_setpoint_register", -1,
+        "holding register of the vacuum level for open fibers (Pa gauge via scale/offset); -1: none (the device's own)",
+        low=-1, high=65535, integer=True)
+    values["supply_pressure_register"] = declare(
+        node, "modbus.map.supply_pressure_register", -1,
+        "input register of the measured vacuum reservoir pressure (Pa gauge); -1: none (reported as 0 Pa)",
+        low=-1, high=65535, integer=True)
+    values["vent_coil"] = declare(node, "modbus.map.vent_coil", -1,
+                                  "coil that vents every output when 1; -1: none (a vent writes the safe state)",
+                                  low=-1, high=65535, integer=True)
+    values["signed"] = declare(node, "modbus.map.signed", False,
+                               "true: registers are int16 counts (two's complement); false: uint16")
+    try:
+        return RegisterMap.from_parameters(values, fiber_names=scene.fiber_names, chamber_names=scene.chamber_names,
+                                           pressure_max=scene.pressure_max, vacuum_pressure=scene.vacuum_pressure)
+    except MapError as exc:
+        raise ConfigurationError(f"register map (modbus.map.*): {exc}") from exc
+
+
+def declare_modbus_parameters(node) -> dict:
+    from jam_model.node_tools import ConfigurationError, declare
+
+    cfg = {
+        "transport": declare(node, "modbus.transport", "tcp", "tcp (Modbus TCP) or rtu (Modbus RTU on modbus.serial_port)"),
+        "host": declare(node, "modbus.host", "127.0.0.1", "tcp: the device's address"),
+        "port": declare(node, "modbus.port", 502, "tcp: the device's TCP port", low=1, high=65535, integer=True),
+        "serial_port": declare(node, "modbus.serial_port", "", "rtu: serial device (e.g. /dev/ttyUSB0)"),
+        "baud": declare(node, "modbus.baud", 19200, "bit/s; rtu: line speed", low=1200, high=4_000_000, integer=True),
+        "parity": declare(node, "modbus.parity", "E", "rtu: parity N, E or O (Modbus default: E)"),
+        "stop_bits": declare(node, "modbus.stop_bits", 1, "rtu: stop bits, 1 or 2", low=1, high=2, integer=True),
+        "device_id": declare(node, "modbus.device_id", 1, "Modbus unit/slave id of the device", low=0, high=247,
+                             integer=True),
+        "timeout": declare(node, "modbus.timeout", 0.05, "s; a request without an answer for this long failed",
+                           low=0.001, high=10.0),
+        "poll_rate": declare(node, "modbus.poll_rate", 100, "Hz; coils and registers read this often",
+                             low=1, high=1000, integer=True),
+        "link_timeout": declare(node, "modbus.link_timeout", 0.1,
+                                "s; no answered poll for this long is a link fault (LINK_SILENT)", low=0.005, high=10.0),
+        "reconnect_period": declare(node, "modbus.reconnect_period", 0.2, "s; retry a lost connection this often",
+                                    low=0.01, high=60.0),
+        "connect_timeout": declare(node, "modbus.connect_timeout", 5.0,
+                                   "s; configure fails when the device did not answer within this", low=0.1, high=600.0),
+    }
+    if cfg["transport"] not in ("tcp", "rtu"):
+        raise ConfigurationError(f"parameter 'modbus.transport' = {cfg['transport']!r}: use tcp or rtu")
+    if cfg["parity"] not in ("N", "E", "O"):
+        raise ConfigurationError(f"parameter 'modbus.parity' = {cfg['parity']!r}: use N, E or O")
+    if cfg["transport"] == "rtu" and not cfg["serial_port"]:
+        raise ConfigurationError("parameter 'modbus.serial_port' is empty: modbus.transport:=rtu needs the serial "
+                                 "device (e.g. modbus.serial_port:=/dev/ttyUSB0)")
+    return cfg
+
+
+def quiet_pymodbus() -> None:
+    import logging
+
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+
+
+def make_client(*, transport: str, host: str, port: int, serial_port: str, baud: int, parity: str, stop_bits: int,
+                timeout: float):
+    """A pymodbus synchronous client (no retries: the board's loop decides what a failure means).
+    pymodbus's own log is kept to CRITICAL: link problems are this board's typed faults, not log lines."""
+    from pymodbus.client import ModbusSerialClient, ModbusTcpClient
+
+    quiet_pymodbus()
+
+    if transport == "tcp":
+        return ModbusTcpClient(host, port=port, timeout=timeout, retries=0, reconnect_delay=0.0)
+    return ModbusSerialClient(serial_port, baudrate=baud, parity=parity, stopbits=stop_bits, bytesize=8,
+                              timeout=timeout, retries=0, reconnect_delay=0.0)
+
+
+class ModbusBoard(WholeCommandBoard):
+    hardware_id = "modbus valve board"
+
+    @classmethod
+    def from_node(cls, node, scene, live=None) -> "ModbusBoard":
+        cfg = declare_modbus_parameters(node)
+        register_map = _declare_map(node, scene)
+        channel_map, calibration = declare_channel_parameters(node, [*scene.fiber_names, *scene.chamber_names])
+        if any(channel_map.board_name(n) != n for n in channel_map.to_board_names):
+            from jam_model.node_tools import ConfigurationError
+
+            raise ConfigurationError("channels.scene/channels.board do not apply to board:=modbus: the register map "
+                                     "(modbus.map.*) names the scene's channels with their addresses")
+        return cls(scene, register_map=register_map, calibration=calibration, **cfg)
+
+    def __init__(self, scene, *, register_map: RegisterMap, transport: str = "tcp", host: str = "127.0.0.1",
+                 port: int = 502, serial_port: str = "", baud: int = 19200, parity: str = "E", stop_bits: int = 1,
+                 device_id: int = 1, timeout: float = 0.05, poll_rate: int = 100, link_timeout: float = 0.1,
+                 reconnect_period: float = 0.2, connect_timeout: float = 5.0, calibration: Calibration | None = None,
+                 clock: Callable[[], float] = time.time, client_factory: Callable[[], object] | None = None):
+        self.scene = scene
+        self.fiber_names = tuple(scene.fiber_names)
+        self.chamber_names = tuple(scene.chamber_names)
+        self.map = register_map
+        self.device_id = int(device_id)
+        self.poll_period = 1.0 / poll_rate
+        self.link_timeout, self.reconnect_period, self.connect_timeout = link_timeout, reconnect_period, connect_timeout
+        self.calibration = calibration or Calibration()
+        self.channel_map = ChannelMap()
+        self.clock = clock
+        self.where = f"{host}:{port}" if transport == "tcp" else f"{serial_port} (RTU, {baud} bit/s, {parity}{stop_bits})"
+        self.hardware_id = f"modbus valve board at {self.where}, device {device_id}"
+        self._client_factory = client_factory or (lambda: make_client(
+            transport=transport, host=host, port=port, serial_port=serial_port, baud=baud, parity=parity,
+            stop_bits=stop_bits, timeout=timeout))
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._pending: tuple | None = None     # ("set", seq, coils, registers) or ("vent", seq): the newest wins
+        self._acked = 0
+        self._connected = False
+        self._session = 0
+        self._fatal: str | None = None
+        self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {self.where} not connected yet")
+        self._reading = placeholder_reading(self.fiber_names, self.chamber_names, self._problem, 0, clock)
+        self._last_answer = 0.0
+        self._refusals: deque[tuple[float, str]] = deque(maxlen=8)
+        self.stats = {"polls": 0, "requests": 0, "failed_requests": 0, "link_errors": 0, "reconnects": 0,
+                      "writes": 0, "refused": 0}
+        self._reads = {"coils": spans(self.map.coil_addresses(), MAX_READ_COILS),
+                       "holding": spans(self.map.holding_addresses(), MAX_READ_REGISTERS),
+                       "inputs": spans(self.map.input_addresses(), MAX_READ_REGISTERS)}
+
+    # ------------------------------------------------------------------ life cycle
+    def open(self) -> None:
+        start_and_wait(self, self._run, f"modbus board {self.where}", lambda: (
+            f"no answer from the Modbus device at {self.where} within {self.connect_timeout:g} s ({self._problem})"))
+
+    def close(self) -> None:
+        if self._thread is not None:
+            deadline = time.monotonic() + 0.5            # let the last command (the vent) go out
+            while self._pending is not None and self._connected and time.monotonic() < deadline:
+                time.sleep(0.002)
+            self._stop.set()
+            self._wake.set()
+            self._thread.join(2.0)
+            self._thread = None
+
+    # ------------------------------------------------------------------ commands (driver thread)
+    def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None, setpoints: Mapping[str, float],
+              sequence: int = 0) -> None:
+        coils, registers = self.map.writes(jammed, vacuum_pressure, setpoints)   # MapError: nothing applied
+        with self._lock:
+            if not self._connected:
+                raise BoardUnavailable(str(self._problem))
+            self._pending = ("set", sequence, coils, registers)
+        self._wake.set()
+
+    def vent(self, sequence: int = 0) -> None:
+        """Queue a vent (the link down: the next session starts with the safe state anyway)."""
+        with self._lock:
+            self._pending = ("vent", sequence)
+        self._wake.set()
+
+    def read(self) -> BoardReading:
+        with self._lock:
+            return self._reading
+
+    def link_values(self) -> dict:
+        """Counters for /diagnostics."""
+        with self._lock:
+            return {**self.stats, "session": self._session}
+
+    # ------------------------------------------------------------------ Modbus requests (I/O thread)
+    def _call(self, client, what: str, method: str, *args, **kwargs):
+        from pymodbus.exceptions import ModbusException
+
+        self.stats["requests"] += 1
+        try:
+            response = getattr(client, method)(*args, device_id=self.device_id, **kwargs)
+        except (ModbusException, OSError) as exc:
+            self.stats["failed_requests"] += 1
+            raise LinkError(f"{what}: {type(exc).__name__}: {exc}".splitlines()[0]) from exc
+        if response.isError():
+            code = getattr(response, "exception_code", None)
+            from pymodbus.constants import ExcCodes
+
+            name = ExcCodes(code).name if code in ExcCodes._value2member_map_ else f"code {code}"
+            raise DeviceRefused(f"the device refused {what} ({name})")
+        return response
+
+    def _read_tables(self, client) -> tuple[dict, dict, dict]:
+        coils, holding, inputs = {}, {}, {}
+        for first, count in self._reads["coils"]:
+            bits = self._call(client, f"reading coils {first}..{first + count - 1}", "read_coils", first,
+                              count=count).bits
+            coils.update({first + i: bool(bits[i]) for i in range(count)})
+        for table, method, out in (("holding", "read_holding_registers", holding),
+                                   ("inputs", "read_input_registers", inputs)):
+            name = "holding" if table == "holding" else "input"
+            for first, count in self._reads[table]:
+                regs = self._call(client, f"reading {name} registers {first}..{first + count - 1}", method, first,
+                                  count=count).registers
+                if len(regs) != count:
+                    raise LinkError(f"{name} registers {first}..: {len(regs)} values for {count}")
+                out.update({first + i: int(regs[i]) for i in range(count)})
+        return coils, holding, inputs
+
+    def _write(self, client, coils: Mapping[int, bool], registers: Mapping[int, int], vent: bool | None) -> None:
+        """Registers (setpoints) first, then the coils; a vent coil is set first and cleared last."""
+        vent_coil = self.map.vent_coil
+        if vent and vent_coil is not None:
+            self._call(client, f"writing the vent coil {vent_coil}", "write_coil", vent_coil, True)
+        for first, count in spans(registers, MAX_WRITE_REGISTERS):
+            self._call(client, f"writing holding registers {first}..{first + count - 1}", "write_registers", first,
+                       [registers[a] for a in range(first, first + count)])
+        for first, count in spans(coils, MAX_WRITE_COILS):
+            self._call(client, f"writing coils {first}..{first + count - 1}", "write_coils", first,
+                       [coils[a] for a in range(first, first + count)])
+        if vent is False and vent_coil is not None:
+            self._call(client, f"clearing the vent coil {vent_coil}", "write_coil", vent_coil, False)
+        self.stats["writes"] += 1
+
+    def _write_safe_state(self, client) -> None:
+        coils, registers = self.map.safe_state()
+        self._write(client, coils, registers, vent=True)
+
+    # ------------------------------------------------------------------ I/O thread
+    def _set_down(self, text: str) -> None:
+        with self._lock:
+            was = self._connected
+            self._connected = False
+            self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {text}")
+            self._reading = reading_with_link_fault(self._reading, self._problem, connected=False, session=self._session,
+                                                    stamp=self.clock(), acked_sequence=0)
+            if was:
+                self.stats["link_errors"] += 1
+
+    def _refused(self, text: str, now: float) -> None:
+        with self._lock:
+            self.stats["refused"] += 1
+            self._refusals.append((now, text))
+
+    def _start_session(self, client) -> None:
+        """Connect, write the safe state, read every mapped address once (a device that refuses one
+        does not have it: on the first session that is a register map that does not fit, fatal)."""
+        if not client.connect():
+            raise LinkError(f"cannot connect to {self.where}")
+        try:
+            self._write_safe_state(client)
+            tables = self._read_tables(client)
+        except DeviceRefused as exc:
+            if self._session == 0:
+                self._fatal = f"the Modbus device at {self.where} does not fit the register map: {exc}"
+                self._stop.set()
+            raise LinkError(str(exc)) from exc
+        with self._lock:
+            self._session += 1
+            if self._session > 1:
+                self.stats["reconnects"] += 1
+            self._acked = 0
+            self._pending = None if self._pending and self._pending[0] == "vent" else self._pending
+            self._connected = True
+            self._problem = None
+        self._publish(tables, self.clock(), self.clock())
+
+    def _run(self) -> None:
+        client = None
+        while not self._stop.is_set():
+            if client is None:
+                client = self._client_factory()
+                try:
+                    self._start_session(client)
+                except LinkError as exc:
+                    self._set_down(str(exc))
+                    client.close()
+                    client = None
+                    if not self._fatal:
+                        self._stop.wait(self.reconnect_period)
+                    continue
+            cycle_start = time.monotonic()
+            try:
+                self._cycle(client)
+            except LinkError as exc:
+                silent = self.clock() - self._last_answer
+                if silent > self.link_timeout:
+                    self._mark_silent(silent, str(exc))
+                if silent > max(REHANDSHAKE_AFTER, 4 * self.link_timeout) or not getattr(client, "connected", True):
+                    self._set_down(f"{exc} (no answer for {silent:.2f} s): reconnecting")
+                    client.close()
+                    client = None
+                    self._stop.wait(self.reconnect_period)
+                    continue
+            self._wake.wait(max(0.0, self.poll_period - (time.monotonic() - cycle_start)))
+            self._wake.clear()
+        # stopping: the last vent goes out before the connection closes
+        if client is not None:
+            with self._lock:
+                pending, self._pending = self._pending, None
+            if pending is not None and pending[0] == "vent" and self._connected:
+                try:
+                    self._write_safe_state(client)
+                except (LinkError, DeviceRefused):
+                    pass
+            client.close()
+
+    def _cycle(self, client) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is not None:
+            try:
+                if pending[0] == "vent":
+                    self._write_safe_state(client)
+                else:
+                    self._write(client, pending[2], pending[3], vent=False)
+                with self._lock:
+                    self._acked = pending[1]
+            except DeviceRefused as exc:
+                self._refused(f"board refused command {pending[1]}: {exc}", self.clock())
+            except LinkError:
+                with self._lock:      # not applied: try again, unless a newer command came meanwhile
+                    if self._pending is None:
+                        self._pending = pending
+                raise
+        t0 = self.clock()
+        try:
+            tables = self._read_tables(client)
+        except DeviceRefused as exc:
+            self._refused(f"board refused a poll: {exc}", t0)
+            return
+        self._publish(tables, t0, self.clock())
+
+    def _publish(self, tables, t0: float, t1: float) -> None:
+        coils, holding, inputs = tables
+        values = self.map.decode(coils, holding, inputs)
+        cal = self.calibration
+        now = t1
+        with self._lock:
+            faults = [Fault(FaultCode.BOARD_REFUSED, text) for at, text in self._refusals if now - at < REFUSAL_WINDOW]
+            stamp = 0.5 * (t0 + t1)
+            self._reading = BoardReading(
+                time=stamp, fiber_open=values["fiber_open"],
+                fiber_pressure=tuple(cal(n, p) for n, p in zip(self.fiber_names, values["fiber_pressure"])),
+                chamber_setpoint=values["chamber_setpoint"],
+                chamber_pressure=tuple(cal(n, p) for n, p in zip(self.chamber_names, values["chamber_pressure"])),
+                supply_vacuum=cal(SUPPLY_SENSOR, values["supply"] or 0.0), faults=tuple(faults), stamp=stamp,
+                acked_sequence=self._acked, connected=True, session=self._session)
+            self._last_answer = now
+            self.stats["polls"] += 1
+
+    def _mark_silent(self, silent: float, why: str) -> None:
+        with self._lock:
+            if not self._connected:
+                return
+            fault = Fault(FaultCode.LINK_SILENT, f"link silent: no answered poll for {silent:.3f} s ({why})")
+            self._reading = reading_with_link_fault(self._reading, fault, connected=True, session=self._session,
+                                                    stamp=self._reading.stamp,
+                                                    acked_sequence=self._reading.acked_sequence)
