@@ -70,12 +70,49 @@ def ros_env() -> dict:
 
 
 def pytest_addoption(parser):
-    parser.addoption("--board", choices=("sim", "serial"), default=os.environ.get("JAM_TEST_BOARD", "sim"),
-                     help="board of every valve_driver the tests start: sim (default), or serial against a "
-                          "virtual board on a pty started beside each driver (env JAM_TEST_BOARD)")
+    parser.addoption("--board", choices=("sim", "serial", "modbus"), default=os.environ.get("JAM_TEST_BOARD", "sim"),
+                     help="board of every valve_driver the tests start: sim (default), serial against a "
+                          "virtual board on a pty started beside each driver, or modbus against pymodbus's server "
+                          "with the simulation behind it, in the test process on 127.0.0.1 (env JAM_TEST_BOARD)")
 
 
-def _launcher(request, ros_env, tmp_path, board: str):
+def _modbus_device(args: list[str], tmp_path: Path, index: int):
+    """A simulated Modbus device for a valve_driver started with ``args``: the scene of its
+    --params-file, its ``-p sim.*:=`` values, the scene's example map (config/boards/modbus-<scene>.yaml)
+    or else a contiguous one; returns (device, the driver's extra arguments)."""
+    import yaml
+
+    from jam_controller.boards.modbus_device import SimulatedModbusDevice
+    from jam_controller.boards.modbus_map import RegisterMap, load_map_file
+    from jam_model.node_tools import params_files
+    from jam_model.scene import default_scene, read_parameter_file, scene_from_parameters
+
+    flat: dict = {}
+    for path in params_files(args):
+        flat.update(read_parameter_file(path)[0])
+    scene = scene_from_parameters(flat) if flat else default_scene()
+    sim = {}
+    for flag, value in zip(args, args[1:]):
+        if flag == "-p" and value.startswith("sim.") and ":=" in value and not value.startswith("sim.fault."):
+            key, text = value[4:].split(":=", 1)
+            sim[key] = yaml.safe_load(text)
+    example = Path(__file__).resolve().parents[1] / "config" / "boards" / f"modbus-{scene.name}.yaml"
+    if example.exists():
+        register_map, map_file = load_map_file(example, scene), example
+    else:
+        register_map = RegisterMap.contiguous(scene.fiber_names, scene.chamber_names)
+        map_file = tmp_path / f"modbus-map{index}.yaml"
+        map_file.write_text(yaml.safe_dump({"/jam/valve_driver": {"ros__parameters": {
+            "modbus": {"map": register_map.to_parameters()}}}}))
+    device = SimulatedModbusDevice(scene, register_map, **sim).start()
+    # A node's own section wins over -p (a /** rule): the device's port goes in a section too.
+    port_file = tmp_path / f"modbus-port{index}.yaml"
+    port_file.write_text(yaml.safe_dump({"/jam/valve_driver": {"ros__parameters": {
+        "board": "modbus", "modbus": {"transport": "tcp", "host": "127.0.0.1", "port": device.port}}}}))
+    return device, ["--params-file", str(map_file), "--params-file", str(port_file)]
+
+
+def _launcher(request, ros_env, tmp_path, board: str, devices: list):
     from harness import NodeProcess, wait_for
 
     started: list[NodeProcess] = []
@@ -99,6 +136,13 @@ def _launcher(request, ros_env, tmp_path, board: str):
             except AssertionError as exc:
                 raise AssertionError(f"{exc}; log:\n{board_proc.log()}") from None
             args += ["-p", "board:=serial", "-p", f"serial.port:={link}"]
+        if board == "modbus" and (package, executable) == ("jam_controller", "valve_driver") and \
+                not any(a.startswith("board:=") for a in args):
+            if "--ros-args" not in args:
+                args = ["--ros-args", *args]
+            device, extra = _modbus_device(args, tmp_path, len(devices))
+            devices.append(device)
+            args += extra
         proc = NodeProcess(package, executable, args, env or ros_env, tmp_path / "logs")
         if board_proc is not None:      # the driver stops first (it vents through the link), then the board
             started.insert(started.index(board_proc), proc)
@@ -106,26 +150,41 @@ def _launcher(request, ros_env, tmp_path, board: str):
             started.append(proc)
         return proc
 
+    start.devices = devices       # the simulated Modbus devices, in start order
     return start, started
+
+
+def _launch_fixture(request, ros_env, tmp_path, board: str):
+    devices: list = []
+    start, started = _launcher(request, ros_env, tmp_path, board, devices)
+    try:
+        yield start
+    finally:
+        for proc in started:
+            proc.stop()
+        for device in devices:      # after the drivers: they vent through it when they stop
+            device.stop()
 
 
 @pytest.fixture
 def launch(request, ros_env, tmp_path):
     """Start nodes as separate processes; stop them all afterwards and show their logs on failure.
-    With ``--board serial`` every valve_driver runs board:=serial against a virtual board of its own."""
-    start, started = _launcher(request, ros_env, tmp_path, request.config.getoption("--board"))
-    yield start
-    for proc in started:
-        proc.stop()
+    With ``--board serial`` every valve_driver runs board:=serial against a virtual board of its own,
+    with ``--board modbus`` board:=modbus against a simulated Modbus device of its own."""
+    yield from _launch_fixture(request, ros_env, tmp_path, request.config.getoption("--board"))
 
 
 @pytest.fixture
 def serial_launch(request, ros_env, tmp_path):
     """``launch`` with every valve_driver on board:=serial against a virtual board (whatever --board says)."""
-    start, started = _launcher(request, ros_env, tmp_path, "serial")
-    yield start
-    for proc in started:
-        proc.stop()
+    yield from _launch_fixture(request, ros_env, tmp_path, "serial")
+
+
+@pytest.fixture
+def modbus_launch(request, ros_env, tmp_path):
+    """``launch`` with every valve_driver on board:=modbus against pymodbus's server with the simulated
+    pneumatics behind it, in this process on 127.0.0.1 (whatever --board says)."""
+    yield from _launch_fixture(request, ros_env, tmp_path, "modbus")
 
 
 @pytest.fixture

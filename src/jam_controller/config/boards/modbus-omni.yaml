@@ -5,19 +5,21 @@
 # Use it beside the scene file:
 #   valve_driver --ros-args --params-file config/scenes/omni.yaml --params-file config/boards/modbus-omni.yaml \
 #       -p modbus.host:=192.168.0.20
+# A node's own section (this one) wins over -p: the connection parameters are left to -p (defaults in the
+# comments); a parameter set here can only be changed in a file given after this one.
 /jam/valve_driver:
   ros__parameters:
     board: modbus
     modbus:
-      transport: tcp              # tcp | rtu
-      host: 127.0.0.1             # tcp: the device's address
-      port: 502                   # tcp port
-      serial_port: ""             # rtu: e.g. /dev/ttyUSB0 (with baud, parity, stop_bits)
-      device_id: 1                # Modbus unit id
-      timeout: 0.05               # s, one request
-      poll_rate: 100              # Hz, coils and registers read this often
-      link_timeout: 0.1           # s without an answered poll: LINK_SILENT
-      reconnect_period: 0.2       # s
+      # transport: tcp            # tcp | rtu
+      # host: 127.0.0.1           # tcp: the device's address
+      # port: 502                 # tcp port
+      # serial_port: ""           # rtu: e.g. /dev/ttyUSB0 (with baud 19200 bit/s, parity E, stop_bits 1)
+      # device_id: 1              # Modbus unit id
+      # timeout: 0.05             # s, one request
+      # poll_rate: 100            # Hz, coils and registers read this often
+      # link_timeout: 0.1         # s without an answered poll: LINK_SILENT
+      # reconnect_period: 0.2     # s
       map:
         signed: false             # counts are uint16
         fibers: [seg0/f0, seg0/f1, seg0/f2, seg0/f3, seg0/f4, seg0/f5, seg0/f6, seg0/f7]
