@@ -118,3 +118,10 @@ def test_no_device_at_all_fails_configure_within_the_connect_timeout():
     with pytest.raises(ConfigurationError, match="no answer from the Modbus device"):
         board.open()
     assert time.monotonic() - t0 < 3.0
+
+
+def test_an_rtu_port_that_does_not_exist_fails_configure_naming_the_port(tmp_path):
+    board = ModbusBoard(OMNI, register_map=MAP, transport="rtu", serial_port=str(tmp_path / "no-such-tty"),
+                        connect_timeout=0.5)
+    with pytest.raises(ConfigurationError, match="no-such-tty .RTU, 19200 bit/s, E1."):
+        board.open()

@@ -252,7 +252,7 @@ class ModbusBoard(WholeCommandBoard):
         self.stats["requests"] += 1
         try:
             response = getattr(client, method)(*args, device_id=self.device_id, **kwargs)
-        except (ModbusException, OSError) as exc:
+        except (ModbusException, OSError, ValueError, TypeError, IndexError) as exc:   # any reply: never a dead thread
             self.stats["failed_requests"] += 1
             raise LinkError(f"{what}: {type(exc).__name__}: {exc}".splitlines()[0]) from exc
         if response.isError():
@@ -268,6 +268,8 @@ class ModbusBoard(WholeCommandBoard):
         for first, count in self._reads["coils"]:
             bits = self._call(client, f"reading coils {first}..{first + count - 1}", "read_coils", first,
                               count=count).bits
+            if len(bits) < count:
+                raise LinkError(f"coils {first}..: {len(bits)} values for {count}")
             coils.update({first + i: bool(bits[i]) for i in range(count)})
         for table, method, out in (("holding", "read_holding_registers", holding),
                                    ("inputs", "read_input_registers", inputs)):
@@ -318,7 +320,11 @@ class ModbusBoard(WholeCommandBoard):
     def _start_session(self, client) -> None:
         """Connect, write the safe state, read every mapped address once (a device that refuses one
         does not have it: on the first session that is a register map that does not fit, fatal)."""
-        if not client.connect():
+        try:
+            connected = client.connect()
+        except (OSError, ValueError) as exc:        # e.g. a serial port that does not exist
+            raise LinkError(f"cannot connect to {self.where}: {exc}".splitlines()[0]) from exc
+        if not connected:
             raise LinkError(f"cannot connect to {self.where}")
         try:
             self._write_safe_state(client)
