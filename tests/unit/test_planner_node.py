@@ -3,6 +3,7 @@ decisions, and that no sequence of log lines can kill it (rclpy keys its log fil
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 
@@ -44,3 +45,93 @@ def test_a_throttled_warning_then_a_plain_one_do_not_raise(planner):
     planner.on_state(bad)                                          # throttled warning: a bad state
     planner.execute(planner.plan_direction("", Vector3(x=0.0, y=0.0, z=0.0)))   # plain warning: refused target
     planner.on_state(bad)
+
+
+def set_param(node, name, value):
+    from rclpy.parameter import Parameter
+
+    return node.set_parameters([Parameter(name, value=value)])[0]
+
+
+def vector(x, y, z):
+    from geometry_msgs.msg import Vector3
+
+    return Vector3(x=float(x), y=float(y), z=float(z))
+
+
+def test_dry_run_set_at_run_time_stops_commands(planner):
+    sent = []
+    planner.command_pub = type("P", (), {"publish": lambda self, m: sent.append(m)})()
+    planner.plan_pub = type("P", (), {"publish": lambda self, m: None})()
+    planner.execute(planner.plan_direction("", vector(1, 0, 1)))
+    assert len(sent) == 1
+    assert set_param(planner, "dry_run", True).successful
+    planner.execute(planner.plan_direction("", vector(0, 1, 1)))
+    assert len(sent) == 1
+    assert not set_param(planner, "dry_run", "yes").successful             # wrong type, refused
+
+
+def test_tolerances_set_at_run_time_change_the_plan_status(planner):
+    """(0, 0, 0.01) m is within the omni segment's reach sphere but not on its workspace (the closest
+    plan misses it by ~72 mm): APPROXIMATE at the shipped 1 mm, OK once the tolerance is 0.5 m; the
+    the other way for a direction the patterns miss by 0.0155 rad."""
+    from geometry_msgs.msg import Pose
+
+    from jam_controller.plan_status import Status
+
+    far = Pose()
+    far.position.z = 0.01
+    assert planner.plan_pose("", far).status == Status.APPROXIMATE
+    assert set_param(planner, "position_tolerance", 0.5).successful
+    assert planner.plan_pose("", far).status == Status.OK
+    assert planner.tracker.config.position_tolerance == 0.5
+    down = vector(0.2, 0.1, -1)          # the binary patterns point 0.0155 rad from it at best
+    plan = planner.plan_direction("", down)
+    assert plan.status == Status.OK and 0.005 < plan.orientation_error < 0.02, plan.message
+    assert set_param(planner, "orientation_tolerance", 0.001).successful
+    assert planner.plan_direction("", down).status == Status.APPROXIMATE
+    assert not set_param(planner, "position_tolerance", 0.0).successful   # below its range
+    assert planner.solvers[0].position_tolerance == 0.5
+
+
+def test_max_solve_time_set_at_run_time_is_the_budget_the_solver_gets(planner, monkeypatch):
+    from geometry_msgs.msg import Pose
+
+    seen = []
+    original = planner.solvers[0].solve_pose
+    monkeypatch.setattr(planner.solvers[0], "solve_pose",
+                        lambda *a, **kw: (seen.append(kw["max_time"]), original(*a, **kw))[1])
+    assert set_param(planner, "max_solve_time", 0.2).successful
+    target = Pose()
+    target.position.z = 0.1
+    planner.plan_pose("", target)
+    assert seen == [0.2]
+
+
+def test_execution_parameters_set_at_run_time_reach_the_policy(planner):
+    """closed_loop, execution_timeout, settle_time, heartbeat_period: the tracker works with the new
+    values at once (the heartbeat comes at the new period)."""
+    for name, value, field in (("closed_loop", False, "closed_loop"), ("execution_timeout", 2.5, "timeout"),
+                               ("settle_time", 0.1, "settle_time"), ("heartbeat_period", 0.2, "heartbeat_period")):
+        assert set_param(planner, name, value).successful, name
+        assert getattr(planner.tracker.config, field) == value, name
+    planner.tracker.start(1, {"seg0": 5e3}, None, now=0.0)
+    beats = [t for t in (0.01 * k for k in range(1, 106)) if planner.tracker.tick(t).heartbeat]
+    gaps = np.diff([0.0] + beats)
+    assert len(beats) == 5 and all(0.2 - 1e-9 <= g <= 0.21 + 1e-9 for g in gaps), beats   # every 0.2 s
+    assert set_param(planner, "heartbeat_period", 0.0).successful  # auto: a third of the driver's 1 s
+    assert abs(planner.tracker.config.heartbeat_period - 1.0 / 3.0) < 1e-12
+    assert not set_param(planner, "settle_time", -1.0).successful
+
+
+def test_slip_policy_set_at_run_time_and_a_bad_one_refused(planner):
+    assert set_param(planner, "slip_policy", "report").successful and planner.slip_policy == "report"
+    refused = set_param(planner, "slip_policy", "ignore")
+    assert not refused.successful and "refuse" in refused.reason and planner.slip_policy == "report"
+
+
+def test_read_only_parameters_say_so_and_refuse_changes(planner):
+    for name in ("trim_headroom", "cancel_action", "direction_mode", "target_chain", "per_fiber_vacuum"):
+        descriptor = planner.describe_parameter(name)
+        assert descriptor.read_only and "read-only" in descriptor.description, name
+    assert not set_param(planner, "trim_headroom", 100.0).successful

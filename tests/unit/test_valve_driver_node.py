@@ -134,3 +134,47 @@ def test_a_rejected_command_does_not_leave_the_vented_state(driver):
     state = tick(d, 1001.7)
     assert state.vented and applied(d) == (False, 0.0)
     assert any("command 2 rejected" in f for f in state.faults)
+
+
+def set_param(node, name, value):
+    from rclpy.parameter import Parameter
+
+    return node.set_parameters([Parameter(name, value=value)])[0]
+
+
+def test_command_timeout_set_at_run_time_moves_the_watchdog(driver):
+    d = driver
+    assert set_param(d.node, "command_timeout", 0.3).successful
+    d.node.on_command(command(1))
+    assert not tick(d, 1000.29).vented
+    assert tick(d, 1000.31).vented                       # 0.3 s, not the 1 s it started with
+    refused = set_param(d.node, "command_timeout", -1.0)
+    assert not refused.successful and d.node.command_timeout == 0.3 and d.node.gate.command_timeout == 0.3
+
+
+def test_settle_tolerance_and_timeout_set_at_run_time_change_what_is_slow(driver):
+    """A chamber commanded to 12 kPa is far from it right after the command: with a 1 Pa tolerance and
+    a 0.01 s timeout it is reported slow at once; with the shipped 500 Pa / 2 s it is not."""
+    d = driver
+    d.node.on_command(command(1, pressure=12e3))
+    for k in range(1, 4):
+        state = tick(d, 1000.0 + 0.01 * k)
+    assert not any(str(f).startswith("slow") for f in state.faults)
+    assert set_param(d.node, "settle_tolerance", 1.0).successful
+    assert set_param(d.node, "settle_timeout", 0.01).successful
+    for k in range(4, 8):
+        state = tick(d, 1000.0 + 0.01 * k)
+    assert any(str(f).startswith("slow: chamber seg0") for f in state.faults), state.faults
+    assert not set_param(d.node, "settle_tolerance", 0.0).successful          # below its range
+
+
+def test_a_leak_switched_on_at_run_time_shows_in_the_faults_and_a_bad_channel_is_refused(driver):
+    d = driver
+    assert not any("leak" in str(f) for f in tick(d, 1000.01).faults)
+    assert set_param(d.node, "sim.fault.leak_conductance", 1e-9).successful
+    assert set_param(d.node, "sim.fault.leak_channel", "seg0").successful
+    assert any("leak on seg0" in str(f) for f in tick(d, 1000.02).faults)
+    refused = set_param(d.node, "sim.fault.leak_channel", "seg9")
+    assert not refused.successful and "seg9" in refused.reason
+    assert set_param(d.node, "sim.fault.leak_channel", "").successful
+    assert not any("leak" in str(f) for f in tick(d, 1000.03).faults)

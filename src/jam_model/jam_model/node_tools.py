@@ -42,6 +42,8 @@ def params_files(argv: Sequence[str]) -> list[str]:
 def declare(node: Node, name: str, default: Any, description: str, *, low: float | None = None,
             high: float | None = None, integer: bool = False, read_only: bool = True) -> Any:
     """Declare one node parameter with a descriptor (unit in the description, range) and return its value."""
+    if read_only and "read-only" not in description:
+        description += " (read-only)"
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if low is not None and high is not None:
         if integer:
