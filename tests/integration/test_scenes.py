@@ -15,7 +15,7 @@ from harness import REPO, SCENES, wait_for
 
 pytestmark = pytest.mark.integration
 
-SCENE_NAMES = ["omni", "arm", "gripper", "membrane", "fiber"]
+SCENE_NAMES = ["omni", "arm", "trunk", "gripper", "membrane", "fiber"]
 
 
 def run_demo(scene: str, env: dict, out) -> dict:
@@ -54,7 +54,7 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
         for data in shapes.values():
             points = np.array(data["points"])
             assert points.shape[1] == 3 and np.isfinite(points).all()
-    elif scene == "arm":
+    elif scene in ("arm", "trunk"):          # trunk: 3 segments x 8 fibers (issue 12: once refused)
         kinds = [r["data"]["kind"] for r in rows]
         assert "reachable" in kinds and "unreachable" in kinds
         for r in rows:
@@ -75,6 +75,7 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
 MODEL_TOPICS = {
     "omni": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
     "arm": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
+    "trunk": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
     "gripper": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
     "fiber": {"fiber_stiffness"},
     "membrane": {"fiber_stiffness", "membrane_state", "membrane_surface"},

@@ -250,9 +250,18 @@ def arm_targets(scene: Scene, quick: bool):
         tip = forward_kinematics(segments, patterns, pressures, scene.ogden, base=scene.chains[0].base).tip
         targets.append(("reachable", tip[:3, 3]))
     targets.append(("unreachable", np.array([0.4, 0.0, 0.6])))
-    if not quick:
-        targets.append(("unreachable", np.array([0.0, 0.0, -0.3])))
+    if not quick:   # out of the arm's reach at pressure_max; a longer chain (trunk) reaches it
+        targets.append(("below the base", np.array([0.0, 0.0, -0.3])))
     return targets
+
+
+def mean_tip(states, count: int = 20) -> np.ndarray:
+    """m: the model's tip averaged over the next ``count`` states (0.2 s at 100 Hz). One raw state
+    carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm, more on longer chains); the
+    average of 20 carries a fifth of it (white noise)."""
+    start = len(states)
+    wait_for(lambda: len(states) >= start + count, 5.0, f"{count} more actuator states")
+    return np.mean([vector(s.tip.position) for s in list(states)[start:start + count]], axis=0)
 
 
 def run_arm(demo: Demo, quick: bool) -> list[Row]:
@@ -275,7 +284,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
             row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
-            tip = vector((result[1] if row.settled else states[-1]).tip.position)
+            tip = mean_tip(states) if row.settled else vector(states[-1].tip.position)
             row.error = float(np.linalg.norm(tip - target) * 1e3)
             row.achieved = f"tip ({tip[0] * 1e3:.1f}, {tip[1] * 1e3:.1f}, {tip[2] * 1e3:.1f}) mm"
             row.data.update(tip=tip.tolist(), centreline=[vector(p.pose.position).tolist() for p in paths[-1].poses])
@@ -284,7 +293,8 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             row.settled = plan.status == 2 and kind == "unreachable"
         rows.append(row)
         progress(i + 1, len(targets), row)
-    plot_chains(demo.out / "arm_poses.png", rows, "arm: tip pose targets", targets=[t for _, t in targets])
+    name = demo.scene.name
+    plot_chains(demo.out / f"{name}_poses.png", rows, f"{name}: tip pose targets", targets=[t for _, t in targets])
     return rows
 
 
@@ -402,7 +412,8 @@ def run_fiber(demo: Demo, quick: bool) -> list[Row]:
     return rows
 
 
-RUNNERS = {"omni": run_omni, "arm": run_arm, "gripper": run_gripper, "membrane": run_membrane, "fiber": run_fiber}
+RUNNERS = {"omni": run_omni, "arm": run_arm, "trunk": run_arm, "gripper": run_gripper, "membrane": run_membrane,
+           "fiber": run_fiber}
 
 
 # ------------------------------------------------------------------------ output
