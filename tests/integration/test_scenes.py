@@ -38,6 +38,17 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
     if scene == "omni":
         for r in rows:   # the quick sweep's directions are fiber directions: reached exactly
             assert r["error"] < 1e-6
+        # Fig S8 measured through the loop (the first natural patterns in quick form) against the model
+        from jam_model.fig_s8 import fig_s8_points
+        from jam_model.scene import load_scene
+
+        omni = load_scene(SCENES / "omni.yaml")
+        predicted = {p.label: np.array(p.tip) for p in fig_s8_points(omni.segments[0], omni.nominal_pressure,
+                                                                      omni.ogden)}
+        measured = results["fig_s8"]
+        assert len(measured) == 3
+        for label, tip in measured.items():
+            assert np.linalg.norm(np.array(tip) - predicted[label]) < 1e-3, (label, tip, predicted[label])
     elif scene == "gripper":
         modes = {r["target"]: r["data"] for r in rows}
         assert all(d < -0.01 for d in modes["pinch"]["radial"]), modes["pinch"]        # toward the palm axis

@@ -65,6 +65,7 @@ class Demo:
         args = ["--ros-args", "--params-file", str(scene_path)]
         self.processes: list[NodeProcess] = []
         self.client = None
+        self.extra: dict = {}           # scene-specific results beside the rows (results.json)
         try:   # shipped defaults: the planner holds each plan against the driver's own watchdog
             for package, executable, extra in (("jam_controller", "valve_driver", []), ("jam_model", "model", []),
                                                ("jam_controller", "planner", list(planner_args))):
@@ -202,21 +203,73 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
         progress(i + 1, count, row)
     plot_chains(demo.out / "omni_directions.png", rows,
                 f"omni: {count} equally spaced azimuths at the nominal pressure (binary jamming limit)")
-    report_fig_s8(demo.out / "omni_fig_s8.png", demo.scene, count)
+    measured = measure_fig_s8(demo, states, 3 if quick else None)
+    report_fig_s8(demo.out / "omni_fig_s8.png", demo.scene, count, measured)
+    demo.extra["fig_s8"] = measured
     return rows
 
 
-def report_fig_s8(path: Path, scene: Scene, count: int) -> None:
+def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
+    """Fig S8 measured through the loop: each natural pattern at the nominal pressure, sent to the
+    valve driver as a command of its own (the planner released first: it has no 'pattern' target),
+    kept alive by a heartbeat, and the end effector the model computes from the *measured* state,
+    averaged over 0.2 s once the chamber is within 100 Pa and the fibers as commanded."""
+    from jam_interfaces.msg import ValveCommand
+    from std_srvs.srv import Trigger
+
+    from jam_model.fig_s8 import natural_patterns
+
+    release = demo.client.node.create_client(Trigger, "release")
+    wait_for(release.service_is_ready, 30, "the planner's release service")
+    future = release.call_async(Trigger.Request())
+    wait_for(future.done, 10, "the release response")
+    scene, seg = demo.scene, demo.scene.segments[0]
+    pub = demo.client.publisher(ValveCommand, "valve_command")
+    demo.client.wait_for_subscribers(pub, timeout=30)
+    heartbeat = demo.client.heartbeat(pub)
+    measured = {}
+    try:
+        for k, pattern in enumerate(natural_patterns(len(seg.fiber_angles))[:limit]):
+            cmd = ValveCommand(sequence=1_000_000 + k, fiber_names=[f"{seg.name}/f{j}" for j in range(len(pattern.jammed))],
+                               fiber_jammed=list(pattern.jammed), vacuum_pressure=scene.vacuum_pressure,
+                               chamber_names=[seg.name], chamber_pressure=[scene.nominal_pressure])
+            heartbeat.publish(cmd)
+            jammed = [f"{seg.name}/f{j}" for j, on in enumerate(pattern.jammed) if on]
+
+            def settled():
+                for v in list(demo.valve_states)[-1:]:
+                    fibers = dict(zip(v.fiber_names, v.fiber_pressure))
+                    if v.last_sequence == cmd.sequence and abs(v.chamber_pressure[0] - scene.nominal_pressure) < 100 \
+                            and all(fibers[n] < -scene.jam_threshold for n in jammed):
+                        return True
+                return False
+
+            wait_for(settled, demo.timeout, f"pattern {pattern.label} applied")
+            measured[pattern.label] = mean_tip(states).tolist()
+    finally:
+        heartbeat.stop()
+    return measured
+
+
+def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = None) -> None:
     """Fig S8 as the model predicts it (the 24 natural patterns' end effector at the nominal
-    pressure, table and 3D scatter) and the binary model's direction error for the sweep."""
+    pressure, table and 3D scatter), as measured through the loop where given, and the binary
+    model's direction error for the sweep."""
     from jam_model.fig_s8 import binary_direction_error, fig_s8_points
 
+    measured = measured or {}
     seg = scene.segments[0]
     points = fig_s8_points(seg, scene.nominal_pressure, scene.ogden)
-    print(f"Fig S8 (predicted, {scene.nominal_pressure / 1e3:.1f} kPa): end effector of the natural patterns, mm")
+    print(f"Fig S8 ({scene.nominal_pressure / 1e3:.1f} kPa): end effector of the natural patterns, mm "
+          f"(predicted by the model; measured through the simulated board and the model node)")
     for p in points:
         x, y, z = (1e3 * v for v in p.tip)
-        print(f"  {p.label:10s} ({x:7.1f}, {y:7.1f}, {z:7.1f})  bend {math.degrees(p.bend_direction) % 360:6.1f} deg")
+        line = f"  {p.label:10s} predicted ({x:7.1f}, {y:7.1f}, {z:7.1f})  bend {math.degrees(p.bend_direction) % 360:6.1f} deg"
+        if p.label in measured:
+            m = np.array(measured[p.label]) * 1e3
+            line += (f"  measured ({m[0]:7.1f}, {m[1]:7.1f}, {m[2]:7.1f})  "
+                     f"{np.linalg.norm(m - np.array([x, y, z])):.2f} mm apart")
+        print(line)
     err = binary_direction_error(seg.fiber_angles, count)
     print(f"binary jamming: {len(err.reachable)} bend azimuths; for {count} equally spaced targets the direction "
           f"error is {math.degrees(err.worst):.2f} deg worst, {math.degrees(err.median):.2f} deg median "
@@ -226,12 +279,16 @@ def report_fig_s8(path: Path, scene: Scene, count: int) -> None:
     ax = _axes3d(fig)
     for run, colour in ((1, "tab:blue"), (2, "tab:orange"), (3, "tab:green")):
         t = np.array([p.tip for p in points if sum(p.jammed) == run]) * 1e3
-        ax.scatter(t[:, 0], t[:, 1], t[:, 2], color=colour, s=18, label=f"{run} adjacent fiber(s)")
+        ax.scatter(t[:, 0], t[:, 1], t[:, 2], color=colour, s=18, label=f"{run} adjacent fiber(s), predicted")
+        m = np.array([measured[p.label] for p in points if sum(p.jammed) == run and p.label in measured]) * 1e3
+        if m.size:
+            ax.scatter(m[:, 0], m[:, 1], m[:, 2], color=colour, marker="x", s=40, label=f"{run}: measured")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
     ax.legend()
-    ax.set_title(f"Fig S8, predicted: {len(points)} natural patterns at {scene.nominal_pressure / 1e3:.0f} kPa")
+    ax.set_title(f"Fig S8: {len(points)} natural patterns at {scene.nominal_pressure / 1e3:.0f} kPa "
+                 f"(dots predicted, x measured)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -585,7 +642,8 @@ def main(argv=None) -> int:
     if rows:
         print()
         print_table(rows)
-        (out / "results.json").write_text(json.dumps({"scene": scene.name, "rows": [asdict(r) for r in rows]}, indent=1))
+        results = {"scene": scene.name, "rows": [asdict(r) for r in rows], **demo.extra}
+        (out / "results.json").write_text(json.dumps(results, indent=1))
         pictures = sorted(str(p) for p in out.glob("*.png"))
         print(f"\npictures: {', '.join(pictures)}\nresults: {out / 'results.json'}")
         if not all(r.settled for r in rows):
