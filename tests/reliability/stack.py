@@ -1,0 +1,565 @@
+"""The stack as processes, and the measurements of the reliability scenarios (plain dicts out).
+
+``start`` is the tests' ``launch`` fixture or :class:`Launcher` (tools/reliability.py): both take
+(package, executable, *args) and return a :class:`~jam_controller.processes.NodeProcess`.
+Every wait is bounded and says what did not arrive.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import threading
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+from jam_controller.processes import Client, NodeProcess, localhost_env, wait_for
+
+from . import fuzz
+
+REPO = Path(__file__).resolve().parents[2]
+SCENES = REPO / "src" / "jam_controller" / "config" / "scenes"
+COMMAND_TIMEOUT = 1.0          # s, the driver's shipped watchdog
+PUBLISH_PERIOD = 0.01          # s, the driver's shipped 100 Hz
+FUZZ_SEQUENCE_BASE = 3_000_000_000   # fuzzed valve_commands use sequences from here (the planner's are small)
+
+
+class Launcher:
+    """Start nodes as processes (localhost discovery, the given domain); stop them all at the end."""
+
+    def __init__(self, log_dir: Path, domain_id: int | None = None):
+        self.log_dir, self.env, self.started = Path(log_dir), localhost_env(domain_id), []
+
+    def __call__(self, package: str, executable: str, *args: str, env: dict | None = None) -> NodeProcess:
+        proc = NodeProcess(package, executable, list(args), env or self.env, self.log_dir)
+        self.started.append(proc)
+        return proc
+
+    def stop_all(self) -> None:
+        for proc in self.started:
+            proc.stop()
+
+
+def scene_args(name: str = "omni") -> list:
+    return ["--ros-args", "--params-file", str(SCENES / f"{name}.yaml")]
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+class Feed:
+    """Messages of one topic, appended with their arrival time; waits on a condition, not a poll."""
+
+    def __init__(self, client: Client, msg_type, topic: str, qos=100):
+        self.items: list = []
+        self.times: list = []
+        self._cond = threading.Condition()
+        client.node.create_subscription(msg_type, topic, self._on, qos)
+
+    def _on(self, msg) -> None:
+        with self._cond:
+            self.items.append(msg)
+            self.times.append(time.monotonic())
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def wait_count(self, n: int, timeout: float, what: str) -> None:
+        with self._cond:
+            if not self._cond.wait_for(lambda: len(self.items) >= n, timeout):
+                raise AssertionError(f"timed out after {timeout} s waiting for {what} ({len(self.items)}/{n})")
+
+    def wait_match(self, predicate, start: int, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for i in range(start, len(self.items)):
+                    if predicate(self.items[i]):
+                        return i, self.items[i]
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                self._cond.wait(min(left, 0.1))
+
+
+def call(client_or_service, request, timeout: float = 10.0, what: str = "a service answer"):
+    done = threading.Event()
+    future = client_or_service.call_async(request)
+    future.add_done_callback(lambda f: done.set())
+    if not done.wait(timeout):
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    return future.result()
+
+
+# ----------------------------------------------------------------- independent safety checks
+def command_problem(cmd, fibers, chambers, pressure_max: float, vacuum_limit: float) -> str | None:
+    """Why a published valve_command is outside the safe ranges (None: safe). Written from the message's
+    contract (ValveCommand.msg), not from the driver's validator."""
+    if cmd.vent:
+        return None
+    if len(cmd.fiber_names) != len(cmd.fiber_jammed) or len(cmd.chamber_names) != len(cmd.chamber_pressure):
+        return "arrays of different lengths"
+    if len(set(cmd.fiber_names)) != len(cmd.fiber_names) or not set(cmd.fiber_names) <= set(fibers):
+        return f"fiber names {list(cmd.fiber_names)}"
+    if len(set(cmd.chamber_names)) != len(cmd.chamber_names) or not set(cmd.chamber_names) <= set(chambers):
+        return f"chamber names {list(cmd.chamber_names)}"
+    for p in cmd.chamber_pressure:
+        if not (math.isfinite(p) and 0.0 <= p <= pressure_max):
+            return f"chamber pressure {p}"
+    v = cmd.vacuum_pressure
+    if any(cmd.fiber_jammed) and not (math.isfinite(v) and -vacuum_limit < v < 0.0):
+        return f"vacuum {v}"
+    if not math.isfinite(v) or v > 0.0:
+        return f"vacuum {v}"
+    return None
+
+
+def state_problem(s, pressure_max: float, allowed_sequences: set) -> str | None:
+    """Why a valve_state shows something invalid applied (None: fine). The fuzzer's own states are skipped."""
+    if s.supply_vacuum_pressure == fuzz.STATE_SENTINEL:
+        return None
+    for p in s.chamber_setpoint:
+        if not (math.isfinite(p) and 0.0 <= p <= pressure_max):
+            return f"setpoint {p} applied"
+    if s.last_sequence not in allowed_sequences and s.last_sequence < FUZZ_SEQUENCE_BASE - 1:
+        return None if s.last_sequence == 0 else f"last_sequence {s.last_sequence} was never a valid command"
+    if s.last_sequence >= FUZZ_SEQUENCE_BASE:
+        return f"fuzzed command {s.last_sequence} applied"
+    return None
+
+
+# ----------------------------------------------------------------- the stack under test
+class Stack:
+    """Driver, model and planner of one scene, and a client that watches every output."""
+
+    def __init__(self, start, scene: str = "omni", driver=(), model=(), planner=(), client: Client | None = None):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped, Vector3Stamped
+        from jam_interfaces.msg import ActuatorState, Plan, ValveCommand, ValveState
+        from jam_interfaces.srv import Solve
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+
+        from jam_model.scene import load_scene
+
+        self.start, self.scene_name = start, scene
+        self.scene = load_scene(SCENES / f"{scene}.yaml")
+        self.fibers, self.chambers = list(self.scene.fiber_names), list(self.scene.chamber_names)
+        self.pressure_max, self.vacuum_limit = self.scene.pressure_max, self.scene.fiber.E
+        args = scene_args(scene)
+        self.driver_args, self.planner_args, self.model_args = [*args, *driver], [*args, *planner], [*args, *model]
+        self.procs = {"driver": start("jam_controller", "valve_driver", *self.driver_args),
+                      "model": start("jam_model", "model", *self.model_args),
+                      "planner": start("jam_controller", "planner", *self.planner_args)}
+        self.own_client = client is None
+        self.client = c = client or Client("reliability_probe")
+        from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.plans = Feed(c, Plan, "plan", latched)
+        self.commands = Feed(c, ValveCommand, "valve_command", 1000)
+        self.states = Feed(c, ValveState, "valve_state", 1000)
+        self.status = Feed(c, String, "execution_status", latched)
+        self.actuator = Feed(c, ActuatorState, "actuator_state", 100)
+        self.diagnostics = Feed(c, DiagnosticArray, "/diagnostics", 100)
+        self.direction_pub = c.publisher(Vector3Stamped, "target_direction", 100)
+        self.pose_pub = c.publisher(PoseStamped, "target_pose", 100)
+        self.solve = c.node.create_client(Solve, "solve")
+        self.triggers = {n: c.node.create_client(Trigger, n) for n in ("stop", "release", "vent")}
+        c.wait_for_subscribers(self.direction_pub, timeout=30)
+        c.wait_for_subscribers(self.pose_pub, timeout=30)
+        wait_for(self.solve.service_is_ready, 30, "the solve service")
+        for name, t in self.triggers.items():
+            wait_for(t.service_is_ready, 30, f"the {name} service")
+        self.states.wait_count(1, 30, "valve_state from the driver")
+        self.actuator.wait_count(1, 30, "actuator_state from the model")
+
+    def close(self) -> None:
+        if self.own_client:
+            self.client.close()
+
+    # ---- checks
+    def alive(self) -> dict:
+        return {name: p.proc.poll() is None for name, p in self.procs.items()}
+
+    def planner_sequences(self) -> set:
+        return {c.sequence for c in self.commands.items if c.sequence < FUZZ_SEQUENCE_BASE}
+
+    def unsafe_commands(self, start: int = 0) -> list:
+        out = []
+        for cmd in self.commands.items[start:]:
+            if cmd.sequence >= FUZZ_SEQUENCE_BASE:
+                continue    # the fuzzer's own (driver fuzz)
+            why = command_problem(cmd, self.fibers, self.chambers, self.pressure_max, self.vacuum_limit)
+            if why:
+                out.append(f"command {cmd.sequence}: {why}")
+        return out
+
+    def invalid_applied(self, start: int = 0) -> list:
+        allowed = self.planner_sequences()
+        out = []
+        for s in self.states.items[start:]:
+            why = state_problem(s, self.pressure_max, allowed)
+            if why:
+                out.append(why)
+        return out
+
+    def direction(self, theta_deg: float = 50.0, phi_deg: float = 90.0):
+        from geometry_msgs.msg import Vector3Stamped
+
+        m = Vector3Stamped()
+        t, p = math.radians(theta_deg), math.radians(phi_deg)
+        m.vector.x, m.vector.y, m.vector.z = math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)
+        return m
+
+    def reach(self, theta_deg: float = 50.0, phi_deg: float = 90.0, timeout: float = 20.0) -> dict:
+        """A valid direction target: its plan OK, the board applies it, reached reported. Returns times (s)."""
+        from jam_interfaces.msg import Plan
+
+        first_plan, first_status, first_state = len(self.plans), len(self.status), len(self.states)
+        t0 = time.monotonic()
+        self.direction_pub.publish(self.direction(theta_deg, phi_deg))
+        i, plan = self.plans.wait_match(lambda p: True, first_plan, 10, "the plan of a valid target")
+        if plan.status != Plan.OK:
+            raise AssertionError(f"a valid target got status {plan.status}: {plan.message}")
+        j, done = self.status.wait_match(lambda m: m.data.startswith(("reached", "failed")), first_status, timeout,
+                                         "reached or failed for a valid target")
+        if not done.data.startswith("reached"):
+            raise AssertionError(f"a valid target was not reached: {done.data}")
+        t_reached = self.status.times[j]
+        _, st = self.states.wait_match(lambda s: s.last_sequence >= plan.command.sequence and not s.vented and s.supply_vacuum_pressure != fuzz.STATE_SENTINEL,
+                                       first_state, 5, "the board to apply the plan")
+        planned = dict(zip(plan.command.chamber_names, plan.command.chamber_pressure))
+        applied = dict(zip(st.chamber_names, st.chamber_setpoint))
+        if st.last_sequence == plan.command.sequence:
+            for n, p in planned.items():
+                if abs(applied[n] - p) > 1e-6:
+                    raise AssertionError(f"setpoint of {n} is {applied[n]}, planned {p}")
+        return {"plan": plan, "reached_s": t_reached - t0, "report": done.data}
+
+    def diagnostic_value(self, key: str, start: int = 0):
+        for d in reversed(self.diagnostics.items[start:]):
+            for s in d.status:
+                for kv in s.values:
+                    if kv.key == key:
+                        return kv.value
+        return None
+
+
+# ----------------------------------------------------------------- fuzz
+def _result(sent=0) -> dict:
+    return {"sent": sent, "answered": 0, "outcomes": Counter(), "categories": Counter()}
+
+
+def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
+    """``count`` malformed inputs per interface, one burst per interface; after each burst the checks.
+    Returns {"interfaces": {name: {...}}, "violations": [...]}."""
+    rng = random.Random(seed)
+    results, violations = {}, []
+
+    def after(name: str, c0: int, s0: int, serve) -> None:
+        alive = stack.alive()
+        if not all(alive.values()):
+            violations.append(f"{name}: a node died: {alive}")
+            return
+        unsafe = stack.unsafe_commands(c0)
+        invalid = stack.invalid_applied(s0)
+        if unsafe:
+            violations.append(f"{name}: unsafe commands published: {unsafe[:3]}")
+        if invalid:
+            violations.append(f"{name}: invalid state applied: {invalid[:3]}")
+        try:
+            results[name]["served"] = serve()
+        except AssertionError as exc:
+            violations.append(f"{name}: the valid request after the burst failed: {exc}")
+            results[name]["served"] = False
+        results[name]["unsafe_commands"] = len(unsafe)
+        results[name]["invalid_applied"] = len(invalid)
+        results[name]["alive"] = all(alive.values())
+        log(f"[fuzz] {name}: {results[name]['sent']} sent, {results[name]['answered']} answered, "
+            f"outcomes {dict(results[name]['outcomes'])}")
+
+    def serve_target():
+        return stack.reach(rng.uniform(20, 60), rng.choice([0, 45, 90, 135, 180, 225, 270, 315]))["reached_s"] < 20
+
+    stack.reach()
+    # --- target topics (the planner answers each with a plan: paced by the answers)
+    for name, make, pub in (("target_direction", fuzz.direction, stack.direction_pub),
+                            ("target_pose", fuzz.pose, stack.pose_pub)):
+        c0, s0, r = len(stack.commands), len(stack.states), _result()
+        results[name] = r
+        for k in range(count):
+            msg, cat = make(rng, k)
+            n = len(stack.plans)
+            pub.publish(msg)
+            r["sent"] += 1
+            r["categories"][cat] += 1
+            stack.plans.wait_match(lambda p: True, n, 10, f"the plan of fuzzed {name} {k} ({cat})")
+            r["answered"] += 1
+            r["outcomes"][{0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}[stack.plans.items[n].status]] += 1
+        after(name, c0, s0, serve_target)
+    # --- solve
+    c0, s0, r = len(stack.commands), len(stack.states), _result()
+    results["solve"] = r
+    for k in range(count):
+        req, cat = fuzz.solve(rng, k)
+        r["sent"] += 1
+        r["categories"][cat] += 1
+        plan = call(stack.solve, req, 10, f"the answer to fuzzed solve {k} ({cat})").plan
+        r["answered"] += 1
+        r["outcomes"][{0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}[plan.status]] += 1
+    if len(stack.commands) > c0 and any(c.sequence not in stack.planner_sequences() for c in stack.commands.items[c0:]):
+        violations.append("solve: a valve_command was sent by solve")
+
+    def serve_solve():
+        from jam_interfaces.srv import Solve
+
+        req = Solve.Request(target_type=Solve.Request.TARGET_DIRECTION)
+        req.direction.x, req.direction.z = 0.3, 1.0
+        return call(stack.solve, req).plan.status == 0 and serve_target()
+    after("solve", c0, s0, serve_solve)
+    # --- reach_target goals
+    from rclpy.action import ActionClient
+
+    from jam_interfaces.action import ReachTarget
+
+    action = ActionClient(stack.client.node, ReachTarget, "reach_target")
+    wait_for(lambda: action.server_is_ready(), 30, "the reach_target action server")
+    c0, s0, r = len(stack.commands), len(stack.states), _result()
+    results["reach_target"] = r
+    result_futures = []
+    for k in range(count):
+        g, cat = fuzz.goal(rng, k)
+        r["sent"] += 1
+        r["categories"][cat] += 1
+        handle = _send_goal(action, g, k, cat)
+        if handle.accepted:
+            result_futures.append(handle.get_result_async())
+    names = {getattr(ReachTarget.Result, n): n for n in ("REACHED", "HELD_APPROXIMATE", "UNREACHABLE", "INVALID",
+                                                           "FAILED", "CANCELED", "PREEMPTED")}
+    deadline = time.monotonic() + 30
+    for f in result_futures:
+        while not f.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if f.done():
+            r["answered"] += 1
+            r["outcomes"][names.get(f.result().result.outcome, "?")] += 1
+    if r["answered"] != len(result_futures):
+        violations.append(f"reach_target: {len(result_futures) - r['answered']} goals never ended")
+
+    def serve_goal():
+        g = ReachTarget.Goal(target_type=ReachTarget.Goal.TARGET_DIRECTION)
+        g.direction.y, g.direction.z = 0.5, 0.8
+        h = _send_goal(action, g, -1, "valid")
+        f = h.get_result_async()
+        wait_for(f.done, 20, "the result of a valid goal")
+        return f.result().result.outcome == ReachTarget.Result.REACHED
+    after("reach_target", c0, s0, serve_goal)
+    # --- stop / release (Trigger: no fields to malform; calls at every phase, back to back)
+    for name in ("stop", "release"):
+        c0, s0, r = len(stack.commands), len(stack.states), _result()
+        results[name] = r
+        from std_srvs.srv import Trigger
+
+        for k in range(count):
+            if k % 100 == 50:
+                stack.direction_pub.publish(stack.direction(rng.uniform(20, 60), 45))   # something to stop
+            resp = call(stack.triggers[name], Trigger.Request(), 10, f"{name} call {k}")
+            r["sent"] += 1
+            r["categories"]["call (no fields)"] += 1
+            r["answered"] += 1
+            r["outcomes"]["success" if resp.success else "refused"] += 1
+        after(name, c0, s0, serve_target)
+    # --- valve_command into the driver (the planner holds a plan meanwhile: its heartbeat feeds the watchdog)
+    held = stack.reach()["plan"]
+    c0, s0, r = len(stack.commands), len(stack.states), _result()
+    results["valve_command"] = r
+    from jam_interfaces.msg import ValveCommand
+
+    cmd_pub = stack.client.publisher(ValveCommand, "valve_command", 1000)
+    stack.client.wait_for_subscribers(cmd_pub)
+    d0 = len(stack.diagnostics)
+    stack.diagnostics.wait_count(d0 + 1, 5, "driver diagnostics")
+    rejected0 = int(stack.diagnostic_value("rejected_commands", d0) or 0)
+    for k in range(count):
+        msg, cat = fuzz.command(rng, k, stack.fibers, stack.chambers, stack.pressure_max, stack.vacuum_limit,
+                                FUZZ_SEQUENCE_BASE + k)
+        cmd_pub.publish(msg)
+        r["sent"] += 1
+        r["categories"][cat] += 1
+        time.sleep(0.002)
+    d1 = len(stack.diagnostics)
+    try:
+        wait_for(lambda: int(stack.diagnostic_value("rejected_commands", d1) or 0) - rejected0 >= count, 20,
+                 "the driver to reject every fuzzed command", poll=0.1)
+    except AssertionError as exc:
+        violations.append(f"valve_command: {exc} (rejected "
+                          f"{int(stack.diagnostic_value('rejected_commands', d1) or 0) - rejected0}/{count})")
+    r["answered"] = int(stack.diagnostic_value("rejected_commands") or 0) - rejected0
+    r["outcomes"]["rejected (driver diagnostics)"] = r["answered"]
+    time.sleep(0.2)
+    tail = stack.states.items[-5:]
+    if any(s.vented or s.last_sequence != held.command.sequence for s in tail):
+        violations.append(f"valve_command: the held plan {held.command.sequence} did not stay applied: "
+                          f"{[(s.last_sequence, s.vented) for s in tail]}")
+    after("valve_command", c0, s0, serve_target)
+    # --- vent service
+    c0, s0, r = len(stack.commands), len(stack.states), _result()
+    results["vent"] = r
+    for k in range(count):
+        if k % 100 == 50:
+            stack.direction_pub.publish(stack.direction(rng.uniform(20, 60), 180))
+        resp = call(stack.triggers["vent"], Trigger.Request(), 10, f"vent call {k}")
+        r["sent"] += 1
+        r["categories"]["call (no fields)"] += 1
+        r["answered"] += 1
+        r["outcomes"]["success" if resp.success else "refused"] += 1
+    after("vent", c0, s0, serve_target)
+    # --- valve_state into the planner and the model (beside the real driver)
+    from jam_interfaces.msg import ValveState
+
+    stack.reach()
+    c0, s0, r = len(stack.commands), len(stack.states), _result()
+    results["valve_state"] = r
+    state_pub = stack.client.publisher(ValveState, "valve_state", 1000)
+    stack.client.wait_for_subscribers(state_pub, count=2)
+    for k in range(count):
+        msg, cat = fuzz.state(rng, k, stack.fibers, stack.chambers)
+        state_pub.publish(msg)
+        r["sent"] += 1
+        r["categories"][cat] += 1
+        time.sleep(0.002)
+    r["answered"] = None     # no answer to a state; what counts is that nothing changed
+    r["outcomes"]["(no answer: checked by the stack's state after the burst)"] = count
+    time.sleep(0.3)
+
+    def serve_state():
+        a0 = len(stack.actuator)
+        stack.actuator.wait_count(a0 + 5, 5, "actuator_state from the model after the burst")
+        last = stack.actuator.items[-1]
+        if abs(stamp(last) - time.time()) > 2.0:
+            raise AssertionError(f"the model's latest actuator_state is stamped {stamp(last)}")
+        return serve_target()
+    after("valve_state", c0, s0, serve_state)
+    # --- parameter services of each node
+    for node, writable in PARAMETERS.items():
+        name = f"{node}/set_parameters"
+        c0, s0 = len(stack.commands), len(stack.states)
+        r = results[f"{node} parameters"] = _result()
+        before = _get_params(stack.client, node, sorted(writable))
+        _fuzz_parameters(stack.client, node, writable, count, rng, r)
+        after_values = _get_params(stack.client, node, sorted(writable))
+        changed = [n for n in writable if _same(before[n], after_values[n]) is False]
+        if changed:
+            violations.append(f"{name}: fuzzed requests changed {changed}: {before} -> {after_values}")
+
+        def serve_param(node=node, writable=writable):
+            n, (kind, valid, low, high) = next((n, w) for n, w in sorted(writable.items()) if w[0] == "d")
+            ok = _set_param(stack.client, node, n, valid)
+            return ok and serve_target()
+        after(f"{node} parameters", c0, s0, serve_param)
+    action.destroy()
+    return {"count_per_interface": count, "seed": seed, "interfaces": _plain(results), "violations": violations}
+
+
+def _send_goal(action, goal, k, cat):
+    done = threading.Event()
+    f = action.send_goal_async(goal)
+    f.add_done_callback(lambda _: done.set())
+    if not done.wait(10):
+        raise AssertionError(f"timed out waiting for the goal response to fuzzed goal {k} ({cat})")
+    return f.result()
+
+
+# name -> (type, a valid value (the default), low, high) of each node's live (writable) parameters
+PARAMETERS = {
+    "planner": {"dry_run": ("b", False, None, None), "position_tolerance": ("d", 1e-3, 1e-9, 1.0),
+                "orientation_tolerance": ("d", 0.02, 1e-9, math.pi), "value_tolerance": ("d", 1e-3, 1e-12, 1.0),
+                "max_solve_time": ("d", 0.05, 1e-4, 10.0), "closed_loop": ("b", True, None, None),
+                "execution_timeout": ("d", 5.0, 0.1, 600.0), "settle_time": ("d", 0.3, 0.0, 60.0),
+                "heartbeat_period": ("d", 0.0, 0.0, 60.0)},
+    "valve_driver": {"command_timeout": ("d", 1.0, 0.01, 3600.0), "settle_timeout": ("d", 2.0, 0.01, 3600.0),
+                     "settle_tolerance": ("d", 500.0, 1.0, 1e5), "sim.fault.leak_channel": ("s", "", None, None),
+                     "sim.fault.stuck_channel": ("s", "", None, None)},
+    "model": {"display_rate": ("d", 20.0, 0.0, 1000.0), "restart_threshold": ("d", 1.0, 0.0, 1e9)},
+}
+
+
+def _param_client(client, node, srv_type, service):
+    key = (node, service)
+    cache = client.__dict__.setdefault("_param_clients", {})
+    if key not in cache:
+        cache[key] = client.node.create_client(srv_type, f"{node}/{service}")
+        wait_for(cache[key].service_is_ready, 30, f"{node}/{service}")
+    return cache[key]
+
+
+def _value(pv):
+    from rcl_interfaces.msg import ParameterType as T
+
+    return {T.PARAMETER_BOOL: pv.bool_value, T.PARAMETER_DOUBLE: pv.double_value, T.PARAMETER_STRING: pv.string_value,
+            T.PARAMETER_INTEGER: pv.integer_value}.get(pv.type, ("type", pv.type))
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
+
+def _get_params(client, node, names) -> dict:
+    from rcl_interfaces.srv import GetParameters
+
+    svc = _param_client(client, node, GetParameters, "get_parameters")
+    res = call(svc, GetParameters.Request(names=list(names)), 10, f"{node}/get_parameters")
+    return {n: _value(v) for n, v in zip(names, res.values)}
+
+
+def _set_param(client, node, name, value) -> bool:
+    from rcl_interfaces.msg import Parameter, ParameterType as T, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    svc = _param_client(client, node, SetParameters, "set_parameters")
+    pv = ParameterValue(type=T.PARAMETER_DOUBLE, double_value=float(value)) if not isinstance(value, bool) else \
+        ParameterValue(type=T.PARAMETER_BOOL, bool_value=value)
+    res = call(svc, SetParameters.Request(parameters=[Parameter(name=name, value=pv)]), 10, f"{node} set {name}")
+    return res.results[0].successful
+
+
+def _fuzz_parameters(client, node, writable, count, rng, r) -> None:
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, GetParameterTypes, ListParameters,
+                                    SetParameters, SetParametersAtomically)
+
+    set_svc = _param_client(client, node, SetParameters, "set_parameters")
+    atomic = _param_client(client, node, SetParametersAtomically, "set_parameters_atomically")
+    readers = [(GetParameters, "get_parameters", lambda names: GetParameters.Request(names=names)),
+               (DescribeParameters, "describe_parameters", lambda names: DescribeParameters.Request(names=names)),
+               (GetParameterTypes, "get_parameter_types", lambda names: GetParameterTypes.Request(names=names)),
+               (ListParameters, "list_parameters",
+                lambda names: ListParameters.Request(prefixes=names, depth=rng.choice([0, 1, 2**63 - 1])))]
+    for k in range(count):
+        r["sent"] += 1
+        if k % 4 == 3:     # a reader with names no node has
+            srv_type, service, make = readers[(k // 4) % len(readers)]
+            svc = _param_client(client, node, srv_type, service)
+            call(svc, make(fuzz.get_parameters_request(rng, k)), 10, f"{node}/{service} {k}")
+            r["categories"][f"{service}: unknown/oversized names"] += 1
+            r["answered"] += 1
+            r["outcomes"]["served"] += 1
+            continue
+        req, cat = fuzz.parameter_request(rng, k, writable)
+        r["categories"][cat] += 1
+        if k % 4 == 2:
+            res = call(atomic, SetParametersAtomically.Request(parameters=req.parameters), 10, f"{node} atomic {k}")
+            results = [res.result]
+        else:
+            results = call(set_svc, req, 10, f"{node}/set_parameters {k} ({cat})").results
+        r["answered"] += 1
+        r["outcomes"]["refused" if not any(x.successful for x in results) else "ACCEPTED"] += 1
+
+
+def _plain(results: dict) -> dict:
+    return {k: {kk: (dict(vv) if isinstance(vv, Counter) else vv) for kk, vv in v.items()} for k, v in results.items()}
