@@ -563,3 +563,206 @@ def _fuzz_parameters(client, node, writable, count, rng, r) -> None:
 
 def _plain(results: dict) -> dict:
     return {k: {kk: (dict(vv) if isinstance(vv, Counter) else vv) for kk, vv in v.items()} for k, v in results.items()}
+
+
+# ----------------------------------------------------------------- restarts
+def _lifetimes_ordered(states, cuts) -> list:
+    """For each driver lifetime (states split at ``cuts``): problems with its last_sequence history
+    (a sequence that goes back, i.e. applied out of order, or comes back after another, i.e. twice)."""
+    problems, bounds = [], [0, *cuts, len(states)]
+    for life, (a, b) in enumerate(zip(bounds, bounds[1:])):
+        seen, last = [], 0
+        for s in states[a:b]:
+            if s.supply_vacuum_pressure == fuzz.STATE_SENTINEL:
+                continue
+            q = s.last_sequence
+            if q != last:
+                if q < last:
+                    problems.append(f"lifetime {life}: last_sequence {last} -> {q}")
+                if q in seen:
+                    problems.append(f"lifetime {life}: sequence {q} applied twice")
+                seen.append(q)
+                last = q
+    return problems
+
+
+def restarts(stack: Stack, log=print) -> dict:
+    """SIGKILL the driver mid-hold, then the model, then the planner; each comes back. Times in s."""
+    res, cuts = {}, []
+    # --- the driver
+    held = stack.reach(45, 135)["plan"]
+    s0 = len(stack.status)
+    cuts.append(len(stack.states))
+    t_kill = time.monotonic()
+    stack.procs["driver"].proc.kill()
+    stack.procs["driver"].proc.wait(5)
+    j, blind = stack.status.wait_match(lambda m: m.data.startswith("holding blind"), s0, 20,
+                                       "'holding blind' after the driver was killed")
+    res["driver_kill_reported_after_s"] = stack.status.times[j] - t_kill
+    res["driver_kill_report"] = blind.data
+    c0 = len(stack.commands)
+    time.sleep(1.0)
+    res["heartbeats_per_s_while_blind"] = len(stack.commands) - c0
+    held_sequences = {c.sequence for c in stack.commands.items[c0:]}
+    cuts.append(len(stack.states))
+    t_start = time.monotonic()
+    stack.procs["driver"] = stack.start("jam_controller", "valve_driver", *stack.driver_args)
+    st = len(stack.states)
+    try:
+        k, back = stack.states.wait_match(lambda s: s.last_sequence in held_sequences and not s.vented, st, 30,
+                                          "the restarted driver to apply the held plan")
+    except AssertionError as exc:
+        seen = sorted({(s.last_sequence, s.vented) for s in stack.states.items[st:]})
+        raise AssertionError(f"{exc}; held sequences {held_sequences}, states since (last_sequence, vented) {seen}, "
+                             f"commands since {sorted({c.sequence for c in stack.commands.items[c0:]})}, reports "
+                             f"{[m.data for m in stack.status.items[s0:]]}") from None
+    res["driver_restart_to_plan_applied_s"] = stack.states.times[k] - t_start
+    # When the first state of the new driver already acknowledges the held sequence (the heartbeat came first),
+    # the planner stays HOLDING and reports nothing: the latched status still says 'holding blind' (a defect,
+    # tests/unit/test_reliability_defects.py). Either way the plan must be applied and held, never failed.
+    try:
+        j2, again = stack.status.wait_match(lambda m: m.data.startswith(("reached", "holding:", "failed")), j + 1, 8,
+                                            "reached (or failed) after the driver came back")
+        res["driver_restart_to_reached_s"] = stack.status.times[j2] - t_start
+        res["driver_restart_report"] = again.data
+        res["driver_restart_reached"] = again.data.startswith(("reached", "holding:"))
+    except AssertionError:
+        later = stack.states.items[k:]
+        res["driver_restart_to_reached_s"] = None
+        res["driver_restart_report"] = f"nothing reported after {stack.status.items[-1].data!r}"
+        res["driver_restart_reached"] = bool(later) and all(not s.vented and s.last_sequence >= back.last_sequence
+                                                            for s in later)
+        res["driver_back_not_reported"] = True
+    res["reports_after_driver_kill"] = [m.data for m in stack.status.items[s0:]]
+    res["held_plan_resent_with_its_sequence"] = back.last_sequence in held_sequences
+    planned = dict(zip(held.command.chamber_names, held.command.chamber_pressure))
+    res["restarted_setpoints_match_plan_pa"] = max(abs(p - planned[n]) for n, p in
+                                                   zip(back.chamber_names, back.chamber_setpoint))
+    log(f"[restart] driver: blind after {res['driver_kill_reported_after_s']:.2f} s; re-applied "
+        f"{res['driver_restart_to_plan_applied_s']:.2f} s after the restart; {res['driver_restart_report'][:60]!r} "
+        f"at {res['driver_restart_to_reached_s']}")
+    # --- the model (the planner's closed loop runs its own model: it keeps working)
+    a0, s1 = len(stack.actuator), len(stack.status)
+    stack.procs["model"].proc.kill()
+    stack.procs["model"].proc.wait(5)
+    time.sleep(0.5)
+    a1 = len(stack.actuator)
+    r = stack.reach(35, 270)
+    res["model_dead_target_reached_s"] = r["reached_s"]
+    res["model_dead_actuator_states"] = len(stack.actuator) - a1
+    res["model_dead_failed_reports"] = [m.data for m in stack.status.items[s1:] if m.data.startswith("failed")]
+    t_start = time.monotonic()
+    stack.procs["model"] = stack.start("jam_model", "model", *stack.model_args)
+    stack.actuator.wait_count(len(stack.actuator) + 1, 30, "actuator_state from the restarted model")
+    res["model_restart_to_first_output_s"] = time.monotonic() - t_start
+    log(f"[restart] model: dead, a target reached in {r['reached_s']:.2f} s by the planner's own model; back "
+        f"{res['model_restart_to_first_output_s']:.2f} s after restart")
+    # --- the planner (the driver's watchdog vents)
+    held = stack.reach(50, 0)["plan"]
+    time.sleep(0.5)
+    st = len(stack.states)
+    stack.procs["planner"].proc.kill()
+    stack.procs["planner"].proc.wait(5)
+    k, vented = stack.states.wait_match(lambda s: s.vented, st, 5, "the driver to vent after the planner died")
+    # Arrival times at this client (a heartbeat is the command resent as it was, with its first stamp).
+    res["planner_kill_silence_to_vent_s"] = stack.states.times[k] - stack.commands.times[-1]
+    res["planner_kill_vent_fault"] = [f for f in vented.faults if "vent" in f or "command" in f]
+    res["command_timeout_s"] = vented.command_timeout
+    t_start = time.monotonic()
+    stack.procs["planner"] = stack.start("jam_controller", "planner", *stack.planner_args)
+    # The dead planner's endpoints stay matched until their lease runs out: wait for the new one's answer
+    # start-up line, then for its plan of a target (published again until one comes, bounded).
+    stack.procs["planner"].wait_for_log("targets on", 30)
+    p0, c_new = len(stack.plans), len(stack.commands)
+    for attempt in range(10):
+        stack.direction_pub.publish(stack.direction(40, 90))
+        try:
+            stack.plans.wait_match(lambda p: True, p0, 1.0, "a plan from the restarted planner")
+            break
+        except AssertionError:
+            continue
+    r = stack.reach(40, 90)
+    res["planner_restart_to_reached_s"] = time.monotonic() - t_start
+    res["planner_restart_first_sequence"] = r["plan"].command.sequence
+    # the next planner's sequences start again at 1 (a sequence is per sender): a new lifetime from the first
+    # state that arrived after its first command
+    old = stack.states.items[st - 1].last_sequence      # the killed planner's last applied command
+    cuts.append(next(i for i in range(st, len(stack.states)) if stack.states.items[i].last_sequence != old))
+    log(f"[restart] planner: vent {res['planner_kill_silence_to_vent_s']:.3f} s after its last command; a new "
+        f"planner reached a target {res['planner_restart_to_reached_s']:.2f} s after its start")
+    res["sequence_problems"] = _lifetimes_ordered(stack.states.items, cuts)
+    res["unsafe_commands"] = len(stack.unsafe_commands())
+    res["invalid_applied"] = len(stack.invalid_applied())
+    res["alive"] = stack.alive()
+    return res
+
+
+# ----------------------------------------------------------------- flood
+def _rss_kb(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def _theta_deg(pose) -> float:
+    q = pose.orientation
+    zz = 1.0 - 2.0 * (q.x * q.x + q.y * q.y)
+    return math.degrees(math.acos(max(-1.0, min(1.0, zz))))
+
+
+def flood(stack: Stack, rate: float = 1000.0, duration: float = 10.0, log=print) -> dict:
+    """Direction targets at ``rate`` for ``duration`` s (tilts 20..50 deg at 135 deg), then one at 60 deg.
+    The index of the target a plan answers is (command sequences since the flood) + (targets dropped since)
+    - 1: both ride in every Plan, so plans lost on the way to this client do not matter; DDS losses before the
+    planner (keep-last queues) make it an upper bound of the staleness."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from jam_interfaces.msg import Plan
+
+    stack.reach(30, 135)
+    pid = stack.procs["planner"].proc.pid
+    plans = Feed(stack.client, Plan, "plan", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    time.sleep(0.5)
+    base = stack.plans.items[-1]
+    seq0, dropped0 = base.command.sequence, base.targets_dropped
+    rss = [(0.0, _rss_kb(pid))]
+    sent_t, n = [], int(rate * duration)
+    t0 = time.monotonic()
+    period = 1.0 / rate
+    for k in range(n):
+        target = t0 + k * period
+        while (now := time.monotonic()) < target:
+            time.sleep(min(target - now, 0.0005))
+        stack.direction_pub.publish(stack.direction(20.0 + 30.0 * k / n, 135.0))
+        sent_t.append(time.monotonic())
+        if k % 250 == 0:
+            rss.append((sent_t[-1] - t0, _rss_kb(pid)))
+    t_end = time.monotonic()
+    p_last = len(plans)
+    stack.direction_pub.publish(stack.direction(60.0, 135.0))
+    t_last = time.monotonic()
+    i, last = plans.wait_match(lambda p: abs(_theta_deg(p.predicted_tip) - 60.0) < 1.0, p_last, 10,
+                               "the plan of the last target")
+    time.sleep(0.5)
+    rss.append((time.monotonic() - t0, _rss_kb(pid)))
+    lat = []
+    for p, t in zip(plans.items[:p_last], plans.times[:p_last]):
+        idx = (p.command.sequence - seq0) + (p.targets_dropped - dropped0) - 1
+        if 0 <= idx < n:
+            lat.append(t - sent_t[idx])
+    lat.sort()
+    planned = last.command.sequence - seq0 - 1
+    dropped = last.targets_dropped - dropped0
+    res = {"rate_hz": rate, "duration_s": duration, "sent": n, "sent_rate_hz": n / (t_end - t0),
+           "planned": planned, "dropped": dropped, "unaccounted": n - planned - dropped,
+           "plans_received": p_last, "last_target_latency_s": plans.times[i] - t_last,
+           "last_plan_is_last_target": abs(_theta_deg(last.predicted_tip) - 60.0) < 0.02 * 180 / math.pi,
+           "latency_p50_s": lat[len(lat) // 2] if lat else None,
+           "latency_p99_s": lat[int(0.99 * (len(lat) - 1))] if lat else None, "latency_max_s": lat[-1] if lat else None,
+           "rss_kb_before": rss[0][1], "rss_kb_max": max(r for _, r in rss), "rss_kb_after": rss[-1][1],
+           "rss_samples": rss, "alive": stack.alive(), "unsafe_commands": len(stack.unsafe_commands())}
+    log(f"[flood] {n} targets at {res['sent_rate_hz']:.0f}/s: {planned} planned, {dropped} dropped, "
+        f"{res['unaccounted']} unaccounted; staleness p50 {res['latency_p50_s']}, max {res['latency_max_s']}; last "
+        f"{res['last_target_latency_s'] * 1e3:.1f} ms; RSS {res['rss_kb_before']} -> max {res['rss_kb_max']} kB")
+    return res
