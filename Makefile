@@ -11,7 +11,7 @@ SCENE ?= omni
 PYTEST_ARGS ?=
 ENV := source ./env.sh &&
 
-.PHONY: setup build test demo bench bench-quick mutate clean
+.PHONY: setup build test demo bench bench-quick mutate soak reliability clean
 
 setup: $(BUILD_STAMP)
 
@@ -48,6 +48,16 @@ bench-quick: $(BUILD_STAMP)
 # Modules and their tests: TARGETS in tools/mutate.py. Not part of `make test`.
 mutate: $(BUILD_STAMP)
 	$(ENV) nice -n 10 python tools/mutate.py
+
+# Issue 17: the reliability tests with full counts (1000 inputs per interface, 10 s flood, 30 s loss), and
+# docs/reliability.md regenerated from the same scenarios. Not part of `make test` (which runs short counts).
+soak: $(BUILD_STAMP)
+	$(ENV) JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \
+	  tests/integration/test_reliability_fuzz.py tests/integration/test_reliability_restarts.py \
+	  tests/integration/test_reliability_two_hosts.py -rxs $(PYTEST_ARGS)
+
+reliability: $(BUILD_STAMP)
+	$(ENV) nice -n 10 python tools/reliability.py
 
 clean:
 	rm -rf build install log out

@@ -766,3 +766,148 @@ def flood(stack: Stack, rate: float = 1000.0, duration: float = 10.0, log=print)
         f"{res['unaccounted']} unaccounted; staleness p50 {res['latency_p50_s']}, max {res['latency_max_s']}; last "
         f"{res['last_target_latency_s'] * 1e3:.1f} ms; RSS {res['rss_kb_before']} -> max {res['rss_kb_max']} kB")
     return res
+
+
+# ----------------------------------------------------------------- two hosts
+def _events(path: Path) -> list:
+    import json
+
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            pass          # a line being written
+    return out
+
+
+def _wait_event(path: Path, predicate, timeout: float, what: str, since: float = 0.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for e in _events(path):
+            if e["t"] >= since and predicate(e):
+                return e
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}; last events: {_events(path)[-5:]}")
+
+
+def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hold_seconds: float = 5.0,
+                  outage_seconds: float = 2.0, log=print) -> dict:
+    """Driver in namespace A, model, planner and a probe in B, joined by a veth; a probe in A records what the
+    driver receives and reports. Hold, then 10 % UDP loss, then an outage, then a new target."""
+    from jam_controller.processes import resolve_executable
+
+    from . import netns
+
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env.update({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DOMAIN_ID": str(domain_id), "PYTHONUNBUFFERED": "1",
+                "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})   # no shared memory: the namespaces share /dev/shm
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.pop("ROS_STATIC_PEERS", None)
+    res = {"loss_seconds": loss_seconds, "hold_seconds": hold_seconds, "outage_seconds": outage_seconds,
+           "loss": "1 in 10 UDP packets dropped on input in both namespaces (nftables numgen random mod 10)",
+           "delay": "not measured: these kernels have no netem qdisc and no user-space delay proxy was built"}
+    procs = []
+    probe = str(Path(__file__).resolve().parent / "ns_probe.py")
+    rec_a, rec_b, trigger = log_dir / "probe_a.jsonl", log_dir / "probe_b.jsonl", log_dir / "second_target"
+    for f in (rec_a, rec_b, trigger):
+        f.unlink(missing_ok=True)
+    tag = str(os.getpid() % 100000)
+    with netns.two_hosts(tag) as h:
+        try:
+            def start(ns, name, argv):
+                p = NodeProcess.command(name, h.exec_argv(ns, argv), env, log_dir)
+                procs.append(p)
+                return p
+
+            args = scene_args("omni")
+            start(h.a, "A.valve_driver", [str(resolve_executable("jam_controller", "valve_driver")), *args])
+            start(h.a, "A.probe", ["python", probe, "--out", str(rec_a)])
+            start(h.b, "B.model", [str(resolve_executable("jam_model", "model")), *args])
+            start(h.b, "B.planner", [str(resolve_executable("jam_controller", "planner")), *args])
+            start(h.b, "B.probe", ["python", probe, "--out", str(rec_b), "--target", "45", "135", "--trigger",
+                                   str(trigger), "--second", "35", "270"])
+            t0 = time.monotonic()
+            reached = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
+                                  90, "the first target reached across the veth")
+            res["first_reached_s"] = reached["t"] - t0
+            res["first_report"] = reached["data"]
+            if not reached["data"].startswith("reached"):
+                raise AssertionError(f"first target: {reached['data']}")
+
+            def window(path, kind, a, b):
+                return [e for e in _events(path) if e["kind"] == kind and a <= e["t"] < b]
+
+            def phase(name, seconds):
+                a = time.monotonic()
+                time.sleep(seconds)
+                b = time.monotonic()
+                states_a = window(rec_a, "state", a, b)
+                cmds_a = [e["seq"] for e in window(rec_a, "command", a, b)]
+                states_b = window(rec_b, "state", a, b)
+                res[name] = {"seconds": seconds, "driver_states": len(states_a), "vented_states": sum(e["vented"] for e in states_a),
+                             "commands_at_driver_host": len(cmds_a),
+                             "commands_in_order": all(x <= y for x, y in zip(cmds_a, cmds_a[1:])),
+                             "states_at_planner_host": len(states_b),
+                             "state_delivery_ratio": len(states_b) / max(1, len(states_a)),
+                             "heartbeat_rate_hz": len(cmds_a) / seconds}
+                log(f"[two hosts] {name}: {res[name]}")
+                return a, b
+
+            phase("clean_hold", hold_seconds)
+            t_down = time.monotonic()
+            h.link(False)
+            time.sleep(outage_seconds)
+            h.link(True)
+            t_up = time.monotonic()
+            vent = _wait_event(rec_a, lambda e: e["kind"] == "state" and e["vented"], 5, "the driver's watchdog vent",
+                               since=t_down)
+            res["outage_vent_after_link_down_s"] = vent["t"] - t_down
+            last_cmd = max(e["t"] for e in _events(rec_a) if e["kind"] == "command" and e["t"] < t_down)
+            res["outage_vent_after_last_command_s"] = vent["t"] - last_cmd
+            res["outage_vent_faults"] = vent["faults"]
+            failed = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith("failed"), 30,
+                                 "the planner to report the vent after the outage", since=t_down)
+            res["outage_failed_report_after_link_up_s"] = failed["t"] - t_up
+            res["outage_report"] = failed["data"]
+            time.sleep(1.5)
+            after = [e for e in _events(rec_a) if e["t"] > failed["t"] + 0.5]
+            res["stayed_vented_until_new_target"] = all(e["vented"] for e in after if e["kind"] == "state")
+            res["commands_after_failed"] = len([e for e in after if e["kind"] == "command"])
+            t_new = time.monotonic()
+            trigger.write_text("go")
+            again = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
+                                30, "the new target after the outage", since=t_new)
+            res["recovery_new_target_reached_s"] = again["t"] - t_new
+            res["recovery_report"] = again["data"]
+            res["recovered"] = again["data"].startswith("reached")
+            time.sleep(1.0)
+            tail = [e for e in _events(rec_a) if e["kind"] == "state" and e["t"] > again["t"]]
+            res["held_after_recovery"] = bool(tail) and not any(e["vented"] for e in tail)
+            # last: 10 % loss on the held plan (ends the hold when a heartbeat repair takes longer than the watchdog)
+            h.loss(10)
+            a_loss, _ = phase("lossy_hold", loss_seconds)
+            h.loss(None)
+            vents = [e["t"] for e in _events(rec_a) if e["kind"] == "state" and e["vented"] and e["t"] >= a_loss]
+            res["lossy_hold"]["first_vent_after_s"] = (vents[0] - a_loss) if vents else None
+            cmd_t = [e["t"] for e in _events(rec_a) if e["kind"] == "command" and e["t"] >= a_loss]
+            res["lossy_hold"]["longest_command_gap_s"] = max((y - x for x, y in zip(cmd_t, cmd_t[1:])), default=None)
+            res["lossy_hold"]["planner_reports"] = [e["data"] for e in _events(rec_b)
+                                                    if e["kind"] == "status" and e["t"] >= a_loss]
+            cmds = [e["seq"] for e in _events(rec_a) if e["kind"] == "command"]
+            res["all_commands_in_order"] = all(x <= y for x, y in zip(cmds, cmds[1:]))
+            seqs = [e["seq"] for e in _events(rec_a) if e["kind"] == "state"]
+            res["driver_sequence_never_back"] = all(x <= y for x, y in zip(seqs, seqs[1:]))
+            res["alive"] = {p.name: p.proc.poll() is None for p in procs}
+        except Exception:
+            for p in procs:
+                log(f"----- {p.name}\n{p.log()[-3000:]}")
+            raise
+        finally:
+            for p in reversed(procs):
+                p.stop(5)
+    return res
