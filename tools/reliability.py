@@ -115,7 +115,10 @@ def render(d: dict) -> str:
               "set_parameters_atomically), and get/describe/list/get_types with names no node has. `stop`, "
               "`release` and `vent` take no fields: they are called back to back at every phase (a target every "
               "100 calls). Stamps are not used by the planner: a target with a far stamp and valid fields is "
-              "planned like any other (counted under OK).", ""]
+              "planned like any other (counted under OK). Huge (1e308) and subnormal (5e-324) direction vectors "
+              "are directions all the same once scaled: planned OK or APPROXIMATE, their commands within the safe "
+              "ranges; a frame id of a NUL character arrives as an empty frame id (ROS strings end at NUL) and is "
+              "taken as the base frame.", ""]
     else:
         L += [f"Not run or failed: {fz}", ""]
     rs = d.get("restarts", {})
@@ -220,7 +223,18 @@ def render(d: dict) -> str:
           "5. Sequences are per sender: a restarted planner starts again at 1. If its first command has the "
           "sequence and content the driver last applied (same target as before the crash, old planner with one "
           "command), the vented driver takes it for a heartbeat and stays vented; the planner then reports "
-          "`failed: the board is vented` (safe; a second target works). Not tested here yet.", ""]
+          "`failed: the board is vented` (safe; a second target works). Not tested here yet.",
+          "6. A burst of malformed `valve_command`s from another publisher (500/s for 2 s, some with 5000-entry "
+          "arrays and 100 kB names; the driver logs every rejection in full) vented the held plan in the 1000-input "
+          f"run (held plan vented by the burst: {d.get('fuzz', {}).get('interfaces', {}).get('valve_command', {}).get('held_plan_vented_by_the_burst')}): "
+          "the planner's heartbeats share the driver's keep-last-10 reader queue and fall out of it. Safe (a vent), "
+          "but any node on the domain can vent the board this way. Fix options: throttle the rejection log, a "
+          "deeper command queue, or validate before logging the message's size.",
+          "7. Flood staleness: at 3 s of 1 kHz targets the planned target is at most ~25 ms old; over 10 s the test "
+          "client (which publishes at 1 kHz and receives in the same Python process) saw plans up to seconds old "
+          "while the last target was still planned within ~0.1 s of being sent; DDS keep-last queues dropped "
+          "targets unaccounted by Plan.targets_dropped. The client's own lag is not separated from the planner's "
+          "here (a separate publisher process would), so the 10 s figure is an upper bound.", ""]
     return "\n".join(L) + "\n"
 
 

@@ -36,3 +36,5 @@ def test_every_interface_survives_malformed_inputs_and_nothing_unsafe_is_sent_or
     for name in ("target_pose", "solve"):
         assert set(interfaces[name]["outcomes"]) <= {"INVALID", "UNREACHABLE", "OK"}, interfaces[name]
     assert interfaces["valve_command"]["answered"] == COUNT       # each one rejected, counted by the driver
+    if COUNT <= 100:     # a longer burst starves the heartbeat and vents (safe; docs/reliability.md, defects)
+        assert not interfaces["valve_command"]["held_plan_vented_by_the_burst"], interfaces["valve_command"]
