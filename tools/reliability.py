@@ -35,9 +35,14 @@ def main() -> int:
     ap.add_argument("--loss-seconds", type=float, default=30.0)
     ap.add_argument("--out", default=str(REPO / "docs"))
     ap.add_argument("--parts", default="fuzz,restarts,flood,two_hosts")
+    ap.add_argument("--render-only", action="store_true", help="rewrite reliability.md from reliability.json")
     a = ap.parse_args()
     from reliability import netns, stack as S
 
+    if a.render_only:
+        path = Path(a.out) / "reliability.json"
+        (Path(a.out) / "reliability.md").write_text(render(json.loads(path.read_text())))
+        return 0
     parts = a.parts.split(",")
     data = {"date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "machine": platform.node(),
             "cpus": os.cpu_count(), "command": " ".join(["python", "tools/reliability.py", *sys.argv[1:]])}
@@ -225,11 +230,13 @@ def render(d: dict) -> str:
           "command), the vented driver takes it for a heartbeat and stays vented; the planner then reports "
           "`failed: the board is vented` (safe; a second target works). Not tested here yet.",
           "6. A burst of malformed `valve_command`s from another publisher (500/s for 2 s, some with 5000-entry "
-          "arrays and 100 kB names; the driver logs every rejection in full) vented the held plan in the 1000-input "
-          f"run (held plan vented by the burst: {d.get('fuzz', {}).get('interfaces', {}).get('valve_command', {}).get('held_plan_vented_by_the_burst')}): "
-          "the planner's heartbeats share the driver's keep-last-10 reader queue and fall out of it. Safe (a vent), "
-          "but any node on the domain can vent the board this way. Fix options: throttle the rejection log, a "
-          "deeper command queue, or validate before logging the message's size.",
+          "arrays and 100 kB names; the driver logs every rejection in full) can vent the held plan: the planner's "
+          "heartbeats share the driver's keep-last-10 reader queue and fall out of it. Seen in one 1000-input run of "
+          "two here; in this run the held plan was "
+          + ("vented" if d.get("fuzz", {}).get("interfaces", {}).get("valve_command", {}).get(
+              "held_plan_vented_by_the_burst") else "not vented") + ". Safe (a vent), but any node on the domain can "
+          "vent the board this way. Fix options: throttle the rejection log, a deeper command queue, or check a "
+          "message's size before logging it.",
           "7. Flood staleness: at 3 s of 1 kHz targets the planned target is at most ~25 ms old; over 10 s the test "
           "client (which publishes at 1 kHz and receives in the same Python process) saw plans up to seconds old "
           "while the last target was still planned within ~0.1 s of being sent; DDS keep-last queues dropped "
