@@ -1,6 +1,7 @@
-"""Defects found by the reliability work (issue 17) in modules this branch may not change (execution.py).
-Each test fails today and is marked xfail(strict=True) with the fix it asks for: it turns into an XPASS
-failure the day the fix lands, so that the mark is removed."""
+"""Defects found by the reliability work (issue 17) in the execution policy, each pinned by a test
+that failed before its fix: the end of a blind spell is reported (the latched execution_status said
+'holding blind' while the plan was held again), and a NaN chamber pressure no longer poisons the
+hold filter for good."""
 
 from __future__ import annotations
 
@@ -26,10 +27,6 @@ def _held_tracker():
     return tracker, predict, t
 
 
-@pytest.mark.xfail(strict=True, reason="execution.py: after 'holding blind', the first state of a driver that "
-                   "acknowledges the held sequence reports nothing, so the latched execution_status keeps saying "
-                   "'holding blind' while the plan is held again. Fix: in update(), when _blind_reported was set, "
-                   "return a report such as 'holding: valve_state back after X s; command N acknowledged'.")
 def test_the_end_of_blindness_is_reported_when_the_returning_driver_acknowledges_the_held_command():
     tracker, predict, t = _held_tracker()
     blind = tracker.tick(t + 6.0)
@@ -39,11 +36,6 @@ def test_the_end_of_blindness_is_reported_when_the_returning_driver_acknowledges
     assert back.report is not None and "holding" in back.report
 
 
-@pytest.mark.xfail(strict=True, reason="execution.py/_smooth: a NaN chamber pressure in one valve_state (the fiber "
-                   "arrays valid) enters the filter and stays NaN for good: every later judgement raises in the model "
-                   "(StateError, caught and ignored by the node), so the closed loop is dead while the plan looks "
-                   "held. Fix: skip non-finite measured pressures in _smooth (or reject the state whole, as "
-                   "jam_model.measurement does for fibers) before they reach a filter.")
 def test_one_nan_chamber_pressure_does_not_poison_the_hold_filter():
     tracker, predict, t = _held_tracker()
     tracker.update(now=t + 0.01, last_sequence=1, vented=False, faults=[], measured={"seg0": float("nan")},

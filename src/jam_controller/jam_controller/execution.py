@@ -240,9 +240,15 @@ class ExecutionTracker:
         state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none."""
         if self.phase not in ACTIVE:
             return TrackerUpdate(self.phase)
+        was_blind = self._blind_reported and self._last_state is not None
+        silent = now - self._last_state if self._last_state is not None else 0.0
         alpha = self._smooth(now, measured)
         self._last_state = now
         self._blind_reported = False
+        if was_blind and self.phase == Phase.HOLDING and last_sequence == self.sequence and not vented:
+            # The latched execution_status still says "holding blind": say the states are back.
+            return TrackerUpdate(self.phase, f"holding: valve_state back after {silent:.1f} s; command "
+                                             f"{self.sequence} acknowledged")
         if last_sequence != self.sequence:
             if self.phase == Phase.HOLDING:
                 # The board lost the held command (a restarted driver) or another client commanded it:
@@ -348,7 +354,7 @@ class ExecutionTracker:
         alpha = 1.0 - math.exp(-max(dt, 1e-4) / tau) if tau > 0 else 1.0
         settled = now - self._changed >= self.config.settle_time
         for name in self.planned_pressures:
-            if name in measured:
+            if name in measured and math.isfinite(float(measured[name])):   # a NaN would stay in the filter
                 value = float(measured[name])
                 if name not in self._filters:
                     self._filters[name] = _Filter(value, last_raw=value)
