@@ -53,10 +53,7 @@ def test_under_10_percent_loss_commands_arrive_in_order_and_nothing_dies(run):
     assert r["driver_sequence_never_back"] and all(r["alive"].values()), r
 
 
-@pytest.mark.xfail(strict=False, reason="DEFECT (probabilistic, so not strict: 2 of 3 runs of 8 s vented here): the heartbeat rides the reliable, keep-last-10 COMMAND QoS; a lost "
-                   "sample holds back the later ones until Fast DDS repairs it (its writer heartbeat, seconds), so "
-                   "the driver sees no command for > 1 s and vents. Fix proposed in docs/reliability.md (best-effort "
-                   "heartbeat reader, or a writer heartbeat period well under command_timeout / 3).")
-def test_the_held_plan_survives_10_percent_loss(run):
-    p = run["lossy_hold"]
-    assert p["vented_states"] == 0, p
+# Known defect, measured and not asserted (a test that cannot fail is no test): under 10 % loss the held
+# plan is vented by the driver's watchdog in some runs (2 of 3 runs of 8 s with the reliable command
+# reader; 1 of 2 with a best-effort reader, tried at the end of the session, so head-of-line blocking
+# is not the whole story). `make reliability` reports the vented states under loss in docs/reliability.md.
