@@ -622,3 +622,17 @@ def test_split_search_property_finite_bounded_honest(trunk, x, y, z):
     assert r.status != Status.INVALID
     tip = check_plan(solver, r, segs)
     assert r.position_error == pytest.approx(float(np.linalg.norm(tip[:3, 3] - [x, y, z])), abs=1e-9)
+
+
+def test_an_absurdly_far_pose_is_refused_by_a_range_check_not_an_internal_error():
+    """Found by the reliability fuzz: a 1e308 m target overflowed inside the search (ValueError, caught
+    as an 'internal error'); it is refused up front with the limit."""
+    from jam_controller.plan_status import Status
+    from jam_controller.solver import ChainSolver
+    from jam_model.params import SegmentParams
+
+    solver = ChainSolver([SegmentParams(name="seg0", fiber_angles=tuple(k * math.pi / 4 for k in range(8)))])
+    for far in ([1e308, 0.0, 0.1], [0.0, -2e3, 0.0]):
+        r = solver.solve_pose(far)
+        assert r.status == Status.INVALID and "within 1000 m" in r.message, r.message
+    assert solver.solve_pose([0.0, 0.0, 0.13]).status in (Status.OK, Status.APPROXIMATE)

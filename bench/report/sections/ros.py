@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..markdown import M, Report, fnum, fx, image, plt_agg, q
+from ..markdown import isnum, M, Report, fnum, fx, image, plt_agg, q
 
 NUMBER = 4
 NAME = "ros"
@@ -44,6 +44,17 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
             f"{fnum(ov.get('planner_minus_floor_median'))} ms. Plan statuses: {pl.get('statuses')}. "
             f"Sustained: {q(pl, 'sustained', 'sent')} targets sent, {q(pl, 'sustained', 'answered_total')} plans "
             f"received, {q(pl, 'sustained', 'lost')} lost.", "")
+    lm, fm = pl.get("latency_ms", {}), fl.get("latency_ms", {})
+    if isnum(lm.get("median")) and isnum(fm.get("median")):
+        rep.add(f"Planner median against 3 x half the bare round trip of this run: {fnum(lm['median'])} ms vs "
+                f"{fnum(1.5 * fm['median'])} ms (issue 12 asks for <= 1 ms and <= this).", "")
+    f = pl.get("flood")
+    if f:
+        rep.add(f"Flood (targets at {fnum(f.get('rate_asked_hz'))}/s for {fnum(f.get('duration_s'))} s, regardless of "
+                f"answers): {f.get('sent')} sent, {M('ros.flood.planned_rate_hz', f.get('planned_rate_hz'), '/s')} "
+                f"planned ({f.get('planned')}), {f.get('dropped')} dropped by the planner (the newest waiting target "
+                f"wins; counted in Plan.targets_dropped), {f.get('unaccounted')} lost before it (DDS queues); the last "
+                f"target answered {fnum(f.get('last_answer_after_last_target_ms'))} ms after it was sent.", "")
     image(rep, ctx.get("plot"), "ROS 2 round-trip latency distributions")
 
 

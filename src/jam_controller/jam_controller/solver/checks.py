@@ -92,10 +92,18 @@ def vector_or_reason(name, value, n):
     return v, None
 
 
+#: m: a target coordinate beyond this is refused (a soft actuator is centimetres to metres long).
+POSITION_LIMIT = 1e3
+
+
 def parse_pose(position, orientation, orientation_weight, base):
     p, why = vector_or_reason("position", position, 3)
     if why:
         return None, why
+    if float(np.max(np.abs(p))) > POSITION_LIMIT:
+        # Finite but absurd (1e308 m): squares of it overflow in the search; no actuator is that large.
+        return None, (f"position must be within {POSITION_LIMIT:g} m of the base frame's origin, got "
+                      f"{float(np.max(np.abs(p))):.3g} m")
     try:
         w = float(orientation_weight)
     except (TypeError, ValueError):
