@@ -204,7 +204,7 @@ def test_closed_loop_off_reports_the_open_loop_error_instead_of_reached(launch, 
     target = forward_kinematics(scene.segments, patterns, np.array([10e3, 9e3]), scene.ogden).tip[:3, 3]
     args = ["--ros-args", "--params-file", str(SCENES / "arm.yaml")]
     launch("jam_controller", "valve_driver", *args, "-p", "sim.fault.leak_channel:=seg0",
-           "-p", "sim.fault.leak_conductance:=1e-9")
+           "-p", "sim.fault.leak_conductance:=3e-9")
     launch("jam_model", "model", *args)
     launch("jam_controller", "planner", *args, "-p", "closed_loop:=false")
     from std_msgs.msg import String
@@ -241,12 +241,16 @@ def filtered_errors(scene, states, planned_tip, tau=0.2):
     return np.array(errors)
 
 
-def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, client):
+def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, client, request):
     """The board's fault switch opens a leak on seg0 after the plan is reached and widens it twice
     (each step lowers the regulated pressure by ~15 Pa, ~0.6 mm of tip): for 30 s the filtered pose
     stays within position_tolerance by re-trims, which are reported with the setpoint offset.
     A quieter sensor (5 Pa) than the shipped one, so that the test's own observer can resolve it."""
     import time
+
+    if request.config.getoption("--board") != "sim":
+        pytest.skip("switches the leak through the driver's sim.fault.* parameters; with --board serial or modbus "
+                    "the simulation (and its fault switches) lives in the board process")
 
     from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
