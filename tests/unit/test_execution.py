@@ -505,3 +505,18 @@ def test_the_error_is_the_worst_of_several_planned_tips():
     # chamber a: slope GAIN on both tips -> GAIN^2 (the worst tip, not the sum 2 GAIN^2); chamber b: (2 GAIN)^2
     expected = math.sqrt(GAIN ** 2 * one ** 2 + 4 * GAIN ** 2 * one ** 2)
     assert tracker.error_std(predict, filtered, alpha) == pytest.approx(expected, rel=1e-6)
+
+
+def test_health_for_diagnostics_ok_blind_limited_failed():
+    tracker = tracker_for(timeout=1.0)
+    board = ToyBoard(tracker)
+    board.run(1.0)
+    assert tracker.health(1.0)[0] == "OK" and "holding" in tracker.health(1.0)[1]
+    level, why = tracker.health(2.5)                     # 1.5 s without a state while held
+    assert level == "WARN" and why.startswith("blind")
+    limited = tracker_for(pressure=15e3, tolerance=1e-4, settle_time=0.1)
+    ToyBoard(limited, offset=2000.0).run(2.0)
+    assert limited.health(2.0) == ("WARN", "held within the achievable: a setpoint is at pressure_max")
+    failed = tracker_for()
+    ToyBoard(failed, vented=True).run(0.5)
+    assert failed.health(0.5)[0] == "ERROR"

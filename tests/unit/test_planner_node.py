@@ -135,3 +135,18 @@ def test_read_only_parameters_say_so_and_refuse_changes(planner):
         descriptor = planner.describe_parameter(name)
         assert descriptor.read_only and "read-only" in descriptor.description, name
     assert not set_param(planner, "trim_headroom", 100.0).successful
+
+
+def test_the_planner_publishes_its_execution_health_on_diagnostics(planner):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    sent = []
+    planner.diag_pub = type("P", (), {"publish": lambda self, m: sent.append(m)})()
+    planner.on_diagnostics()
+    status = sent[-1].status[0]
+    assert status.level == DiagnosticStatus.OK and status.name.endswith("execution")
+    assert {kv.key for kv in status.values} >= {"phase", "sequence", "targets_dropped", "heartbeat_period_s"}
+    planner.tracker.start(3, {"seg0": 5e3}, None, now=0.0)          # held, and no state for a long time
+    planner.tracker.phase = planner.tracker.phase.__class__.HOLDING
+    planner.on_diagnostics()
+    assert sent[-1].status[0].level == DiagnosticStatus.WARN and "blind" in sent[-1].status[0].message

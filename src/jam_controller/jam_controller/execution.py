@@ -212,6 +212,18 @@ class ExecutionTracker:
         return TrackerUpdate(Phase.IDLE, f"released: command {self.sequence} no longer held; the driver "
                                          f"vents when its command_timeout runs out", outcome=Outcome.RELEASED)
 
+    def health(self, now: float) -> tuple[str, str]:
+        """(level, why) for diagnostics: ERROR when the plan failed, WARN while holding blind (no
+        valve_state for execution_timeout) or limited by the pressure, else OK."""
+        silent = now - (self._last_state if self._last_state is not None else self.started)
+        if self.phase == Phase.FAILED:
+            return "ERROR", "the plan failed (see execution_status); nothing is held"
+        if self.phase in ACTIVE and silent > self.config.timeout:
+            return "WARN", f"blind: no valve_state for {silent:.1f} s while command {self.sequence} is held"
+        if self.phase == Phase.HOLDING and self.limited:
+            return "WARN", "held within the achievable: a setpoint is at pressure_max"
+        return "OK", f"{self.phase.value}" + (f", command {self.sequence}" if self.phase in ACTIVE else "")
+
     # ------------------------------------------------------------------ events
     def tick(self, now: float) -> TrackerUpdate:
         """The heartbeat clock (called by a timer, whether or not states arrive)."""

@@ -183,6 +183,10 @@ class PlannerNode(Node):
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "release", self.on_release)
         self.create_timer(_TICK_PERIOD, self.on_tick)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self.on_diagnostics)
         self.get_logger().info(
             f"scene '{scene.name}': targets on {', '.join(targets)}; plans in [0, "
             f"{scene.pressure_max - self.trim_headroom:.0f}] Pa (trims up to {scene.pressure_max:.0f} Pa); "
@@ -536,7 +540,13 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ holding, stop, release
     def on_tick(self) -> None:
-        self.carry_out(self.tracker.tick(time.monotonic()))
+        update = self.tracker.tick(time.monotonic())
+        if update.report and update.report.startswith("holding blind") and self.goal is not None:
+            feedback = self.ReachTarget.Feedback(phase="holding blind", trims=self.tracker.trims + self.tracker.hold_trims,
+                                                 predicted_error=math.nan, predicted_error_std=math.nan)
+            feedback.measured_tip.orientation.w = 1.0
+            self.goal.handle.publish_feedback(feedback)
+        self.carry_out(update)
 
     def send_vent(self) -> None:
         self.sequence += 1
@@ -545,6 +555,23 @@ class PlannerNode(Node):
         vent.header.frame_id = self.scene.frame_id
         self.command_pub.publish(vent)
         self.last_command = None
+
+    def on_diagnostics(self) -> None:
+        """1 Hz: the execution's health (a blind hold, a limited or failed plan) for diagnostic tools."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        level, why = self.tracker.health(time.monotonic())
+        status = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: execution", hardware_id="planner",
+                                  level={"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+                                         "ERROR": DiagnosticStatus.ERROR}[level], message=why)
+        t = self.tracker
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("phase", t.phase.value), ("sequence", t.sequence), ("trims", t.trims), ("hold_trims", t.hold_trims),
+            ("targets_dropped", self.targets_dropped), ("heartbeat_period_s", f"{t.config.heartbeat_period:.3g}"),
+            ("driver_command_timeout_s", self.driver_timeout))]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
 
     def on_stop(self, request, response):
         update = self.tracker.stop()
