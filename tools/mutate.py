@@ -32,6 +32,9 @@ TARGETS = [
     ("jam_controller/command_gate.py", "jam_controller.command_gate.*",
      ["tests/unit/test_command_gate.py"]),  # (the node test: rclpy does not survive mutmut's fork)
     ("jam_model/scene.py", "jam_model.scene.x__check_limits*", ["tests/unit/test_scene.py"]),
+    ("jam_controller/boards/protocol.py", "jam_controller.boards.protocol.*",
+     ["tests/unit/test_protocol.py"]),  # (not test_protocol_fuzz.py: 100k strings per mutant; its rules are here too)
+    ("jam_controller/faults.py", "jam_controller.faults.*", ["tests/unit/test_faults.py"]),
 ]
 
 PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",

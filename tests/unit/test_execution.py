@@ -505,3 +505,117 @@ def test_the_error_is_the_worst_of_several_planned_tips():
     # chamber a: slope GAIN on both tips -> GAIN^2 (the worst tip, not the sum 2 GAIN^2); chamber b: (2 GAIN)^2
     expected = math.sqrt(GAIN ** 2 * one ** 2 + 4 * GAIN ** 2 * one ** 2)
     assert tracker.error_std(predict, filtered, alpha) == pytest.approx(expected, rel=1e-6)
+
+
+# ------------------------------------------------------------------ exact reports, on noise-free states
+DT = 1.0 / 64.0   # s between states: a binary fraction, so every time below is exact
+
+
+def exact_tracker(plan=None, tips=None, **config):
+    """Filters off (time constant 0: the filtered pressure is the measured one), settle_time 0.25 s."""
+    config = {"pressure_max": 15e3, "position_tolerance": 1e-3, "settle_time": 0.25, "timeout": 5.0,
+              "filter_time": 0.0, "hold_filter_time": 0.0, **config}
+    plan = plan or {"seg0": 10e3}
+    tracker = ExecutionTracker(ExecutionConfig(**config))
+    tracker.start(1, plan, tips if tips is not None else tip_at(GAIN * plan["seg0"]), now=0.0)
+    return tracker
+
+
+class Drive:
+    """The node's side, at exact times: a state every DT (``measured(t, setpoints)``), a trim sent
+    with the next sequence and acknowledged at once."""
+
+    def __init__(self, tracker, predict=predict_x):
+        self.tracker, self.predict = tracker, predict
+        self.k = 0
+        self.sequence = tracker.sequence
+        self.setpoints = dict(tracker.setpoints)
+        self.changed = tracker.started
+        self.updates = []
+
+    @property
+    def t(self):
+        return self.k * DT
+
+    def run(self, until, measured):
+        while self.t < until:
+            self.k += 1
+            update = self.tracker.update(now=self.t, last_sequence=self.sequence, vented=False, faults=[],
+                                         measured=measured(self.t, self.setpoints), predict=self.predict)
+            assert update.phase == self.tracker.phase
+            # while held, every state settle_time after the last command is judged: its update carries
+            # the pose error, the one the feedback shows
+            if self.tracker.phase == Phase.HOLDING and self.t - self.changed >= self.tracker.config.settle_time:
+                assert update.pose_error is not None and update.pose_error == self.tracker.last_error, self.t
+            if update.new_setpoints is not None:
+                self.setpoints = dict(update.new_setpoints)
+                self.sequence += 1
+                self.tracker.retarget(self.sequence, self.t)
+                self.changed = self.t
+            self.updates.append((self.t, update))
+        return self.updates[-1][1]
+
+    def reports(self):
+        return [(t, u.report) for t, u in self.updates if u.report]
+
+
+def predict_xy(pressures):
+    """One tip: x from chamber a, y from chamber b."""
+    T = np.eye(4)
+    T[0, 3], T[1, 3] = GAIN * pressures["a"], GAIN * pressures["b"]
+    return T
+
+
+def test_hold_trims_report_their_count_rate_and_every_chambers_offset():
+    """Reached at 0.25 s; from 0.5 s chamber a reads 600 Pa low and b 300 Pa high (0.671 mm, out of the
+    0.5 mm band): trimmed at 0.75 s, settle_time later, by the whole offset. The leak on a doubles at
+    0.875 s, before that trim is judged: out of the band again at once, trimmed again at 1.25 s."""
+    plan = {"a": 10e3, "b": 8e3}
+    tracker = exact_tracker(plan, predict_xy(plan))
+    drive = Drive(tracker, predict_xy)
+    leak = lambda t: 0.0 if t < 0.5 else 600.0 if t < 0.875 else 1200.0  # noqa: E731
+    drive.run(3.0, lambda t, sp: {"a": sp["a"] - leak(t), "b": sp["b"] + (300.0 if t >= 0.5 else 0.0)})
+    reports = drive.reports()
+    assert reports == [
+        (0.25, "reached: predicted pose within 0.000 +- 0.000 mm of the plan"),
+        (0.75, "holding: trim 1 in 0.5 s of hold (120.0/min), predicted pose 0.671 mm off the plan; "
+               "setpoint offsets a +600 Pa, b -300 Pa (a leak or a drifting regulator)"),
+        (1.25, "holding: trim 2 in 1.0 s of hold (120.0/min), predicted pose 0.600 mm off the plan; "
+               "setpoint offsets a +1200 Pa, b -300 Pa (a leak or a drifting regulator)"),
+    ]
+    trims = [u for _, u in drive.updates if u.new_setpoints is not None]
+    assert [u.new_setpoints for u in trims] == [{"a": 10.6e3, "b": 7.7e3}, {"a": 11.2e3, "b": 7.7e3}]
+    assert [u.pose_error for u in trims] == pytest.approx([GAIN * math.hypot(600.0, 300.0), GAIN * 600.0])
+    assert tracker.hold_trims == 2 and tracker.trims == 0 and tracker.phase == Phase.HOLDING
+    assert all(u.outcome is None for _, u in drive.updates[16:])      # the outcome was given once, when reached
+
+
+def test_the_hold_trim_rate_is_per_minute_of_hold():
+    """Three trims in 1.5 s of hold: 120/min (not 60 x 3 x 1.5, nor 60 / 3 / 1.5)."""
+    tracker = exact_tracker()
+    drive = Drive(tracker)
+    leak = lambda t: 0.0 if t < 0.5 else 800.0 * (1 + int((t - 0.5) / 0.5))  # noqa: E731  # +800 Pa every 0.5 s
+    drive.run(1.8, lambda t, sp: {"seg0": sp["seg0"] - leak(t)})
+    texts = [r for _, r in drive.reports() if r.startswith("holding: trim")]
+    assert [re.match(r"holding: trim (\d) in ([0-9.]+) s of hold \(([0-9.]+)/min\)", r).groups() for r in texts] == [
+        ("1", "0.5", "120.0"), ("2", "1.0", "120.0"), ("3", "1.5", "120.0")]
+
+
+def test_a_hold_that_runs_into_pressure_max_is_reported_within_the_achievable_once():
+    """A plan at 14 kPa, held; from 1 s the chamber reads 2.5 kPa low. The hold trim can add only
+    1 kPa (to pressure_max 15 kPa): the pose stays 1.5 mm off, and the user is told so, once."""
+    tracker = exact_tracker({"seg0": 14e3})
+    drive = Drive(tracker)
+    drive.run(6.0, lambda t, sp: {"seg0": sp["seg0"] - (2500.0 if t >= 1.0 else 0.0)})
+    reports = drive.reports()
+    assert reports[:2] == [
+        (0.25, "reached: predicted pose within 0.000 +- 0.000 mm of the plan"),
+        (1.25, "holding: trim 1 in 1.0 s of hold (60.0/min), predicted pose 2.500 mm off the plan; "
+               "setpoint offsets seg0 +1000 Pa (a leak or a drifting regulator)"),
+    ]
+    # (the leak's step at 1 s came in settled samples: the noise estimate counts it, hence the +-)
+    assert len(reports) == 3 and reports[2][0] == 1.75 and re.fullmatch(
+        r"holding within the achievable: predicted pose 1\.500 \+- 0\.[0-9]{3} mm from the plan, "
+        r"setpoint of seg0 at pressure_max 15000 Pa", reports[2][1]), reports[2]
+    assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 1 and drive.setpoints == {"seg0": 15e3}
+    assert tracker.last_error == pytest.approx(1.5e-3)

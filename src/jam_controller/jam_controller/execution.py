@@ -324,10 +324,11 @@ class ExecutionTracker:
             self._out_of_band_since = now
         if now - self._out_of_band_since < cfg.settle_time:
             return TrackerUpdate(self.phase, pose_error=error)
+        reported = self.limited     # (_trimmed sets limited: whether it was so before tells if it was reported)
         trimmed = self._trimmed(filtered)
         if trimmed is None:
             self._out_of_band_since = None
-            if self.limited:
+            if reported:
                 return TrackerUpdate(self.phase, pose_error=error)
             self.limited = True
             return TrackerUpdate(self.phase, "holding within the achievable: predicted pose " + self._error_text(
