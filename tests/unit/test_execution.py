@@ -511,13 +511,14 @@ def test_the_error_is_the_worst_of_several_planned_tips():
 DT = 1.0 / 64.0   # s between states: a binary fraction, so every time below is exact
 
 
-def exact_tracker(plan=None, tips=None, **config):
-    """Filters off (time constant 0: the filtered pressure is the measured one), settle_time 0.25 s."""
+def exact_tracker(plan=None, tips=None, t0=0.0, **config):
+    """Filters off (time constant 0: the filtered pressure is the measured one), settle_time 0.25 s;
+    the plan is sent at t0."""
     config = {"pressure_max": 15e3, "position_tolerance": 1e-3, "settle_time": 0.25, "timeout": 5.0,
               "filter_time": 0.0, "hold_filter_time": 0.0, **config}
     plan = plan or {"seg0": 10e3}
     tracker = ExecutionTracker(ExecutionConfig(**config))
-    tracker.start(1, plan, tips if tips is not None else tip_at(GAIN * plan["seg0"]), now=0.0)
+    tracker.start(1, plan, tips if tips is not None else tip_at(GAIN * plan["seg0"]), now=t0)
     return tracker
 
 
@@ -527,7 +528,7 @@ class Drive:
 
     def __init__(self, tracker, predict=predict_x):
         self.tracker, self.predict = tracker, predict
-        self.k = 0
+        self.k = round(tracker.started / DT)
         self.sequence = tracker.sequence
         self.setpoints = dict(tracker.setpoints)
         self.changed = tracker.started
@@ -553,6 +554,8 @@ class Drive:
                 self.tracker.retarget(self.sequence, self.t)
                 self.changed = self.t
             self.updates.append((self.t, update))
+            if update.phase == Phase.FAILED:
+                break
         return self.updates[-1][1]
 
     def reports(self):
@@ -619,3 +622,111 @@ def test_a_hold_that_runs_into_pressure_max_is_reported_within_the_achievable_on
         r"setpoint of seg0 at pressure_max 15000 Pa", reports[2][1]), reports[2]
     assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 1 and drive.setpoints == {"seg0": 15e3}
     assert tracker.last_error == pytest.approx(1.5e-3)
+
+
+def test_a_pose_reached_near_the_edge_of_the_tolerance_is_trimmed_into_the_band_while_held():
+    """0.8 mm off: reached (tolerance 1 mm), but out of the 0.5 mm hold band from the first held state
+    on: trimmed settle_time later, by the whole 800 Pa."""
+    tracker = exact_tracker()
+    drive = Drive(tracker)
+    drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - 800.0})
+    assert drive.reports() == [
+        (0.25, "reached: predicted pose within 0.800 +- 0.000 mm of the plan"),
+        (0.25 + DT + 0.25, "holding: trim 1 in 0.3 s of hold (225.9/min), predicted pose 0.800 mm off the plan; "
+                           "setpoint offsets seg0 +800 Pa (a leak or a drifting regulator)"),
+    ]
+    assert drive.setpoints == {"seg0": 10.8e3} and tracker.last_error == 0.0
+
+
+def test_an_error_of_exactly_the_tolerance_is_reached_and_of_exactly_the_band_is_not_trimmed():
+    """Exact binary numbers (x = p / 2^20 m, tolerance 2^-10 m): 1024 Pa low is the tolerance, 512 Pa the band."""
+    scale = 2.0 ** -20
+
+    def predict(pressures):
+        return tip_at(scale * pressures["seg0"])
+
+    for low, trims in ((1024.0, 0), (1024.0 + 64.0, 1)):
+        tracker = exact_tracker({"seg0": 8192.0}, tip_at(scale * 8192.0), position_tolerance=2.0 ** -10)
+        drive = Drive(tracker, predict)
+        drive.run(0.5, lambda t, sp: {"seg0": sp["seg0"] - low})
+        assert tracker.trims == trims and tracker.phase == Phase.HOLDING, low
+    for low, trims in ((512.0, 0), (512.0 + 64.0, 1)):
+        tracker = exact_tracker({"seg0": 8192.0}, tip_at(scale * 8192.0), position_tolerance=2.0 ** -10)
+        drive = Drive(tracker, predict)
+        drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - low})
+        assert tracker.phase == Phase.HOLDING and tracker.trims == 0 and tracker.hold_trims == trims, low
+
+
+def test_timeouts_fail_only_once_the_timeout_is_over():
+    """Sent at 2 s, timeout 1 s: 3 s is still within it; the first event after it fails."""
+    # never acknowledged
+    tracker = exact_tracker(t0=2.0, timeout=1.0)
+    for k in range(1, 65):
+        update = tracker.update(now=2.0 + k * DT, last_sequence=0, vented=False, faults=[], measured={"seg0": 0.0},
+                                predict=predict_x)
+        assert update.phase == Phase.SETTLING and update.report is None, k
+    update = tracker.update(now=3.0 + DT, last_sequence=0, vented=False, faults=[], measured={"seg0": 0.0},
+                            predict=predict_x)
+    assert update.report == ("failed: the board did not apply command 1 within 1 s; no longer held (the driver "
+                             "vents when its command_timeout runs out)")
+    # no valve_state at all, or none since one at 2.5 s
+    for last_state in (None, 2.5):
+        tracker = exact_tracker(t0=2.0, timeout=1.0)
+        if last_state is not None:
+            tracker.update(now=last_state, last_sequence=0, vented=False, faults=[], measured={}, predict=predict_x)
+        end = 2.0 + 1.0 if last_state is None else last_state + 1.0
+        assert all(tracker.tick(t).phase == Phase.SETTLING for t in np.arange(2.0 + DT, end + DT / 2, DT))
+        failed = tracker.tick(end + DT)
+        assert failed.phase == Phase.FAILED and failed.report.startswith("failed: no valve_state for 1 s:")
+    # a pose the trims cannot reach: the judgement at exactly the timeout still trims, the next one fails
+    tracker = exact_tracker(t0=2.0, timeout=1.0, max_trims=100, pressure_max=1e6)
+    drive = Drive(tracker)
+    update = drive.run(4.0, lambda t, sp: {"seg0": 1000.0})          # a regulator stuck at 1 kPa: 9 mm off
+    assert [t for t, u in drive.updates if u.new_setpoints is not None] == [2.25, 2.5, 2.75, 3.0]
+    assert [t for t, u in drive.updates if u.phase == Phase.FAILED][:1] == [3.25]
+    assert update.report.startswith("failed: pressure not reached: predicted pose still 9.00 mm off the plan "
+                                    "after 1 s;")
+    assert drive.reports()[0] == (2.25, "trim 1: predicted pose 9.000 mm off the plan")
+
+
+def test_max_trims_failure_names_the_trims_and_the_error():
+    tracker = exact_tracker(max_trims=2, pressure_max=1e6)
+    drive = Drive(tracker)
+    update = drive.run(2.0, lambda t, sp: {"seg0": 1000.0})
+    assert update.phase == Phase.FAILED and tracker.trims == 2
+    assert update.report == ("failed: pressure not reached after 2 trims: predicted pose 9.00 mm off the plan; "
+                             "no longer held (the driver vents when its command_timeout runs out)")
+
+
+def test_holding_blind_is_reported_after_the_timeout_of_silence_once_per_silence():
+    tracker = exact_tracker(t0=2.0, timeout=1.0, heartbeat_period=0.25)
+    drive = Drive(tracker)
+    drive.run(3.0, lambda t, sp: dict(sp))                            # held at 2.25 s; last state at 3 s
+    assert tracker.phase == Phase.HOLDING
+
+    def silence(start, end):
+        return [(t, tracker.tick(t)) for t in np.arange(start + DT, end + DT / 2, DT)]
+
+    ticks = silence(3.0, 4.0)                                        # exactly the timeout: not yet blind
+    assert [u.report for _, u in ticks if u.report] == []
+    assert sum(u.heartbeat for _, u in ticks) == 4                   # the heartbeat goes on
+    blind = tracker.tick(4.0 + DT)
+    assert blind.phase == Phase.HOLDING and blind.report == ("holding blind: no valve_state for 1.0 s; still sending "
+                                                             "command 1 for a driver that returns")
+    assert [u.report for _, u in silence(4.0 + DT, 6.0) if u.report] == []         # once
+    drive.k = round(6.0 / DT)
+    drive.run(6.5, lambda t, sp: dict(sp))                            # the driver returns ...
+    assert [u.report for _, u in silence(6.5, 7.5) if u.report] == []
+    assert tracker.tick(7.5 + DT).report.startswith("holding blind")  # ... and goes silent again: told again
+
+
+def test_the_vented_failure_quotes_the_boards_vent_faults():
+    for faults, why in ((["leak on seg0", "vented: by stop (until a new command)", "vented: no valid command"],
+                         "vented: by stop (until a new command); vented: no valid command"),
+                        (["leak on seg0"], "vented"), ([], "vented")):
+        tracker = exact_tracker()
+        update = tracker.update(now=0.1, last_sequence=1, vented=True, faults=faults, measured={"seg0": 0.0},
+                                predict=predict_x)
+        assert update.phase == Phase.FAILED and update.outcome == Outcome.FAILED
+        assert update.report == (f"failed: the board is vented (fail-safe): {why}; no longer held (the driver "
+                                 f"vents when its command_timeout runs out)")
