@@ -33,8 +33,15 @@ TARGETS = [
      ["tests/unit/test_command_gate.py"]),  # (the node test: rclpy does not survive mutmut's fork)
     ("jam_model/scene.py", "jam_model.scene.x__check_limits*", ["tests/unit/test_scene.py"]),
     ("jam_controller/boards/protocol.py", "jam_controller.boards.protocol.*",
-     ["tests/unit/test_protocol.py"]),  # (not test_protocol_fuzz.py: 100k strings per mutant; its rules are here too)
+     ["tests/unit/test_protocol.py"]),  # (not test_protocol_fuzz.py: 100k strings per mutant; see DESELECT)
     ("jam_controller/faults.py", "jam_controller.faults.*", ["tests/unit/test_faults.py"]),
+]
+
+# Property tests left out of the mutation run: each runs for 5-30 s per mutant (1000 mutants of the codec),
+# and the example tests of the same file pin the same rules (round trips of every frame type, exact bytes).
+DESELECT = [
+    "tests/unit/test_protocol.py::test_every_frame_round_trips_through_any_chunking",
+    "tests/unit/test_protocol.py::test_cobs_decode_inverts_encode",
 ]
 
 PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",
@@ -80,7 +87,7 @@ def stage(work: Path) -> None:
         'source_paths = ["src"]\n'
         f"only_mutate = {quoted('src/' + f for f, _, _ in TARGETS)}\n"
         f"pytest_add_cli_args_test_selection = {quoted(tests)}\n"
-        'pytest_add_cli_args = ["-p", "no:randomly", "-x", "-q"]\n'
+        f'pytest_add_cli_args = {quoted(["-p", "no:randomly", "-x", "-q", *(a for t in DESELECT for a in ("--deselect", t))])}\n'
         'also_copy = ["config", "pytest.ini"]\n'
         "use_git_change_detection = false\n")
 

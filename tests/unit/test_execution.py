@@ -730,3 +730,153 @@ def test_the_vented_failure_quotes_the_boards_vent_faults():
         assert update.phase == Phase.FAILED and update.outcome == Outcome.FAILED
         assert update.report == (f"failed: the board is vented (fail-safe): {why}; no longer held (the driver "
                                  f"vents when its command_timeout runs out)")
+
+
+def test_closed_loop_off_reports_its_error_and_keeps_it_for_the_feedback_then_trims_when_switched_on():
+    tracker = exact_tracker(closed_loop=False)
+    drive = Drive(tracker)
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    held = [u for _, u in drive.updates if u.report]
+    assert [u.report for u in held] == ["held open loop: predicted error 1.200 +- 0.000 mm from the plan "
+                                        "(closed_loop is off)"]
+    assert held[0].outcome == Outcome.OPEN_LOOP and held[0].pose_error == pytest.approx(1.2e-3)
+    assert held[0].pose_error_std == 0.0 and tracker.last_error_std == 0.0
+    tracker.configure(closed_loop=True)               # switched on while held: the hold trims, its rate from 0.25 s
+    drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    # out of the band from the first state after the switch (1.016 s), trimmed settle_time later: 1.016 s of hold
+    assert drive.reports()[1] == (1.265625, "holding: trim 1 in 1.0 s of hold (59.1/min), predicted pose 1.200 mm "
+                                            "off the plan; setpoint offsets seg0 +1200 Pa (a leak or a drifting "
+                                            "regulator)")
+
+
+def test_reached_within_the_achievable_names_only_the_chambers_at_pressure_max_and_is_told_once():
+    """a and b at pressure_max read 1000 and 500 Pa low; c, 0.5 Pa below it, reads its setpoint.
+    Later the board reads 1 kPa over a's plan: the hold trims a down, its rate counted from the hold."""
+    plan = {"a": 15e3, "b": 15e3, "c": 15e3 - 0.5}
+
+    def predict(p):
+        T = np.eye(4)
+        T[:3, 3] = GAIN * np.array([p["a"], p["b"], p["c"]])
+        return T
+
+    tracker = exact_tracker(plan, predict(plan))
+    drive = Drive(tracker, predict)
+    low = lambda t: {"a": 1000.0, "b": 500.0, "c": 0.0} if t < 1.0 else {"a": -1000.0, "b": 0.0, "c": 0.0}  # noqa
+    drive.run(2.0, lambda t, sp: {n: sp[n] - low(t)[n] for n in sp})
+    reports = drive.reports()
+    assert reports[0] == (0.25, "reached within the achievable: predicted pose 1.118 +- 0.000 mm from the plan, "
+                                "setpoint of a, b at pressure_max 15000 Pa")
+    assert drive.updates[15][1].outcome == Outcome.ACHIEVABLE
+    assert drive.updates[15][1].pose_error == pytest.approx(GAIN * math.hypot(1000.0, 500.0))
+    assert drive.updates[15][1].pose_error_std == 0.0 and tracker.last_error_std == 0.0
+    assert len(reports) == 2
+    t, report = reports[1]
+    held = t - 0.25                                       # held since the achievable was reached
+    assert 1.0 < t <= 1.25 + DT and report == (
+        f"holding: trim 1 in {held:.1f} s of hold ({60.0 / held:.1f}/min), predicted pose 1.000 mm off the plan; "
+        f"setpoint offsets a -1000 Pa, b +0 Pa, c +0 Pa (a leak or a drifting regulator)")
+
+
+def test_a_chamber_the_board_does_not_report_is_not_trimmed():
+    plan = {"seg0": 10e3, "seg1": 6e3}
+    tracker = exact_tracker(plan, tip_at(GAIN * 10e3))
+    drive = Drive(tracker)                                # the tip moves with seg0 only
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 2000.0})
+    assert [u.new_setpoints for _, u in drive.updates if u.new_setpoints] == [{"seg0": 12e3, "seg1": 6e3}]
+
+
+def test_the_filter_starts_with_the_plain_mean_of_its_first_samples():
+    """Time constant 1 s, a state every 1/64 s: 16 samples (the judgement at 0.25 s) are far fewer than
+    1/alpha = 64.5, so the filtered pressure is their mean: one first sample 1600 Pa high moves it
+    by 100 Pa, 0.100 mm, and nothing else does."""
+    tracker = exact_tracker(filter_time=1.0)
+    drive = Drive(tracker)
+    drive.run(0.25, lambda t, sp: {"seg0": sp["seg0"] + (1600.0 if t == DT else 0.0)})
+    assert drive.updates[-1][1].pose_error == pytest.approx(GAIN * 100.0, rel=1e-9)
+
+
+def test_the_filter_step_follows_the_actual_time_between_states():
+    """A 1000 Pa step after 1/64 s moves the filtered pressure by 1000 (1 - exp(-(1/64) / tau)), not by a
+    fixed 10 ms step; the first state only starts the filter."""
+    tracker = exact_tracker(filter_time=0.05, hold_filter_time=0.05, settle_time=0.0)
+    drive = Drive(tracker)
+    drive.run(1.0, lambda t, sp: dict(sp))
+    update = tracker.update(now=1.0 + DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 9e3},
+                            predict=predict_x)
+    assert update.pose_error == pytest.approx(GAIN * 1000.0 * (1.0 - math.exp(-DT / 0.05)), rel=1e-9)
+
+
+def test_the_noise_is_estimated_from_consecutive_settled_samples():
+    """Samples alternating 100 Pa either side of the setpoint: consecutive differences of 200 Pa, so
+    var(x_k - x_(k-1)) = 2 sigma^2 gives sigma = 100 sqrt(2) Pa; with the filter off (alpha 1) the
+    std of the tip is GAIN sigma. Before two settled samples there is no estimate: std 0."""
+    tracker = exact_tracker(settle_time=0.0)
+    first = tracker.update(now=DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3 + 900.0},
+                           predict=predict_x)
+    assert first.report == "reached: predicted pose within 0.900 +- 0.000 mm of the plan" and first.pose_error_std == 0
+    tracker = exact_tracker(position_tolerance=2e-3)
+    drive = Drive(tracker)
+    drive.run(0.25, lambda t, sp: {"seg0": sp["seg0"] + 900.0 + (100.0 if round(t / DT) % 2 else -100.0)})
+    # judged at 0.25 s on a sample 100 Pa below +900; two settled samples (0.234 s is not settled)
+    reached = drive.updates[-1][1]
+    assert reached.report == "reached: predicted pose within 0.800 +- 0.141 mm of the plan"
+    assert reached.pose_error_std == pytest.approx(GAIN * 100.0 * math.sqrt(2.0), rel=1e-9)
+    assert tracker.last_error_std == reached.pose_error_std
+
+
+def test_a_board_that_lost_the_held_command_is_settled_again_with_every_trim_and_the_timeout_anew():
+    """Held after one trim (max_trims 1); at 3 s the driver restarts and reads 2.7 kPa low of the trimmed
+    setpoint (1.5 mm): it is settled again, from 3 s, with its one trim."""
+    tracker = exact_tracker(max_trims=1, timeout=2.0)
+    drive = Drive(tracker)
+    drive.run(3.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    assert tracker.phase == Phase.HOLDING and tracker.trims == 1 and drive.setpoints == {"seg0": 11.2e3}
+    lost = tracker.update(now=3.0, last_sequence=0, vented=False, faults=[], measured={"seg0": 8.5e3},
+                          predict=predict_x)
+    assert lost.phase == Phase.SETTLING and lost.report == ("settling: the board reports command 0, not the held 2; "
+                                                            "re-sending it")
+    drive.k = round(3.0 / DT)
+    drive.run(6.0, lambda t, sp: {"seg0": sp["seg0"] - 2700.0})
+    after = [r for t, r in drive.reports() if t > 3.0]
+    assert after[0] == "trim 1: predicted pose 1.500 mm off the plan" and len(after) == 2
+    assert after[1].startswith("reached: predicted pose within 0.000 +- ")   # (the restart's step counts as noise)
+
+
+def test_fibers_off_plan_are_named_and_time_out_from_the_plan_not_the_clock():
+    tracker = exact_tracker(t0=2.0, timeout=1.0)
+    for k in range(1, 66):
+        update = tracker.update(now=2.0 + k * DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                                predict=predict_x, fibers_off_plan=["seg0/f3", "seg0/f1"])
+        assert (update.phase == Phase.FAILED) == (k == 65), k
+    assert update.report.startswith("failed: fibers not as planned after 1 s: seg0/f1, seg0/f3;")
+    tracker = exact_tracker()
+    Drive(tracker).run(1.0, lambda t, sp: dict(sp))
+    reports = []
+    for k, off in enumerate([["b", "a"], ["b", "a"], [], ["a"]]):
+        u = tracker.update(now=1.0 + (k + 1) * DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                           predict=predict_x, fibers_off_plan=off)
+        assert u.phase == Phase.HOLDING == tracker.phase
+        reports.append(u.report)
+    assert reports == ["holding: measured fibers differ from the plan: a, b (a sleeve leak or a stuck valve?)", None,
+                       None, "holding: measured fibers differ from the plan: a (a sleeve leak or a stuck valve?)"]
+
+
+def test_a_plan_without_a_pose_reports_what_was_applied_and_is_then_held_quietly():
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3))
+    tracker.start(4, {"membrane": 10e3}, [], now=0.0)
+    assert tracker.planned_points is None
+    updates = [tracker.update(now=0.1 * k, last_sequence=4, vented=False, faults=[], measured={"membrane": 9e3},
+                              predict=lambda p: None) for k in range(1, 5)]
+    assert updates[0].report == "reached: command 4 applied (open loop: no pose to check)"
+    assert updates[0].outcome == Outcome.REACHED
+    assert [(u.phase, u.report, u.outcome) for u in updates[1:]] == [(Phase.HOLDING, None, None)] * 3
+
+
+def test_planned_tips_are_kept_as_points_one_per_chain():
+    tracker = exact_tracker()
+    assert tracker.planned_points.shape == (1, 3) and tracker.planned_points[0, 0] == pytest.approx(GAIN * 10e3)
+    tips = [tip_at(0.01), tip_at(0.02)]
+    tips[1][:3, 3] = [0.02, -0.01, 0.3]
+    tracker.start(2, {"seg0": 10e3}, tips, now=0.0)
+    np.testing.assert_array_equal(tracker.planned_points, [[0.01, 0.0, 0.0], [0.02, -0.01, 0.3]])
+    assert tracker.last_error is None and tracker.limited is False      # a new plan: nothing judged yet
