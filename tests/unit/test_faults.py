@@ -13,7 +13,7 @@ from jam_controller.boards.sim import SimulatedBoard
 from jam_controller.command_gate import Action, CommandGate, VentReason
 from jam_controller.commands import BoardCommand
 from jam_controller.faults import (Fault, FaultCode, Level, SettleMonitor, diagnostic_level, diagnostic_message,
-                                   vent_fault)
+                                   rejection_fault, vent_fault)
 from jam_model.scene import default_scene
 
 
@@ -61,6 +61,46 @@ def test_a_chamber_is_slow_only_after_the_settle_timeout():
     assert [f.code for f in slow] == [FaultCode.SLOW] and slow[0].channel == "seg0"
     assert monitor.update(2.2, ["seg0"], [10e3], [9.8e3]) == []          # back within tolerance: forgotten
     assert monitor.update(4.0, ["seg0"], [10e3], [0.0]) == []
+
+
+def test_the_diagnostic_message_lists_every_fault_or_says_ok():
+    faults = [Fault(FaultCode.LEAK, "leak on seg0"), Fault(FaultCode.SLOW, "slow: chamber seg1")]
+    assert diagnostic_message(faults, idle=False) == "leak on seg0; slow: chamber seg1"
+    assert diagnostic_message(faults, idle=True) == "leak on seg0; slow: chamber seg1"
+    assert diagnostic_message([], idle=False) == "OK"
+    assert diagnostic_message([], idle=True) == "OK (idle: vented until the first command)"
+
+
+def test_vent_faults_say_why_in_full():
+    assert vent_fault(VentReason.WATCHDOG, 0.25) == "vented: no valid command for more than 0.25 s"
+    assert vent_fault(VentReason.LINK, 1.0) == ("vented: the board link was lost or the board restarted (the next "
+                                                "command or heartbeat applies again)")
+    for reason in (VentReason.COMMAND, VentReason.SERVICE, VentReason.SHUTDOWN, VentReason.DEACTIVATE):
+        fault = vent_fault(reason, 1.0)
+        assert fault.code == FaultCode.VENTED_REQUEST and fault == f"vented: by {reason.value} (until a new command)"
+    # the reason's value works as well as the enum (a driver that keeps it as a string)
+    assert vent_fault("watchdog", 0.5).code == FaultCode.VENTED_WATCHDOG and vent_fault("start-up", 1.0) is None
+    assert vent_fault("service", 1.0) == "vented: by service (until a new command)"
+
+
+def test_a_rejected_command_is_an_error_fault_with_its_reason():
+    fault = rejection_fault("rejected command 7: seg0 = 16000 Pa over pressure_max")
+    assert fault.code == FaultCode.REJECTED and fault == "rejected command 7: seg0 = 16000 Pa over pressure_max"
+    assert fault.channel == ""
+
+
+def test_slow_means_further_than_the_tolerance_for_longer_than_the_timeout():
+    monitor = SettleMonitor(timeout=2.0, tolerance=500.0)
+    assert monitor.update(0.0, ["a", "b"], [10e3, 8e3], [10e3, 8e3 - 500.0]) == []   # exactly the tolerance: settled
+    assert monitor.update(0.5, ["a", "b"], [10e3, 8e3], [5e3, 8e3 - 501.0]) == []
+    assert monitor.update(2.5, ["a", "b"], [10e3, 8e3], [5e3, 8e3 - 501.0]) == []    # exactly the timeout: not yet
+    slow = monitor.update(3.0, ["a", "b"], [10e3, 8e3], [5e3, 8e3 - 501.0])
+    assert slow == ["slow: chamber a at 5000 Pa, setpoint 10000 Pa for 2.5 s",
+                    "slow: chamber b at 7499 Pa, setpoint 8000 Pa for 2.5 s"]
+    assert [(f.code, f.channel) for f in slow] == [(FaultCode.SLOW, "a"), (FaultCode.SLOW, "b")]
+    monitor.reset()                                       # a new setpoint: the clock starts again
+    assert monitor.update(4.0, ["a"], [10e3], [5e3]) == [] and monitor.update(6.0, ["a"], [10e3], [5e3]) == []
+    assert len(monitor.update(6.5, ["a"], [10e3], [5e3])) == 1
 
 
 def cmd(sequence):
