@@ -123,3 +123,191 @@ def test_encoding_refuses_values_outside_their_fields():
                   p.Vent(2**32), p.SetFibers(1, -5, ((0, True), (0, False)))):
         with pytest.raises(p.ProtocolError):
             p.encode(frame)
+
+
+# ------------------------------------------------------------------ every frame type, byte for byte
+def payload_of(kind: int, body: bytes, version: int = 1) -> bytes:
+    data = bytes([version, kind]) + body
+    return data + struct.pack("<H", crc16_bitwise(data))
+
+
+EXAMPLES = [   # (frame, type byte, body as docs/valve-board-protocol.md lays it out)
+    (p.Hello(100, 250), 0x01, struct.pack("<HH", 100, 250)),
+    (p.Hello(1, 10), 0x01, struct.pack("<HH", 1, 10)),
+    (p.Hello(500, 60000), 0x01, struct.pack("<HH", 500, 60000)),
+    (p.SetFibers(7, -10000, ((3, True), (0, False))), 0x02, struct.pack("<IiB", 7, -10000, 2) + bytes([3, 1, 0, 0])),
+    (p.SetFibers(2**32 - 1, -(2**31), ()), 0x02, struct.pack("<IiB", 2**32 - 1, -(2**31), 0)),
+    (p.SetFibers(0, 0, ((63, True),)), 0x02, struct.pack("<IiB", 0, 0, 1) + bytes([63, 1])),
+    (p.SetChambers(9, ((1, 12000), (0, 0))), 0x03, struct.pack("<IB", 9, 2) + struct.pack("<Bi", 1, 12000)
+     + struct.pack("<Bi", 0, 0)),
+    (p.SetChambers(1, ((63, 2**31 - 1),)), 0x03, struct.pack("<IB", 1, 1) + struct.pack("<Bi", 63, 2**31 - 1)),
+    (p.Vent(5), 0x04, struct.pack("<I", 5)),
+    (p.Vent(0), 0x04, struct.pack("<I", 0)),
+    (p.Heartbeat(), 0x05, b""),
+    (p.Capabilities("jam-v1", ("f0", "f1"), ("c0",), 20000, -80000, -1000, 500, 10), 0x81,
+     struct.pack("<BBiiiHH", 2, 1, 20000, -80000, -1000, 500, 10) + b"\x06jam-v1\x02f0\x02f1\x02c0"),
+    (p.Capabilities("B" * 31, (), ("~!",), 1, -2, -1, 1, 60000), 0x81,
+     struct.pack("<BBiiiHH", 0, 1, 1, -2, -1, 1, 60000) + b"\x1f" + b"B" * 31 + b"\x02~!"),
+    (p.State(65535, 2**32 - 1, 3, 0x03, 65535, -(2**31), 2**31 - 1, ((255, -5),), ()), 0x82,
+     struct.pack("<HIIHHiiBB", 65535, 2**32 - 1, 3, 3, 65535, -(2**31), 2**31 - 1, 1, 0) + struct.pack("<Bi", 255, -5)),
+    (p.Error(12, int(p.ErrorCode.OUT_OF_RANGE), 255), 0x83, struct.pack("<IBB", 12, 4, 255)),
+]
+
+
+@pytest.mark.parametrize("frame, kind, body", EXAMPLES)
+def test_each_frame_type_encodes_to_its_documented_bytes_and_back(frame, kind, body):
+    payload = payload_of(kind, body)
+    assert p.encode_payload(frame) == payload
+    assert p.encode(frame) == p.cobs_encode(payload) + b"\x00"
+    assert p.decode_payload(payload) == frame
+    decoder = p.Decoder()
+    assert decoder.feed(p.encode(frame) * 3) == [frame] * 3
+    assert decoder.frames == 3 and decoder.dropped_total == 0 and decoder.last_error is None
+
+
+def refused(payload: bytes):
+    with pytest.raises(p.ProtocolError) as info:
+        p.decode_payload(payload)
+    return info.value.reason
+
+
+@pytest.mark.parametrize("kind, body, reason", [
+    (0x01, struct.pack("<HH", 0, 100), p.DropReason.VALUE), (0x01, struct.pack("<HH", 1, 9), p.DropReason.VALUE),
+    (0x01, struct.pack("<HH", 1, 60001), p.DropReason.VALUE), (0x01, struct.pack("<HHB", 1, 10, 0), p.DropReason.LENGTH),
+    (0x02, struct.pack("<Ii", 1, -1), p.DropReason.LENGTH),                                    # short
+    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([0, 1]), p.DropReason.LENGTH),               # 1 item of 2
+    (0x02, struct.pack("<IiB", 1, 1, 0), p.DropReason.VALUE),                                 # vacuum > 0
+    (0x02, struct.pack("<IiB", 1, -1, 1) + bytes([0, 2]), p.DropReason.VALUE),                # valve state 2
+    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([4, 1, 4, 0]), p.DropReason.VALUE),          # listed twice
+    (0x02, struct.pack("<IiB", 1, -1, 65) + bytes(range(65)) * 0 + b"".join(bytes([i, 1]) for i in range(65)),
+     p.DropReason.VALUE),                                                                     # 65 channels
+    (0x03, struct.pack("<I", 1), p.DropReason.LENGTH),
+    (0x03, struct.pack("<IB", 1, 1), p.DropReason.LENGTH),
+    (0x03, struct.pack("<IB", 1, 1) + struct.pack("<Bi", 0, -1), p.DropReason.VALUE),
+    (0x03, struct.pack("<IB", 1, 2) + struct.pack("<Bi", 2, 5) * 2, p.DropReason.VALUE),
+    (0x03, struct.pack("<IB", 1, 65) + b"".join(struct.pack("<Bi", i, 0) for i in range(65)), p.DropReason.VALUE),
+    (0x04, b"", p.DropReason.LENGTH), (0x05, b"\x00", p.DropReason.LENGTH),
+    (0x81, struct.pack("<BBiiiH", 0, 0, 1, -2, -1, 1), p.DropReason.LENGTH),                  # short head
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10), p.DropReason.LENGTH),             # no board name
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x03ab", p.DropReason.LENGTH),  # name cut short
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x00", p.DropReason.VALUE),    # empty name
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x20" + b"a" * 32, p.DropReason.VALUE),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x02a b", p.DropReason.VALUE),  # not printable
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x01ax", p.DropReason.LENGTH),  # bytes after
+    (0x81, struct.pack("<BBiiiHH", 40, 25, 1, -2, -1, 1, 10), p.DropReason.VALUE),            # 65 channels
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 0, -2, -1, 1, 10) + b"\x01a", p.DropReason.VALUE),   # pressure_max 0
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -1, -1, 1, 10) + b"\x01a", p.DropReason.VALUE),   # vmin == vmax
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 1, 1, 10) + b"\x01a", p.DropReason.VALUE),    # vmax > 0
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 501, 10) + b"\x01a", p.DropReason.VALUE),  # rate
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 1, 9) + b"\x01a", p.DropReason.VALUE),     # watchdog
+    (0x81, struct.pack("<BBiiiHH", 1, 1, 1, -2, 0, 1, 10) + b"\x01a\x01x\x01x", p.DropReason.VALUE),  # same name
+    (0x82, struct.pack("<HIIHHiiB", 0, 0, 0, 0, 0, 0, 0, 0), p.DropReason.LENGTH),
+    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 1, 0), p.DropReason.LENGTH),
+    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 65, 0) + struct.pack("<Bi", 0, 0) * 65, p.DropReason.VALUE),
+    (0x83, struct.pack("<IB", 1, 1), p.DropReason.LENGTH),
+    (0x06, b"", p.DropReason.UNKNOWN_TYPE),
+])
+def test_a_payload_that_breaks_a_rule_is_refused_with_its_reason(kind, body, reason):
+    assert refused(payload_of(kind, body)) == reason
+
+
+def test_a_capabilities_frame_at_the_channel_limit_is_accepted():
+    names = tuple(f"c{i}" for i in range(64))
+    caps = p.Capabilities("b", names[:40], names[40:], 1, -2, 0, 1, 10)
+    assert p.decode_payload(p.encode_payload(caps)) == caps
+    state = p.State(0, 0, 0, 0, 0, 0, 0, ((0, 0),) * 30, ((0, 0, 0),) * 34)
+    assert p.decode_payload(p.encode_payload(state)) == state
+
+
+def test_payload_length_limits_and_the_checks_order():
+    assert refused(b"\x01\x05\x00") == p.DropReason.SHORT
+    assert refused(b"") == p.DropReason.SHORT
+    assert p.decode_payload(payload_of(0x05, b"")) == p.Heartbeat()                # 4 bytes: the shortest frame
+    big = payload_of(0x7F, b"\x00" * (p.MAX_PAYLOAD - 4))
+    assert len(big) == p.MAX_PAYLOAD and refused(big) == p.DropReason.UNKNOWN_TYPE  # at the limit: read
+    assert refused(payload_of(0x7F, b"\x00" * (p.MAX_PAYLOAD - 3))) == p.DropReason.OVERSIZE
+    bad = bytearray(payload_of(0x04, struct.pack("<I", 5)))
+    for i in range(len(bad)):                                  # any flipped bit is a CRC error (before the version)
+        for bit in range(8):
+            flipped = bytes(bad[:i]) + bytes([bad[i] ^ (1 << bit)]) + bytes(bad[i + 1:])
+            assert refused(flipped) == p.DropReason.CRC, (i, bit)
+    assert refused(payload_of(0x04, struct.pack("<I", 5), version=0)) == p.DropReason.VERSION
+    error = pytest.raises(p.ProtocolError, p.decode_payload, payload_of(0x04, b"", version=7)).value
+    assert str(error) == "protocol version 7, this end speaks 1" and isinstance(error, ValueError)
+
+
+@pytest.mark.parametrize("frame", [
+    p.Hello(501, 100), p.Hello(1, 60001), p.Hello(1, 9), p.Hello(1.0, 100),
+    p.SetFibers(2**32, -1, ()), p.SetFibers(-1, -1, ()), p.SetFibers(1, 1, ()), p.SetFibers(1, -1, ((64, True),)),
+    p.SetFibers(1, -1, ((-1, True),)), p.SetFibers(1, -1, tuple((i, True) for i in range(65))),
+    p.SetChambers(1, ((64, 0),)), p.SetChambers(1, ((0, 2**31),)), p.SetChambers(1, ((0, 1), (0, 2))),
+    p.SetChambers(1, tuple((i, 0) for i in range(65))), p.SetChambers(2**32, ()), p.Vent(-1),
+    p.Capabilities("b", ("a",), ("a",), 1, -2, 0, 1, 10), p.Capabilities("b", (), (), 0, -2, 0, 1, 10),
+    p.Capabilities("b", (), (), 1, -2, -2, 1, 10), p.Capabilities("b", (), (), 1, -2, 1, 1, 10),
+    p.Capabilities("b", (), (), 1, -2, 0, 0, 10), p.Capabilities("b", (), (), 1, -2, 0, 1, 60001),
+    p.Capabilities("", (), (), 1, -2, 0, 1, 10), p.Capabilities("b" * 32, (), (), 1, -2, 0, 1, 10),
+    p.Capabilities("a b", (), (), 1, -2, 0, 1, 10), p.Capabilities("b", ("é",), (), 1, -2, 0, 1, 10),
+    p.Capabilities("b", ("\x7f",), (), 1, -2, 0, 1, 10), p.Capabilities("b", (), (), 2**31, -2, 0, 1, 10),
+    p.Capabilities("b", tuple(f"f{i}" for i in range(33)), tuple(f"c{i}" for i in range(32)), 1, -2, 0, 1, 10),
+    p.State(65536, 0, 0, 0, 0, 0, 0, (), ()), p.State(0, 2**32, 0, 0, 0, 0, 0, (), ()),
+    p.State(0, 0, -1, 0, 0, 0, 0, (), ()), p.State(0, 0, 0, 65536, 0, 0, 0, (), ()),
+    p.State(0, 0, 0, 0, 65536, 0, 0, (), ()), p.State(0, 0, 0, 0, 0, 2**31, 0, (), ()),
+    p.State(0, 0, 0, 0, 0, 0, -(2**31) - 1, (), ()), p.State(0, 0, 0, 0, 0, 0, 0, ((256, 0),), ()),
+    p.State(0, 0, 0, 0, 0, 0, 0, ((0, 2**31),), ()), p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 2**31, 0),)),
+    p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 0, 2**31),)), p.State(0, 0, 0, 0, 0, 0, 0, (), ((256, 0, 0),)),
+    p.State(0, 0, 0, 0, 0, 0, 0, ((0, 0),) * 33, ((0, 0, 0),) * 32),
+    p.Error(2**32, 1, 0), p.Error(0, 256, 0), p.Error(0, 1, 256), "not a frame",
+])
+def test_encoding_refuses_a_field_outside_its_range_with_the_codec_error(frame):
+    with pytest.raises(p.ProtocolError) as info:
+        p.encode_payload(frame)
+    assert info.value.reason in (p.DropReason.VALUE, p.DropReason.UNKNOWN_TYPE)
+
+
+def test_encoding_errors_name_the_field():
+    with pytest.raises(p.ProtocolError, match=r"^state_rate = 501 outside \(1, 500\)$"):
+        p.encode(p.Hello(501, 100))
+    with pytest.raises(p.ProtocolError, match=r"^board 'a b': 1\.\.31 printable ASCII bytes without spaces$"):
+        p.encode(p.Capabilities("a b", (), (), 1, -2, 0, 1, 10))
+
+
+def test_cobs_decoding_refuses_malformed_blocks():
+    for data in (b"\x00", b"\x05\x11\x22", b"\x03\x11\x00", b"\x02\x11\x00\x01"):
+        with pytest.raises(p.ProtocolError) as info:
+            p.cobs_decode(data)
+        assert info.value.reason == p.DropReason.COBS, data
+    assert p.cobs_decode(b"\x03\x11\x22\x02\x33") == b"\x11\x22\x00\x33"
+    run = bytes(range(1, 255))
+    assert p.cobs_decode(b"\xff" + run + b"\x01") == run                        # a full block adds no zero
+    assert p.cobs_decode(b"\xff" + run + b"\x02\x07") == run + b"\x07"
+    assert p.cobs_decode(b"") == b""
+
+
+def test_the_decoder_counts_frames_and_drops_by_reason_and_keeps_the_last_error():
+    decoder = p.Decoder()
+    assert decoder.feed(b"") == [] and decoder.feed(b"\x00\x00\x00") == []       # idle line: nothing dropped
+    assert decoder.dropped_total == 0 and decoder.last_error is None and decoder.frames == 0
+    crc = bytearray(p.encode(p.Vent(1)))
+    crc[2] ^= 0x40
+    stream = (b"\x00\x00" + p.encode(p.Vent(1)) + bytes(crc) + b"\x05\x11\x00" + p.encode(p.Heartbeat())
+              + bytes(crc) + b"\x00" + p.encode(p.Vent(2)))
+    assert decoder.feed(stream) == [p.Vent(1), p.Heartbeat(), p.Vent(2)]
+    assert decoder.frames == 3
+    assert decoder.dropped == {p.DropReason.CRC: 2, p.DropReason.COBS: 1} and decoder.dropped_total == 3
+    assert decoder.last_error.reason == p.DropReason.CRC and str(decoder.last_error) == "CRC mismatch"
+
+
+def test_the_decoder_drops_runs_longer_than_the_largest_frame_exactly_there():
+    longest = p._MAX_ENCODED
+    for n, dropped in ((longest, 0), (longest + 1, 1)):
+        decoder = p.Decoder()                      # between two delimiters, in one piece
+        decoder.feed(b"\x00" + b"\x55" * n + b"\x00" + p.encode(p.Vent(3)))
+        assert decoder.dropped[p.DropReason.OVERSIZE] == dropped, n
+        decoder = p.Decoder()                      # without a delimiter yet
+        assert decoder.feed(b"\x55" * n) == []
+        assert decoder.dropped[p.DropReason.OVERSIZE] == dropped, n
+    decoder = p.Decoder()                          # the rest of an oversized run is skipped up to its delimiter
+    assert decoder.feed(b"\x55" * (longest + 1)) == [] and decoder.feed(b"\x55" * 10) == []
+    assert decoder.feed(b"\x55\x00" + p.encode(p.Vent(4)) + p.encode(p.Vent(5))) == [p.Vent(4), p.Vent(5)]
+    assert decoder.dropped_total == 1 and decoder.frames == 2
+    assert str(decoder.last_error) == f"no delimiter within {longest} bytes"

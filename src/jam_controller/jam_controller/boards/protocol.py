@@ -228,7 +228,7 @@ def _in(value: int, bounds: tuple[int, int], what: str) -> int:
 
 def _name(text: str, what: str) -> bytes:
     raw = text.encode("ascii", errors="replace")
-    _check(0 < len(raw) <= MAX_NAME and all(0x20 < b < 0x7F for b in raw),
+    _check(text.isascii() and 0 < len(raw) <= MAX_NAME and all(0x20 < b < 0x7F for b in raw),   # ("é" -> "?")
            f"{what} {text!r}: 1..{MAX_NAME} printable ASCII bytes without spaces")
     return bytes([len(raw)]) + raw
 
