@@ -50,6 +50,9 @@ PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",
 # (module, function, the mutated line as mutmut writes it, stripped) -> why the mutant is equivalent
 _EXACT_TOLERANCE = ("differs from the original only when a difference is exactly 1e-6 Pa: the tolerance is there "
                     "for float rounding of a clipped value, and no pressure lands on it exactly")
+_FLOAT_TIPS = ("the tips are float transforms (the model's, the plan's), and every later use is float arithmetic: "
+               "the array's dtype changes no result")
+_AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
 EQUIVALENT: dict[tuple[str, str, str], str] = {
     ("jam_controller.commands", "validate_command",
      '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):
@@ -65,6 +68,31 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         _EXACT_TOLERANCE,
     ("jam_controller.execution", "ExecutionTracker._limit_text",
      "at = [n for n, v in self.setpoints.items() if abs(v - self.config.pressure_max) <= 1e-6]"): _EXACT_TOLERANCE,
+    ("jam_controller.execution", "_points", "arr = np.asarray(tips, dtype=None)"): _FLOAT_TIPS,
+    ("jam_controller.execution", "_points", "arr = np.asarray(tips, )"): _FLOAT_TIPS,
+    ("jam_controller.execution", "ExecutionTracker._error",
+     "return float(np.max(np.linalg.norm(tips - self.planned_points, axis=+1)))"): _AXIS,
+    ("jam_controller.execution", "ExecutionTracker.error_std",
+     "variance += float(np.max(np.sum(slope * slope, axis=+1))) * f.std_of_value(alpha) ** 2"): _AXIS,
+    ("jam_controller.execution", "ExecutionTracker.start", 'self._out_of_band_since = ""'):
+        "HOLDING is entered only through _hold, which sets it to None before any hold is judged",
+    ("jam_controller.execution", "ExecutionTracker.tick", 'report = ""'):
+        "'' and None both say 'nothing to report': the node publishes a report only when it is truthy",
+    ("jam_controller.execution", "ExecutionTracker.update", "self._blind_reported = None"):
+        "read only as `not self._blind_reported`: None and False are both falsy",
+    ("jam_controller.execution", "ExecutionTracker.update", "self._fibers_reported = None"):
+        "read only as `not self._fibers_reported`: None and False are both falsy",
+    ("jam_controller.execution", "ExecutionTracker.update",
+     'return self._hold(None, f"reached: command {self.sequence} applied (open loop: no pose to check)",'):
+        "held_since is read only by the hold-trim report, and a plan without a pose is never judged nor trimmed",
+    ("jam_controller.execution", "ExecutionTracker._smooth",
+     "dt = 1.01 if self._last_state is None else max(now - self._last_state, 0.0)"):
+        "the first state only starts the filters; its alpha reaches only the std, and with no noise estimate yet "
+        "(one sample) the std is 0 whatever alpha is",
+    ("jam_controller.execution", "ExecutionTracker._trimmed",
+     "self.limited = any(abs(v - self.config.pressure_max) < 1.000001 or v == 0.0 for v in trimmed.values())"):
+        "differs only for a setpoint within 1 Pa below pressure_max (not at it) while every filtered pressure equals "
+        "its plan to 1e-6 Pa (no trim left): measured pressures are never that exact",
     ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",

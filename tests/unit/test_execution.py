@@ -880,3 +880,17 @@ def test_planned_tips_are_kept_as_points_one_per_chain():
     tracker.start(2, {"seg0": 10e3}, tips, now=0.0)
     np.testing.assert_array_equal(tracker.planned_points, [[0.01, 0.0, 0.0], [0.02, -0.01, 0.3]])
     assert tracker.last_error is None and tracker.limited is False      # a new plan: nothing judged yet
+
+
+def test_a_trim_however_small_is_sent_when_the_pose_needs_it():
+    """A sensitive chain (2 mm/Pa): 0.75 Pa low is 1.5 mm off. The trim is 0.75 Pa, and it reaches the
+    plan: it is not 'within the achievable'."""
+    def predict(pressures):
+        return tip_at(2e-3 * pressures["seg0"])
+
+    tracker = exact_tracker({"seg0": 1000.0}, tip_at(2.0))
+    drive = Drive(tracker, predict)
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 0.75})
+    assert [r for _, r in drive.reports()][:2] == ["trim 1: predicted pose 1.500 mm off the plan",
+                                                   "reached: predicted pose within 0.000 +- 0.000 mm of the plan"]
+    assert drive.setpoints == {"seg0": 1000.75}
