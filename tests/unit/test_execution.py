@@ -894,3 +894,14 @@ def test_a_trim_however_small_is_sent_when_the_pose_needs_it():
     assert [r for _, r in drive.reports()][:2] == ["trim 1: predicted pose 1.500 mm off the plan",
                                                    "reached: predicted pose within 0.000 +- 0.000 mm of the plan"]
     assert drive.setpoints == {"seg0": 1000.75}
+
+
+def test_states_that_start_after_settle_time_give_a_noise_estimate_from_the_first_two():
+    """A driver that starts late: its first state (0.5 s, not yet acknowledged) is already settled, so the
+    difference to the second (200 Pa) is noise: sigma = 100 sqrt(2) Pa, the std GAIN sigma (filter off)."""
+    tracker = exact_tracker()
+    tracker.update(now=0.5, last_sequence=0, vented=False, faults=[], measured={"seg0": 10e3 + 700.0},
+                   predict=predict_x)
+    reached = tracker.update(now=0.5 + DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3 + 500.0},
+                             predict=predict_x)
+    assert reached.report == "reached: predicted pose within 0.500 +- 0.141 mm of the plan"
