@@ -93,6 +93,10 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
      "self.limited = any(abs(v - self.config.pressure_max) < 1.000001 or v == 0.0 for v in trimmed.values())"):
         "differs only for a setpoint within 1 Pa below pressure_max (not at it) while every filtered pressure equals "
         "its plan to 1e-6 Pa (no trim left): measured pressures are never that exact",
+    ("jam_controller.boards.protocol", "Decoder.__init__", "self._skipping = None"):
+        "read only as `if self._skipping`: None and False are both falsy",
+    ("jam_controller.boards.protocol", "Decoder.feed", "self._skipping = None"):
+        "read only as `if self._skipping`: None and False are both falsy",
     ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",

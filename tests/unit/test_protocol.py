@@ -217,6 +217,15 @@ def test_a_capabilities_frame_at_the_channel_limit_is_accepted():
     assert p.decode_payload(p.encode_payload(caps)) == caps
     state = p.State(0, 0, 0, 0, 0, 0, 0, ((0, 0),) * 30, ((0, 0, 0),) * 34)
     assert p.decode_payload(p.encode_payload(state)) == state
+    for frame in (p.SetFibers(1, -1, tuple((i, i % 2 == 0) for i in range(64))),
+                  p.SetChambers(1, tuple((i, 100 * i) for i in range(64))),
+                  p.SetChambers(1, ()), p.State(0, 0, 0, 0, 0, 0, 0, (), ())):   # 64 channels, or none
+        assert p.decode_payload(p.encode_payload(frame)) == frame
+    many = struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 0, 65) + struct.pack("<Bii", 0, 0, 0) * 65
+    assert refused(payload_of(0x82, many)) == p.DropReason.VALUE                  # 65 chambers
+    head = struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10)
+    assert refused(payload_of(0x81, head + b"\x02a\x7f")) == p.DropReason.VALUE   # DEL is not printable
+    assert refused(payload_of(0x81, head + b"\x02a\x80")) == p.DropReason.VALUE
 
 
 def test_payload_length_limits_and_the_checks_order():
@@ -300,8 +309,8 @@ def test_the_decoder_counts_frames_and_drops_by_reason_and_keeps_the_last_error(
 def test_the_decoder_drops_runs_longer_than_the_largest_frame_exactly_there():
     longest = p._MAX_ENCODED
     for n, dropped in ((longest, 0), (longest + 1, 1)):
-        decoder = p.Decoder()                      # between two delimiters, in one piece
-        decoder.feed(b"\x00" + b"\x55" * n + b"\x00" + p.encode(p.Vent(3)))
+        decoder = p.Decoder()                      # between two delimiters, in one piece: the frame after it is read
+        assert decoder.feed(b"\x00" + b"\x55" * n + b"\x00" + p.encode(p.Vent(3))) == [p.Vent(3)]
         assert decoder.dropped[p.DropReason.OVERSIZE] == dropped, n
         decoder = p.Decoder()                      # without a delimiter yet
         assert decoder.feed(b"\x55" * n) == []
