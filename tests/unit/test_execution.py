@@ -520,3 +520,403 @@ def test_health_for_diagnostics_ok_blind_limited_failed():
     failed = tracker_for()
     ToyBoard(failed, vented=True).run(0.5)
     assert failed.health(0.5)[0] == "ERROR"
+
+
+# ------------------------------------------------------------------ exact reports, on noise-free states
+DT = 1.0 / 64.0   # s between states: a binary fraction, so every time below is exact
+
+
+def exact_tracker(plan=None, tips=None, t0=0.0, **config):
+    """Filters off (time constant 0: the filtered pressure is the measured one), settle_time 0.25 s;
+    the plan is sent at t0."""
+    config = {"pressure_max": 15e3, "position_tolerance": 1e-3, "settle_time": 0.25, "timeout": 5.0,
+              "filter_time": 0.0, "hold_filter_time": 0.0, **config}
+    plan = plan or {"seg0": 10e3}
+    tracker = ExecutionTracker(ExecutionConfig(**config))
+    tracker.start(1, plan, tips if tips is not None else tip_at(GAIN * plan["seg0"]), now=t0)
+    return tracker
+
+
+class Drive:
+    """The node's side, at exact times: a state every DT (``measured(t, setpoints)``), a trim sent
+    with the next sequence and acknowledged at once."""
+
+    def __init__(self, tracker, predict=predict_x):
+        self.tracker, self.predict = tracker, predict
+        self.k = round(tracker.started / DT)
+        self.sequence = tracker.sequence
+        self.setpoints = dict(tracker.setpoints)
+        self.changed = tracker.started
+        self.updates = []
+
+    @property
+    def t(self):
+        return self.k * DT
+
+    def run(self, until, measured):
+        while self.t < until:
+            self.k += 1
+            update = self.tracker.update(now=self.t, last_sequence=self.sequence, vented=False, faults=[],
+                                         measured=measured(self.t, self.setpoints), predict=self.predict)
+            assert update.phase == self.tracker.phase
+            # while held, every state settle_time after the last command is judged: its update carries
+            # the pose error, the one the feedback shows
+            if self.tracker.phase == Phase.HOLDING and self.t - self.changed >= self.tracker.config.settle_time:
+                assert update.pose_error is not None and update.pose_error == self.tracker.last_error, self.t
+            if update.new_setpoints is not None:
+                self.setpoints = dict(update.new_setpoints)
+                self.sequence += 1
+                self.tracker.retarget(self.sequence, self.t)
+                self.changed = self.t
+            self.updates.append((self.t, update))
+            if update.phase == Phase.FAILED:
+                break
+        return self.updates[-1][1]
+
+    def reports(self):
+        return [(t, u.report) for t, u in self.updates if u.report]
+
+
+def predict_xy(pressures):
+    """One tip: x from chamber a, y from chamber b."""
+    T = np.eye(4)
+    T[0, 3], T[1, 3] = GAIN * pressures["a"], GAIN * pressures["b"]
+    return T
+
+
+def test_hold_trims_report_their_count_rate_and_every_chambers_offset():
+    """Reached at 0.25 s; from 0.5 s chamber a reads 600 Pa low and b 300 Pa high (0.671 mm, out of the
+    0.5 mm band): trimmed at 0.75 s, settle_time later, by the whole offset. The leak on a doubles at
+    0.875 s, before that trim is judged: out of the band again at once, trimmed again at 1.25 s."""
+    plan = {"a": 10e3, "b": 8e3}
+    tracker = exact_tracker(plan, predict_xy(plan))
+    drive = Drive(tracker, predict_xy)
+    leak = lambda t: 0.0 if t < 0.5 else 600.0 if t < 0.875 else 1200.0  # noqa: E731
+    drive.run(3.0, lambda t, sp: {"a": sp["a"] - leak(t), "b": sp["b"] + (300.0 if t >= 0.5 else 0.0)})
+    reports = drive.reports()
+    assert reports == [
+        (0.25, "reached: predicted pose within 0.000 +- 0.000 mm of the plan"),
+        (0.75, "holding: trim 1 in 0.5 s of hold (120.0/min), predicted pose 0.671 mm off the plan; "
+               "setpoint offsets a +600 Pa, b -300 Pa (a leak or a drifting regulator)"),
+        (1.25, "holding: trim 2 in 1.0 s of hold (120.0/min), predicted pose 0.600 mm off the plan; "
+               "setpoint offsets a +1200 Pa, b -300 Pa (a leak or a drifting regulator)"),
+    ]
+    trims = [u for _, u in drive.updates if u.new_setpoints is not None]
+    assert [u.new_setpoints for u in trims] == [{"a": 10.6e3, "b": 7.7e3}, {"a": 11.2e3, "b": 7.7e3}]
+    assert [u.pose_error for u in trims] == pytest.approx([GAIN * math.hypot(600.0, 300.0), GAIN * 600.0])
+    assert tracker.hold_trims == 2 and tracker.trims == 0 and tracker.phase == Phase.HOLDING
+    assert all(u.outcome is None for _, u in drive.updates[16:])      # the outcome was given once, when reached
+
+
+def test_the_hold_trim_rate_is_per_minute_of_hold():
+    """Three trims in 1.5 s of hold: 120/min (not 60 x 3 x 1.5, nor 60 / 3 / 1.5)."""
+    tracker = exact_tracker()
+    drive = Drive(tracker)
+    leak = lambda t: 0.0 if t < 0.5 else 800.0 * (1 + int((t - 0.5) / 0.5))  # noqa: E731  # +800 Pa every 0.5 s
+    drive.run(1.8, lambda t, sp: {"seg0": sp["seg0"] - leak(t)})
+    texts = [r for _, r in drive.reports() if r.startswith("holding: trim")]
+    assert [re.match(r"holding: trim (\d) in ([0-9.]+) s of hold \(([0-9.]+)/min\)", r).groups() for r in texts] == [
+        ("1", "0.5", "120.0"), ("2", "1.0", "120.0"), ("3", "1.5", "120.0")]
+
+
+def test_a_hold_that_runs_into_pressure_max_is_reported_within_the_achievable_once():
+    """A plan at 14 kPa, held; from 1 s the chamber reads 2.5 kPa low. The hold trim can add only
+    1 kPa (to pressure_max 15 kPa): the pose stays 1.5 mm off, and the user is told so, once."""
+    tracker = exact_tracker({"seg0": 14e3})
+    drive = Drive(tracker)
+    drive.run(6.0, lambda t, sp: {"seg0": sp["seg0"] - (2500.0 if t >= 1.0 else 0.0)})
+    reports = drive.reports()
+    assert reports[:2] == [
+        (0.25, "reached: predicted pose within 0.000 +- 0.000 mm of the plan"),
+        (1.25, "holding: trim 1 in 1.0 s of hold (60.0/min), predicted pose 2.500 mm off the plan; "
+               "setpoint offsets seg0 +1000 Pa (a leak or a drifting regulator)"),
+    ]
+    # (the leak's step at 1 s came in settled samples: the noise estimate counts it, hence the +-)
+    assert len(reports) == 3 and reports[2][0] == 1.75 and re.fullmatch(
+        r"holding within the achievable: predicted pose 1\.500 \+- 0\.[0-9]{3} mm from the plan, "
+        r"setpoint of seg0 at pressure_max 15000 Pa", reports[2][1]), reports[2]
+    assert tracker.phase == Phase.HOLDING and tracker.hold_trims == 1 and drive.setpoints == {"seg0": 15e3}
+    assert tracker.last_error == pytest.approx(1.5e-3)
+
+
+def test_a_pose_reached_near_the_edge_of_the_tolerance_is_trimmed_into_the_band_while_held():
+    """0.8 mm off: reached (tolerance 1 mm), but out of the 0.5 mm hold band from the first held state
+    on: trimmed settle_time later, by the whole 800 Pa."""
+    tracker = exact_tracker()
+    drive = Drive(tracker)
+    drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - 800.0})
+    assert drive.reports() == [
+        (0.25, "reached: predicted pose within 0.800 +- 0.000 mm of the plan"),
+        (0.25 + DT + 0.25, "holding: trim 1 in 0.3 s of hold (225.9/min), predicted pose 0.800 mm off the plan; "
+                           "setpoint offsets seg0 +800 Pa (a leak or a drifting regulator)"),
+    ]
+    assert drive.setpoints == {"seg0": 10.8e3} and tracker.last_error == 0.0
+
+
+def test_an_error_of_exactly_the_tolerance_is_reached_and_of_exactly_the_band_is_not_trimmed():
+    """Exact binary numbers (x = p / 2^20 m, tolerance 2^-10 m): 1024 Pa low is the tolerance, 512 Pa the band."""
+    scale = 2.0 ** -20
+
+    def predict(pressures):
+        return tip_at(scale * pressures["seg0"])
+
+    for low, trims in ((1024.0, 0), (1024.0 + 64.0, 1)):
+        tracker = exact_tracker({"seg0": 8192.0}, tip_at(scale * 8192.0), position_tolerance=2.0 ** -10)
+        drive = Drive(tracker, predict)
+        drive.run(0.5, lambda t, sp: {"seg0": sp["seg0"] - low})
+        assert tracker.trims == trims and tracker.phase == Phase.HOLDING, low
+    for low, trims in ((512.0, 0), (512.0 + 64.0, 1)):
+        tracker = exact_tracker({"seg0": 8192.0}, tip_at(scale * 8192.0), position_tolerance=2.0 ** -10)
+        drive = Drive(tracker, predict)
+        drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - low})
+        assert tracker.phase == Phase.HOLDING and tracker.trims == 0 and tracker.hold_trims == trims, low
+
+
+def test_timeouts_fail_only_once_the_timeout_is_over():
+    """Sent at 2 s, timeout 1 s: 3 s is still within it; the first event after it fails."""
+    # never acknowledged
+    tracker = exact_tracker(t0=2.0, timeout=1.0)
+    for k in range(1, 65):
+        update = tracker.update(now=2.0 + k * DT, last_sequence=0, vented=False, faults=[], measured={"seg0": 0.0},
+                                predict=predict_x)
+        assert update.phase == Phase.SETTLING and update.report is None, k
+    update = tracker.update(now=3.0 + DT, last_sequence=0, vented=False, faults=[], measured={"seg0": 0.0},
+                            predict=predict_x)
+    assert update.report == ("failed: the board did not apply command 1 within 1 s; no longer held (the driver "
+                             "vents when its command_timeout runs out)")
+    # no valve_state at all, or none since one at 2.5 s
+    for last_state in (None, 2.5):
+        tracker = exact_tracker(t0=2.0, timeout=1.0)
+        if last_state is not None:
+            tracker.update(now=last_state, last_sequence=0, vented=False, faults=[], measured={}, predict=predict_x)
+        end = 2.0 + 1.0 if last_state is None else last_state + 1.0
+        assert all(tracker.tick(t).phase == Phase.SETTLING for t in np.arange(2.0 + DT, end + DT / 2, DT))
+        failed = tracker.tick(end + DT)
+        assert failed.phase == Phase.FAILED and failed.report.startswith("failed: no valve_state for 1 s:")
+    # a pose the trims cannot reach: the judgement at exactly the timeout still trims, the next one fails
+    tracker = exact_tracker(t0=2.0, timeout=1.0, max_trims=100, pressure_max=1e6)
+    drive = Drive(tracker)
+    update = drive.run(4.0, lambda t, sp: {"seg0": 1000.0})          # a regulator stuck at 1 kPa: 9 mm off
+    assert [t for t, u in drive.updates if u.new_setpoints is not None] == [2.25, 2.5, 2.75, 3.0]
+    assert [t for t, u in drive.updates if u.phase == Phase.FAILED][:1] == [3.25]
+    assert update.report.startswith("failed: pressure not reached: predicted pose still 9.00 mm off the plan "
+                                    "after 1 s;")
+    assert drive.reports()[0] == (2.25, "trim 1: predicted pose 9.000 mm off the plan")
+
+
+def test_max_trims_failure_names_the_trims_and_the_error():
+    tracker = exact_tracker(max_trims=2, pressure_max=1e6)
+    drive = Drive(tracker)
+    update = drive.run(2.0, lambda t, sp: {"seg0": 1000.0})
+    assert update.phase == Phase.FAILED and tracker.trims == 2
+    assert update.report == ("failed: pressure not reached after 2 trims: predicted pose 9.00 mm off the plan; "
+                             "no longer held (the driver vents when its command_timeout runs out)")
+
+
+def test_holding_blind_is_reported_after_the_timeout_of_silence_once_per_silence():
+    tracker = exact_tracker(t0=2.0, timeout=1.0, heartbeat_period=0.25)
+    drive = Drive(tracker)
+    drive.run(3.0, lambda t, sp: dict(sp))                            # held at 2.25 s; last state at 3 s
+    assert tracker.phase == Phase.HOLDING
+
+    def silence(start, end):
+        return [(t, tracker.tick(t)) for t in np.arange(start + DT, end + DT / 2, DT)]
+
+    ticks = silence(3.0, 4.0)                                        # exactly the timeout: not yet blind
+    assert [u.report for _, u in ticks if u.report] == []
+    assert sum(u.heartbeat for _, u in ticks) == 4                   # the heartbeat goes on
+    blind = tracker.tick(4.0 + DT)
+    assert blind.phase == Phase.HOLDING and blind.report == ("holding blind: no valve_state for 1.0 s; still sending "
+                                                             "command 1 for a driver that returns")
+    assert [u.report for _, u in silence(4.0 + DT, 6.0) if u.report] == []         # once
+    drive.k = round(6.0 / DT)
+    drive.run(6.5, lambda t, sp: dict(sp))                            # the driver returns ...
+    assert [u.report for _, u in silence(6.5, 7.5) if u.report] == []
+    assert tracker.tick(7.5 + DT).report.startswith("holding blind")  # ... and goes silent again: told again
+
+
+def test_the_vented_failure_quotes_the_boards_vent_faults():
+    for faults, why in ((["leak on seg0", "vented: by stop (until a new command)", "vented: no valid command"],
+                         "vented: by stop (until a new command); vented: no valid command"),
+                        (["leak on seg0"], "vented"), ([], "vented")):
+        tracker = exact_tracker()
+        update = tracker.update(now=0.1, last_sequence=1, vented=True, faults=faults, measured={"seg0": 0.0},
+                                predict=predict_x)
+        assert update.phase == Phase.FAILED and update.outcome == Outcome.FAILED
+        assert update.report == (f"failed: the board is vented (fail-safe): {why}; no longer held (the driver "
+                                 f"vents when its command_timeout runs out)")
+
+
+def test_closed_loop_off_reports_its_error_and_keeps_it_for_the_feedback_then_trims_when_switched_on():
+    tracker = exact_tracker(closed_loop=False)
+    drive = Drive(tracker)
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    held = [u for _, u in drive.updates if u.report]
+    assert [u.report for u in held] == ["held open loop: predicted error 1.200 +- 0.000 mm from the plan "
+                                        "(closed_loop is off)"]
+    assert held[0].outcome == Outcome.OPEN_LOOP and held[0].pose_error == pytest.approx(1.2e-3)
+    assert held[0].pose_error_std == 0.0 and tracker.last_error_std == 0.0
+    tracker.configure(closed_loop=True)               # switched on while held: the hold trims, its rate from 0.25 s
+    drive.run(2.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    # out of the band from the first state after the switch (1.016 s), trimmed settle_time later: 1.016 s of hold
+    assert drive.reports()[1] == (1.265625, "holding: trim 1 in 1.0 s of hold (59.1/min), predicted pose 1.200 mm "
+                                            "off the plan; setpoint offsets seg0 +1200 Pa (a leak or a drifting "
+                                            "regulator)")
+
+
+def test_reached_within_the_achievable_names_only_the_chambers_at_pressure_max_and_is_told_once():
+    """a and b at pressure_max read 1000 and 500 Pa low; c, 0.5 Pa below it, reads its setpoint.
+    Later the board reads 1 kPa over a's plan: the hold trims a down, its rate counted from the hold."""
+    plan = {"a": 15e3, "b": 15e3, "c": 15e3 - 0.5}
+
+    def predict(p):
+        T = np.eye(4)
+        T[:3, 3] = GAIN * np.array([p["a"], p["b"], p["c"]])
+        return T
+
+    tracker = exact_tracker(plan, predict(plan))
+    drive = Drive(tracker, predict)
+    low = lambda t: {"a": 1000.0, "b": 500.0, "c": 0.0} if t < 1.0 else {"a": -1000.0, "b": 0.0, "c": 0.0}  # noqa
+    drive.run(2.0, lambda t, sp: {n: sp[n] - low(t)[n] for n in sp})
+    reports = drive.reports()
+    assert reports[0] == (0.25, "reached within the achievable: predicted pose 1.118 +- 0.000 mm from the plan, "
+                                "setpoint of a, b at pressure_max 15000 Pa")
+    assert drive.updates[15][1].outcome == Outcome.ACHIEVABLE
+    assert drive.updates[15][1].pose_error == pytest.approx(GAIN * math.hypot(1000.0, 500.0))
+    assert drive.updates[15][1].pose_error_std == 0.0 and tracker.last_error_std == 0.0
+    assert len(reports) == 2
+    t, report = reports[1]
+    held = t - 0.25                                       # held since the achievable was reached
+    assert 1.0 < t <= 1.25 + DT and report == (
+        f"holding: trim 1 in {held:.1f} s of hold ({60.0 / held:.1f}/min), predicted pose 1.000 mm off the plan; "
+        f"setpoint offsets a -1000 Pa, b +0 Pa, c +0 Pa (a leak or a drifting regulator)")
+
+
+def test_a_chamber_the_board_does_not_report_is_not_trimmed():
+    plan = {"seg0": 10e3, "seg1": 6e3}
+    tracker = exact_tracker(plan, tip_at(GAIN * 10e3))
+    drive = Drive(tracker)                                # the tip moves with seg0 only
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 2000.0})
+    assert [u.new_setpoints for _, u in drive.updates if u.new_setpoints] == [{"seg0": 12e3, "seg1": 6e3}]
+
+
+def test_the_filter_starts_with_the_plain_mean_of_its_first_samples():
+    """Time constant 1 s, a state every 1/64 s: 16 samples (the judgement at 0.25 s) are far fewer than
+    1/alpha = 64.5, so the filtered pressure is their mean: one first sample 1600 Pa high moves it
+    by 100 Pa, 0.100 mm, and nothing else does."""
+    tracker = exact_tracker(filter_time=1.0)
+    drive = Drive(tracker)
+    drive.run(0.25, lambda t, sp: {"seg0": sp["seg0"] + (1600.0 if t == DT else 0.0)})
+    assert drive.updates[-1][1].pose_error == pytest.approx(GAIN * 100.0, rel=1e-9)
+
+
+def test_the_filter_step_follows_the_actual_time_between_states():
+    """A 1000 Pa step after 1/64 s moves the filtered pressure by 1000 (1 - exp(-(1/64) / tau)), not by a
+    fixed 10 ms step; the first state only starts the filter."""
+    tracker = exact_tracker(filter_time=0.05, hold_filter_time=0.05, settle_time=0.0)
+    drive = Drive(tracker)
+    drive.run(1.0, lambda t, sp: dict(sp))
+    update = tracker.update(now=1.0 + DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 9e3},
+                            predict=predict_x)
+    assert update.pose_error == pytest.approx(GAIN * 1000.0 * (1.0 - math.exp(-DT / 0.05)), rel=1e-9)
+
+
+def test_the_noise_is_estimated_from_consecutive_settled_samples():
+    """Samples alternating 100 Pa either side of the setpoint: consecutive differences of 200 Pa, so
+    var(x_k - x_(k-1)) = 2 sigma^2 gives sigma = 100 sqrt(2) Pa; with the filter off (alpha 1) the
+    std of the tip is GAIN sigma. Before two settled samples there is no estimate: std 0."""
+    tracker = exact_tracker(settle_time=0.0)
+    first = tracker.update(now=DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3 + 900.0},
+                           predict=predict_x)
+    assert first.report == "reached: predicted pose within 0.900 +- 0.000 mm of the plan" and first.pose_error_std == 0
+    tracker = exact_tracker(position_tolerance=2e-3)
+    drive = Drive(tracker)
+    drive.run(0.25, lambda t, sp: {"seg0": sp["seg0"] + 900.0 + (100.0 if round(t / DT) % 2 else -100.0)})
+    # judged at 0.25 s on a sample 100 Pa below +900; two settled samples (0.234 s is not settled)
+    reached = drive.updates[-1][1]
+    assert reached.report == "reached: predicted pose within 0.800 +- 0.141 mm of the plan"
+    assert reached.pose_error_std == pytest.approx(GAIN * 100.0 * math.sqrt(2.0), rel=1e-9)
+    assert tracker.last_error_std == reached.pose_error_std
+
+
+def test_a_board_that_lost_the_held_command_is_settled_again_with_every_trim_and_the_timeout_anew():
+    """Held after one trim (max_trims 1); at 3 s the driver restarts and reads 2.7 kPa low of the trimmed
+    setpoint (1.5 mm): it is settled again, from 3 s, with its one trim."""
+    tracker = exact_tracker(max_trims=1, timeout=2.0)
+    drive = Drive(tracker)
+    drive.run(3.0, lambda t, sp: {"seg0": sp["seg0"] - 1200.0})
+    assert tracker.phase == Phase.HOLDING and tracker.trims == 1 and drive.setpoints == {"seg0": 11.2e3}
+    lost = tracker.update(now=3.0, last_sequence=0, vented=False, faults=[], measured={"seg0": 8.5e3},
+                          predict=predict_x)
+    assert lost.phase == Phase.SETTLING and lost.report == ("settling: the board reports command 0, not the held 2; "
+                                                            "re-sending it")
+    drive.k = round(3.0 / DT)
+    drive.run(6.0, lambda t, sp: {"seg0": sp["seg0"] - 2700.0})
+    after = [r for t, r in drive.reports() if t > 3.0]
+    assert after[0] == "trim 1: predicted pose 1.500 mm off the plan" and len(after) == 2
+    assert after[1].startswith("reached: predicted pose within 0.000 +- ")   # (the restart's step counts as noise)
+
+
+def test_fibers_off_plan_are_named_and_time_out_from_the_plan_not_the_clock():
+    tracker = exact_tracker(t0=2.0, timeout=1.0)
+    for k in range(1, 66):
+        update = tracker.update(now=2.0 + k * DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                                predict=predict_x, fibers_off_plan=["seg0/f3", "seg0/f1"])
+        assert (update.phase == Phase.FAILED) == (k == 65), k
+    assert update.report.startswith("failed: fibers not as planned after 1 s: seg0/f1, seg0/f3;")
+    tracker = exact_tracker()
+    Drive(tracker).run(1.0, lambda t, sp: dict(sp))
+    reports = []
+    for k, off in enumerate([["b", "a"], ["b", "a"], [], ["a"]]):
+        u = tracker.update(now=1.0 + (k + 1) * DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                           predict=predict_x, fibers_off_plan=off)
+        assert u.phase == Phase.HOLDING == tracker.phase
+        reports.append(u.report)
+    assert reports == ["holding: measured fibers differ from the plan: a, b (a sleeve leak or a stuck valve?)", None,
+                       None, "holding: measured fibers differ from the plan: a (a sleeve leak or a stuck valve?)"]
+
+
+def test_a_plan_without_a_pose_reports_what_was_applied_and_is_then_held_quietly():
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3))
+    tracker.start(4, {"membrane": 10e3}, [], now=0.0)
+    assert tracker.planned_points is None
+    updates = [tracker.update(now=0.1 * k, last_sequence=4, vented=False, faults=[], measured={"membrane": 9e3},
+                              predict=lambda p: None) for k in range(1, 5)]
+    assert updates[0].report == "reached: command 4 applied (open loop: no pose to check)"
+    assert updates[0].outcome == Outcome.REACHED
+    assert [(u.phase, u.report, u.outcome) for u in updates[1:]] == [(Phase.HOLDING, None, None)] * 3
+
+
+def test_planned_tips_are_kept_as_points_one_per_chain():
+    tracker = exact_tracker()
+    assert tracker.planned_points.shape == (1, 3) and tracker.planned_points[0, 0] == pytest.approx(GAIN * 10e3)
+    tips = [tip_at(0.01), tip_at(0.02)]
+    tips[1][:3, 3] = [0.02, -0.01, 0.3]
+    tracker.start(2, {"seg0": 10e3}, tips, now=0.0)
+    np.testing.assert_array_equal(tracker.planned_points, [[0.01, 0.0, 0.0], [0.02, -0.01, 0.3]])
+    assert tracker.last_error is None and tracker.limited is False      # a new plan: nothing judged yet
+
+
+def test_a_trim_however_small_is_sent_when_the_pose_needs_it():
+    """A sensitive chain (2 mm/Pa): 0.75 Pa low is 1.5 mm off. The trim is 0.75 Pa, and it reaches the
+    plan: it is not 'within the achievable'."""
+    def predict(pressures):
+        return tip_at(2e-3 * pressures["seg0"])
+
+    tracker = exact_tracker({"seg0": 1000.0}, tip_at(2.0))
+    drive = Drive(tracker, predict)
+    drive.run(1.0, lambda t, sp: {"seg0": sp["seg0"] - 0.75})
+    assert [r for _, r in drive.reports()][:2] == ["trim 1: predicted pose 1.500 mm off the plan",
+                                                   "reached: predicted pose within 0.000 +- 0.000 mm of the plan"]
+    assert drive.setpoints == {"seg0": 1000.75}
+
+
+def test_states_that_start_after_settle_time_give_a_noise_estimate_from_the_first_two():
+    """A driver that starts late: its first state (0.5 s, not yet acknowledged) is already settled, so the
+    difference to the second (200 Pa) is noise: sigma = 100 sqrt(2) Pa, the std GAIN sigma (filter off)."""
+    tracker = exact_tracker()
+    tracker.update(now=0.5, last_sequence=0, vented=False, faults=[], measured={"seg0": 10e3 + 700.0},
+                   predict=predict_x)
+    reached = tracker.update(now=0.5 + DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3 + 500.0},
+                             predict=predict_x)
+    assert reached.report == "reached: predicted pose within 0.500 +- 0.141 mm of the plan"

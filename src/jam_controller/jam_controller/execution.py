@@ -246,21 +246,28 @@ class ExecutionTracker:
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
                measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
+        """One measured state (see :meth:`_judge_state`); after a blind spell, the first state that
+        acknowledges the held command also says that the states are back (the latched
+        execution_status would otherwise keep saying "holding blind")."""
+        was_blind = self._blind_reported and self._last_state is not None and self.phase == Phase.HOLDING
+        silent = now - self._last_state if self._last_state is not None else 0.0
+        result = self._judge_state(now=now, last_sequence=last_sequence, vented=vented, faults=faults,
+                                   measured=measured, predict=predict, fibers_off_plan=fibers_off_plan)
+        if was_blind and result.report is None and result.phase == Phase.HOLDING and last_sequence == self.sequence:
+            result.report = f"holding: valve_state back after {silent:.1f} s; command {self.sequence} acknowledged"
+        return result
+
+    def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
+                     measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
         """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
         measured fiber state and the given chamber pressures (Pa gauge), in the order of the
         planned tips; it is called only when needed. ``fibers_off_plan``: the fibers whose measured
         state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none."""
         if self.phase not in ACTIVE:
             return TrackerUpdate(self.phase)
-        was_blind = self._blind_reported and self._last_state is not None
-        silent = now - self._last_state if self._last_state is not None else 0.0
         alpha = self._smooth(now, measured)
         self._last_state = now
         self._blind_reported = False
-        if was_blind and self.phase == Phase.HOLDING and last_sequence == self.sequence and not vented:
-            # The latched execution_status still says "holding blind": say the states are back.
-            return TrackerUpdate(self.phase, f"holding: valve_state back after {silent:.1f} s; command "
-                                             f"{self.sequence} acknowledged")
         if last_sequence != self.sequence:
             if self.phase == Phase.HOLDING:
                 # The board lost the held command (a restarted driver) or another client commanded it:
@@ -342,10 +349,11 @@ class ExecutionTracker:
             self._out_of_band_since = now
         if now - self._out_of_band_since < cfg.settle_time:
             return TrackerUpdate(self.phase, pose_error=error)
+        reported = self.limited     # (_trimmed sets limited: whether it was so before tells if it was reported)
         trimmed = self._trimmed(filtered)
         if trimmed is None:
             self._out_of_band_since = None
-            if self.limited:
+            if reported:
                 return TrackerUpdate(self.phase, pose_error=error)
             self.limited = True
             return TrackerUpdate(self.phase, "holding within the achievable: predicted pose " + self._error_text(
