@@ -418,7 +418,11 @@ def run_membrane(demo: Demo, quick: bool) -> list[Row]:
             row.achieved = (f"k1 {state.principal_curvature_1:+.2f} k2 {state.principal_curvature_2:+.2f} 1/m, "
                             f"K {state.gaussian_curvature:+.2f} 1/m^2, H {state.mean_curvature:+.2f} 1/m")
             row.error = float(plan.target_error)
-            points = np.frombuffer(bytes(clouds[-1].data), dtype=np.float32).reshape(-1, 3)
+            # The surface is a display topic (display_rate, 20 Hz): wait for one of this shape, not any.
+            stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
+            cloud = wait_for(lambda: [c for c in list(clouds) if (c.header.stamp.sec, c.header.stamp.nanosec) >= stamp],
+                             5.0, f"a membrane_surface of the {shape} shape")[-1]
+            points = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 3)
             row.data = {"class": state.shape_class, "gaussian": state.gaussian_curvature,
                         "mean": state.mean_curvature, "k1": state.principal_curvature_1,
                         "k2": state.principal_curvature_2, "expected_sign": expected_sign[shape],
