@@ -24,7 +24,7 @@ def test_driver_model_and_planner_killed_mid_hold_are_survived_and_recovered(lau
     assert EXECUTION_TIMEOUT <= r["driver_kill_reported_after_s"] <= EXECUTION_TIMEOUT + 0.5, r
     assert r["heartbeats_per_s_while_blind"] >= 2, r          # a third of the 1 s watchdog
     assert r["held_plan_resent_with_its_sequence"] and r["driver_restart_reached"], r
-    assert r["restarted_setpoints_match_plan_pa"] < 1e-6, r
+    assert r["restarted_setpoints_match_held_command_pa"] < 1e-6, r
     # the model: the planner's closed loop does not need it
     assert r["model_dead_actuator_states"] == 0 and not r["model_dead_failed_reports"], r
     # the planner: the driver's watchdog vents within command_timeout plus one period (+ delivery)

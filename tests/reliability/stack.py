@@ -637,9 +637,12 @@ def restarts(stack: Stack, log=print) -> dict:
         res["driver_back_not_reported"] = True
     res["reports_after_driver_kill"] = [m.data for m in stack.status.items[s0:]]
     res["held_plan_resent_with_its_sequence"] = back.last_sequence in held_sequences
-    planned = dict(zip(held.command.chamber_names, held.command.chamber_pressure))
-    res["restarted_setpoints_match_plan_pa"] = max(abs(p - planned[n]) for n, p in
-                                                   zip(back.chamber_names, back.chamber_setpoint))
+    # The held command is the plan's, or its last trim (the closed loop trims while it holds): the
+    # restarted driver must get exactly the command that was held, the one with the sequence it acknowledges.
+    resent = [c for c in stack.commands.items[c0:] if c.sequence == back.last_sequence] or [held.command]
+    command = dict(zip(resent[-1].chamber_names, resent[-1].chamber_pressure))
+    res["restarted_setpoints_match_held_command_pa"] = max(abs(p - command[n]) for n, p in
+                                                           zip(back.chamber_names, back.chamber_setpoint))
     log(f"[restart] driver: blind after {res['driver_kill_reported_after_s']:.2f} s; re-applied "
         f"{res['driver_restart_to_plan_applied_s']:.2f} s after the restart; {res['driver_restart_report'][:60]!r} "
         f"at {res['driver_restart_to_reached_s']}")
