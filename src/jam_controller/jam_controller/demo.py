@@ -241,11 +241,11 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
                     fibers = dict(zip(v.fiber_names, v.fiber_pressure))
                     if v.last_sequence == cmd.sequence and abs(v.chamber_pressure[0] - scene.nominal_pressure) < 100 \
                             and all(fibers[n] < -scene.jam_threshold for n in jammed):
-                        return True
-                return False
+                        return v.header.stamp.sec + 1e-9 * v.header.stamp.nanosec
+                return None
 
-            wait_for(settled, demo.timeout, f"pattern {pattern.label} applied")
-            measured[pattern.label] = mean_tip(states).tolist()
+            since = wait_for(settled, demo.timeout, f"pattern {pattern.label} applied")
+            measured[pattern.label] = mean_tip(states, since=since).tolist()
     finally:
         heartbeat.stop()
     return measured
@@ -314,13 +314,20 @@ def arm_targets(scene: Scene, quick: bool):
     return targets
 
 
-def mean_tip(states, count: int = 20) -> np.ndarray:
-    """m: the model's tip averaged over the next ``count`` states (0.2 s at 100 Hz). One raw state
-    carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm, more on longer chains); the
-    average of 20 carries a fifth of it (white noise)."""
+def mean_tip(states, count: int = 20, since=None) -> np.ndarray:
+    """m: the model's tip averaged over ``count`` states (0.2 s at 100 Hz) from now on, or from the
+    state stamped ``since`` (s) on: a loaded model node lags the board, and its outputs then describe
+    older states. One raw state carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm, more on
+    longer chains); the average of 20 carries a fifth of it (white noise)."""
     start = len(states)
-    wait_for(lambda: len(states) >= start + count, 5.0, f"{count} more actuator states")
-    return np.mean([vector(s.tip.position) for s in list(states)[start:start + count]], axis=0)
+
+    def fresh():
+        new = list(states)[start:] if since is None else \
+            [s for s in list(states) if s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec >= since]
+        return new[:count] if len(new) >= count else None
+
+    picked = wait_for(fresh, 10.0, f"{count} actuator states" + ("" if since is None else f" from {since:.3f} s on"))
+    return np.mean([vector(s.tip.position) for s in picked], axis=0)
 
 
 def run_arm(demo: Demo, quick: bool) -> list[Row]:
@@ -343,7 +350,9 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
             row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
-            tip = mean_tip(states) if row.settled else vector(states[-1].tip.position)
+            latest = list(demo.valve_states)[-1:]
+            since = latest[0].header.stamp.sec + 1e-9 * latest[0].header.stamp.nanosec if latest else None
+            tip = mean_tip(states, since=since) if row.settled else vector(states[-1].tip.position)
             row.error = float(np.linalg.norm(tip - target) * 1e3)
             row.achieved = f"tip ({tip[0] * 1e3:.1f}, {tip[1] * 1e3:.1f}, {tip[2] * 1e3:.1f}) mm"
             row.data.update(tip=tip.tolist(), centreline=[vector(p.pose.position).tolist() for p in paths[-1].poses])
