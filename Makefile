@@ -52,7 +52,7 @@ mutate: $(BUILD_STAMP)
 # Issue 17: the reliability tests with full counts (1000 inputs per interface, 10 s flood, 30 s loss), and
 # docs/reliability.md regenerated from the same scenarios. Not part of `make test` (which runs short counts).
 soak: $(BUILD_STAMP)
-	$(ENV) JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \
+	$(ENV) JAM_SOAK=1 JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \
 	  tests/integration/test_reliability_fuzz.py tests/integration/test_reliability_restarts.py \
 	  tests/integration/test_reliability_two_hosts.py -rxs $(PYTEST_ARGS)
 
