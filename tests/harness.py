@@ -16,3 +16,18 @@ from jam_controller.processes import Client, NodeProcess, resolve_executable, wa
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = REPO / "config" / "scenes"
+
+
+def in_process_node(node_class, argv=()):
+    """A node built in this process in a ROS context of its own (no spin), for unit tests of its
+    message handling; a generator for a pytest fixture: yields the node, then destroys it."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = node_class(list(argv), context=context)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

@@ -7,16 +7,10 @@ import pytest
 
 @pytest.fixture
 def model_node():
-    import rclpy
-
+    from harness import in_process_node
     from jam_model.model_node import ModelNode
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = ModelNode([], context=context)
-    yield node
-    node.destroy_node()
-    context.try_shutdown()
+    yield from in_process_node(ModelNode)
 
 
 def test_outgoing_messages_copy_the_header_and_leave_the_state_alone(model_node):

@@ -9,16 +9,10 @@ import pytest
 
 @pytest.fixture
 def planner():
-    import rclpy
-
+    from harness import in_process_node
     from jam_controller.planner_node import PlannerNode
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = PlannerNode([], context=context)
-    yield node
-    node.destroy_node()
-    context.try_shutdown()
+    yield from in_process_node(PlannerNode)
 
 
 def test_reports_of_every_severity_from_one_place_do_not_raise(planner):
