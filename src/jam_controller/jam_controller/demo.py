@@ -314,11 +314,19 @@ def arm_targets(scene: Scene, quick: bool):
     return targets
 
 
+# s: a chain row's pose is measured this long after the plan is reported reached. "Reached" means
+# within position_tolerance of the plan; the hold then trims a pose outside half of it (hold_band)
+# once it has stayed out for settle_time (0.3 s), and the regulator follows in another ~0.3 s: what
+# is held is measured, not the instant of reaching (one CI run measured 2.0 mm there on the trunk).
+HELD_POSE_DELAY = 1.0
+HELD_POSE_STATES = 50     # 0.5 s at 100 Hz
+
+
 def mean_tip(states, count: int = 20, since=None) -> np.ndarray:
-    """m: the model's tip averaged over ``count`` states (0.2 s at 100 Hz) from now on, or from the
-    state stamped ``since`` (s) on: a loaded model node lags the board, and its outputs then describe
-    older states. One raw state carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm, more on
-    longer chains); the average of 20 carries a fifth of it (white noise)."""
+    """m: the model's tip averaged over ``count`` states (0.2 s at 100 Hz by default) from now on, or
+    from the state stamped ``since`` (s) on: a loaded model node lags the board, and its outputs then
+    describe older states. One raw state carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm,
+    ~1.3 mm on the trunk); the average of n carries 1/sqrt(n) of it (white noise)."""
     start = len(states)
 
     def fresh():
@@ -352,7 +360,10 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
             latest = list(demo.valve_states)[-1:]
             since = latest[0].header.stamp.sec + 1e-9 * latest[0].header.stamp.nanosec if latest else None
-            tip = mean_tip(states, since=since) if row.settled else vector(states[-1].tip.position)
+            if row.settled:
+                tip = mean_tip(states, HELD_POSE_STATES, since=None if since is None else since + HELD_POSE_DELAY)
+            else:
+                tip = vector(states[-1].tip.position)
             row.error = float(np.linalg.norm(tip - target) * 1e3)
             row.achieved = f"tip ({tip[0] * 1e3:.1f}, {tip[1] * 1e3:.1f}, {tip[2] * 1e3:.1f}) mm"
             row.data.update(tip=tip.tolist(), centreline=[vector(p.pose.position).tolist() for p in paths[-1].poses])
