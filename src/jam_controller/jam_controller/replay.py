@@ -156,12 +156,15 @@ def replay(bag: Path, scene_file: Path | None = None, namespace: str = "/jam_rep
                "membrane_state": curvature_difference}
     report = {"states": len(states), "skipped_stale": skipped, "unanswered": unanswered,
               "elapsed": elapsed, "model_exit": code, "topics": {}}
+    state_stamps = {stamp for stamp, _ in states}
     for topic, messages in recorded.items():
         if topic not in replayed:
             continue
         common = [s for s in messages if s in replayed[topic]]
         diffs = [compare[topic](replayed[topic][s], messages[s]) for s in common]
+        # an output whose valve_state the recorder missed cannot be reproduced: counted apart
         report["topics"][topic] = {"recorded": len(messages), "matched": len(common),
+                                   "without_state": sum(1 for s in messages if s not in state_stamps),
                                    "max_difference": max(diffs, default=math.nan)}
     return report
 
@@ -196,7 +199,8 @@ def main(argv=None) -> int:
              "membrane_state": "1/m (principal curvature)"}
     ok = bool(report["topics"]) and report["unanswered"] == 0
     for topic, r in report["topics"].items():
-        print(f"  {topic}: {r['matched']}/{r['recorded']} recorded outputs reproduced, "
+        print(f"  {topic}: {r['matched']}/{r['recorded']} recorded outputs reproduced "
+              f"({r['without_state']} without their valve_state in the bag), "
               f"largest difference {r['max_difference']:.3g} {units[topic]}")
         ok = ok and r["matched"] > 0 and r["max_difference"] <= args.tolerance
     print(f"replay: {'reproduced' if ok else 'NOT reproduced'} within {args.tolerance:g}")

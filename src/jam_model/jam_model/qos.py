@@ -4,7 +4,7 @@
 |---|---|---|
 | ``COMMAND`` | valve_command, target_* | reliable, volatile, keep last 10: a command must arrive, and a stale command replayed into a restarted driver would move hardware, so a late joiner gets nothing old |
 | ``LATCHED`` | plan, execution_status | reliable, transient local, depth 1: a late subscriber (a tool, RViz, a recorder) receives the last plan and the last outcome at once |
-| ``STATE`` | valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state (publishers) | reliable, volatile, keep last 10: each measured sample carries the ack of the last command (``last_sequence``) and each model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little, and a late joiner only wants the next sample |
+| ``STATE`` | valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state (publishers) | reliable, volatile, keep last 100: each measured sample carries the ack of the last command (``last_sequence``) and each model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little, and a late joiner only wants the next sample. The writer's history is what a reliable reader can still get after a stall: 100 samples are 1 s at 100 Hz (with 10, a recorder in a loaded process lost a quarter of the valve states) |
 | ``STATE_SUB`` | the same topics (subscribers) | best effort, volatile, keep last 10: compatible with a ``STATE`` publisher and with a sensor-data (best-effort) one, e.g. a hardware driver or a bag player that offers best effort |
 | ``DISPLAY`` | markers, actuator_path, membrane_surface | reliable, volatile, keep last 1: for people and RViz, at ``display_rate``; only the newest picture matters |
 
@@ -27,7 +27,7 @@ COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Reli
                      durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
 STATE_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
