@@ -25,7 +25,7 @@ def test_driver_model_and_planner_killed_mid_hold_are_survived_and_recovered(lau
     r = restarts(stack)
     # the driver: noticed within execution_timeout (+ the 20 ms tick, + delivery), heartbeat kept, re-sent, reached
     assert EXECUTION_TIMEOUT <= r["driver_kill_reported_after_s"] <= EXECUTION_TIMEOUT + 0.5, r
-    assert r["heartbeats_per_s_while_blind"] >= 2, r          # a third of the 1 s watchdog
+    assert r["heartbeats_per_s_while_blind"] >= 8, r          # a tenth of the 1 s watchdog (10 Hz)
     assert r["held_plan_resent_with_its_sequence"] and r["driver_restart_reached"], r
     assert r["restarted_setpoints_match_held_command_pa"] < 1e-6, r
     # the model: the planner's closed loop does not need it

@@ -56,7 +56,10 @@ def test_under_10_percent_loss_commands_arrive_in_order_and_nothing_dies(run):
     assert r["driver_sequence_never_back"] and all(r["alive"].values()), r
 
 
-# Known defect, measured and not asserted (a test that cannot fail is no test): under 10 % loss the held
-# plan is vented by the driver's watchdog in some runs (2 of 3 runs of 8 s with the reliable command
-# reader; 1 of 2 with a best-effort reader, tried at the end of the session, so head-of-line blocking
-# is not the whole story). `make reliability` reports the vented states under loss in docs/reliability.md.
+def test_under_10_percent_loss_the_held_plan_is_not_vented(run):
+    """Each heartbeat (10 per watchdog period) arrives or is lost on its own at the driver's best-effort
+    reader: the held plan survives 10 % loss. With a reliable reader (one lost sample held the later ones
+    back for 2-4 s until Fast DDS repaired it) and 3 heartbeats per period it was vented in most runs."""
+    p = run["lossy_hold"]
+    assert p["vented_states"] == 0 and p["first_vent_after_s"] is None, p
+    assert p["driver_states"] > 50 * p["seconds"], p            # the driver kept publishing at ~100 Hz

@@ -113,8 +113,8 @@ def test_execution_parameters_set_at_run_time_reach_the_policy(planner):
     beats = [t for t in (0.01 * k for k in range(1, 106)) if planner.tracker.tick(t).heartbeat]
     gaps = np.diff([0.0] + beats)
     assert len(beats) == 5 and all(0.2 - 1e-9 <= g <= 0.21 + 1e-9 for g in gaps), beats   # every 0.2 s
-    assert set_param(planner, "heartbeat_period", 0.0).successful  # auto: a third of the driver's 1 s
-    assert abs(planner.tracker.config.heartbeat_period - 1.0 / 3.0) < 1e-12
+    assert set_param(planner, "heartbeat_period", 0.0).successful  # auto: a tenth of the driver's 1 s
+    assert abs(planner.tracker.config.heartbeat_period - 0.1) < 1e-12
     assert not set_param(planner, "settle_time", -1.0).successful
 
 

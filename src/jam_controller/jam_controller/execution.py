@@ -66,11 +66,24 @@ class ExecutionConfig:
     settle_time: float = 0.3               # s: wait this long after a (trimmed) command before judging
     timeout: float = 5.0                   # s: give up reaching the plan after this
     max_trims: int = 5                     # trims while settling (the hold trims as often as needed)
-    heartbeat_period: float = 1.0 / 3.0    # s: resend the current command this often
+    heartbeat_period: float = 0.1          # s: resend the current command this often (auto_heartbeat_period)
     closed_loop: bool = True               # trim; False: send the plan once and report what it gives
     hold_band: float = 0.5                 # 1: while holding, trim when the error exceeds this x tolerance
     filter_time: float = 0.05              # s: time constant of the measured-pressure filter while settling
     hold_filter_time: float = 0.2          # s: the same while holding (drift is slow; noise must not trim)
+
+
+# The automatic heartbeat is this many times faster than the driver's watchdog. The driver reads
+# valve_command best effort (jam_model/qos.py COMMAND_SUB): each heartbeat arrives or is lost on its
+# own, so a vent needs this many losses in a row (1e-10 at 10 % packet loss). A third of the timeout
+# (the first choice) vented held plans under 10 % loss: 3 losses in a row happen every few minutes.
+HEARTBEATS_PER_TIMEOUT = 10
+
+
+def auto_heartbeat_period(command_timeout: float | None) -> float:
+    """s: the heartbeat period for a driver's watchdog (1 s when it is not known yet)."""
+    timeout = command_timeout if command_timeout and math.isfinite(command_timeout) and command_timeout > 0 else 1.0
+    return timeout / HEARTBEATS_PER_TIMEOUT
 
 
 def heartbeat_problem(heartbeat_period: float, command_timeout: float | None) -> str | None:

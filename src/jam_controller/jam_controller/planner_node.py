@@ -35,7 +35,8 @@ from jam_model.qos import COMMAND, LATCHED, STATE_SUB
 
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
-from .execution import ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, heartbeat_problem
+from .execution import (ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, auto_heartbeat_period,
+                        heartbeat_problem)
 
 _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5 periods apart)
 
@@ -106,8 +107,8 @@ class PlannerNode(Node):
                               lambda v: self.tracker.configure(settle_time=v), low=0.0, high=60.0)
         self.heartbeat_setting = live.declare(
             "heartbeat_period", 0.0,
-            "s; resend the held command this often to feed the driver's watchdog. 0: a third of the "
-            "command_timeout the driver reports in valve_state (1/3 s until one is known); a period longer "
+            "s; resend the held command this often to feed the driver's watchdog. 0: a tenth of the "
+            "command_timeout the driver reports in valve_state (0.1 s until one is known); a period longer "
             "than half the driver's timeout is refused", self._set_heartbeat,
             check=lambda v: heartbeat_problem(v, self.driver_timeout) if v > 0 else None, low=0.0, high=60.0)
         self.tracker = ExecutionTracker(replace(config, position_tolerance=self.position_tolerance, timeout=timeout,
@@ -205,10 +206,10 @@ class PlannerNode(Node):
             solver.orientation_tolerance = value
 
     def _heartbeat_period(self) -> float:
-        """The configured period, or a third of the driver's reported watchdog (auto)."""
+        """The configured period, or a tenth of the driver's reported watchdog (auto)."""
         if self.heartbeat_setting > 0 and heartbeat_problem(self.heartbeat_setting, self.driver_timeout) is None:
             return self.heartbeat_setting
-        return (self.driver_timeout if self.driver_timeout else 1.0) / 3.0
+        return auto_heartbeat_period(self.driver_timeout)
 
     def _set_heartbeat(self, value: float) -> None:
         self.heartbeat_setting = value
@@ -221,8 +222,8 @@ class PlannerNode(Node):
         self.driver_timeout = timeout
         problem = heartbeat_problem(self.heartbeat_setting, timeout) if self.heartbeat_setting > 0 else None
         if problem:
-            self.get_logger().error(f"parameter heartbeat_period refused: {problem}; using a third of the "
-                                    f"driver's timeout, {timeout / 3:.3g} s")
+            self.get_logger().error(f"parameter heartbeat_period refused: {problem}; using a tenth of the "
+                                    f"driver's timeout, {auto_heartbeat_period(timeout):.3g} s")
         self.tracker.configure(heartbeat_period=self._heartbeat_period())
 
     # ------------------------------------------------------------------ planning (plain data)

@@ -80,11 +80,11 @@ class ValveDriver(LifecycleNode):
         self._vent_wall = 0.0         # s since the epoch: when the driver last vented (0: at start-up)
         self._timers = []
 
-        from jam_model.qos import COMMAND, STATE
+        from jam_model.qos import COMMAND_SUB, STATE
 
         self.state_pub = self.create_publisher(ValveState, "valve_state", STATE)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(ValveCommand, "valve_command", self.on_command, COMMAND)
+        self.create_subscription(ValveCommand, "valve_command", self.on_command, COMMAND_SUB)
         self.create_service(Trigger, "vent", self.on_vent_service)
         self._autostart = autostart
         self._configure_error = None

@@ -3,6 +3,7 @@
 | profile | topics | why |
 |---|---|---|
 | ``COMMAND`` | valve_command, target_* | reliable, volatile, keep last 10: a command must arrive, and a stale command replayed into a restarted driver would move hardware, so a late joiner gets nothing old |
+| ``COMMAND_SUB`` | valve_command (the driver's reader) | best effort, volatile, keep last 100: a held command is resent as a heartbeat (10 per watchdog period), so a lost sample is replaced by the next; a reliable reader holds every later sample back until a lost one is repaired, which took 2-4 s on Fast DDS at 10 % packet loss (its writers announce every 3 s) and vented held plans through the 1 s watchdog. Best effort matches any writer; the depth absorbs a burst of another publisher's commands without dropping the heartbeats |
 | ``LATCHED`` | plan, execution_status | reliable, transient local, depth 1: a late subscriber (a tool, RViz, a recorder) receives the last plan and the last outcome at once |
 | ``STATE`` | valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state (publishers) | reliable, volatile, keep last 100: each measured sample carries the ack of the last command (``last_sequence``) and each model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little, and a late joiner only wants the next sample. The writer's history is what a reliable reader can still get after a stall: 100 samples are 1 s at 100 Hz (with 10, a recorder in a loaded process lost a quarter of the valve states) |
 | ``STATE_SUB`` | the same topics (subscribers) | best effort, volatile, keep last 10: compatible with a ``STATE`` publisher and with a sensor-data (best-effort) one, e.g. a hardware driver or a bag player that offers best effort |
@@ -21,10 +22,12 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND", "DISPLAY", "LATCHED", "PROFILES", "STATE", "STATE_SUB", "TOPIC_PROFILES"]
+__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "STATE", "STATE_SUB", "TOPIC_PROFILES"]
 
 COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+COMMAND_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -34,11 +37,11 @@ STATE_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Re
 DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
 
-PROFILES = {"COMMAND": COMMAND, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB, "DISPLAY": DISPLAY}
+PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB, "DISPLAY": DISPLAY}
 
 #: topic (relative to the namespace) -> (publisher profile, subscriber profile)
 TOPIC_PROFILES = {
-    "valve_command": (COMMAND, COMMAND),
+    "valve_command": (COMMAND, COMMAND_SUB),
     "target_direction": (COMMAND, COMMAND),
     "target_pose": (COMMAND, COMMAND),
     "target_mode": (COMMAND, COMMAND),
