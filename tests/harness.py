@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 # One implementation for tests, demo and benchmarks; re-exported here for the tests.
-from jam_controller.processes import Client, NodeProcess, resolve_executable, wait_for  # noqa: F401
+from jam_controller.processes import Client, NodeProcess, publish_until, resolve_executable, wait_for  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = REPO / "config" / "scenes"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from harness import SCENES, wait_for
+from harness import SCENES, publish_until, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -100,7 +100,9 @@ def test_jamming_fiber_k_bends_toward_it_and_matches_the_library(launch, client)
 
 def test_watchdog_vents_and_the_pose_returns_to_straight(launch, client):
     states, poses, pub = driver_and_model(launch, client, "-p", "command_timeout:=0.5")
-    pub.publish(command(9, jammed=(2,)))
+    # published until acknowledged (a best-effort reader can lose the first sample after matching), then no more
+    publish_until(pub, command(9, jammed=(2,)), lambda: any(s.last_sequence == 9 for s in list(states)), 5,
+                  "command 9 acknowledged")
     wait_for(lambda: any(s.last_sequence == 9 and not s.vented and s.chamber_pressure[0] > 5e3 for s in list(states)),
              5, "the command applied")
     last_valid = max(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in list(states) if s.last_sequence == 9)
@@ -239,10 +241,8 @@ def test_model_ignores_invalid_and_stale_states(launch, client):
     def delivered(msg, sec):
         """Publish until its pose arrives: the model reads valve_state best effort (QoS STATE_SUB), and the
         first sample right after matching can be lost."""
-        def arrived():
-            pub.publish(msg)
-            return [p for p in list(poses) if p.header.stamp.sec == sec]
-        wait_for(arrived, 10, f"the pose of the valid state stamped {sec} s", poll=0.2)
+        publish_until(pub, msg, lambda: [p for p in list(poses) if p.header.stamp.sec == sec], 10,
+                      f"the pose of the valid state stamped {sec} s", period=0.2)
 
     delivered(state(100), 100)
     stale = state(99)

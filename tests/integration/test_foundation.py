@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from harness import SCENES, resolve_executable, wait_for
+from harness import SCENES, publish_until, resolve_executable, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -88,8 +88,9 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     client.wait_for_subscribers(pub)
     msg = ValveCommand(sequence=42, fiber_names=["seg0/f2"], fiber_jammed=[True], vacuum_pressure=-10e3,
                        chamber_names=["seg0"], chamber_pressure=[5e3])
-    pub.publish(msg)
-    wait_for(lambda: [s for s in list(states) if s.last_sequence == 42], 10, "a ValveState with last_sequence 42")
+    # the driver reads best effort: the first sample after matching can be lost (resends are heartbeats)
+    publish_until(pub, msg, lambda: [s for s in list(states) if s.last_sequence == 42], 10,
+                  "a ValveState with last_sequence 42")
     # The valves switch after their delay (4 ms): a later state shows the command applied.
     applied = wait_for(lambda: [s for s in list(states) if s.last_sequence == 42 and s.fiber_valve_open[2]],
                        5, "fiber seg0/f2 open to vacuum after command 42")

@@ -124,6 +124,22 @@ def wait_for(predicate: Callable[[], object], timeout: float, what: str, poll: f
         time.sleep(poll)
 
 
+def publish_until(publisher, msg, done: Callable[[], object], timeout: float, what: str, period: float = 0.1):
+    """Publish ``msg`` every ``period`` s until done() is truthy (returned), for readers that read best
+    effort (the driver's valve_command, the model's valve_state): a sample published right after the
+    writer matched can be lost before the reader has matched the writer too."""
+    next_send = 0.0
+
+    def sent_and_done():
+        nonlocal next_send
+        if time.monotonic() >= next_send:
+            publisher.publish(msg)
+            next_send = time.monotonic() + period
+        return done()
+
+    return wait_for(sent_and_done, timeout, what)
+
+
 class Heartbeat:
     """Publish a message now and again every ``period`` s until :meth:`stop`."""
 
