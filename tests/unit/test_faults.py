@@ -200,3 +200,25 @@ def test_the_simulated_board_reports_typed_faults():
     board = SimulatedBoard(default_scene(), leak_channel="seg0", stuck_channel="seg0/f2", stuck_mode="vent")
     codes = {(f.code, f.channel) for f in board.read().faults}
     assert codes == {(FaultCode.LEAK, "seg0"), (FaultCode.STUCK, "seg0/f2")}
+
+
+def test_a_long_reason_is_clipped_and_says_how_long_it_was():
+    from jam_controller.faults import REASON_CHARS, clipped
+
+    assert clipped("short") == "short"
+    assert clipped("x" * REASON_CHARS) == "x" * REASON_CHARS
+    long = clipped("y" * 100_000)
+    assert long.startswith("y" * REASON_CHARS + "...") and "100000 characters" in long
+    assert len(long) < REASON_CHARS + 40
+
+
+def test_rejections_are_logged_first_then_once_per_period_with_the_count_left_out():
+    from jam_controller.faults import RejectionLog
+
+    log = RejectionLog(period=1.0)
+    assert log.line("a", 0.0) == "a"
+    assert [log.line("b", 0.01 * k) for k in range(1, 100)] == [None] * 99   # a burst within the period
+    assert log.line("c", 1.0) == "c (99 more rejected since the last line)"
+    assert log.line("d", 1.5) is None
+    assert log.line("e", 2.0) == "e (1 more rejected since the last line)"
+    assert log.line("f", 10.0) == "f"

@@ -178,3 +178,22 @@ def test_a_leak_switched_on_at_run_time_shows_in_the_faults_and_a_bad_channel_is
     assert not refused.successful and "seg9" in refused.reason
     assert set_param(d.node, "sim.fault.leak_channel", "").successful
     assert not any("leak" in str(f) for f in tick(d, 1000.03).faults)
+
+
+def test_a_burst_of_commands_with_huge_names_is_reported_short_and_logged_sparingly(driver):
+    """A flood of malformed commands (100 kB names) must not be echoed whole in every valve_state, nor
+    logged one line each: the driver would stall on it and the heartbeats wait behind."""
+    d = driver
+    d.node.on_command(command(1))
+    for k in range(200):
+        bad = command(100 + k)
+        bad.fiber_names = ["z" * 100_000]
+        d.clock.t += 0.002
+        d.node.on_command(bad)
+    state = tick(d, d.clock.t + 0.01)
+    rejected = [f for f in state.faults if "rejected" in f]
+    assert rejected and all(len(f) < 400 for f in rejected) and "characters in all" in rejected[0]
+    errors = [text for level, text in d.logged if level == "error"]
+    assert 1 <= len(errors) <= 2 and all(len(t) < 500 for t in errors), errors
+    assert d.node.rejected_count == 200
+    assert not state.vented and state.last_sequence == 1        # the good command stays applied

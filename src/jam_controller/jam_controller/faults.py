@@ -16,7 +16,8 @@ import enum
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
-__all__ = ["Fault", "FaultCode", "Level", "SettleMonitor", "diagnostic_level", "diagnostic_message"]
+__all__ = ["Fault", "FaultCode", "Level", "RejectionLog", "SettleMonitor", "clipped", "diagnostic_level",
+           "diagnostic_message"]
 
 
 class FaultCode(enum.Enum):
@@ -126,3 +127,36 @@ def vent_fault(reason, command_timeout: float) -> Fault | None:
 
 def rejection_fault(text: str) -> Fault:
     return Fault(FaultCode.REJECTED, text)
+
+
+# characters: a rejection's reason as logged and published in valve_state.faults. A malformed command
+# can carry 100 kB names; echoing them at 100 Hz in every state and in every log line is a burden that a
+# flood of such commands turns into a stall (the heartbeats then wait behind it).
+REASON_CHARS = 300
+
+
+def clipped(text: str, limit: int = REASON_CHARS) -> str:
+    """``text``, or its first ``limit`` characters and how long it was."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters in all)"
+
+
+class RejectionLog:
+    """Which rejections to log: the first, then at most one per ``period`` s, saying how many were not
+    logged in between (diagnostics count every one). A burst of bad commands must not stall the driver
+    on its own log."""
+
+    def __init__(self, period: float = 1.0):
+        self.period = period
+        self._last: float | None = None
+        self._unlogged = 0
+
+    def line(self, text: str, now: float) -> str | None:
+        """The line to log for this rejection at ``now`` (s, monotonic), or None."""
+        if self._last is not None and now - self._last < self.period:
+            self._unlogged += 1
+            return None
+        more = f" ({self._unlogged} more rejected since the last line)" if self._unlogged else ""
+        self._last, self._unlogged = now, 0
+        return text + more

@@ -33,7 +33,8 @@ from .boards.base import BoardUnavailable
 from .boards.registry import available_boards, load_board_class
 from .command_gate import Action, CommandGate, VentReason
 from .commands import CommandRejected, validate_command
-from .faults import FaultCode, SettleMonitor, diagnostic_level, diagnostic_message, rejection_fault, vent_fault
+from .faults import (FaultCode, RejectionLog, SettleMonitor, clipped, diagnostic_level, diagnostic_message,
+                     rejection_fault, vent_fault)
 
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
@@ -72,6 +73,7 @@ class ValveDriver(LifecycleNode):
         self.rejection: str | None = None
         self.rejected_count = 0
         self.rejected_since_diag = 0
+        self.rejection_log = RejectionLog()
         self.last_faults: list = []
         self.configured = self.active = False
         self.session = 0
@@ -232,13 +234,15 @@ class ValveDriver(LifecycleNode):
         self.publish_state(now)          # the vent shows at once, not one period later
 
     def reject(self, sequence: int, reason: str, throttle: bool = False) -> None:
-        self.rejection = f"command {sequence} rejected: {reason}"
+        self.rejection = clipped(f"command {sequence} rejected: {reason}")
         self.rejected_count += 1
         self.rejected_since_diag += 1
         if throttle:
             self.get_logger().error(self.rejection, throttle_duration_sec=2.0)
-        else:
-            self.get_logger().error(self.rejection)
+            return
+        line = self.rejection_log.line(self.rejection, time.monotonic())
+        if line is not None:
+            self.get_logger().error(line)
 
     # ------------------------------------------------------------------ clock
     def on_tick(self) -> None:
