@@ -146,10 +146,10 @@ def render(d: dict) -> str:
               f"| unsafe commands / invalid applied | {rs['unsafe_commands']} / {rs['invalid_applied']} |", "",
               "The model's death does not blind the planner: its closed loop computes the pose from the measured "
               "state itself (jam_model, in-process); only the model's outputs (actuator_state, markers) stop. "
-              "Diagnostics and action feedback of a blind planner do not exist today (the planner publishes no "
-              "/diagnostics, and a reached goal has ended, so there is no feedback to send): only "
-              "`execution_status` reports it. When the returning driver's first state already acknowledges the "
-              "held sequence, nothing at all is reported and the latched status stays `holding blind` "
+              "A blind planner says so three ways: `execution_status` (`holding blind: ...`, latched), its 1 Hz "
+              "/diagnostics (WARN, `blind: no valve_state for X s while command N is held`) and, while a "
+              "`reach_target` goal runs, the goal's feedback (phase `holding blind`). When states come back and "
+              "acknowledge the held command, `holding: valve_state back after X s` replaces the latched status "
               "(tests/unit/test_reliability_defects.py).", ""]
     else:
         L += [f"Not run or failed: {rs}", ""]
@@ -210,38 +210,35 @@ def render(d: dict) -> str:
           "from SETTLING; at most once per `execution_timeout`, and never after `stop`, the `vent` service or a "
           "stuck-valve fault. Default off, because an actuator that re-inflates by itself after a link loss can "
           "surprise a person who came to it because it went limp.", "",
-          "## Defects found", "",
-          "1. Heartbeat under packet loss (jam_model/qos.py COMMAND, reliable keep-last 10): with 10 % UDP loss the "
-          "driver vents a held plan within seconds in most runs: a lost sample holds back the later heartbeats "
-          "until Fast DDS repairs it, which takes longer than the 1 s watchdog. Test: "
-          "test_reliability_two_hosts.py::test_the_held_plan_survives_10_percent_loss (xfail, not strict: random). "
-          "Fix options: the driver reads `valve_command` best-effort (a lost heartbeat is replaced by the next; new "
-          "commands are still re-sent by the heartbeat), or a Fast DDS profile with a writer heartbeat period well "
-          "under command_timeout / 3, or a heartbeat period of command_timeout / 6.",
-          "2. execution.py: the end of blindness is not reported when the returning driver's first state acknowledges "
-          "the held sequence; the latched `execution_status` stays `holding blind` (strict xfail unit test).",
-          "3. execution.py: one NaN chamber pressure in a valve_state with valid fibers enters the hold filter and "
-          "stays NaN: the closed loop is dead from then on while the plan looks held (strict xfail unit test). "
-          "Fix: drop non-finite measured pressures before the filter.",
-          "4. Planner `solve`/goal with a pose at 1e308: `internal error: ValueError: zero-size array to reduction "
-          "operation minimum` (refused as INVALID, safe, but from an exception in the solver, not a range check).",
-          "5. Sequences are per sender: a restarted planner starts again at 1. If its first command has the "
-          "sequence and content the driver last applied (same target as before the crash, old planner with one "
-          "command), the vented driver takes it for a heartbeat and stays vented; the planner then reports "
-          "`failed: the board is vented` (safe; a second target works). Not tested here yet.",
-          "6. A burst of malformed `valve_command`s from another publisher (500/s for 2 s, some with 5000-entry "
-          "arrays and 100 kB names; the driver logs every rejection in full) can vent the held plan: the planner's "
-          "heartbeats share the driver's keep-last-10 reader queue and fall out of it. Seen in one 1000-input run of "
-          "two here; in this run the held plan was "
+          "## Defects found, and what became of them", "",
+          "1. Fixed: heartbeats under packet loss. With the driver's `valve_command` reader reliable and a heartbeat "
+          "of a third of the watchdog, 10 % UDP loss vented a held plan within seconds in most runs: a lost sample "
+          "held the later heartbeats back 2-4 s until Fast DDS repaired it (its writers announce every 3 s), longer "
+          "than the 1 s watchdog. Now the driver reads best effort (jam_model/qos.py COMMAND_SUB, keep last 100) "
+          "and the heartbeat is a tenth of the watchdog: each heartbeat arrives or is lost on its own, and a vent "
+          "needs ten lost in a row. Test: test_reliability_two_hosts.py::"
+          "test_under_10_percent_loss_the_held_plan_is_not_vented (section 4's figure).",
+          "2. Fixed: the end of blindness is reported (`holding: valve_state back after X s`).",
+          "3. Fixed: non-finite measured pressures are dropped before the hold filter.",
+          "4. Fixed: a pose target at 1e308 m is refused by a range check with the distance named "
+          "(tests/unit/test_solver.py), not by an exception inside the search.",
+          "5. Open, safe: sequences are per sender, and a restarted planner starts again at 1. If its first command "
+          "has the sequence and content the driver last applied (the same target as before the crash, from a "
+          "planner that had sent one command), the vented driver takes it for a heartbeat and stays vented; the "
+          "planner reports `failed: the board is vented`, and a second target works.",
+          "6. Mitigated: a burst of malformed `valve_command`s from another publisher (500/s for 2 s, some with "
+          "5000-entry arrays and 100 kB names) could vent the held plan: the driver logged every rejection in "
+          "full and echoed it in every valve_state, and the heartbeats fell out of its keep-last-10 queue behind "
+          "them. Now a rejection's reason is clipped to 300 characters, rejections are logged once per second "
+          "with a count, and the reader keeps 100 samples. In this run the held plan was "
           + ("vented" if d.get("fuzz", {}).get("interfaces", {}).get("valve_command", {}).get(
-              "held_plan_vented_by_the_burst") else "not vented") + ". Safe (a vent), but any node on the domain can "
-          "vent the board this way. Fix options: throttle the rejection log, a deeper command queue, or check a "
-          "message's size before logging it.",
-          "7. Flood staleness: at 3 s of 1 kHz targets the planned target is at most ~25 ms old; over 10 s the test "
-          "client (which publishes at 1 kHz and receives in the same Python process) saw plans up to seconds old "
-          "while the last target was still planned within ~0.1 s of being sent; DDS keep-last queues dropped "
-          "targets unaccounted by Plan.targets_dropped. The client's own lag is not separated from the planner's "
-          "here (a separate publisher process would), so the 10 s figure is an upper bound.", ""]
+              "held_plan_vented_by_the_burst") else "not vented") + " by the burst. Any node on the domain can "
+          "still vent the board on purpose (the `vent` service, a vent command): DDS security is the remedy.",
+          "7. Open, measured: flood staleness. At 3 s of 1 kHz targets the planned target is at most ~25 ms old; "
+          "over 10 s the test client (which publishes at 1 kHz and receives in the same Python process) saw plans "
+          "up to seconds old while the last target was still planned within ~0.1 s of being sent; DDS keep-last "
+          "queues dropped targets unaccounted by Plan.targets_dropped. The client's own lag is not separated from "
+          "the planner's here (a separate publisher process would), so the 10 s figure is an upper bound.", ""]
     return "\n".join(L) + "\n"
 
 
