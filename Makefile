@@ -33,7 +33,7 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
 build: $(BUILD_STAMP)
 
 test: $(BUILD_STAMP)
-	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests $(PYTEST_ARGS)
+	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests --durations=15 $(PYTEST_ARGS)
 
 demo: $(BUILD_STAMP)
 	$(ENV) python -m jam_controller.demo --scene $(SCENE)
