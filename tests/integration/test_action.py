@@ -98,11 +98,14 @@ def test_a_second_goal_preempts_the_first_and_cancel_releases(launch, client):
     wait_for(cancel.done, 10, "the cancel response")
     canceled = result_of(third)
     assert canceled.outcome == ReachTarget.Result.CANCELED and "release" in canceled.message, canceled.message
-    sent = len(commands)
+    released_at = client.node.get_clock().now().nanoseconds * 1e-9     # after the planner released
     at = len(states)
     vented = wait_for(lambda: [s for s in list(states)[at:] if s.vented], 5, "the watchdog vent after the release")
     assert any("no valid command" in f for f in vented[0].faults)
-    assert len(commands) == sent
+    # Nothing sent after the release (each command is stamped when sent; a heartbeat sent just before the
+    # release can still be on its way when the result arrives, so counting messages would race)
+    late = [c.sequence for c in list(commands) if c.header.stamp.sec + 1e-9 * c.header.stamp.nanosec > released_at]
+    assert not late, late
 
 
 def test_cancel_vents_when_told_to(launch, client):

@@ -128,10 +128,11 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
     stack.status.clear()
     assert "no longer held" in trigger(client, "release")
-    released_at, states_at = len(stack.commands), len(stack.states)
+    released_at, states_at = client.node.get_clock().now().nanoseconds * 1e-9, len(stack.states)
     vented = wait_for(lambda: [s for s in list(stack.states)[states_at:] if s.vented], 5 * COMMAND_TIMEOUT,
                       "the watchdog to vent after release")[0]
-    assert len(stack.commands) == released_at, "a command was sent after release"
+    # (stamps, not counts: a heartbeat sent just before the release can still be on its way)
+    assert not [c for c in list(stack.commands) if stamp(c) > released_at], "a command was sent after release"
     last_command = max(stamp(c) for c in stack.commands)
     silence = stamp(vented) - last_command
     assert COMMAND_TIMEOUT <= silence <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.1, silence
@@ -148,11 +149,16 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     assert vented.last_sequence == vent_command.sequence
     assert stamp(vented) - stamp(vent_command) <= PUBLISH_PERIOD + 0.05
     wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("stopped")], 5, "stopped reported")
-    after = len(stack.commands)
     import time
 
+    # The vent command is resent only until a state shows it (a lossy link could lose it): once the
+    # planner has seen the vented state, nothing more; and nothing but that vent after the stop.
+    time.sleep(0.5)
+    after = len(stack.commands)
     time.sleep(3 * COMMAND_TIMEOUT)
     assert len(stack.commands) == after, "commands were sent after stop"
+    since_stop = list(stack.commands)[list(stack.commands).index(vent_command):]
+    assert all(c.vent and c.sequence == vent_command.sequence for c in since_stop), since_stop
     assert all(s.vented for s in list(stack.states)[-10:])
 
 

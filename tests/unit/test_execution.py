@@ -224,6 +224,38 @@ def test_an_unacknowledged_command_is_resent_by_the_heartbeat_until_the_timeout(
     assert update.phase == Phase.FAILED and "did not apply" in update.report
 
 
+def test_a_stop_resends_its_vent_command_until_a_state_shows_it_then_never_again():
+    """The driver reads commands best effort: a stop's vent command lost on a lossy link would leave the
+    chambers pressurized until the watchdog. The vent is resent every heartbeat period until a state shows
+    the board vented with the vent's sequence, and for at most the execution timeout."""
+    tracker = tracker_for(heartbeat_period=0.1, timeout=2.0)
+    board = ToyBoard(tracker)
+    board.run(1.0)
+    tracker.stop(vent_sequence=7, now=board.t)
+    resent = []
+    for k in range(1, 31):                         # 0.3 s of ticks, the vent not yet seen on the board
+        t = board.t + 0.01 * k
+        if tracker.tick(t).heartbeat:
+            resent.append(round(t - board.t, 3))
+        tracker.vent_seen(last_sequence=1, vented=False)      # states still of the old command
+    gaps = np.diff([0.0] + resent)                 # every heartbeat period (plus at most one 10 ms tick)
+    assert len(resent) >= 2 and all(0.1 - 1e-9 <= g <= 0.11 + 1e-9 for g in gaps) and tracker.vent_pending, resent
+    tracker.vent_seen(last_sequence=7, vented=False)          # acknowledged but not yet vented: keep on
+    assert tracker.vent_pending
+    tracker.vent_seen(last_sequence=7, vented=True)
+    assert not tracker.vent_pending
+    assert not any(tracker.tick(board.t + 0.3 + 0.01 * k).heartbeat for k in range(1, 200))
+
+
+def test_a_vent_nobody_acknowledges_is_resent_for_the_execution_timeout_only():
+    tracker = tracker_for(heartbeat_period=0.1, timeout=1.0)
+    tracker.stop(vent_sequence=2, now=10.0)
+    beats = [t for t in np.arange(10.01, 13.0, 0.01) if tracker.tick(float(t)).heartbeat]
+    assert 9 <= len(beats) <= 10 and max(beats) <= 11.0 + 1e-9
+    assert not tracker.vent_pending
+    assert tracker.stop().phase == Phase.STOPPED and not tracker.vent_pending     # a stop without a vent command
+
+
 def test_failed_stopped_and_released_plans_get_no_heartbeat():
     for end in ("fail", "stop", "release"):
         tracker = tracker_for(heartbeat_period=0.1)

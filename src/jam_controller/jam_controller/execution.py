@@ -178,6 +178,7 @@ class ExecutionTracker:
     _last_state: float | None = None
     _out_of_band_since: float | None = None
     _blind_reported: bool = False
+    _vent_pending: tuple | None = None    # (vent command sequence, s sent): resent until a state shows it
     _fibers_reported: bool = False
 
     # ------------------------------------------------------------------ commands from the node
@@ -209,12 +210,28 @@ class ExecutionTracker:
         self._changed = self._sent = now
         self._out_of_band_since = None
 
-    def stop(self) -> TrackerUpdate:
-        """The user stops: the node vents; nothing is held any more."""
+    def stop(self, vent_sequence: int | None = None, now: float | None = None) -> TrackerUpdate:
+        """The user stops: the node vents; nothing is held any more. With ``vent_sequence`` (the vent
+        command the node sent at ``now``), :meth:`tick` asks for it again every heartbeat period until a
+        state shows the board vented with that sequence, for at most ``timeout``: the driver reads
+        commands best effort, and a vent lost on a lossy link would otherwise wait for the watchdog."""
         was = self.phase
         self.phase = Phase.STOPPED
+        self._vent_pending = (vent_sequence, now) if vent_sequence is not None and now is not None else None
+        if self._vent_pending is not None:
+            self._sent = now
         what = f" (was {was.value}, command {self.sequence})" if was in ACTIVE else ""
         return TrackerUpdate(Phase.STOPPED, f"stopped: every channel vented on request{what}", outcome=Outcome.STOPPED)
+
+    @property
+    def vent_pending(self) -> bool:
+        """A stop's vent command is still resent (no state has shown it applied)."""
+        return self.phase == Phase.STOPPED and self._vent_pending is not None
+
+    def vent_seen(self, last_sequence: int, vented: bool) -> None:
+        """A state while stopped: once it shows the board vented on the stop's command, no more resends."""
+        if self.vent_pending and vented and last_sequence == self._vent_pending[0]:
+            self._vent_pending = None
 
     def release(self) -> TrackerUpdate:
         """The user lets go: the heartbeat ends and the driver's watchdog vents after its timeout."""
@@ -240,6 +257,14 @@ class ExecutionTracker:
     # ------------------------------------------------------------------ events
     def tick(self, now: float) -> TrackerUpdate:
         """The heartbeat clock (called by a timer, whether or not states arrive)."""
+        if self.phase == Phase.STOPPED and self._vent_pending is not None:
+            if now - self._vent_pending[1] > self.config.timeout:
+                self._vent_pending = None       # no state acknowledged it: no driver listens (it vents at start)
+                return TrackerUpdate(self.phase)
+            resend = now - self._sent >= self.config.heartbeat_period
+            if resend:
+                self._sent = now
+            return TrackerUpdate(self.phase, heartbeat=resend)
         if self.phase not in ACTIVE:
             return TrackerUpdate(self.phase)
         if self.phase == Phase.SETTLING and now - self.started > self.config.timeout and \
@@ -277,6 +302,7 @@ class ExecutionTracker:
         planned tips; it is called only when needed. ``fibers_off_plan``: the fibers whose measured
         state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none."""
         if self.phase not in ACTIVE:
+            self.vent_seen(last_sequence, vented)
             return TrackerUpdate(self.phase)
         alpha = self._smooth(now, measured)
         self._last_state = now

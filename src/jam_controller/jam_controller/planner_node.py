@@ -435,9 +435,10 @@ class PlannerNode(Node):
     def on_cancel_goal(self, goal_handle):
         if self.goal is None or self.goal.handle is not goal_handle:
             return CancelResponse.REJECT
-        update = self.tracker.stop() if self.cancel_action == "vent" else self.tracker.release()
         if self.cancel_action == "vent":
-            self.send_vent()
+            update = self.tracker.stop(self.send_vent(), time.monotonic())
+        else:
+            update = self.tracker.release()
         self.carry_out(update, end_goal=False)
         self.end_goal(self.ReachTarget.Result.CANCELED, f"canceled ({self.cancel_action}): {update.report}")
         return CancelResponse.ACCEPT
@@ -549,13 +550,16 @@ class PlannerNode(Node):
             self.goal.handle.publish_feedback(feedback)
         self.carry_out(update)
 
-    def send_vent(self) -> None:
+    def send_vent(self) -> int:
+        """Publish a vent command with a new sequence; it is what a heartbeat resends until the board
+        reports it (ExecutionTracker.stop). Returns its sequence."""
         self.sequence += 1
         vent = self.ValveCommand(sequence=self.sequence, vent=True)
         vent.header.stamp = self.get_clock().now().to_msg()
         vent.header.frame_id = self.scene.frame_id
         self.command_pub.publish(vent)
-        self.last_command = None
+        self.last_command = vent
+        return self.sequence
 
     def on_diagnostics(self) -> None:
         """1 Hz: the execution's health (a blind hold, a limited or failed plan) for diagnostic tools."""
@@ -575,8 +579,7 @@ class PlannerNode(Node):
         self.diag_pub.publish(array)
 
     def on_stop(self, request, response):
-        update = self.tracker.stop()
-        self.send_vent()
+        update = self.tracker.stop(self.send_vent(), time.monotonic())
         self.carry_out(update)
         response.success, response.message = True, update.report
         return response
@@ -595,6 +598,7 @@ class PlannerNode(Node):
     def on_state(self, msg) -> None:
         self._learn_driver_timeout(float(msg.command_timeout))
         if self.tracker.phase not in ACTIVE:
+            self.tracker.vent_seen(int(msg.last_sequence), bool(msg.vented))   # a stop's vent acknowledged
             return
         try:
             from jam_model.measurement import measured_inputs
