@@ -53,6 +53,7 @@ _EXACT_TOLERANCE = ("differs from the original only when a difference is exactly
 _FLOAT_TIPS = ("the tips are float transforms (the model's, the plan's), and every later use is float arithmetic: "
                "the array's dtype changes no result")
 _AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
+_CODEC_CASE = "Python looks codec names up case-insensitively: 'ASCII' is the 'ascii' codec"
 EQUIVALENT: dict[tuple[str, str, str], str] = {
     ("jam_controller.commands", "validate_command",
      '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):
@@ -97,6 +98,11 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "read only as `if self._skipping`: None and False are both falsy",
     ("jam_controller.boards.protocol", "Decoder.feed", "self._skipping = None"):
         "read only as `if self._skipping`: None and False are both falsy",
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode("ASCII", errors="replace")'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_decode_names", 'names.append(raw.decode("ASCII"))'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode(errors="replace")'):
+        "UTF-8 instead of ASCII: a name is refused unless text.isascii(), and an ASCII text has the same bytes in both "
+        "(the refusal's message quotes the text, not the bytes)",
     ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",

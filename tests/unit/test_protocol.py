@@ -151,6 +151,7 @@ EXAMPLES = [   # (frame, type byte, body as docs/valve-board-protocol.md lays it
     (p.State(65535, 2**32 - 1, 3, 0x03, 65535, -(2**31), 2**31 - 1, ((255, -5),), ()), 0x82,
      struct.pack("<HIIHHiiBB", 65535, 2**32 - 1, 3, 3, 65535, -(2**31), 2**31 - 1, 1, 0) + struct.pack("<Bi", 255, -5)),
     (p.Error(12, int(p.ErrorCode.OUT_OF_RANGE), 255), 0x83, struct.pack("<IBB", 12, 4, 255)),
+    (p.Error(0, 0, 0), 0x83, struct.pack("<IBB", 0, 0, 0)),          # every u8 code and detail (channel 0)
 ]
 
 
@@ -165,50 +166,83 @@ def test_each_frame_type_encodes_to_its_documented_bytes_and_back(frame, kind, b
     assert decoder.frames == 3 and decoder.dropped_total == 0 and decoder.last_error is None
 
 
-def refused(payload: bytes):
+def refusal(payload: bytes) -> p.ProtocolError:
     with pytest.raises(p.ProtocolError) as info:
         p.decode_payload(payload)
-    return info.value.reason
+    return info.value
 
 
-@pytest.mark.parametrize("kind, body, reason", [
-    (0x01, struct.pack("<HH", 0, 100), p.DropReason.VALUE), (0x01, struct.pack("<HH", 1, 9), p.DropReason.VALUE),
-    (0x01, struct.pack("<HH", 1, 60001), p.DropReason.VALUE), (0x01, struct.pack("<HHB", 1, 10, 0), p.DropReason.LENGTH),
-    (0x02, struct.pack("<Ii", 1, -1), p.DropReason.LENGTH),                                    # short
-    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([0, 1]), p.DropReason.LENGTH),               # 1 item of 2
-    (0x02, struct.pack("<IiB", 1, 1, 0), p.DropReason.VALUE),                                 # vacuum > 0
-    (0x02, struct.pack("<IiB", 1, -1, 1) + bytes([0, 2]), p.DropReason.VALUE),                # valve state 2
-    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([4, 1, 4, 0]), p.DropReason.VALUE),          # listed twice
-    (0x02, struct.pack("<IiB", 1, -1, 65) + bytes(range(65)) * 0 + b"".join(bytes([i, 1]) for i in range(65)),
-     p.DropReason.VALUE),                                                                     # 65 channels
-    (0x03, struct.pack("<I", 1), p.DropReason.LENGTH),
-    (0x03, struct.pack("<IB", 1, 1), p.DropReason.LENGTH),
-    (0x03, struct.pack("<IB", 1, 1) + struct.pack("<Bi", 0, -1), p.DropReason.VALUE),
-    (0x03, struct.pack("<IB", 1, 2) + struct.pack("<Bi", 2, 5) * 2, p.DropReason.VALUE),
-    (0x03, struct.pack("<IB", 1, 65) + b"".join(struct.pack("<Bi", i, 0) for i in range(65)), p.DropReason.VALUE),
-    (0x04, b"", p.DropReason.LENGTH), (0x05, b"\x00", p.DropReason.LENGTH),
-    (0x81, struct.pack("<BBiiiH", 0, 0, 1, -2, -1, 1), p.DropReason.LENGTH),                  # short head
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10), p.DropReason.LENGTH),             # no board name
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x03ab", p.DropReason.LENGTH),  # name cut short
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x00", p.DropReason.VALUE),    # empty name
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x20" + b"a" * 32, p.DropReason.VALUE),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x02a b", p.DropReason.VALUE),  # not printable
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10) + b"\x01ax", p.DropReason.LENGTH),  # bytes after
-    (0x81, struct.pack("<BBiiiHH", 40, 25, 1, -2, -1, 1, 10), p.DropReason.VALUE),            # 65 channels
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 0, -2, -1, 1, 10) + b"\x01a", p.DropReason.VALUE),   # pressure_max 0
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -1, -1, 1, 10) + b"\x01a", p.DropReason.VALUE),   # vmin == vmax
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 1, 1, 10) + b"\x01a", p.DropReason.VALUE),    # vmax > 0
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 501, 10) + b"\x01a", p.DropReason.VALUE),  # rate
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 1, 9) + b"\x01a", p.DropReason.VALUE),     # watchdog
-    (0x81, struct.pack("<BBiiiHH", 1, 1, 1, -2, 0, 1, 10) + b"\x01a\x01x\x01x", p.DropReason.VALUE),  # same name
-    (0x82, struct.pack("<HIIHHiiB", 0, 0, 0, 0, 0, 0, 0, 0), p.DropReason.LENGTH),
-    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 1, 0), p.DropReason.LENGTH),
-    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 65, 0) + struct.pack("<Bi", 0, 0) * 65, p.DropReason.VALUE),
-    (0x83, struct.pack("<IB", 1, 1), p.DropReason.LENGTH),
-    (0x06, b"", p.DropReason.UNKNOWN_TYPE),
+def refused(payload: bytes):
+    return refusal(payload).reason
+
+
+I32 = "(-2147483648, 2147483647)"
+U32 = "(0, 4294967295)"
+CAPS_HEAD = struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10)        # no channels, valid limits: then the names
+LIMITS_RULE = "limits: pressure_max_pa > 0, vacuum_min_pa < vacuum_max_pa <= 0"
+NAME_RULE = "1..31 printable ASCII bytes without spaces"
+
+
+# Every refusal of the decoder: its drop reason and its whole message, which names the frame type, the rule
+# broken and the value that broke it (bad input gets a clear error naming what is wrong).
+@pytest.mark.parametrize("kind, body, reason, message", [
+    (0x01, struct.pack("<HH", 0, 100), p.DropReason.VALUE, "HELLO: state_rate = 0 outside (1, 500)"),
+    (0x01, struct.pack("<HH", 501, 100), p.DropReason.VALUE, "HELLO: state_rate = 501 outside (1, 500)"),
+    (0x01, struct.pack("<HH", 1, 9), p.DropReason.VALUE, "HELLO: watchdog_ms = 9 outside (10, 60000)"),
+    (0x01, struct.pack("<HH", 1, 60001), p.DropReason.VALUE, "HELLO: watchdog_ms = 60001 outside (10, 60000)"),
+    (0x01, struct.pack("<HHB", 1, 10, 0), p.DropReason.LENGTH, "HELLO: 5 body bytes, expected 4"),
+    (0x02, struct.pack("<Ii", 1, -1), p.DropReason.LENGTH, "SET_FIBERS: short body"),
+    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([0, 1]), p.DropReason.LENGTH,                 # 1 item of 2
+     "SET_FIBERS: 11 body bytes, expected 13"),
+    (0x02, struct.pack("<IiB", 1, 1, 0), p.DropReason.VALUE, "SET_FIBERS: vacuum_pa = 1 outside (-2147483648, 0)"),
+    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([0, 1, 5, 2]), p.DropReason.VALUE,
+     "SET_FIBERS: fiber 5 valve state = 2 outside (0, 1)"),
+    (0x02, struct.pack("<IiB", 1, -1, 2) + bytes([4, 1, 4, 0]), p.DropReason.VALUE, "SET_FIBERS: a fiber listed twice"),
+    (0x02, struct.pack("<IiB", 1, -1, 65) + b"".join(bytes([i, 1]) for i in range(65)), p.DropReason.VALUE,
+     "SET_FIBERS: 65 channels, at most 64"),
+    (0x03, struct.pack("<I", 1), p.DropReason.LENGTH, "SET_CHAMBERS: short body"),
+    (0x03, struct.pack("<IB", 1, 1), p.DropReason.LENGTH, "SET_CHAMBERS: 5 body bytes, expected 10"),
+    (0x03, struct.pack("<IB", 1, 2) + struct.pack("<Bi", 0, 5) + struct.pack("<Bi", 7, -1), p.DropReason.VALUE,
+     "SET_CHAMBERS: chamber 7 setpoint = -1 outside (0, 2147483647)"),
+    (0x03, struct.pack("<IB", 1, 2) + struct.pack("<Bi", 2, 5) * 2, p.DropReason.VALUE,
+     "SET_CHAMBERS: a chamber listed twice"),
+    (0x03, struct.pack("<IB", 1, 65) + b"".join(struct.pack("<Bi", i, 0) for i in range(65)), p.DropReason.VALUE,
+     "SET_CHAMBERS: 65 channels, at most 64"),
+    (0x04, b"", p.DropReason.LENGTH, "VENT: 0 body bytes, expected 4"),
+    (0x05, b"\x00", p.DropReason.LENGTH, "HEARTBEAT: 1 body bytes, expected 0"),
+    (0x81, CAPS_HEAD[:-2], p.DropReason.LENGTH, "CAPABILITIES: short body"),
+    (0x81, CAPS_HEAD, p.DropReason.LENGTH, "CAPABILITIES: names run past the frame end"),      # no board name
+    (0x81, CAPS_HEAD + b"\x03ab", p.DropReason.LENGTH, "CAPABILITIES: a name of 3 bytes"),     # cut short
+    (0x81, CAPS_HEAD + b"\x00", p.DropReason.VALUE, "CAPABILITIES: a name of 0 bytes"),
+    (0x81, CAPS_HEAD + b"\x20" + b"a" * 32, p.DropReason.VALUE, "CAPABILITIES: a name of 32 bytes"),
+    (0x81, CAPS_HEAD + b"\x02a b", p.DropReason.VALUE, "CAPABILITIES: a name that is not printable ASCII"),
+    (0x81, CAPS_HEAD + b"\x01ax", p.DropReason.LENGTH, "CAPABILITIES: bytes after the last name"),
+    (0x81, struct.pack("<BBiiiHH", 40, 25, 1, -2, -1, 1, 10), p.DropReason.VALUE, "CAPABILITIES: 65 channels"),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 0, -2, -1, 1, 10) + b"\x01a", p.DropReason.VALUE,
+     "CAPABILITIES: pressure_max_pa = 0, vacuum_min_pa = -2, vacuum_max_pa = -1; " + LIMITS_RULE),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -1, -1, 1, 10) + b"\x01a", p.DropReason.VALUE,          # vmin == vmax
+     "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -1, vacuum_max_pa = -1; " + LIMITS_RULE),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 1, 1, 10) + b"\x01a", p.DropReason.VALUE,           # vmax > 0
+     "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -2, vacuum_max_pa = 1; " + LIMITS_RULE),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 501, 10) + b"\x01a", p.DropReason.VALUE,
+     "CAPABILITIES: max_state_rate = 501 outside (1, 500)"),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 0, 10) + b"\x01a", p.DropReason.VALUE,
+     "CAPABILITIES: max_state_rate = 0 outside (1, 500)"),
+    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 1, 9) + b"\x01a", p.DropReason.VALUE,
+     "CAPABILITIES: min_watchdog_ms = 9 outside (10, 60000)"),
+    (0x81, struct.pack("<BBiiiHH", 1, 1, 1, -2, 0, 1, 10) + b"\x01a\x01x\x01x", p.DropReason.VALUE,
+     "CAPABILITIES: channel names must be unique"),
+    (0x82, struct.pack("<HIIHHiiB", 0, 0, 0, 0, 0, 0, 0, 0), p.DropReason.LENGTH, "STATE: short body"),
+    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 1, 0), p.DropReason.LENGTH,
+     "STATE: 24 body bytes, expected 29"),
+    (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 40, 25) + struct.pack("<Bi", 0, 0) * 40
+     + struct.pack("<Bii", 0, 0, 0) * 25, p.DropReason.VALUE, "STATE: 65 channels"),
+    (0x83, struct.pack("<IB", 1, 1), p.DropReason.LENGTH, "ERROR: 5 body bytes, expected 6"),
+    (0x06, b"", p.DropReason.UNKNOWN_TYPE, "unknown frame type 0x06"),
 ])
-def test_a_payload_that_breaks_a_rule_is_refused_with_its_reason(kind, body, reason):
-    assert refused(payload_of(kind, body)) == reason
+def test_a_payload_that_breaks_a_rule_is_refused_with_its_reason_and_a_message_naming_it(kind, body, reason, message):
+    error = refusal(payload_of(kind, body))
+    assert (error.reason, str(error)) == (reason, message)
 
 
 def test_a_capabilities_frame_at_the_channel_limit_is_accepted():
@@ -229,12 +263,14 @@ def test_a_capabilities_frame_at_the_channel_limit_is_accepted():
 
 
 def test_payload_length_limits_and_the_checks_order():
-    assert refused(b"\x01\x05\x00") == p.DropReason.SHORT
+    short = refusal(b"\x01\x05\x00")
+    assert (short.reason, str(short)) == (p.DropReason.SHORT, "3 bytes, a frame has at least 4")
     assert refused(b"") == p.DropReason.SHORT
     assert p.decode_payload(payload_of(0x05, b"")) == p.Heartbeat()                # 4 bytes: the shortest frame
     big = payload_of(0x7F, b"\x00" * (p.MAX_PAYLOAD - 4))
     assert len(big) == p.MAX_PAYLOAD and refused(big) == p.DropReason.UNKNOWN_TYPE  # at the limit: read
-    assert refused(payload_of(0x7F, b"\x00" * (p.MAX_PAYLOAD - 3))) == p.DropReason.OVERSIZE
+    over = refusal(payload_of(0x7F, b"\x00" * (p.MAX_PAYLOAD - 3)))
+    assert (over.reason, str(over)) == (p.DropReason.OVERSIZE, "1025 bytes, at most 1024")
     bad = bytearray(payload_of(0x04, struct.pack("<I", 5)))
     for i in range(len(bad)):                                  # any flipped bit is a CRC error (before the version)
         for bit in range(8):
@@ -245,51 +281,83 @@ def test_payload_length_limits_and_the_checks_order():
     assert str(error) == "protocol version 7, this end speaks 1" and isinstance(error, ValueError)
 
 
-@pytest.mark.parametrize("frame", [
-    p.Hello(501, 100), p.Hello(1, 60001), p.Hello(1, 9), p.Hello(1.0, 100),
-    p.SetFibers(2**32, -1, ()), p.SetFibers(-1, -1, ()), p.SetFibers(1, 1, ()), p.SetFibers(1, -1, ((64, True),)),
-    p.SetFibers(1, -1, ((-1, True),)), p.SetFibers(1, -1, tuple((i, True) for i in range(65))),
-    p.SetChambers(1, ((64, 0),)), p.SetChambers(1, ((0, 2**31),)), p.SetChambers(1, ((0, 1), (0, 2))),
-    p.SetChambers(1, tuple((i, 0) for i in range(65))), p.SetChambers(2**32, ()), p.Vent(-1),
-    p.Capabilities("b", ("a",), ("a",), 1, -2, 0, 1, 10), p.Capabilities("b", (), (), 0, -2, 0, 1, 10),
-    p.Capabilities("b", (), (), 1, -2, -2, 1, 10), p.Capabilities("b", (), (), 1, -2, 1, 1, 10),
-    p.Capabilities("b", (), (), 1, -2, 0, 0, 10), p.Capabilities("b", (), (), 1, -2, 0, 1, 60001),
-    p.Capabilities("", (), (), 1, -2, 0, 1, 10), p.Capabilities("b" * 32, (), (), 1, -2, 0, 1, 10),
-    p.Capabilities("a b", (), (), 1, -2, 0, 1, 10), p.Capabilities("b", ("é",), (), 1, -2, 0, 1, 10),
-    p.Capabilities("b", ("\x7f",), (), 1, -2, 0, 1, 10), p.Capabilities("b", (), (), 2**31, -2, 0, 1, 10),
-    p.Capabilities("b", tuple(f"f{i}" for i in range(33)), tuple(f"c{i}" for i in range(32)), 1, -2, 0, 1, 10),
-    p.State(65536, 0, 0, 0, 0, 0, 0, (), ()), p.State(0, 2**32, 0, 0, 0, 0, 0, (), ()),
-    p.State(0, 0, -1, 0, 0, 0, 0, (), ()), p.State(0, 0, 0, 65536, 0, 0, 0, (), ()),
-    p.State(0, 0, 0, 0, 65536, 0, 0, (), ()), p.State(0, 0, 0, 0, 0, 2**31, 0, (), ()),
-    p.State(0, 0, 0, 0, 0, 0, -(2**31) - 1, (), ()), p.State(0, 0, 0, 0, 0, 0, 0, ((256, 0),), ()),
-    p.State(0, 0, 0, 0, 0, 0, 0, ((0, 2**31),), ()), p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 2**31, 0),)),
-    p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 0, 2**31),)), p.State(0, 0, 0, 0, 0, 0, 0, (), ((256, 0, 0),)),
-    p.State(0, 0, 0, 0, 0, 0, 0, ((0, 0),) * 33, ((0, 0, 0),) * 32),
-    p.Error(2**32, 1, 0), p.Error(0, 256, 0), p.Error(0, 1, 256), "not a frame",
+# Every refusal of the encoder: its whole message, which names the field (or the rule) and the value and range.
+@pytest.mark.parametrize("frame, message", [
+    (p.Hello(0, 100), "state_rate = 0 outside (1, 500)"), (p.Hello(501, 100), "state_rate = 501 outside (1, 500)"),
+    (p.Hello(1.0, 100), "state_rate = 1.0 outside (1, 500)"),
+    (p.Hello(1, 9), "watchdog_ms = 9 outside (10, 60000)"),
+    (p.Hello(1, 60001), "watchdog_ms = 60001 outside (10, 60000)"),
+    (p.SetFibers(2**32, -1, ()), f"sequence = 4294967296 outside {U32}"),
+    (p.SetFibers(-1, -1, ()), f"sequence = -1 outside {U32}"),
+    (p.SetFibers(1, 1, ()), "vacuum_pa = 1 outside (-2147483648, 0)"),
+    (p.SetFibers(1, -1, ((64, True),)), "fiber = 64 outside (0, 63)"),
+    (p.SetFibers(1, -1, ((-1, True),)), "fiber = -1 outside (0, 63)"),
+    (p.SetFibers(1, -1, ((3, True), (3, False))), "a fiber listed twice"),
+    (p.SetFibers(1, -1, tuple((i, True) for i in range(65))), "too many channels"),
+    (p.SetChambers(1, ((64, 0),)), "chamber = 64 outside (0, 63)"),
+    (p.SetChambers(1, ((0, 2**31),)), "setpoint = 2147483648 outside (0, 2147483647)"),
+    (p.SetChambers(1, ((0, -1),)), "setpoint = -1 outside (0, 2147483647)"),
+    (p.SetChambers(1, ((0, 1), (0, 2))), "a chamber listed twice"),
+    (p.SetChambers(1, tuple((i, 0) for i in range(65))), "too many channels"),
+    (p.SetChambers(2**32, ()), f"sequence = 4294967296 outside {U32}"),
+    (p.Vent(-1), f"sequence = -1 outside {U32}"), (p.Vent(2**32), f"sequence = 4294967296 outside {U32}"),
+    (p.Capabilities("b", ("a",), ("a",), 1, -2, 0, 1, 10), "channel names must be unique"),
+    (p.Capabilities("b", tuple(f"f{i}" for i in range(33)), tuple(f"c{i}" for i in range(32)), 1, -2, 0, 1, 10),
+     "65 channels, at most 64"),
+    (p.Capabilities("b", (), (), 0, -2, 0, 1, 10), LIMITS_RULE),
+    (p.Capabilities("b", (), (), 1, -2, -2, 1, 10), LIMITS_RULE),
+    (p.Capabilities("b", (), (), 1, -2, 1, 1, 10), LIMITS_RULE),
+    (p.Capabilities("b", (), (), 2**31, -2, 0, 1, 10), f"pressure_max_pa = 2147483648 outside {I32}"),
+    (p.Capabilities("b", (), (), 1, -(2**31) - 1, 0, 1, 10), f"vacuum_min_pa = -2147483649 outside {I32}"),
+    (p.Capabilities("b", (), (), 1, -2, -1.0, 1, 10), f"vacuum_max_pa = -1.0 outside {I32}"),   # not an integer
+    (p.Capabilities("b", (), (), 1, -2, 0, 0, 10), "max_state_rate = 0 outside (1, 500)"),
+    (p.Capabilities("b", (), (), 1, -2, 0, 1, 60001), "min_watchdog_ms = 60001 outside (10, 60000)"),
+    (p.Capabilities("", (), (), 1, -2, 0, 1, 10), "board '': " + NAME_RULE),
+    (p.Capabilities("b" * 32, (), (), 1, -2, 0, 1, 10), f"board '{'b' * 32}': " + NAME_RULE),
+    (p.Capabilities("a b", (), (), 1, -2, 0, 1, 10), "board 'a b': " + NAME_RULE),
+    (p.Capabilities("b", ("é",), (), 1, -2, 0, 1, 10), "channel 'é': " + NAME_RULE),
+    (p.Capabilities("b", (), ("\x7f",), 1, -2, 0, 1, 10), r"channel '\x7f': " + NAME_RULE),
+    (p.State(65536, 0, 0, 0, 0, 0, 0, (), ()), "counter = 65536 outside (0, 65535)"),
+    (p.State(0, 2**32, 0, 0, 0, 0, 0, (), ()), f"board_time_us = 4294967296 outside {U32}"),
+    (p.State(0, 0, -1, 0, 0, 0, 0, (), ()), f"acked_sequence = -1 outside {U32}"),
+    (p.State(0, 0, 0, 65536, 0, 0, 0, (), ()), "flags = 65536 outside (0, 65535)"),
+    (p.State(0, 0, 0, 0, 65536, 0, 0, (), ()), "rx_dropped = 65536 outside (0, 65535)"),
+    (p.State(0, 0, 0, 0, 0, 2**31, 0, (), ()), f"vacuum_setpoint_pa = 2147483648 outside {I32}"),
+    (p.State(0, 0, 0, 0, 0, 0, -(2**31) - 1, (), ()), f"supply_vacuum_pa = -2147483649 outside {I32}"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, ((256, 0),), ()), "flags = 256 outside (0, 255)"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, ((0, 2**31),), ()), f"pressure = 2147483648 outside {I32}"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, (), ((256, 0, 0),)), "flags = 256 outside (0, 255)"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 2**31, 0),)), f"setpoint = 2147483648 outside {I32}"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, (), ((0, 0, 2**31),)), f"pressure = 2147483648 outside {I32}"),
+    (p.State(0, 0, 0, 0, 0, 0, 0, ((0, 0),) * 33, ((0, 0, 0),) * 32), "too many channels"),
+    (p.Error(2**32, 1, 0), f"sequence = 4294967296 outside {U32}"), (p.Error(0, 256, 0), "code = 256 outside (0, 255)"),
+    (p.Error(0, 1, 256), "detail = 256 outside (0, 255)"), (p.Error(0, -1, 0), "code = -1 outside (0, 255)"),
+    (p.Error(0, 1, -1), "detail = -1 outside (0, 255)"),
+    ("not a frame", "not a frame: str"),
 ])
-def test_encoding_refuses_a_field_outside_its_range_with_the_codec_error(frame):
+def test_encoding_refuses_a_field_outside_its_range_with_a_message_naming_it(frame, message):
     with pytest.raises(p.ProtocolError) as info:
         p.encode_payload(frame)
-    assert info.value.reason in (p.DropReason.VALUE, p.DropReason.UNKNOWN_TYPE)
+    reason = p.DropReason.UNKNOWN_TYPE if isinstance(frame, str) else p.DropReason.VALUE
+    assert (info.value.reason, str(info.value)) == (reason, message)
 
 
-def test_encoding_errors_name_the_field():
-    with pytest.raises(p.ProtocolError, match=r"^state_rate = 501 outside \(1, 500\)$"):
-        p.encode(p.Hello(501, 100))
-    with pytest.raises(p.ProtocolError, match=r"^board 'a b': 1\.\.31 printable ASCII bytes without spaces$"):
-        p.encode(p.Capabilities("a b", (), (), 1, -2, 0, 1, 10))
-
-
+@pytest.mark.timeout(10)          # a decoder that does not advance on a zero code would spin for ever
 def test_cobs_decoding_refuses_malformed_blocks():
-    for data in (b"\x00", b"\x05\x11\x22", b"\x03\x11\x00", b"\x02\x11\x00\x01"):
-        with pytest.raises(p.ProtocolError) as info:
-            p.cobs_decode(data)
-        assert info.value.reason == p.DropReason.COBS, data
     assert p.cobs_decode(b"\x03\x11\x22\x02\x33") == b"\x11\x22\x00\x33"
+    assert p.cobs_decode(b"\x01\x01") == b"\x00" and p.cobs_decode(b"\x01") == b""
     run = bytes(range(1, 255))
     assert p.cobs_decode(b"\xff" + run + b"\x01") == run                        # a full block adds no zero
     assert p.cobs_decode(b"\xff" + run + b"\x02\x07") == run + b"\x07"
     assert p.cobs_decode(b"") == b""
+    # (a block that runs past the end first: a zero code, refused last, is where a broken check spins)
+    for data, message in ((b"\x05\x11\x22", "COBS block code 5 at byte 0 of 3"),
+                          (b"\x03\x11\x00", "a zero byte inside a COBS block"),
+                          (b"\x02\x11\x00\x01", "COBS block code 0 at byte 2 of 4"),
+                          (b"\x00", "COBS block code 0 at byte 0 of 1")):
+        with pytest.raises(p.ProtocolError) as info:
+            p.cobs_decode(data)
+        assert (info.value.reason, str(info.value)) == (p.DropReason.COBS, message), data
 
 
 def test_the_decoder_counts_frames_and_drops_by_reason_and_keeps_the_last_error():
@@ -312,6 +380,8 @@ def test_the_decoder_drops_runs_longer_than_the_largest_frame_exactly_there():
         decoder = p.Decoder()                      # between two delimiters, in one piece: the frame after it is read
         assert decoder.feed(b"\x00" + b"\x55" * n + b"\x00" + p.encode(p.Vent(3))) == [p.Vent(3)]
         assert decoder.dropped[p.DropReason.OVERSIZE] == dropped, n
+        if dropped:
+            assert str(decoder.last_error) == f"{n} bytes between delimiters"
         decoder = p.Decoder()                      # without a delimiter yet
         assert decoder.feed(b"\x55" * n) == []
         assert decoder.dropped[p.DropReason.OVERSIZE] == dropped, n

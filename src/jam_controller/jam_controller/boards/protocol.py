@@ -324,18 +324,19 @@ def _decode_body(kind: int, body: bytes) -> Frame:
     if kind == FrameType.HELLO:
         _length(body, _HELLO.size, "HELLO")
         rate, watchdog = _HELLO.unpack(body)
-        if not (1 <= rate <= MAX_STATE_RATE and WATCHDOG_RANGE[0] <= watchdog <= WATCHDOG_RANGE[1]):
-            raise ProtocolError(DropReason.VALUE, f"HELLO: state rate {rate} Hz or watchdog {watchdog} ms out of range")
-        return Hello(rate, watchdog)
+        return Hello(_in(rate, (1, MAX_STATE_RATE), "HELLO: state_rate"),
+                     _in(watchdog, WATCHDOG_RANGE, "HELLO: watchdog_ms"))
     if kind == FrameType.SET_FIBERS:
         if len(body) < _SET_FIBERS.size:
             raise ProtocolError(DropReason.LENGTH, "SET_FIBERS: short body")
         sequence, vacuum, n = _SET_FIBERS.unpack_from(body)
         _length(body, _SET_FIBERS.size + n * _FIBER_ITEM.size, "SET_FIBERS")
         items = tuple(_FIBER_ITEM.iter_unpack(body[_SET_FIBERS.size:]))
-        if vacuum > 0 or n > MAX_CHANNELS or any(on > 1 for _, on in items) or len({c for c, _ in items}) != n:
-            raise ProtocolError(DropReason.VALUE, "SET_FIBERS: vacuum > 0, a valve state other than 0/1 or a "
-                                                  "fiber listed twice")
+        _in(vacuum, (_I32[0], 0), "SET_FIBERS: vacuum_pa")
+        _check(n <= MAX_CHANNELS, f"SET_FIBERS: {n} channels, at most {MAX_CHANNELS}")
+        for c, on in items:
+            _in(on, (0, 1), f"SET_FIBERS: fiber {c} valve state")
+        _check(len({c for c, _ in items}) == n, "SET_FIBERS: a fiber listed twice")
         return SetFibers(sequence, vacuum, tuple((c, bool(on)) for c, on in items))
     if kind == FrameType.SET_CHAMBERS:
         if len(body) < _SET_CHAMBERS.size:
@@ -343,8 +344,10 @@ def _decode_body(kind: int, body: bytes) -> Frame:
         sequence, n = _SET_CHAMBERS.unpack_from(body)
         _length(body, _SET_CHAMBERS.size + n * _CHAMBER_ITEM.size, "SET_CHAMBERS")
         items = tuple(_CHAMBER_ITEM.iter_unpack(body[_SET_CHAMBERS.size:]))
-        if n > MAX_CHANNELS or any(p < 0 for _, p in items) or len({c for c, _ in items}) != n:
-            raise ProtocolError(DropReason.VALUE, "SET_CHAMBERS: a negative setpoint or a chamber listed twice")
+        _check(n <= MAX_CHANNELS, f"SET_CHAMBERS: {n} channels, at most {MAX_CHANNELS}")
+        for c, setpoint in items:
+            _in(setpoint, (0, _I32[1]), f"SET_CHAMBERS: chamber {c} setpoint")
+        _check(len({c for c, _ in items}) == n, "SET_CHAMBERS: a chamber listed twice")
         return SetChambers(sequence, items)
     if kind == FrameType.VENT:
         _length(body, _SEQ.size, "VENT")
@@ -361,9 +364,12 @@ def _decode_body(kind: int, body: bytes) -> Frame:
         names, end = _decode_names(body, _CAPS.size, 1 + nf + nc)
         if end != len(body):
             raise ProtocolError(DropReason.LENGTH, "CAPABILITIES: bytes after the last name")
-        if not (pmax > 0 and vmin < vmax <= 0 and 1 <= rate <= MAX_STATE_RATE
-                and WATCHDOG_RANGE[0] <= watchdog <= WATCHDOG_RANGE[1]) or len(set(names[1:])) != nf + nc:
-            raise ProtocolError(DropReason.VALUE, "CAPABILITIES: limits out of range or channel names not unique")
+        _check(pmax > 0 and vmin < vmax <= 0,
+               f"CAPABILITIES: pressure_max_pa = {pmax}, vacuum_min_pa = {vmin}, vacuum_max_pa = {vmax}; "
+               "limits: pressure_max_pa > 0, vacuum_min_pa < vacuum_max_pa <= 0")
+        _in(rate, (1, MAX_STATE_RATE), "CAPABILITIES: max_state_rate")
+        _in(watchdog, WATCHDOG_RANGE, "CAPABILITIES: min_watchdog_ms")
+        _check(len(set(names[1:])) == nf + nc, "CAPABILITIES: channel names must be unique")
         return Capabilities(names[0], tuple(names[1:1 + nf]), tuple(names[1 + nf:]), pmax, vmin, vmax, rate, watchdog)
     if kind == FrameType.STATE:
         if len(body) < _STATE.size:
