@@ -95,3 +95,16 @@ def test_silence_counts_from_the_last_valid_command_or_vent_command():
     assert gate.silence(7.5) == 0.5
     gate.on_vent(VentReason.SERVICE, 8.0)        # the service names no sequence: not a command
     assert gate.silence(8.5) == 1.5
+
+
+def test_a_lost_link_forgets_the_applied_command_as_a_gate_that_just_started():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(4), 0.0)
+    applied(gate, cmd(4), 0.2)                   # a heartbeat
+    gate.on_link_lost(0.3)
+    # the state of a driver that started at 0.2 and counted one heartbeat, vented for the link:
+    # nothing held, nothing acknowledged (an equal gate, field for field)
+    assert gate == CommandGate(command_timeout=1.0, last_valid=0.2, heartbeats=1, vent_reason=VentReason.LINK)
+    assert gate.vented and gate.last_sequence == 0
+    assert applied(gate, cmd(4), 0.4) == Action.APPLY          # the held plan's next heartbeat is applied again
+    assert not gate.vented and gate.vent_reason is None

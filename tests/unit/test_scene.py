@@ -119,6 +119,7 @@ def test_node_sections_are_kept_apart(tmp_path):
     {"vacuum_pressure": -1.0, "jam_threshold": 0.5, "pressure_max": 1.0, "nominal_pressure": 0.0},
     {"jam_threshold": 0.5},
     {"jam_threshold": math.nextafter(10e3, 0.0)},
+    {"slip_margin": 0.0},
 ])
 def test_values_on_and_just_inside_the_limits_are_accepted(changes):
     scene = scene_from_parameters(omni_params(**changes))
@@ -138,6 +139,9 @@ def test_values_on_and_just_inside_the_limits_are_accepted(changes):
     ({"vacuum_pressure": 0.5}, ["vacuum_pressure must be in (-E, 0)"]),
     ({"jam_threshold": 0.0}, ["jam_threshold must be in (0, |vacuum_pressure| = 10000) Pa, got 0 Pa"]),
     ({"jam_threshold": 10e3}, ["jam_threshold must be in (0, |vacuum_pressure| = 10000) Pa, got 10000 Pa"]),
+    ({"slip_margin": 1.0}, ["slip_margin must be in [0, 1), got 1.0"]),
+    ({"slip_margin": 1.5}, ["slip_margin must be in [0, 1), got 1.5"]),
+    ({"slip_margin": -0.1}, ["slip_margin must be in [0, 1), got -0.1"]),
 ])
 def test_values_on_and_just_outside_the_limits_are_refused_with_the_limit(changes, words):
     with pytest.raises(ModelError) as info:
@@ -174,3 +178,21 @@ def test_the_limit_point_is_the_segments_own(changes):
                                              **changes)).pressure_max == pressure
     with pytest.raises(ModelError, match="limit-point"):
         scene_from_parameters(omni_params(pressure_max=pressure))
+
+
+@pytest.mark.parametrize("edits, words", [
+    ({"jam_threshold: 5000.0": "jam_threshold: 5000.0\n    slip_margin: 1.0"},
+     "slip_margin must be in [0, 1), got 1.0"),
+    ({"vacuum_pressure: -10000.0": "vacuum_pressure: -2000.0", "jam_threshold: 5000.0": "jam_threshold: 1000.0"},
+     "vacuum_pressure = -2000 Pa is too weak for pressure_max = 15000 Pa"),      # the slip check's refusal
+])
+def test_a_limit_error_starts_with_the_scene_file_it_comes_from(tmp_path, edits, words):
+    text = (SCENES / "omni.yaml").read_text()
+    for old, new in edits.items():
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / "edited.yaml"
+    path.write_text(text)
+    with pytest.raises(ModelError) as info:
+        load_scene(path)
+    assert str(info.value).startswith(f"edited.yaml: {words}")
