@@ -53,6 +53,8 @@ _EXACT_TOLERANCE = ("differs from the original only when a difference is exactly
 _FLOAT_TIPS = ("the tips are float transforms (the model's, the plan's), and every later use is float arithmetic: "
                "the array's dtype changes no result")
 _AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
+_NO_EQ = (" (a private field: only the dataclass's == would see it, and trackers are never compared; a pose "
+          "plan's array makes that == raise anyway)")
 _CODEC_CASE = "Python looks codec names up case-insensitively: 'ASCII' is the 'ascii' codec"
 EQUIVALENT: dict[tuple[str, str, str], str] = {
     ("jam_controller.commands", "validate_command",
@@ -60,8 +62,6 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "the clause is built only for a value outside [0, pressure_max], where >= and > agree",
     ("jam_controller.command_gate", "CommandGate.on_tick", "self.on_vent(VentReason.WATCHDOG, None)"):
         "on_vent reads `now` only with a sequence (a vent command); the watchdog passes none",
-    ("jam_controller.execution", "ExecutionTracker.start", 'self.held_since = ""'):
-        "held_since is read only as `held_since or now`, and _hold sets it before any hold is judged",
     ("jam_controller.execution", "ExecutionTracker._trimmed",
      "if all(abs(trimmed[n] - self.setpoints[n]) <= 1e-6 for n in trimmed):"): _EXACT_TOLERANCE,
     ("jam_controller.execution", "ExecutionTracker._trimmed",
@@ -79,13 +79,15 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "HOLDING is entered only through _hold, which sets it to None before any hold is judged",
     ("jam_controller.execution", "ExecutionTracker.tick", 'report = ""'):
         "'' and None both say 'nothing to report': the node publishes a report only when it is truthy",
-    ("jam_controller.execution", "ExecutionTracker.update", "self._blind_reported = None"):
-        "read only as `not self._blind_reported`: None and False are both falsy",
-    ("jam_controller.execution", "ExecutionTracker.update", "self._fibers_reported = None"):
-        "read only as `not self._fibers_reported`: None and False are both falsy",
+    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._blind_reported = None"):
+        "read only for its truth value (`not self._blind_reported`, `was_blind = self._blind_reported and ...`): "
+        "None and False are both falsy" + _NO_EQ,
+    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._fibers_reported = None"):
+        "read only as `not self._fibers_reported`: None and False are both falsy" + _NO_EQ,
     ("jam_controller.execution", "ExecutionTracker.update",
-     'return self._hold(None, f"reached: command {self.sequence} applied (open loop: no pose to check)",'):
-        "held_since is read only by the hold-trim report, and a plan without a pose is never judged nor trimmed",
+     "silent = now - self._last_state if self._last_state is not None else 1.0"):
+        "silent is read only after a blind spell (was_blind), which needs a previous state: the value without one "
+        "is never used",
     ("jam_controller.execution", "ExecutionTracker._smooth",
      "dt = 1.01 if self._last_state is None else max(now - self._last_state, 0.0)"):
         "the first state only starts the filters; its alpha reaches only the std, and with no noise estimate yet "

@@ -253,9 +253,10 @@ def test_a_plan_without_pose_is_held_once_acknowledged():
     tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=2.0))
     tracker.start(4, {"membrane": 10e3}, None, now=0.0)
     waiting = tracker.update(now=0.6, last_sequence=3, vented=False, faults=[], measured={}, predict=lambda p: None)
-    assert waiting.phase == Phase.SETTLING
+    assert waiting.phase == Phase.SETTLING and tracker.held_since is None
     done = tracker.update(now=0.7, last_sequence=4, vented=False, faults=[], measured={}, predict=lambda p: None)
     assert done.phase == Phase.HOLDING and "applied" in done.report
+    assert tracker.held_since == 0.7                     # held since the state that acknowledged it
 
 
 def test_no_trim_in_30_s_of_holding_with_noise_and_no_leak():
@@ -508,18 +509,22 @@ def test_the_error_is_the_worst_of_several_planned_tips():
 
 
 def test_health_for_diagnostics_ok_blind_limited_failed():
+    assert ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=1.0)).health(9.0) == ("OK", "idle")
+    settling = tracker_for(timeout=1.0)                  # no state yet: silent since the plan was sent
+    assert settling.health(1.0) == ("OK", "settling, command 1")
+    assert settling.health(1.5) == ("WARN", "blind: no valve_state for 1.5 s while command 1 is held")
     tracker = tracker_for(timeout=1.0)
     board = ToyBoard(tracker)
-    board.run(1.0)
-    assert tracker.health(1.0)[0] == "OK" and "holding" in tracker.health(1.0)[1]
-    level, why = tracker.health(2.5)                     # 1.5 s without a state while held
-    assert level == "WARN" and why.startswith("blind")
+    board.run(1.0)                                       # held; the last state at 1 s
+    assert tracker.phase == Phase.HOLDING and tracker.sequence == 1
+    assert tracker.health(2.0) == ("OK", "holding, command 1")          # exactly the timeout: not yet blind
+    assert tracker.health(2.5) == ("WARN", "blind: no valve_state for 1.5 s while command 1 is held")
     limited = tracker_for(pressure=15e3, tolerance=1e-4, settle_time=0.1)
     ToyBoard(limited, offset=2000.0).run(2.0)
     assert limited.health(2.0) == ("WARN", "held within the achievable: a setpoint is at pressure_max")
     failed = tracker_for()
     ToyBoard(failed, vented=True).run(0.5)
-    assert failed.health(0.5)[0] == "ERROR"
+    assert failed.health(0.5) == ("ERROR", "the plan failed (see execution_status); nothing is held")
 
 
 # ------------------------------------------------------------------ exact reports, on noise-free states
@@ -730,7 +735,9 @@ def test_holding_blind_is_reported_after_the_timeout_of_silence_once_per_silence
                                                              "command 1 for a driver that returns")
     assert [u.report for _, u in silence(4.0 + DT, 6.0) if u.report] == []         # once
     drive.k = round(6.0 / DT)
-    drive.run(6.5, lambda t, sp: dict(sp))                            # the driver returns ...
+    drive.run(6.5, lambda t, sp: dict(sp))                            # the driver returns: its first state says so
+    assert [(t, r) for t, r in drive.reports() if t > 6.0] == [
+        (6.0 + DT, "holding: valve_state back after 3.0 s; command 1 acknowledged")]
     assert [u.report for _, u in silence(6.5, 7.5) if u.report] == []
     assert tracker.tick(7.5 + DT).report.startswith("holding blind")  # ... and goes silent again: told again
 
