@@ -132,8 +132,11 @@ def stage(work: Path) -> None:
         "use_git_change_detection = false\n")
 
 
+MUTMUT_NICE = 10   # mutmut runs this much nicer than its caller, 19 at most (make mutate: mutmut at 19)
+
+
 def mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.CompletedProcess:
-    return subprocess.run(["nice", "-n", "10", sys.executable, "-m", "mutmut", *args], cwd=work,
+    return subprocess.run(["nice", "-n", str(MUTMUT_NICE), sys.executable, "-m", "mutmut", *args], cwd=work,
                           text=True, capture_output=capture, check=False)
 
 
@@ -174,10 +177,10 @@ def collect(work: Path) -> list[dict]:
     return rows
 
 
-def report(rows: list[dict], seconds: float, path: Path) -> None:
+def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
     lines = ["# Mutation testing of the safety-critical modules", "",
              f"`make mutate` (mutmut, `tools/mutate.py`), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-             f"{seconds:.0f} s on {os.cpu_count()} cores at nice 10. Each mutant runs only the unit tests "
+             f"{seconds:.0f} s on {os.cpu_count()} cores at nice {nice}. Each mutant runs only the unit tests "
              "that cover its function (`TARGETS` in tools/mutate.py names the test files per module). "
              "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
              "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
@@ -227,13 +230,15 @@ def main() -> int:
         run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
         seconds = time.monotonic() - start
         (work / "seconds").write_text(f"{seconds:.1f}\n")
+        (work / "nice").write_text(f"{min(os.nice(0) + MUTMUT_NICE, 19)}\n")
         if run.returncode != 0:
             sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
             return run.returncode
     else:
         seconds = float((work / "seconds").read_text())
+    nice = int((work / "nice").read_text()) if (work / "nice").exists() else MUTMUT_NICE
     rows = collect(work)
-    report(rows, seconds, report_path)
+    report(rows, seconds, nice, report_path)
     bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
           f"{len(bad)} survivors not accepted; report: {args.report}")
