@@ -53,14 +53,15 @@ _EXACT_TOLERANCE = ("differs from the original only when a difference is exactly
 _FLOAT_TIPS = ("the tips are float transforms (the model's, the plan's), and every later use is float arithmetic: "
                "the array's dtype changes no result")
 _AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
+_NO_EQ = (" (a private field: only the dataclass's == would see it, and trackers are never compared; a pose "
+          "plan's array makes that == raise anyway)")
+_CODEC_CASE = "Python looks codec names up case-insensitively: 'ASCII' is the 'ascii' codec"
 EQUIVALENT: dict[tuple[str, str, str], str] = {
     ("jam_controller.commands", "validate_command",
      '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):
         "the clause is built only for a value outside [0, pressure_max], where >= and > agree",
     ("jam_controller.command_gate", "CommandGate.on_tick", "self.on_vent(VentReason.WATCHDOG, None)"):
         "on_vent reads `now` only with a sequence (a vent command); the watchdog passes none",
-    ("jam_controller.execution", "ExecutionTracker.start", 'self.held_since = ""'):
-        "held_since is read only as `held_since or now`, and _hold sets it before any hold is judged",
     ("jam_controller.execution", "ExecutionTracker._trimmed",
      "if all(abs(trimmed[n] - self.setpoints[n]) <= 1e-6 for n in trimmed):"): _EXACT_TOLERANCE,
     ("jam_controller.execution", "ExecutionTracker._trimmed",
@@ -78,13 +79,15 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "HOLDING is entered only through _hold, which sets it to None before any hold is judged",
     ("jam_controller.execution", "ExecutionTracker.tick", 'report = ""'):
         "'' and None both say 'nothing to report': the node publishes a report only when it is truthy",
-    ("jam_controller.execution", "ExecutionTracker.update", "self._blind_reported = None"):
-        "read only as `not self._blind_reported`: None and False are both falsy",
-    ("jam_controller.execution", "ExecutionTracker.update", "self._fibers_reported = None"):
-        "read only as `not self._fibers_reported`: None and False are both falsy",
+    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._blind_reported = None"):
+        "read only for its truth value (`not self._blind_reported`, `was_blind = self._blind_reported and ...`): "
+        "None and False are both falsy" + _NO_EQ,
+    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._fibers_reported = None"):
+        "read only as `not self._fibers_reported`: None and False are both falsy" + _NO_EQ,
     ("jam_controller.execution", "ExecutionTracker.update",
-     'return self._hold(None, f"reached: command {self.sequence} applied (open loop: no pose to check)",'):
-        "held_since is read only by the hold-trim report, and a plan without a pose is never judged nor trimmed",
+     "silent = now - self._last_state if self._last_state is not None else 1.0"):
+        "silent is read only after a blind spell (was_blind), which needs a previous state: the value without one "
+        "is never used",
     ("jam_controller.execution", "ExecutionTracker._smooth",
      "dt = 1.01 if self._last_state is None else max(now - self._last_state, 0.0)"):
         "the first state only starts the filters; its alpha reaches only the std, and with no noise estimate yet "
@@ -97,6 +100,11 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "read only as `if self._skipping`: None and False are both falsy",
     ("jam_controller.boards.protocol", "Decoder.feed", "self._skipping = None"):
         "read only as `if self._skipping`: None and False are both falsy",
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode("ASCII", errors="replace")'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_decode_names", 'names.append(raw.decode("ASCII"))'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode(errors="replace")'):
+        "UTF-8 instead of ASCII: a name is refused unless text.isascii(), and an ASCII text has the same bytes in both "
+        "(the refusal's message quotes the text, not the bytes)",
     ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",
@@ -124,8 +132,11 @@ def stage(work: Path) -> None:
         "use_git_change_detection = false\n")
 
 
+MUTMUT_NICE = 10   # mutmut runs this much nicer than its caller, 19 at most (make mutate: mutmut at 19)
+
+
 def mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.CompletedProcess:
-    return subprocess.run(["nice", "-n", "10", sys.executable, "-m", "mutmut", *args], cwd=work,
+    return subprocess.run(["nice", "-n", str(MUTMUT_NICE), sys.executable, "-m", "mutmut", *args], cwd=work,
                           text=True, capture_output=capture, check=False)
 
 
@@ -166,10 +177,10 @@ def collect(work: Path) -> list[dict]:
     return rows
 
 
-def report(rows: list[dict], seconds: float, path: Path) -> None:
+def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
     lines = ["# Mutation testing of the safety-critical modules", "",
              f"`make mutate` (mutmut, `tools/mutate.py`), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-             f"{seconds:.0f} s on {os.cpu_count()} cores at nice 10. Each mutant runs only the unit tests "
+             f"{seconds:.0f} s on {os.cpu_count()} cores at nice {nice}. Each mutant runs only the unit tests "
              "that cover its function (`TARGETS` in tools/mutate.py names the test files per module). "
              "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
              "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
@@ -219,13 +230,15 @@ def main() -> int:
         run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
         seconds = time.monotonic() - start
         (work / "seconds").write_text(f"{seconds:.1f}\n")
+        (work / "nice").write_text(f"{min(os.nice(0) + MUTMUT_NICE, 19)}\n")
         if run.returncode != 0:
             sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
             return run.returncode
     else:
         seconds = float((work / "seconds").read_text())
+    nice = int((work / "nice").read_text()) if (work / "nice").exists() else MUTMUT_NICE
     rows = collect(work)
-    report(rows, seconds, report_path)
+    report(rows, seconds, nice, report_path)
     bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
           f"{len(bad)} survivors not accepted; report: {args.report}")
