@@ -144,3 +144,30 @@ def test_the_planner_publishes_its_execution_health_on_diagnostics(planner):
     planner.tracker.phase = planner.tracker.phase.__class__.HOLDING
     planner.on_diagnostics()
     assert sent[-1].status[0].level == DiagnosticStatus.WARN and "blind" in sent[-1].status[0].message
+
+
+def test_stop_resends_its_vent_until_a_state_shows_it_then_sends_nothing(planner, monkeypatch):
+    """The node's side of ExecutionTracker.stop: the vent command (vent: true, a new sequence) is what the
+    heartbeat resends, until a valve_state shows the board vented with it; then nothing more."""
+    from jam_interfaces.msg import ValveState
+    from std_srvs.srv import Trigger
+
+    from jam_controller import planner_node
+
+    sent = []
+    planner.command_pub = type("P", (), {"publish": lambda self, m: sent.append((m.sequence, m.vent))})()
+    planner.status_pub = type("P", (), {"publish": lambda self, m: None})()
+    clock = [100.0]
+    monkeypatch.setattr(planner_node.time, "monotonic", lambda: clock[0])
+    planner.on_stop(Trigger.Request(), Trigger.Response())
+    assert len(sent) == 1 and sent[0][1] is True
+    vent_sequence = sent[0][0]
+    for _ in range(5):                               # 0.5 s of 0.1 s heartbeats, no state yet
+        clock[0] += 0.1 + 1e-6
+        planner.on_tick()
+    assert sent[1:] == [(vent_sequence, True)] * 5
+    planner.on_state(ValveState(last_sequence=vent_sequence, vented=True, command_timeout=1.0))
+    for _ in range(20):
+        clock[0] += 0.1 + 1e-6
+        planner.on_tick()
+    assert len(sent) == 6
