@@ -15,6 +15,10 @@ pytestmark = pytest.mark.integration
 ARM = ["--ros-args", "--params-file", str(SCENES / "arm.yaml")]
 
 
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def arm_target(pressures=(8e3, 11e3)):
     from jam_model import forward_kinematics
     from jam_model.scene import load_scene
@@ -99,12 +103,14 @@ def test_a_second_goal_preempts_the_first_and_cancel_releases(launch, client):
     canceled = result_of(third)
     assert canceled.outcome == ReachTarget.Result.CANCELED and "release" in canceled.message, canceled.message
     released_at = client.node.get_clock().now().nanoseconds * 1e-9     # after the planner released
-    at = len(states)
-    vented = wait_for(lambda: [s for s in list(states)[at:] if s.vented], 5, "the watchdog vent after the release")
-    assert any("no valid command" in f for f in vented[0].faults)
+    # States chosen by their stamps, not by when they arrived: on a loaded machine this client's reader can
+    # lag, and the driver's first (vented, idle) states of start-up once arrived after the cancel.
+    vented = wait_for(lambda: [s for s in list(states) if s.vented and stamp(s) > released_at], 5,
+                      "the watchdog vent after the release")
+    assert any("no valid command" in f for f in vented[0].faults), (list(vented[0].faults), vented[0].last_sequence)
     # Nothing sent after the release (each command is stamped when sent; a heartbeat sent just before the
     # release can still be on its way when the result arrives, so counting messages would race)
-    late = [c.sequence for c in list(commands) if c.header.stamp.sec + 1e-9 * c.header.stamp.nanosec > released_at]
+    late = [c.sequence for c in list(commands) if stamp(c) > released_at]
     assert not late, late
 
 

@@ -128,9 +128,10 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
     stack.status.clear()
     assert "no longer held" in trigger(client, "release")
-    released_at, states_at = client.node.get_clock().now().nanoseconds * 1e-9, len(stack.states)
-    vented = wait_for(lambda: [s for s in list(stack.states)[states_at:] if s.vented], 5 * COMMAND_TIMEOUT,
-                      "the watchdog to vent after release")[0]
+    released_at = client.node.get_clock().now().nanoseconds * 1e-9
+    # (states by their stamps, not their arrival: a loaded client's reader can lag)
+    vented = wait_for(lambda: [s for s in list(stack.states) if s.vented and stamp(s) > released_at],
+                      5 * COMMAND_TIMEOUT, "the watchdog to vent after release")[0]
     # (stamps, not counts: a heartbeat sent just before the release can still be on its way)
     assert not [c for c in list(stack.commands) if stamp(c) > released_at], "a command was sent after release"
     last_command = max(stamp(c) for c in stack.commands)
@@ -142,10 +143,11 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     stack.status.clear()
     stack.pub.publish(msg)
     reached(stack)
-    first = len(stack.states)
+    stopped_at = client.node.get_clock().now().nanoseconds * 1e-9
     assert trigger(client, "stop").startswith("stopped")
     vent_command = wait_for(lambda: [c for c in list(stack.commands) if c.vent], 5, "the vent command")[0]
-    vented = wait_for(lambda: [s for s in list(stack.states)[first:] if s.vented], 5, "the driver vented")[0]
+    vented = wait_for(lambda: [s for s in list(stack.states) if s.vented and stamp(s) > stopped_at], 5,
+                      "the driver vented")[0]
     assert vented.last_sequence == vent_command.sequence
     assert stamp(vented) - stamp(vent_command) <= PUBLISH_PERIOD + 0.05
     wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("stopped")], 5, "stopped reported")
