@@ -256,6 +256,52 @@ def test_a_vent_nobody_acknowledges_is_resent_for_the_execution_timeout_only():
     assert tracker.stop().phase == Phase.STOPPED and not tracker.vent_pending     # a stop without a vent command
 
 
+def test_the_automatic_heartbeat_is_a_tenth_of_a_known_watchdog_else_of_1_s():
+    from jam_controller.execution import HEARTBEATS_PER_TIMEOUT, auto_heartbeat_period
+
+    assert HEARTBEATS_PER_TIMEOUT == 10
+    assert auto_heartbeat_period(1.0) == pytest.approx(0.1, rel=1e-15)
+    assert auto_heartbeat_period(0.5) == pytest.approx(0.05, rel=1e-15)      # under 1 s too
+    assert auto_heartbeat_period(2.5) == pytest.approx(0.25, rel=1e-15)
+    for unknown in (None, 0.0, -1.0, float("nan"), float("inf")):
+        assert auto_heartbeat_period(unknown) == pytest.approx(0.1, rel=1e-15), unknown
+
+
+def test_the_vent_resend_at_its_exact_boundaries():
+    """Exact binary times: a resend is due at exactly one heartbeat period, and resends go on up to
+    and including exactly the execution timeout after the stop; every update says STOPPED."""
+    tracker = tracker_for(heartbeat_period=0.5, timeout=1.0)
+    tracker.stop(vent_sequence=4, now=10.0)
+    assert tracker.tick(10.25).heartbeat is False
+    first = tracker.tick(10.5)
+    assert first.heartbeat is True and first.phase == Phase.STOPPED
+    last = tracker.tick(11.0)                       # 1.0 s after the stop: not yet over the timeout
+    assert last.heartbeat is True and last.phase == Phase.STOPPED and tracker.vent_pending
+    over = tracker.tick(11.25)
+    assert over.heartbeat is False and over.phase == Phase.STOPPED and not tracker.vent_pending
+
+
+def test_a_stop_without_the_time_it_was_sent_resends_nothing():
+    tracker = tracker_for(heartbeat_period=0.1)
+    tracker.stop(vent_sequence=5)
+    assert not tracker.vent_pending
+    assert not any(tracker.tick(1.0 + 0.1 * k).heartbeat for k in range(20))
+
+
+def test_a_state_given_to_update_while_stopped_ends_the_vent_resend():
+    """The node may hand every state to update(); while stopped, a state showing the vent ends it."""
+    tracker = tracker_for(heartbeat_period=0.1, timeout=5.0)
+    tracker.stop(vent_sequence=9, now=1.0)
+    common = dict(faults=[], measured={"seg0": 0.0}, predict=predict_x)
+    assert tracker.update(now=1.01, last_sequence=1, vented=False, **common).phase == Phase.STOPPED
+    assert tracker.vent_pending
+    tracker.update(now=1.02, last_sequence=9, vented=False, **common)
+    assert tracker.vent_pending
+    tracker.update(now=1.03, last_sequence=9, vented=True, **common)
+    assert not tracker.vent_pending
+    assert not tracker.tick(1.5).heartbeat
+
+
 def test_failed_stopped_and_released_plans_get_no_heartbeat():
     for end in ("fail", "stop", "release"):
         tracker = tracker_for(heartbeat_period=0.1)

@@ -82,7 +82,8 @@ HEARTBEATS_PER_TIMEOUT = 10
 
 def auto_heartbeat_period(command_timeout: float | None) -> float:
     """s: the heartbeat period for a driver's watchdog (1 s when it is not known yet)."""
-    timeout = command_timeout if command_timeout and math.isfinite(command_timeout) and command_timeout > 0 else 1.0
+    known = command_timeout is not None and math.isfinite(command_timeout) and command_timeout > 0
+    timeout = command_timeout if known else 1.0
     return timeout / HEARTBEATS_PER_TIMEOUT
 
 
