@@ -108,6 +108,9 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
     ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",
+    ("jam_controller.faults", "RejectionLog.__init__", "self._unlogged = None"):
+        "read only after the first line() call, which sets it to 0 (the first rejection is always logged, "
+        "and None and 0 are both falsy there)",
 }
 
 

@@ -222,3 +222,12 @@ def test_rejections_are_logged_first_then_once_per_period_with_the_count_left_ou
     assert log.line("d", 1.5) is None
     assert log.line("e", 2.0) == "e (1 more rejected since the last line)"
     assert log.line("f", 10.0) == "f"
+
+
+def test_the_rejection_log_period_is_one_second_by_default():
+    from jam_controller.faults import RejectionLog
+
+    log = RejectionLog()
+    assert log.line("a", 5.0) == "a"
+    assert log.line("b", 5.99) is None
+    assert log.line("c", 6.0) == "c (1 more rejected since the last line)"
