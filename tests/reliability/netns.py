@@ -73,6 +73,8 @@ def two_hosts(tag: str):
             _run("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
             _run("ip", "netns", "exec", ns, "ip", "addr", "add", f"{addr}/24", "dev", dev)
             _run("ip", "netns", "exec", ns, "ip", "link", "set", dev, "up", "multicast", "on")
+            # No default route in a namespace: DDS discovery's multicast needs a route of its own on the link
+            _run("ip", "netns", "exec", ns, "ip", "route", "add", "224.0.0.0/4", "dev", dev, check=False)
         yield h
     finally:
         for ns in (h.a, h.b):
