@@ -167,7 +167,7 @@ def settled_state(demo: Demo, states, plan):
     if outcome.startswith("failed"):
         return outcome, None
     count = len(plan.predicted_chain_tips)
-    latest = list(states)[-1:] or [None]
+    latest = states[-1:] or [None]
     if latest[0] is None or len(latest[0].chain_tips) != count:
         return None
     return outcome, latest[0]
@@ -237,7 +237,7 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
             jammed = [f"{seg.name}/f{j}" for j, on in enumerate(pattern.jammed) if on]
 
             def settled():
-                for v in list(demo.valve_states)[-1:]:
+                for v in demo.valve_states[-1:]:
                     fibers = dict(zip(v.fiber_names, v.fiber_pressure))
                     if v.last_sequence == cmd.sequence and abs(v.chamber_pressure[0] - scene.nominal_pressure) < 100 \
                             and all(fibers[n] < -scene.jam_threshold for n in jammed):
@@ -328,13 +328,23 @@ def mean_tip(states, count: int = 20, since=None) -> np.ndarray:
     describe older states. One raw state carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm,
     ~1.3 mm on the trunk); the average of n carries 1/sqrt(n) of it (white noise)."""
     start = len(states)
+    picked: list = []
+    cursor = start if since is None else 0
 
     def fresh():
-        new = list(states)[start:] if since is None else \
-            [s for s in list(states) if s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec >= since]
-        return new[:count] if len(new) >= count else None
+        # Incremental: only the states that arrived since the last poll are looked at. Scanning (or
+        # copying) the whole list every poll held the GIL long enough, once it had thousands of states,
+        # to starve the client's spin thread: the demo's recorder then lost valve states.
+        nonlocal cursor
+        end = len(states)
+        for s in states[cursor:end]:
+            if since is None or s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec >= since:
+                picked.append(s)
+        cursor = end
+        return picked[:count] if len(picked) >= count else None
 
-    picked = wait_for(fresh, 10.0, f"{count} actuator states" + ("" if since is None else f" from {since:.3f} s on"))
+    picked = wait_for(fresh, 10.0, f"{count} actuator states" + ("" if since is None else f" from {since:.3f} s on"),
+                      poll=0.02)
     return np.mean([vector(s.tip.position) for s in picked], axis=0)
 
 
@@ -358,7 +368,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
             row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
-            latest = list(demo.valve_states)[-1:]
+            latest = demo.valve_states[-1:]
             since = latest[0].header.stamp.sec + 1e-9 * latest[0].header.stamp.nanosec if latest else None
             if row.settled:
                 tip = mean_tip(states, HELD_POSE_STATES, since=None if since is None else since + HELD_POSE_DELAY)
@@ -426,8 +436,8 @@ def run_membrane(demo: Demo, quick: bool) -> list[Row]:
         wanted = plan.command.chamber_pressure[0] if plan.command.chamber_pressure else 0.0
 
         def settled():
-            for s in list(states)[-2:]:
-                vs = list(demo.valve_states)[-1:] or [None]
+            for s in states[-2:]:
+                vs = demo.valve_states[-1:] or [None]
                 if s.shape_class == case and vs[0] is not None and abs(vs[0].chamber_pressure[0] - wanted) < 100:
                     return s
             return None
