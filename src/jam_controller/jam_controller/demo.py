@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from jam_model.errors import ModelError
+from jam_model.node_tools import stamp_to_seconds
 from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 
@@ -241,7 +242,7 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
                     fibers = dict(zip(v.fiber_names, v.fiber_pressure))
                     if v.last_sequence == cmd.sequence and abs(v.chamber_pressure[0] - scene.nominal_pressure) < 100 \
                             and all(fibers[n] < -scene.jam_threshold for n in jammed):
-                        return v.header.stamp.sec + 1e-9 * v.header.stamp.nanosec
+                        return stamp_to_seconds(v.header.stamp)
                 return None
 
             since = wait_for(settled, demo.timeout, f"pattern {pattern.label} applied")
@@ -328,7 +329,7 @@ def mean_tip(states, count: int = 20, since=None) -> np.ndarray:
     describe older states. One raw state carries the sensor noise (20 Pa is ~0.8 mm of tip on the arm,
     ~1.3 mm on the trunk); the average of n carries 1/sqrt(n) of it (white noise)."""
     start = len(states)
-    picked: list = []
+    arrived: list = []
     cursor = start if since is None else 0
 
     def fresh():
@@ -338,10 +339,10 @@ def mean_tip(states, count: int = 20, since=None) -> np.ndarray:
         nonlocal cursor
         end = len(states)
         for s in states[cursor:end]:
-            if since is None or s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec >= since:
-                picked.append(s)
+            if since is None or stamp_to_seconds(s.header.stamp) >= since:
+                arrived.append(s)
         cursor = end
-        return picked[:count] if len(picked) >= count else None
+        return arrived[:count] if len(arrived) >= count else None
 
     picked = wait_for(fresh, 10.0, f"{count} actuator states" + ("" if since is None else f" from {since:.3f} s on"),
                       poll=0.02)
@@ -369,7 +370,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             row.settled = bool(result and result[1] is not None)
             row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
             latest = demo.valve_states[-1:]
-            since = latest[0].header.stamp.sec + 1e-9 * latest[0].header.stamp.nanosec if latest else None
+            since = stamp_to_seconds(latest[0].header.stamp) if latest else None
             if row.settled:
                 tip = mean_tip(states, HELD_POSE_STATES, since=None if since is None else since + HELD_POSE_DELAY)
             else:
