@@ -48,6 +48,7 @@ def start(launch, client, *planner_args):
     launch("jam_controller", "planner", *ARM, *planner_args)
     action = ActionClient(client.node, ReachTarget, "reach_target")
     wait_for(lambda: action.server_is_ready(), 30, "the reach_target action server")
+    client.wait_until_seen_by("/jam/planner")     # or the first goal response can be lost
     return action
 
 

@@ -99,6 +99,20 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     assert not applied[-1].vented
 
 
+def test_a_client_waits_until_the_server_s_process_has_discovered_it(launch, client):
+    """The probe behind Client.service_client: answered once the driver knows this client, and a
+    node that is not there fails it naming the node, instead of a later call waiting for a reply."""
+    from std_srvs.srv import Trigger
+
+    launch("jam_controller", "valve_driver")
+    vent = client.service_client(Trigger, "vent", "/jam/valve_driver")
+    future = vent.call_async(Trigger.Request())
+    assert wait_for(future.done, 10, "the vent response") and future.result().success
+    with pytest.raises(AssertionError, match="/jam/nobody did not answer a probe within 0.5 s"):
+        client.wait_until_seen_by("/jam/nobody", timeout=0.5)
+    assert not [c for c in client.node.clients if "nobody" in c.srv_name]      # the probe is gone
+
+
 @pytest.mark.skipif(os.environ.get("JAM_MAKE_TEST") != "1",
                     reason="checks what `make test` built; run through `make test` (sources may have changed since)")
 def test_the_workspace_is_up_to_date_after_a_build():

@@ -43,8 +43,7 @@ def start_stack(launch, client, target_type, topic, *args):
 def trigger(client, name: str) -> str:
     from std_srvs.srv import Trigger
 
-    service = client.node.create_client(Trigger, name)
-    wait_for(service.service_is_ready, 30, f"the {name} service")
+    service = client.service_client(Trigger, name, "/jam/planner")
     future = service.call_async(Trigger.Request())
     wait_for(future.done, 10, f"the {name} response")
     assert future.result().success
@@ -171,8 +170,7 @@ def test_dry_run_and_heartbeat_change_at_run_time_and_bad_values_are_refused(lau
     from rcl_interfaces.srv import SetParameters
 
     stack = start_stack(launch, client, Vector3Stamped, "target_direction")
-    setter = client.node.create_client(SetParameters, "planner/set_parameters")
-    wait_for(setter.service_is_ready, 30, "the planner's set_parameters service")
+    setter = client.service_client(SetParameters, "planner/set_parameters", "/jam/planner")
 
     def set_param(name, value):
         if isinstance(value, bool):
@@ -282,8 +280,7 @@ def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, 
     states = client.collect(ValveState, "valve_state", qos=5000)
     pub = client.publisher(PoseStamped, "target_pose")
     client.wait_for_subscribers(pub)
-    setter = client.node.create_client(SetParameters, "valve_driver/set_parameters")
-    wait_for(setter.service_is_ready, 30, "the driver's set_parameters service")
+    setter = client.service_client(SetParameters, "valve_driver/set_parameters", "/jam/valve_driver")
 
     def switch(name, value):
         kind = ParameterType.PARAMETER_STRING if isinstance(value, str) else ParameterType.PARAMETER_DOUBLE

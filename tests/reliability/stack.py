@@ -169,13 +169,11 @@ class Stack:
         self.diagnostics = Feed(c, DiagnosticArray, "/diagnostics", 100)
         self.direction_pub = c.publisher(Vector3Stamped, "target_direction", 100)
         self.pose_pub = c.publisher(PoseStamped, "target_pose", 100)
-        self.solve = c.node.create_client(Solve, "solve")
-        self.triggers = {n: c.node.create_client(Trigger, n) for n in ("stop", "release", "vent")}
+        self.solve = c.service_client(Solve, "solve", "/jam/planner")
+        self.triggers = {n: c.service_client(Trigger, n, "/jam/valve_driver" if n == "vent" else "/jam/planner")
+                         for n in ("stop", "release", "vent")}
         c.wait_for_subscribers(self.direction_pub, timeout=30)
         c.wait_for_subscribers(self.pose_pub, timeout=30)
-        wait_for(self.solve.service_is_ready, 30, "the solve service")
-        for name, t in self.triggers.items():
-            wait_for(t.service_is_ready, 30, f"the {name} service")
         self.states.wait_count(1, 30, "valve_state from the driver")
         self.actuator.wait_count(1, 30, "actuator_state from the model")
 
@@ -331,6 +329,7 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
 
     action = ActionClient(stack.client.node, ReachTarget, "reach_target")
     wait_for(lambda: action.server_is_ready(), 30, "the reach_target action server")
+    stack.client.wait_until_seen_by("/jam/planner")
     c0, s0, r = len(stack.commands), len(stack.states), _result()
     results["reach_target"] = r
     result_futures = []
@@ -496,8 +495,7 @@ def _param_client(client, node, srv_type, service):
     key = (node, service)
     cache = client.__dict__.setdefault("_param_clients", {})
     if key not in cache:
-        cache[key] = client.node.create_client(srv_type, f"{node}/{service}")
-        wait_for(cache[key].service_is_ready, 30, f"{node}/{service}")
+        cache[key] = client.service_client(srv_type, f"{node}/{service}", f"/jam/{node}")
     return cache[key]
 
 

@@ -129,3 +129,23 @@ def test_fiber_stiffness_carries_each_chain_fiber_s_tension_and_slip_usage(model
     assert f0.taut and f0.tension > 0.1 and 0.0 < f0.slip_usage < 1.0 - scene.slip_margin
     assert f0.tension == loads["seg0/f0"].tension and f0.slip_tension == loads["seg0/f0"].slip_tension
     assert not by_name["seg0/f4"].taut and by_name["seg0/f4"].tension == 0.0
+
+
+@pytest.mark.parametrize("scene_name", ["omni", "arm", "trunk", "gripper", "membrane", "fiber"])
+def test_sample_topics_are_the_state_topics_the_node_publishes_for_each_scene(scene_name):
+    """What a recorder waits for before a demo run (sample_topics) is what the node publishes with
+    the STATE profile; the rest of its topics are the display ones."""
+    from harness import SCENES, in_process_node
+    from jam_model.model_node import ModelNode, sample_topics
+    from jam_model.qos import DISPLAY, STATE
+
+    nodes = in_process_node(ModelNode, ["--ros-args", "--params-file", str(SCENES / f"{scene_name}.yaml")])
+    node = next(nodes)
+    try:
+        published = {p.topic_name.rsplit("/", 1)[-1]: p.qos_profile for p in node.publishers
+                     if p.topic_name.startswith("/jam/")}
+        state = sorted(t for t, qos in published.items() if qos == STATE)
+        assert sorted(sample_topics(node.scene)) == state
+        assert all(published[t] == DISPLAY for t in set(published) - set(state))
+    finally:
+        nodes.close()

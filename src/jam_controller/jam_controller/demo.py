@@ -29,6 +29,7 @@ import numpy as np
 
 from jam_model.errors import ModelError
 from jam_model.node_tools import stamp_to_seconds
+from jam_model.model_node import sample_topics
 from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 
@@ -75,22 +76,25 @@ class Demo:
             if record is not None:       # before any target: the bag has the whole run
                 from .recording import Recorder
 
-                self.recorder = Recorder(self.client.node, record, scene_file=scene_path)
+                # the bag starts at a valve state, so each model output in it has its input (replay)
+                self.recorder = Recorder(self.client.node, record, scene_file=scene_path, start_at="valve_state")
+            from jam_interfaces.msg import Plan, ValveState
+            from std_msgs.msg import String
+
+            self.plans = self.client.collect(Plan, "plan")
+            self.status = self.client.collect(String, "execution_status")
+            self.valve_states = self.client.collect(ValveState, "valve_state", qos=STATE_SUB)
+            if self.recorder is not None:    # no target before the recording has every stream
+                self.recorder.wait_until_recording(["valve_state", *sample_topics(self.scene)], 30)
         except BaseException:
             self.close()      # nothing started is left running
             raise
-        from jam_interfaces.msg import Plan, ValveState
-        from std_msgs.msg import String
-
-        self.plans = self.client.collect(Plan, "plan")
-        self.status = self.client.collect(String, "execution_status")
-        self.valve_states = self.client.collect(ValveState, "valve_state", qos=STATE_SUB)
 
     def close(self) -> list[int]:
         if self.recorder is not None:
             counts = self.recorder.close()
-            print(f"bag: {self.recorder.path} ({', '.join(f'{t} {n}' for t, n in sorted(counts.items()))})",
-                  flush=True)
+            print(f"bag: {self.recorder.path} ({', '.join(f'{t} {n}' for t, n in sorted(counts.items()))}; "
+                  f"{self.recorder.left_out} messages from before its first valve_state left out)", flush=True)
             self.recorder = None
         if self.client is not None:
             self.client.close()
@@ -220,8 +224,7 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
 
     from jam_model.fig_s8 import natural_patterns
 
-    release = demo.client.node.create_client(Trigger, "release")
-    wait_for(release.service_is_ready, 30, "the planner's release service")
+    release = demo.client.service_client(Trigger, "release", "/jam/planner")
     future = release.call_async(Trigger.Request())
     wait_for(future.done, 10, "the release response")
     scene, seg = demo.scene, demo.scene.segments[0]

@@ -8,6 +8,13 @@ definitions to store them in the file: the standard types come from rosbags' own
 ``jam_interfaces`` types are registered from the installed ``.msg`` files.
 
 A connection is added on a topic's first message, so a bag lists only the topics that had data.
+
+A bag can start at its first ``valve_state`` (``start_at``): discovery under load matched the
+recorder to the model's writers up to 2 s before the driver's, and a bag that holds model
+outputs of states it lacks cannot be replayed. Nothing is written before that state, and
+stamped messages (the model's outputs) stamped before it are left out, so every output in the
+bag has its input in it. ``wait_until_recording`` waits for chosen topics to be in the bag, so a
+run can begin once its recording has.
 The scene's parameter file is kept in the bag's ``custom_data`` (``scene``, ``scene_file``) so
 a replay can rebuild the same model (``jam_controller.replay``).
 """
@@ -20,7 +27,7 @@ from pathlib import Path
 from jam_model.qos import COMMAND, DISPLAY
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .processes import package_prefix
+from .processes import package_prefix, wait_for
 
 __all__ = ["RECORDED_TOPICS", "Recorder", "typestore"]
 
@@ -65,6 +72,13 @@ def typestore():
     return store
 
 
+def _header_stamp(data: bytes, cls) -> tuple[int, int]:
+    from rclpy.serialization import deserialize_message
+
+    stamp = deserialize_message(bytes(data), cls).header.stamp
+    return int(stamp.sec), int(stamp.nanosec)
+
+
 def _message_class(type_name: str):
     from importlib import import_module
 
@@ -76,10 +90,13 @@ class Recorder:
     """Subscribe to ``topics`` on ``node`` and write every message to a new bag at ``path``."""
 
     def __init__(self, node, path: str | Path, topics: dict[str, str] | None = None,
-                 scene_file: str | Path | None = None):
+                 scene_file: str | Path | None = None, start_at: str | None = None):
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self.path = Path(path)
+        topics = topics or RECORDED_TOPICS
+        if start_at is not None and start_at not in topics:
+            raise ValueError(f"start_at {start_at!r} is not among the recorded topics {sorted(topics)}")
         if self.path.exists():
             raise FileExistsError(f"{self.path} exists: a bag is written to a new folder")
         self._node = node
@@ -94,18 +111,43 @@ class Recorder:
         self.counts: dict[str, int] = {}
         self._subscriptions = []
         self._names: dict[str, str] = {}       # topic -> its fully qualified name
-        for topic, type_name in (topics or RECORDED_TOPICS).items():
+        self._start_at = start_at
+        self.start_stamp: tuple[int, int] | None = None     # (s, ns) of the bag's first start_at message
+        self.left_out = 0       # messages received before the start or stamped before it
+        self._classes = {t: _message_class(n) for t, n in topics.items()}
+        # topics whose messages carry a header: checked against the start stamp until one passes
+        self._unchecked = {t for t, cls in self._classes.items()
+                           if start_at is not None and t != start_at and hasattr(cls, "header")}
+        for topic, type_name in topics.items():
             qos = _RECORD_QOS.get(topic, _SAMPLES)
             subscription = node.create_subscription(
-                _message_class(type_name), topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
+                self._classes[topic], topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)
             self._names[topic] = subscription.topic_name
             self._subscriptions.append(subscription)
+
+    def _started(self, topic: str, data: bytes) -> bool:
+        """Whether this message belongs in the bag (called under the lock)."""
+        if self._start_at is None:
+            return True
+        if self.start_stamp is None:
+            if topic != self._start_at:
+                return False
+            self.start_stamp = _header_stamp(data, self._classes[topic])
+            return True
+        if topic in self._unchecked:
+            if _header_stamp(data, self._classes[topic]) < self.start_stamp:
+                return False
+            self._unchecked.discard(topic)       # stamps only grow from here on
+        return True
 
     def _write(self, topic: str, type_name: str, data: bytes) -> None:
         stamp = self._node.get_clock().now().nanoseconds
         with self._lock:
             if self._writer is None:
+                return
+            if not self._started(topic, data):
+                self.left_out += 1
                 return
             connection = self._connections.get(topic)
             if connection is None:
@@ -113,6 +155,12 @@ class Recorder:
                     self._names[topic], type_name, typestore=self._store)
             self._writer.write(connection, stamp, bytes(data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def wait_until_recording(self, topics, timeout: float) -> None:
+        """Block until every topic of ``topics`` has a message in the bag (another thread spins the node)."""
+        topics = list(topics)
+        wait_for(lambda: all(self.counts.get(t, 0) for t in topics), timeout,
+                 f"{', '.join(topics)} in the bag {self.path} (recorded so far: {dict(self.counts)})")
 
     def close(self) -> dict[str, int]:
         """Stop recording and finish the bag; returns the number of messages per topic."""

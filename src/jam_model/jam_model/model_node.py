@@ -35,6 +35,13 @@ from .stream import DisplayThrottle, StampGate, Verdict
 _WARN_PERIOD = 2.0  # s, throttle of repeated warnings
 
 
+def sample_topics(scene) -> list[str]:
+    """The topics a model node on ``scene`` publishes for every valid state (not the display ones):
+    what a recorder waits for before a run, and what a replay compares."""
+    return ["fiber_stiffness"] + (["actuator_state", "actuator_poses"] if scene.has("actuator") else []) + (
+        ["membrane_state"] if scene.has("membrane") else [])
+
+
 class ModelNode(Node):
     def __init__(self, argv, context=None):
         super().__init__("model", namespace="/jam", context=context)
