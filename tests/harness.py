@@ -15,6 +15,14 @@ from pathlib import Path
 from jam_controller.processes import Client, NodeProcess, publish_until, resolve_executable, wait_for  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def stamp(msg) -> float:
+    """The header stamp of ``msg`` in seconds (the project's conversion, jam_model.node_tools)."""
+    from jam_model.node_tools import stamp_to_seconds
+
+    return stamp_to_seconds(msg.header.stamp)
+
 SCENES = REPO / "config" / "scenes"
 
 

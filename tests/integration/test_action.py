@@ -8,15 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from harness import SCENES, wait_for
+from harness import SCENES, stamp, wait_for
 
 pytestmark = pytest.mark.integration
 
 ARM = ["--ros-args", "--params-file", str(SCENES / "arm.yaml")]
-
-
-def stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def arm_target(pressures=(8e3, 11e3)):

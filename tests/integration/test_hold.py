@@ -12,17 +12,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from harness import SCENES, wait_for
+from harness import SCENES, stamp, wait_for
 
 pytestmark = pytest.mark.integration
 
 COMMAND_TIMEOUT = 1.0     # s, the driver's shipped default (read back from valve_state below)
 SETTLE_TOLERANCE = 500.0  # Pa, the driver's shipped settle_tolerance
 PUBLISH_PERIOD = 0.01     # s, the driver's shipped publish_rate of 100 Hz
-
-
-def stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def start_stack(launch, client, target_type, topic, *args):

@@ -215,37 +215,19 @@ class Client:
         self.wait_until_seen_by(server, timeout)
         return client
 
-    def wait_until_seen_by(self, node_name: str, timeout: float = 30.0, attempt: float = 2.0) -> None:
-        """Wait until the process of node ``node_name`` (fully qualified) knows this client's endpoints.
+    def wait_until_seen_by(self, node_name: str, timeout: float = 30.0) -> None:
+        """Wait until the process of node ``node_name`` (fully qualified) knows this client's
+        endpoints (``jam_controller.discovery``): call it after making the service or action clients."""
+        from .discovery import seen_by
 
-        A ready service or action client (``service_is_ready``, ``server_is_ready``) has discovered
-        the server, but the server may not yet have discovered the client's reply reader, and a reply
-        sent before it has is lost: under load in CI a goal response never came. Discovery delivers
-        a participant's readers, and its writers, each in the order they were made, so once the
-        server answers a probe made after those clients, it knows them all. The probe is the node's
-        own ``list_parameters`` service, which changes nothing and is retried every ``attempt`` s.
-        """
-        from rcl_interfaces.srv import ListParameters
+        def wait_done(future, seconds):
+            end = time.monotonic() + seconds
+            while (future is None or not future.done()) and time.monotonic() < end:
+                time.sleep(0.01)
 
-        probe = self.node.create_client(ListParameters, f"{node_name}/list_parameters")
-        deadline = time.monotonic() + timeout
-        try:
-            while True:
-                if probe.service_is_ready():
-                    future = probe.call_async(ListParameters.Request(depth=1))
-                    answered = time.monotonic() + attempt
-                    while not future.done() and time.monotonic() < min(answered, deadline):
-                        time.sleep(0.01)
-                    if future.done():
-                        return
-                    probe.remove_pending_request(future)
-                else:
-                    time.sleep(0.05)
-                if time.monotonic() > deadline:
-                    raise AssertionError(f"{node_name} did not answer a probe within {timeout} s: it has not "
-                                         "discovered this client, or it is not running")
-        finally:
-            self.node.destroy_client(probe)
+        if not seen_by(self.node, node_name, timeout, wait_done):
+            raise AssertionError(f"{node_name} did not answer a probe within {timeout} s: it has not "
+                                 "discovered this client, or it is not running")
 
     def close(self):
         self._running = False

@@ -161,6 +161,13 @@ class _Session:
             raise Unreachable(f"no answer from {what} within {timeout:g} s")
         return future.result()
 
+    def spin_briefly(self, future, seconds: float) -> None:
+        """Spin until ``future`` (None: nothing) is done or ``seconds`` are over."""
+        if future is None:
+            self.spin_for(seconds)
+        else:
+            self.executor.spin_until_future_complete(future, timeout_sec=seconds)
+
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -179,6 +186,22 @@ def _wait_service(session, client, name: str, timeout: float) -> None:
     if not client.wait_for_service(timeout_sec=timeout):
         raise Unreachable(f"service {name} is not available after {timeout:g} s (is the planner running in "
                           f"namespace {session.node.get_namespace()}?)")
+    _wait_seen_by_server(session, session.node.resolve_service_name(client.srv_name), timeout)
+
+
+def _wait_seen_by_server(session, service: str, timeout: float) -> None:
+    """The server's process has discovered this tool's clients, so its first reply is not lost."""
+    from .discovery import seen_by, server_of
+
+    deadline = time.monotonic() + timeout
+    server = server_of(session.node, service)
+    while server is None and time.monotonic() < deadline:     # the node graph lags the service's matching
+        session.spin_for(0.05)
+        server = server_of(session.node, service)
+    if server is None:
+        raise Unreachable(f"{service} is available, but no node in the graph offers it after {timeout:g} s")
+    if not seen_by(session.node, server, timeout, session.spin_briefly):
+        raise Unreachable(f"{server} offers {service} but did not answer within {timeout:g} s")
 
 
 def run_goal(session, kind: str, args, timeout: float) -> int:
@@ -189,6 +212,7 @@ def run_goal(session, kind: str, args, timeout: float) -> int:
     name = f"{session.node.get_namespace().rstrip('/')}/reach_target"
     if not client.wait_for_server(timeout_sec=timeout):
         raise Unreachable(f"action server {name} is not available after {timeout:g} s")
+    _wait_seen_by_server(session, f"{name}/_action/send_goal", timeout)
     if session.recorder is not None:
         session.spin_for(0.5)          # let the recorder's subscriptions match before the goal
     goal = ReachTarget.Goal()
