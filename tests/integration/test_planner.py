@@ -124,8 +124,7 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client):
     planner = launch("jam_controller", "planner", *scene_args("omni"))
     plans = client.collect(Plan, "plan")
     commands = client.collect(ValveCommand, "valve_command")
-    solve = client.node.create_client(Solve, "solve")
-    wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
+    solve = client.service_client(Solve, "solve", "/jam/planner")
     publishers = {"direction": client.publisher(Vector3Stamped, "target_direction"),
                   "pose": client.publisher(PoseStamped, "target_pose")}
     for pub in publishers.values():
@@ -190,8 +189,7 @@ def test_solve_service_plans_without_executing(launch, client):
     launch("jam_controller", "planner", *scene_args("arm"))
     commands = client.collect(ValveCommand, "valve_command")
     direction = client.publisher(Vector3Stamped, "target_direction")
-    solve = client.node.create_client(Solve, "solve")
-    wait_for(lambda: solve.service_is_ready(), 30, "the solve service")
+    solve = client.service_client(Solve, "solve", "/jam/planner")
     client.wait_for_subscribers(direction)
     wait_for(lambda: client.node.count_publishers("/jam/valve_command") >= 1, 15, "the planner's valve_command")
     request = Solve.Request(target_type=Solve.Request.TARGET_POSE)

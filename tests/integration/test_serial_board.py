@@ -48,8 +48,7 @@ def set_parameter(client, node: str, name: str, value) -> None:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    setter = client.node.create_client(SetParameters, f"{node}/set_parameters")
-    wait_for(setter.service_is_ready, 30, f"{node}/set_parameters")
+    setter = client.service_client(SetParameters, f"{node}/set_parameters", f"/jam/{node}")
     future = setter.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
     wait_for(future.done, 10, f"setting {name}")
     assert future.result().results[0].successful, future.result().results[0].reason
@@ -138,8 +137,8 @@ def test_a_managed_driver_follows_its_lifecycle_services(launch, client):
     launch("jam_controller", "valve_driver", *OMNI, "-p", "autostart:=false")
     states = client.collect(ValveState, "valve_state", qos=500)
     get = client.node.create_client(GetState, "valve_driver/get_state")
-    change = client.node.create_client(ChangeState, "valve_driver/change_state")
-    wait_for(change.service_is_ready, 30, "valve_driver/change_state")
+    change = client.service_client(ChangeState, "valve_driver/change_state", "/jam/valve_driver")
+    wait_for(get.service_is_ready, 30, "valve_driver/get_state")
 
     def state() -> str:
         future = get.call_async(GetState.Request())

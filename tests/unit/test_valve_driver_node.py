@@ -197,3 +197,39 @@ def test_a_burst_of_commands_with_huge_names_is_reported_short_and_logged_sparin
     assert 1 <= len(errors) <= 2 and all(len(t) < 500 for t in errors), errors
     assert d.node.rejected_count == 200
     assert not state.vented and state.last_sequence == 1        # the good command stays applied
+
+
+def _board_session(d, session: int, acked: int | None):
+    """The board's readings from now on: a link session and the sequence the board acknowledges."""
+    import dataclasses
+
+    read = d.node.board.read
+    d.node.board.read = lambda: dataclasses.replace(read(), session=session, acked_sequence=acked)
+
+
+def test_a_new_board_session_is_reported_as_holding_nothing_even_when_the_board_acknowledges(driver):
+    """Seen in CI with the serial board: a heartbeat applied on a new session just before the driver
+    saw the session change; the gate then forgot it, yet the state carried the board's ack of it with
+    vented set, and the planner took that for a fail-safe vent of its own plan and stopped holding."""
+    d = driver
+    d.node.on_command(command(1))
+    assert tick(d, 1000.05).last_sequence == 1
+    _board_session(d, session=1, acked=1)
+    state = tick(d, 1000.06)
+    assert state.vented and state.last_sequence == 0
+    d.node.on_command(command(1))                 # the heartbeat applies it again
+    state = tick(d, 1000.07)
+    assert not state.vented and state.last_sequence == 1
+
+
+def test_a_heartbeat_that_comes_after_a_new_session_but_before_a_tick_is_applied_on_it(driver):
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.05)
+    _board_session(d, session=1, acked=1)        # the board is back; the driver has not looked yet
+    d.clock.t = 1000.06
+    d.node.on_command(command(1))
+    assert d.node.gate.heartbeats == 0           # not taken for a heartbeat of what the board held
+    state = tick(d, 1000.07)
+    assert not state.vented and state.last_sequence == 1
+    assert [t for level, t in d.logged if "new board session" in t]

@@ -195,6 +195,9 @@ class ValveDriver(LifecycleNode):
         except Exception as exc:  # something unforeseen in a message: never die on it
             self.reject(msg.sequence, f"{type(exc).__name__}: {exc}")
             return
+        # A new board session or a lost link the board already shows is the gate's before this
+        # command: applied on the new session and only then noticed, it was forgotten at once.
+        self._follow_link(self.board.read(), now)
         was_vented = self.gate.vented
         action = self.gate.on_command(command, now)
         if action == Action.IGNORED_VENTED:
@@ -289,8 +292,10 @@ class ValveDriver(LifecycleNode):
         else:
             msg.header.stamp = Time(nanoseconds=int(reading.stamp * 1e9)).to_msg()
         msg.header.frame_id = self.scene.frame_id
-        msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None else \
-            (reading.acked_sequence if reading.connected else 0)
+        # The board may already acknowledge a command the gate has forgotten (a new session): until
+        # the gate applies one again the board holds nothing for the host, and the state says so.
+        msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None or \
+            self.gate.vent_reason == VentReason.LINK else (reading.acked_sequence if reading.connected else 0)
         msg.fiber_names = list(self.board.fiber_names)
         msg.fiber_valve_open = list(reading.fiber_open)
         msg.fiber_pressure = [float(p) for p in reading.fiber_pressure]
