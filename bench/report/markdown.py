@@ -65,6 +65,14 @@ class Report:
             return f"{fnum(old)} (×{m.value / old:.3g})"
         return fnum(old)
 
+    def figure(self, m: M) -> str:
+        """A measured figure inside a sentence: registered like a table cell's, its text with the
+        previous run's value beside it when there is one."""
+        if m.value is not None and not (isinstance(m.value, float) and math.isnan(m.value)):
+            self.metrics[m.key] = {"value": m.value, "unit": m.unit}
+        prev = self._prev_cell(m) if self.prev is not None else "–"
+        return f"{m.text}{m.unit}" + ("" if prev == "–" else f" (previous run: {prev})")
+
     def table(self, headers: list[str], rows: list[list]) -> None:
         metric_cols = {j for j in range(len(headers)) if any(j < len(r) and isinstance(r[j], M) for r in rows)}
         show_prev = self.prev is not None

@@ -1,0 +1,40 @@
+"""Sections of the `make bench` report rendered from given data (no benchmark runs here)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.append(str(Path(__file__).resolve().parents[2]))      # the repository root: bench.report
+
+
+def _reliability_text(vented):
+    from bench.report.markdown import Report
+    from bench.report.sections import ros_reliability
+
+    rep = Report(None)
+    ros_reliability.render(rep, {"two_hosts_loss_vented": vented, "two_hosts_loss_states": 2990,
+                                 "two_hosts_clean_vented": 0, "two_hosts_recovered": True}, {})
+    return "\n".join(rep.lines)
+
+
+def test_the_two_host_row_calls_vented_states_a_defect_only_when_there_are_some():
+    assert "0 of 2990 states vented;" in _reliability_text(0)
+    assert "a defect" not in _reliability_text(0)
+    assert "3 of 2990 states vented (a defect, see the page);" in _reliability_text(3)
+
+
+def test_a_figure_in_a_sentence_is_its_value_registered_and_compared_with_the_previous_run():
+    from bench.report.markdown import M, Report
+    from bench.report.sections import ros
+
+    data = {"planner": {"flood": {"rate_asked_hz": 2000, "duration_s": 10, "sent": 20000, "planned_rate_hz": 1529.4,
+                                  "planned": 15294, "dropped": 4614, "unaccounted": 92,
+                                  "last_answer_after_last_target_ms": 1.03}}}
+    rep = Report({"ros.flood.planned_rate_hz": {"value": 1266.0, "unit": "/s"}})
+    ros.render(rep, data, {})
+    flood = next(line for line in rep.lines if line.startswith("Flood"))
+    assert "object at" not in flood
+    assert "20000 sent, 1,529/s (previous run: 1,266 (×1.21)) planned (15294)" in flood
+    assert rep.metrics["ros.flood.planned_rate_hz"] == {"value": 1529.4, "unit": "/s"}
+    assert Report(None).figure(M("x", 2.5, " s")) == "2.5 s"
