@@ -15,6 +15,7 @@ from pathlib import Path
 from jam_controller.processes import Client, NodeProcess, publish_until, resolve_executable, wait_for  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[1]
+SCENES = REPO / "config" / "scenes"
 
 
 def stamp(msg) -> float:
@@ -22,8 +23,6 @@ def stamp(msg) -> float:
     from jam_model.node_tools import stamp_to_seconds
 
     return stamp_to_seconds(msg.header.stamp)
-
-SCENES = REPO / "config" / "scenes"
 
 
 def in_process_node(node_class, argv=()):

@@ -170,8 +170,8 @@ class Stack:
         self.direction_pub = c.publisher(Vector3Stamped, "target_direction", 100)
         self.pose_pub = c.publisher(PoseStamped, "target_pose", 100)
         self.solve = c.service_client(Solve, "solve", "/jam/planner")
-        self.triggers = {n: c.service_client(Trigger, n, "/jam/valve_driver" if n == "vent" else "/jam/planner")
-                         for n in ("stop", "release", "vent")}
+        servers = {"stop": "/jam/planner", "release": "/jam/planner", "vent": "/jam/valve_driver"}
+        self.triggers = {n: c.service_client(Trigger, n, server) for n, server in servers.items()}
         c.wait_for_subscribers(self.direction_pub, timeout=30)
         c.wait_for_subscribers(self.pose_pub, timeout=30)
         self.states.wait_count(1, 30, "valve_state from the driver")

@@ -14,10 +14,11 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     rep.add("### Reliability: fuzz, restarts, flood, two hosts", "")
     rep.add(f"Source: `docs/reliability.md` (`make reliability`, run {data.get('date')} on `{data.get('machine')}`); "
             "not re-measured by `make bench`.", "")
+    defect = " (a defect, see the page)" if data.get("two_hosts_loss_vented") else ""
     loss = "skipped: " + str(data.get("two_hosts_skipped")) if data.get("two_hosts_skipped") else (
         f"clean hold vented states {data.get('two_hosts_clean_vented')}; 10 % loss: "
-        f"{data.get('two_hosts_loss_vented')} of {data.get('two_hosts_loss_states')} states vented"
-        f"{' (a defect, see the page)' if data.get('two_hosts_loss_vented') else ''}; outage vent {fnum(data.get('two_hosts_outage_vent_s'))} s after the last command; recovered "
+        f"{data.get('two_hosts_loss_vented')} of {data.get('two_hosts_loss_states')} states vented{defect}; "
+        f"outage vent {fnum(data.get('two_hosts_outage_vent_s'))} s after the last command; recovered "
         f"{data.get('two_hosts_recovered')}")
     rep.table(["what", "figure"], [
         ["fuzz", f"{data.get('fuzz_inputs')} malformed inputs over {data.get('fuzz_interfaces')} interfaces "

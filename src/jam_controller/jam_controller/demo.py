@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from jam_model.errors import ModelError
-from jam_model.node_tools import stamp_to_seconds
 from jam_model.model_node import sample_topics
+from jam_model.node_tools import stamp_to_seconds
 from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 

@@ -8,6 +8,8 @@ definitions to store them in the file: the standard types come from rosbags' own
 ``jam_interfaces`` types are registered from the installed ``.msg`` files.
 
 A connection is added on a topic's first message, so a bag lists only the topics that had data.
+The scene's parameter file is kept in the bag's ``custom_data`` (``scene``, ``scene_file``) so
+a replay can rebuild the same model (``jam_controller.replay``).
 
 A bag can start at its first ``valve_state`` (``start_at``): discovery under load matched the
 recorder to the model's writers up to 2 s before the driver's, and a bag that holds model
@@ -15,8 +17,6 @@ outputs of states it lacks cannot be replayed. Nothing is written before that st
 stamped messages (the model's outputs) stamped before it are left out, so every output in the
 bag has its input in it. ``wait_until_recording`` waits for chosen topics to be in the bag, so a
 run can begin once its recording has.
-The scene's parameter file is kept in the bag's ``custom_data`` (``scene``, ``scene_file``) so
-a replay can rebuild the same model (``jam_controller.replay``).
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ _WARN_PERIOD = 2.0  # s, throttle of repeated warnings
 
 def sample_topics(scene) -> list[str]:
     """The topics a model node on ``scene`` publishes for every valid state (not the display ones):
-    what a recorder waits for before a run, and what a replay compares."""
+    what the demo's recorder waits for before the first target."""
     return ["fiber_stiffness"] + (["actuator_state", "actuator_poses"] if scene.has("actuator") else []) + (
         ["membrane_state"] if scene.has("membrane") else [])
 
