@@ -151,6 +151,8 @@ def _launcher(request, ros_env, tmp_path, board: str, devices: list):
         return proc
 
     start.devices = devices       # the simulated Modbus devices, in start order
+    start.board = board
+    start.processes = started     # every process started, the virtual boards included
     return start, started
 
 
@@ -185,6 +187,13 @@ def modbus_launch(request, ros_env, tmp_path):
     """``launch`` with every valve_driver on board:=modbus against pymodbus's server with the simulated
     pneumatics behind it, in this process on 127.0.0.1 (whatever --board says)."""
     yield from _launch_fixture(request, ros_env, tmp_path, "modbus")
+
+
+@pytest.fixture
+def board_launch(request, ros_env, tmp_path):
+    """``launch`` with every valve_driver on the board the test is parametrized with (``indirect``):
+    sim, serial or modbus (whatever --board says); ``board_launch.board`` names it."""
+    yield from _launch_fixture(request, ros_env, tmp_path, request.param)
 
 
 @pytest.fixture

@@ -7,6 +7,11 @@ The pneumatics are the same as ``board:=sim`` (``sim.*`` parameters, fault injec
 Link faults, applied at run time: ``fault.drop_rate`` and ``fault.flip_rate`` (per byte, both
 directions), ``fault.silent`` (stop transmitting), ``fault.disappear`` (close the pty and remove
 the link, as an unplugged USB device; false brings a new pty back at the same link).
+
+It also publishes what its pneumatics measure, read from the board itself and not through the
+link, on ``virtual_board/measured_state`` (jam_interfaces/ValveState) at ``measured_rate``: the
+truth a test compares with what the driver reports (a vent the driver claims but never sent
+shows there as pressure).
 """
 
 from __future__ import annotations
@@ -135,6 +140,15 @@ class VirtualBoard(Node):
         self.disappear = live.declare("fault.disappear", False,
                                       "true: close the pty and remove the link (device unplugged); false: back",
                                       lambda v: setattr(self, "disappear", v))
+        measured_rate = declare(self, "measured_rate", 50.0,
+                                "Hz; rate of virtual_board/measured_state, the board's own measurement (read-only)",
+                                low=1.0, high=1000.0)
+        from jam_interfaces.msg import ValveState
+
+        from jam_model.qos import STATE
+
+        self.measured_pub = self.create_publisher(ValveState, "virtual_board/measured_state", STATE)
+        self.create_timer(1.0 / measured_rate, self.publish_measured)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.run_board, name="virtual board", daemon=True)
         self.thread.start()
@@ -185,6 +199,28 @@ class VirtualBoard(Node):
                     self.pty.write(frame)
         except Exception as exc:      # report, never a silent dead board
             self.get_logger().error(f"board thread stopped: {type(exc).__name__}: {exc}")
+
+    def publish_measured(self) -> None:
+        """The board's own measurement (not what crossed the link): pressures, valves, its vent flags."""
+        from jam_interfaces.msg import ValveState
+
+        with self.lock:
+            r = self.board.read()
+            acked, vented, watchdog = self.core.acked, self.core.vented, self.core.watchdog_vented
+        msg = ValveState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.scene.frame_id
+        msg.last_sequence = int(acked)
+        msg.fiber_names = list(self.board.fiber_names)
+        msg.fiber_valve_open = [bool(v) for v in r.fiber_open]
+        msg.fiber_pressure = [float(v) for v in r.fiber_pressure]
+        msg.chamber_names = list(self.board.chamber_names)
+        msg.chamber_setpoint = [float(v) for v in r.chamber_setpoint]
+        msg.chamber_pressure = [float(v) for v in r.chamber_pressure]
+        msg.supply_vacuum_pressure = float(r.supply_vacuum)
+        msg.vented = bool(vented)
+        msg.faults = ["board watchdog: vented on its own (host silent)"] if watchdog else []
+        self.measured_pub.publish(msg)
 
     def on_shutdown(self) -> None:
         self.stop.set()
