@@ -178,11 +178,15 @@ def test_dry_run_and_heartbeat_change_at_run_time_and_bad_values_are_refused(lau
         return future.result().results[0]
 
     assert set_param("dry_run", True).successful
+    # The command stream is matched first: else "no command from the dry run" would prove nothing.
+    command_sub = next(s for s in client.node.subscriptions if s.topic_name == "/jam/valve_command")
+    wait_for(lambda: command_sub.get_publisher_count() >= 1, 30, "the planner's valve_command matched")
     msg = Vector3Stamped()
     msg.vector.y, msg.vector.z = 0.6, 0.8
     stack.pub.publish(msg)
     plan = wait_for(lambda: stack.plans[:1], 10, "a dry-run Plan")[0]
     assert plan.status == Plan.OK
+    assert plan.command.sequence == 0 and plan.command.chamber_names     # planned, with no sequence: not sent
     assert set_param("dry_run", False).successful
     stack.pub.publish(msg)
     wait_for(lambda: stack.commands, 10, "a valve_command once dry_run is off again")

@@ -129,12 +129,12 @@ def test_link_corruption_is_counted_and_reported_and_the_loop_goes_on(launch, cl
     assert int(values["link_dropped"]) > 0 and "link_drops" in values["fault_codes"]
 
 
-def test_a_managed_driver_follows_its_lifecycle_services(launch, client):
+def test_a_managed_serial_driver_follows_its_lifecycle_services(serial_launch, client):
     from jam_interfaces.msg import ValveState
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
-    launch("jam_controller", "valve_driver", *OMNI, "-p", "autostart:=false")
+    serial_launch("jam_controller", "valve_driver", *OMNI, "-p", "autostart:=false")
     states = client.collect(ValveState, "valve_state", qos=500)
     get = client.node.create_client(GetState, "valve_driver/get_state")
     change = client.service_client(ChangeState, "valve_driver/change_state", "/jam/valve_driver")
@@ -172,3 +172,13 @@ def test_a_managed_driver_follows_its_lifecycle_services(launch, client):
     heartbeat.stop()
     transition(Transition.TRANSITION_CLEANUP)
     assert state() == "unconfigured"
+    # Configured again (the same board object opens the port again) and active: commands apply.
+    transition(Transition.TRANSITION_CONFIGURE)
+    transition(Transition.TRANSITION_ACTIVATE)
+    assert state() == "active"
+    again = len(states)
+    heartbeat = client.heartbeat(pub)
+    heartbeat.publish(closed_loop.command(3, jammed=(1,), pressure=5e3))
+    wait_for(lambda: [s for s in list(states)[again:] if s.last_sequence == 3 and s.fiber_valve_open[1] and
+                      s.chamber_pressure[0] > 4e3], 10, "a command applied after cleanup and configure")
+    heartbeat.stop()

@@ -114,6 +114,22 @@ def test_a_plan_whose_fibers_would_slip_is_refused_or_reported_with_the_reason(t
     assert check_slip(scene, segs, strong, "refuse", scene.slip_margin).status == Status.OK
 
 
+def test_a_plan_without_an_equilibrium_is_refused_as_unsafe_not_an_internal_error(tmp_path):
+    """Past the limit point (32.9 kPa for the omni segment) no equilibrium exists, so the fiber loads are
+    unknown: the slip check refuses the plan with the model's reason."""
+    from jam_controller.equilibrium_plans import ChainPlan, check_slip
+    from jam_controller.plan_status import Status
+    from jam_model.scene import load_scene
+
+    scene = load_scene(equilibrium_scene(tmp_path, "omni"))
+    segs = scene.chain_segments(scene.chains[0])
+    mask = np.array([True] + [False] * 7)
+    beyond = ChainPlan(Status.OK, [mask], np.array([40e3]), np.eye(4), vacuums=[np.where(mask, 10e3, 0.0)])
+    refused = check_slip(scene, segs, beyond, "refuse", scene.slip_margin)
+    assert refused.status == Status.INVALID and "no solution" in refused.message and "limit point" in refused.message
+    assert refused.slip_usage == math.inf
+
+
 def test_the_closed_loop_predicts_with_the_scene_s_segment_model(planner_for):
     """Planner and model node agree: the planner's prediction from a measured state is chain_model's."""
     from jam_model.chain_model import chain_model, chain_vacuums

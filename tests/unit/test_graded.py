@@ -17,8 +17,7 @@ from jam_model.slip import slip_tension
 from jam_controller.graded import (VacuumCapability, binary_direction_plan, capability_for, graded_direction_plan,
                                    pose_plan)
 from jam_controller.plan_status import Status
-from jam_controller.slip_check import apply_slip_policy, plan_slip_reason
-from jam_controller.solver.result import PlanResult
+from jam_controller.slip_check import plan_slip_reason
 
 OMNI = default_scene()
 # jam_threshold 2 kPa: the graded range starts at 2.4 kPa, where a fiber slips at 1.4 N (eq 17)
@@ -95,23 +94,12 @@ def test_graded_pose_is_never_worse_than_binary_on_the_arm():
     assert np.all((b.pressures >= 0) & (b.pressures <= arm.pressure_max))
 
 
-def _plan(patterns, pressures):
-    return PlanResult(Status.OK, patterns, np.array(pressures, float), np.eye(4), 0.0, 0.0, 0.0, 1, "OK: test")
-
-
-def test_slip_policy_refuses_reports_or_passes_a_plan():
+def test_slip_reason_names_the_fiber_that_would_slip_and_its_usage():
     seg = OMNI.segments
     opposite = [np.array([1, 0, 0, 0, 1, 0, 0, 0], bool)]
-    safe = apply_slip_policy(_plan(opposite, [15e3]), OMNI, seg)
-    assert safe.status == Status.OK and 0.0 < safe.stats["slip_usage"] < 0.5      # 2.17 N of 5.74 N
-    weak = [2e3]                                       # a 2 kPa vacuum slips at 1.16 N
-    refused = apply_slip_policy(_plan(opposite, [15e3]), OMNI, seg, vacuums=weak)
-    assert refused.status == Status.INVALID and "would slip" in refused.message and "seg0/f" in refused.message
-    assert not any(p.any() for p in refused.patterns) and refused.pressures.tolist() == [0.0]
-    reported = apply_slip_policy(_plan(opposite, [15e3]), OMNI, seg, policy="report", vacuums=weak)
-    assert reported.status == Status.OK and "slip warning" in reported.message
-    assert apply_slip_policy(_plan(opposite, [15e3]), OMNI, seg, policy="off", vacuums=weak).stats == {}
-    why, usage = plan_slip_reason(OMNI, seg, opposite, [15e3], vacuums=weak, margin=0.1)
+    why, usage = plan_slip_reason(OMNI, seg, opposite, [15e3])
+    assert why is None and 0.0 < usage < 0.5                 # 2.17 N of 5.74 N at the scene's vacuum
+    why, usage = plan_slip_reason(OMNI, seg, opposite, [15e3], vacuums=[2e3], margin=0.1)   # slips at 1.16 N
     assert usage > 1.0 and why.startswith("seg0/f")
 
 

@@ -15,12 +15,16 @@ def planner():
     yield from in_process_node(PlannerNode)
 
 
-def test_reports_of_every_severity_from_one_place_do_not_raise(planner):
+def test_reports_of_every_severity_from_one_place_do_not_raise_and_are_all_published(planner):
     from jam_controller.execution import Outcome, Phase, TrackerUpdate
 
-    planner.carry_out(TrackerUpdate(Phase.HOLDING, "reached: predicted pose within 0.1 mm", outcome=Outcome.REACHED))
-    planner.carry_out(TrackerUpdate(Phase.FAILED, "failed: the board is vented", outcome=Outcome.FAILED))
-    planner.carry_out(TrackerUpdate(Phase.HOLDING, "holding: trim 1"))
+    published = []
+    planner.status_pub = type("P", (), {"publish": lambda self, m: published.append(m.data)})()
+    reports = ["reached: predicted pose within 0.1 mm", "failed: the board is vented", "holding: trim 1"]
+    planner.carry_out(TrackerUpdate(Phase.HOLDING, reports[0], outcome=Outcome.REACHED))
+    planner.carry_out(TrackerUpdate(Phase.FAILED, reports[1], outcome=Outcome.FAILED))
+    planner.carry_out(TrackerUpdate(Phase.HOLDING, reports[2]))
+    assert published == reports
 
 
 def test_a_throttled_warning_then_a_plain_one_do_not_raise(planner):

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from jam_model.errors import ModelError
 from jam_model.scene import Scene
 
 from .graded import binary_direction_plan, capability_for, graded_direction_plan, pose_plan
@@ -100,7 +101,10 @@ def check_slip(scene: Scene, segments, plan: ChainPlan, policy: str, margin: flo
     the reason, ``report`` keeps it and says so, ``off`` does not check."""
     if policy == "off" or plan.status == Status.INVALID:
         return plan
-    reason, usage = plan_slip_reason(scene, segments, plan.patterns, plan.pressures, plan.vacuums, margin)
+    try:
+        reason, usage = plan_slip_reason(scene, segments, plan.patterns, plan.pressures, plan.vacuums, margin)
+    except ModelError as exc:     # no equilibrium for the plan: its fiber loads are unknown, so it is not safe
+        reason, usage = f"the equilibrium model has no solution for this plan: {exc}", math.inf
     plan.slip_usage = float(usage)
     if reason is None:
         return plan

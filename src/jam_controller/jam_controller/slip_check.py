@@ -3,14 +3,13 @@
 Pure functions on top of ``jam_model.equilibrium`` and ``jam_model.slip``: the fiber
 tensions of a plan come from the equilibrium segment model (whatever segment model planned
 it: the kinematic rule has inextensible fibers and no tension of its own), each against the
-slip tension at the fiber's vacuum.  A plan with a fiber above ``(1 - margin)`` of its slip
-tension is refused (INVALID, with the reason) or reported (status kept, the reason in the
-message and ``stats["slip"]``).  SI units: N, Pa.
+slip tension at the fiber's vacuum: the reason a plan's fiber would carry more than
+``(1 - margin)`` of its slip tension, and the largest usage. The planner's policy on it
+(refuse, report, off) is ``equilibrium_plans.check_slip``.  SI units: N, Pa.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -21,10 +20,8 @@ from jam_model.params import SegmentParams
 from jam_model.scene import Scene
 from jam_model.slip import FiberLoads, fiber_loads, slip_reason
 
-from .plan_status import Status
-from .solver.result import PlanResult
 
-__all__ = ["SLIP_POLICIES", "plan_fiber_loads", "plan_slip_reason", "apply_slip_policy"]
+__all__ = ["SLIP_POLICIES", "plan_fiber_loads", "plan_slip_reason"]
 
 from jam_model.slip import SLIP_POLICIES  # noqa: E402  (one owner; re-exported here)
 
@@ -65,28 +62,3 @@ def plan_slip_reason(scene: Scene, segments: Sequence[SegmentParams], patterns, 
         if why:
             return why, worst
     return None, worst
-
-
-def apply_slip_policy(plan: PlanResult, scene: Scene, segments: Sequence[SegmentParams], policy: str = "refuse",
-                      margin: float | None = None, vacuums=None) -> PlanResult:
-    """The plan as the policy leaves it: ``refuse`` makes a slipping plan INVALID (empty
-    command, like every INVALID plan), ``report`` keeps it and says so, ``off`` returns it
-    unchanged.  INVALID and UNREACHABLE plans pass through; ``stats["slip_usage"]`` holds
-    the largest tension / slip tension of the fibers checked."""
-    if policy not in SLIP_POLICIES:
-        raise ModelError(f"slip policy must be one of {list(SLIP_POLICIES)}, got {policy!r}")
-    if policy == "off" or plan.status in (Status.INVALID, Status.UNREACHABLE):
-        return plan
-    try:
-        why, worst = plan_slip_reason(scene, segments, plan.patterns, plan.pressures, vacuums, margin)
-    except ModelError as exc:
-        why, worst = f"the equilibrium model has no solution for this plan: {exc}", float("nan")
-    stats = dict(plan.stats, slip_usage=worst)
-    if why is None:
-        return dataclasses.replace(plan, stats=stats)
-    if policy == "report":
-        return dataclasses.replace(plan, message=f"{plan.message} (slip warning: {why})", stats=stats)
-    empty = [np.zeros_like(np.asarray(p, dtype=bool)) for p in plan.patterns]
-    return dataclasses.replace(plan, status=Status.INVALID, patterns=empty, pressures=np.zeros_like(plan.pressures),
-                               position_error=float("inf"), orientation_error=float("inf"),
-                               message=f"INVALID: the plan's fibers would slip: {why}", stats=stats)
