@@ -9,9 +9,12 @@ BUILD_STAMP := install/.built
 SRC := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 SCENE ?= omni
 PYTEST_ARGS ?=
+# Test processes: each pytest-xdist worker has a ROS domain of its own (tests/conftest.py); a test
+# file runs whole on one worker (its module fixtures are made once).
+PYTEST_WORKERS ?= 2
 ENV := source ./env.sh &&
 
-.PHONY: setup build test demo bench bench-quick mutate soak reliability clean
+.PHONY: setup build test test-unit demo bench bench-quick mutate soak reliability clean
 
 setup: $(BUILD_STAMP)
 
@@ -33,7 +36,11 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
 build: $(BUILD_STAMP)
 
 test: $(BUILD_STAMP)
-	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests --durations=15 $(PYTEST_ARGS)
+	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile --durations=15 $(PYTEST_ARGS)
+
+# The inner loop: the unit tests alone (pure modules and in-process nodes), no node processes.
+test-unit: $(BUILD_STAMP)
+	$(ENV) python -m pytest tests/unit -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 demo: $(BUILD_STAMP)
 	$(ENV) python -m jam_controller.demo --scene $(SCENE)

@@ -39,6 +39,20 @@ def pytest_configure(config):
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
+# Started first under pytest-xdist (make test runs whole files on 2 workers): the longest files, so that the
+# short unit files fill the end of the run instead of one long file running alone.
+_LONGEST_FIRST = ("test_shutdown.py", "test_bench_report.py", "test_hold.py", "test_vent_paths.py",
+                  "test_recording.py", "test_serial_board.py", "test_recovery.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def weight(item) -> tuple:
+        name = item.path.name
+        first = _LONGEST_FIRST.index(name) if name in _LONGEST_FIRST else len(_LONGEST_FIRST)
+        return (first, "integration" not in item.path.parts)
+    items.sort(key=weight)      # stable: a file's tests keep their order
+
+
 def pytest_unconfigure(config):
     if _ISOLATION is not None:
         _ISOLATION()
