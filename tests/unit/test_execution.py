@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase, heartbeat_problem
+from jam_controller.faults import Fault, FaultCode
 
 GAIN = 1e-6   # m/Pa of the toy model
 
@@ -149,7 +150,8 @@ def test_vented_board_fails_even_for_a_plan_without_pose():
     """The vented check comes before the open-loop 'applied' rule."""
     tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3))
     tracker.start(4, {"membrane": 10e3}, None, now=0.0)
-    update = tracker.update(now=0.1, last_sequence=4, vented=True, faults=["vented: no valid command"],
+    update = tracker.update(now=0.1, last_sequence=4, vented=True,
+                            faults=[Fault(FaultCode.VENTED_WATCHDOG, "vented: no valid command")],
                             measured={}, predict=lambda p: None)
     assert update.phase == Phase.FAILED and "vented" in update.report
 
@@ -163,8 +165,19 @@ def test_vented_board_is_reported():
 
 def test_valve_fault_is_reported():
     tracker = tracker_for()
-    update = ToyBoard(tracker, offset=400.0, faults=["valve seg0/f1 stuck at vent"]).run(1.0, until=(Phase.FAILED,))
+    stuck = Fault(FaultCode.STUCK, "valve seg0/f1 stuck at vent")
+    update = ToyBoard(tracker, offset=400.0, faults=[stuck]).run(1.0, until=(Phase.FAILED,))
     assert update.phase == Phase.FAILED and "stuck" in update.report
+
+
+def test_a_fault_is_judged_by_its_code_not_its_words():
+    """A leak whose text says 'stuck' is trimmed against, not failed; a stuck code fails whatever its words."""
+    leak = Fault(FaultCode.LEAK, "leak on seg0 (a stuck-open bleed screw?)")
+    update = ToyBoard(tracker_for(), offset=400.0, faults=[leak]).run(1.0, until=(Phase.FAILED, Phase.HOLDING))
+    assert update.phase == Phase.HOLDING, update.report
+    terse = Fault(FaultCode.STUCK, "seg0/f1")
+    update = ToyBoard(tracker_for(), offset=400.0, faults=[terse]).run(1.0, until=(Phase.FAILED,))
+    assert update.phase == Phase.FAILED and "seg0/f1" in update.report
 
 
 def test_a_plan_at_the_limit_is_reached_within_the_achievable_not_failed():
@@ -817,13 +830,20 @@ def test_holding_blind_is_reported_after_the_timeout_of_silence_once_per_silence
     assert [(t, r) for t, r in drive.reports() if t > 6.0] == [
         (6.0 + DT, "holding: valve_state back after 3.0 s; command 1 acknowledged")]
     assert [u.report for _, u in silence(6.5, 7.5) if u.report] == []
-    assert tracker.tick(7.5 + DT).report.startswith("holding blind")  # ... and goes silent again: told again
+    again = tracker.tick(7.5 + DT)                                   # ... and goes silent again: told again
+    assert again.blind and again.report.startswith("holding blind")
+    assert not tracker.tick(7.5 + 2 * DT).blind                      # once per blind spell
 
 
 def test_the_vented_failure_quotes_the_boards_vent_faults():
-    for faults, why in ((["leak on seg0", "vented: by stop (until a new command)", "vented: no valid command"],
-                         "vented: by stop (until a new command); vented: no valid command"),
-                        (["leak on seg0"], "vented"), ([], "vented")):
+    leak = Fault(FaultCode.LEAK, "leak on seg0")
+    stop = Fault(FaultCode.VENTED_REQUEST, "vented: by stop (until a new command)")
+    watchdog = Fault(FaultCode.VENTED_WATCHDOG, "vented: no valid command")
+    board = Fault(FaultCode.BOARD_WATCHDOG, "board watchdog: the board vented on its own (host silent)")
+    # Chosen by code, not by words: a text that says "vent" under another code is not a reason.
+    worded = Fault(FaultCode.UNKNOWN, "ventilation fan slow")
+    for faults, why in (([leak, stop, watchdog], f"{stop}; {watchdog}"), ([board, worded], str(board)),
+                        ([leak, worded], "vented"), ([], "vented")):
         tracker = exact_tracker()
         update = tracker.update(now=0.1, last_sequence=1, vented=True, faults=faults, measured={"seg0": 0.0},
                                 predict=predict_x)

@@ -29,6 +29,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from .faults import VENT_CODES, Fault, FaultCode
+
 __all__ = ["ExecutionConfig", "ExecutionTracker", "Outcome", "Phase", "TrackerUpdate", "heartbeat_problem"]
 
 _SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
@@ -118,6 +120,7 @@ class TrackerUpdate:
     report: str | None = None
     new_setpoints: dict[str, float] | None = None   # Pa gauge
     heartbeat: bool = False
+    blind: bool = False                   # the hold just went blind (no valve_state for ``timeout``)
     pose_error: float | None = None                 # m, predicted-from-filtered-measured vs plan
     pose_error_std: float | None = None             # m, its standard deviation from the sensor noise
     outcome: Outcome | None = None                  # set once, when following the plan ends or it is held
@@ -274,16 +277,16 @@ class ExecutionTracker:
         heartbeat = now - self._sent >= self.config.heartbeat_period
         if heartbeat:
             self._sent = now
-        report = None
+        report, blind = None, False
         silent = now - (self._last_state if self._last_state is not None else self.started)
         if self.phase == Phase.HOLDING and silent > self.config.timeout and not self._blind_reported:
             # The driver may have died: keep the heartbeat, so that a driver that returns gets the plan.
-            self._blind_reported = True
+            self._blind_reported = blind = True
             report = (f"holding blind: no valve_state for {silent:.1f} s; still sending command "
                       f"{self.sequence} for a driver that returns")
-        return TrackerUpdate(self.phase, report, heartbeat=heartbeat)
+        return TrackerUpdate(self.phase, report, heartbeat=heartbeat, blind=blind)
 
-    def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
+    def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
                measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
         """One measured state (see :meth:`_judge_state`); after a blind spell, the first state that
         acknowledges the held command also says that the states are back (the latched
@@ -296,7 +299,7 @@ class ExecutionTracker:
             result.report = f"holding: valve_state back after {silent:.1f} s; command {self.sequence} acknowledged"
         return result
 
-    def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[str],
+    def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
                      measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
         """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
         measured fiber state and the given chamber pressures (Pa gauge), in the order of the
@@ -322,8 +325,8 @@ class ExecutionTracker:
             return TrackerUpdate(self.phase)
         if vented:
             return self._fail("the board is vented (fail-safe): "
-                              + ("; ".join(f for f in faults if "vent" in f) or "vented"))
-        hard = [f for f in faults if "stuck" in f]  # a leak can be trimmed against; a stuck valve cannot
+                              + ("; ".join(f for f in faults if f.code in VENT_CODES) or "vented"))
+        hard = [f for f in faults if f.code == FaultCode.STUCK]  # a leak can be trimmed against; a stuck valve cannot
         if hard:
             return self._fail(f"valve fault: {hard[0]}")
         if fibers_off_plan:

@@ -16,7 +16,7 @@ import enum
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
-__all__ = ["Fault", "FaultCode", "Level", "RejectionLog", "SettleMonitor", "clipped", "diagnostic_level",
+__all__ = ["VENT_CODES", "Fault", "FaultCode", "Level", "RejectionLog", "SettleMonitor", "clipped", "diagnostic_level",
            "diagnostic_message"]
 
 
@@ -36,6 +36,12 @@ class FaultCode(enum.Enum):
     VENTED_WATCHDOG = "vented_watchdog"  # the driver's watchdog vented (no command for command_timeout)
     VENTED_REQUEST = "vented_request"    # vented by a vent command, the vent service or shutdown
     VENTED_LINK = "vented_link"          # vented because the link to the board was lost
+    UNKNOWN = "unknown"                  # a fault its sender did not type (a text without a code)
+
+
+# The codes that say the board is vented (by the driver or by itself): what a planner reports as the reason.
+VENT_CODES = frozenset({FaultCode.VENTED_WATCHDOG, FaultCode.VENTED_REQUEST, FaultCode.VENTED_LINK,
+                        FaultCode.BOARD_WATCHDOG, FaultCode.OVERPRESSURE})
 
 
 class Level(enum.IntEnum):

@@ -543,7 +543,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ holding, stop, release
     def on_tick(self) -> None:
         update = self.tracker.tick(time.monotonic())
-        if update.report and update.report.startswith("holding blind") and self.goal is not None:
+        if update.blind and self.goal is not None:
             feedback = self.ReachTarget.Feedback(phase="holding blind", trims=self.tracker.trims + self.tracker.hold_trims,
                                                  predicted_error=math.nan, predicted_error_std=math.nan)
             feedback.measured_tip.orientation.w = 1.0
@@ -603,12 +603,15 @@ class PlannerNode(Node):
         try:
             from jam_model.measurement import measured_inputs
 
+            from .fault_wire import faults_from_state
+
             fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
                                      self.scene.jam_threshold)
             off_plan = [name for name, jammed in self.current.fibers.items()
                         if name in fibers and fibers[name][0] != bool(jammed)]
             update = self.tracker.update(
-                now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented, faults=list(msg.faults),
+                now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented,
+                faults=faults_from_state(list(msg.faults), list(msg.fault_codes)),
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
                 predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
         except Exception as exc:  # a malformed state must not stop the planner

@@ -33,6 +33,7 @@ from .boards.base import BoardUnavailable
 from .boards.registry import available_boards, load_board_class
 from .command_gate import Action, CommandGate, VentReason
 from .commands import CommandRejected, validate_command
+from .fault_wire import wire_codes
 from .faults import (FaultCode, RejectionLog, SettleMonitor, clipped, diagnostic_level, diagnostic_message,
                      rejection_fault, vent_fault)
 
@@ -315,6 +316,7 @@ class ValveDriver(LifecycleNode):
         if self.rejection:
             faults.append(rejection_fault(self.rejection))
         msg.faults = [str(f) for f in faults]
+        msg.fault_codes = wire_codes(faults)
         self.last_faults = faults
         self.state_pub.publish(msg)
 
