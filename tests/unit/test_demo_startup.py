@@ -39,3 +39,21 @@ def test_a_failed_start_up_stops_the_nodes_already_started(tmp_path, monkeypatch
     assert started == ["valve_driver", "model"] and sorted(stopped) == sorted(started)
     err = capsys.readouterr().err
     assert "cannot start the nodes" in err and "Traceback" not in err
+
+
+def test_the_demo_refuses_to_start_over_a_running_stack(tmp_path, capsys):
+    """A valve_driver already in /jam of this domain: one line naming it, exit 2, no node started."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("valve_driver", namespace="/jam", context=context)
+    try:
+        code = demo.main(["--scene", str(SCENES / "omni.yaml"), "--out", str(tmp_path / "out"), "--no-record"])
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    assert code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "/jam/valve_driver" in err and "already running" in err, err
+    assert not (tmp_path / "out" / "logs").exists()        # nothing was started

@@ -1025,3 +1025,18 @@ def test_states_that_start_after_settle_time_give_a_noise_estimate_from_the_firs
     reached = tracker.update(now=0.5 + DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3 + 500.0},
                              predict=predict_x)
     assert reached.report == "reached: predicted pose within 0.500 +- 0.141 mm of the plan"
+
+
+def test_a_board_commanded_by_another_source_is_said_once_and_named_in_the_failure():
+    tracker = ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=5.0))
+    tracker.start(1, {"seg0": 5e3}, None, now=0.0)
+    common = dict(last_sequence=7, vented=False, faults=[], measured={"seg0": 0.0}, predict=lambda p: None)
+    first = tracker.update(now=0.1, foreign_owner="/jam/planner:a", **common)
+    assert first.phase == Phase.SETTLING and "commanded by '/jam/planner:a'" in first.report
+    assert tracker.update(now=0.2, foreign_owner="/jam/planner:a", **common).report is None     # said once
+    failed = tracker.update(now=5.1, foreign_owner="/jam/planner:a", **common)
+    assert failed.phase == Phase.FAILED and "commanded by '/jam/planner:a'" in failed.report
+    # with no foreign owner the same wait says nothing and fails without naming one
+    tracker.start(2, {"seg0": 5e3}, None, now=10.0)
+    assert tracker.update(now=10.1, **common).report is None
+    assert "commanded by" not in tracker.update(now=15.1, **common).report

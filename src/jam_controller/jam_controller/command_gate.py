@@ -49,32 +49,37 @@ class CommandGate:
     vent_reason: VentReason | None = VentReason.STARTUP
     heartbeats: int = 0
     _last_content: tuple | None = field(default=None, repr=False)
+    _last_source: str = field(default="", repr=False)
 
     @staticmethod
     def content(command: BoardCommand) -> tuple:
         return (tuple(sorted(command.fibers.items())), command.vacuum_pressure,
                 tuple(sorted(command.chambers.items())), tuple(sorted(command.fiber_vacuum.items())))
 
-    def classify(self, command: BoardCommand) -> Action:
-        """What a validated command is, without changing anything."""
-        if command.sequence == self.last_sequence and self.content(command) == self._last_content:
+    def classify(self, command: BoardCommand, source: str = "") -> Action:
+        """What a validated command of ``source`` is, without changing anything: a heartbeat repeats the
+        sequence and content last applied *from the same source* (a restarted planner's first command is
+        new, whatever its sequence)."""
+        if command.sequence == self.last_sequence and self.content(command) == self._last_content and \
+                source == self._last_source:
             return Action.IGNORED_VENTED if self.vented else Action.HEARTBEAT
         return Action.APPLY
 
-    def on_command(self, command: BoardCommand, now: float) -> Action:
+    def on_command(self, command: BoardCommand, now: float, source: str = "") -> Action:
         """A validated command arrived at ``now`` (s). For APPLY, call :meth:`applied` once the board
         took it (a board that refuses it leaves the gate as it was)."""
-        action = self.classify(command)
+        action = self.classify(command, source)
         if action != Action.APPLY:
             self.last_valid = now
             if action == Action.HEARTBEAT:
                 self.heartbeats += 1
         return action
 
-    def applied(self, command: BoardCommand, now: float) -> None:
+    def applied(self, command: BoardCommand, now: float, source: str = "") -> None:
         self.last_valid = now
         self.last_sequence = command.sequence
         self._last_content = self.content(command)
+        self._last_source = source
         self.vented = False
         self.vent_reason = None
 

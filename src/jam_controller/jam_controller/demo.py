@@ -663,6 +663,14 @@ def main(argv=None) -> int:
         record = Path(args.record) if args.record else out / "bag"
         if args.record is None and record.is_dir():
             shutil.rmtree(record)         # the default bag is this output folder's own
+    from .discovery import running_stack
+
+    running = running_stack("/jam")
+    if running:
+        print(f"demo: a stack is already running in /jam in ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+              f"({', '.join(running)}): stop it first, or run the demo in another domain "
+              f"(echo N > .ros_domain_id, then source env.sh)", file=sys.stderr)
+        return 2
     print(f"demo: scene '{scene.name}' from {scene_path}; nodes: valve_driver, model, planner "
           f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}, discovery on localhost); output in {out}", flush=True)
     try:

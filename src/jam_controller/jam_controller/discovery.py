@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-__all__ = ["seen_by", "server_of"]
+__all__ = ["running_stack", "seen_by", "server_of"]
 
 
 def server_of(node, service: str) -> str | None:
@@ -52,3 +52,25 @@ def seen_by(node, server: str, timeout: float, wait_done: Callable[[object, floa
         return False
     finally:
         node.destroy_client(probe)
+
+
+STACK_NODES = ("valve_driver", "planner", "model")
+
+
+def running_stack(namespace: str = "/jam", seconds: float = 2.0) -> list[str]:
+    """The stack's nodes already running in ``namespace`` in this process's ROS domain, as seen by a
+    probe node over ``seconds`` of discovery (it returns as soon as one is seen): a tool that starts a
+    stack of its own checks this first, so that two stacks never share one board's topics."""
+    from .processes import Client
+
+    probe = Client("stack_probe", namespace=namespace)
+    try:
+        deadline = time.monotonic() + seconds
+        while True:
+            found = sorted(f"{ns.rstrip('/')}/{name}" for name, ns in probe.node.get_node_names_and_namespaces()
+                           if ns == namespace and name in STACK_NODES)
+            if found or time.monotonic() > deadline:
+                return found
+            time.sleep(0.05)
+    finally:
+        probe.close()

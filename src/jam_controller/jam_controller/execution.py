@@ -184,6 +184,7 @@ class ExecutionTracker:
     _blind_reported: bool = False
     _vent_pending: tuple | None = None    # (vent command sequence, s sent): resent until a state shows it
     _fibers_reported: bool = False
+    _owner_reported: str | None = None    # the foreign owner last reported while settling
 
     # ------------------------------------------------------------------ commands from the node
     def configure(self, **changes) -> None:
@@ -207,6 +208,7 @@ class ExecutionTracker:
         self._changed = self._sent = now
         self._last_state = None
         self._out_of_band_since = None
+        self._owner_reported = None
 
     def retarget(self, sequence: int, now: float) -> None:
         """A trimmed command with this sequence was sent."""
@@ -287,20 +289,23 @@ class ExecutionTracker:
         return TrackerUpdate(self.phase, report, heartbeat=heartbeat, blind=blind)
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
-               measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
+               measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = (),
+               foreign_owner: str | None = None) -> TrackerUpdate:
         """One measured state (see :meth:`_judge_state`); after a blind spell, the first state that
         acknowledges the held command also says that the states are back (the latched
         execution_status would otherwise keep saying "holding blind")."""
         was_blind = self._blind_reported and self._last_state is not None and self.phase == Phase.HOLDING
         silent = now - self._last_state if self._last_state is not None else 0.0
         result = self._judge_state(now=now, last_sequence=last_sequence, vented=vented, faults=faults,
-                                   measured=measured, predict=predict, fibers_off_plan=fibers_off_plan)
+                                   measured=measured, predict=predict, fibers_off_plan=fibers_off_plan,
+                                   foreign_owner=foreign_owner)
         if was_blind and result.report is None and result.phase == Phase.HOLDING and last_sequence == self.sequence:
             result.report = f"holding: valve_state back after {silent:.1f} s; command {self.sequence} acknowledged"
         return result
 
     def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
-                     measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
+                     measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = (),
+                     foreign_owner: str | None = None) -> TrackerUpdate:
         """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
         measured fiber state and the given chamber pressures (Pa gauge), in the order of the
         planned tips; it is called only when needed. ``fibers_off_plan``: the fibers whose measured
@@ -320,8 +325,16 @@ class ExecutionTracker:
                 self.trims = 0
                 return TrackerUpdate(self.phase, f"settling: the board reports command {last_sequence}, not the "
                                                  f"held {self.sequence}; re-sending it")
+            held_by = f": the board is commanded by {foreign_owner!r}" if foreign_owner else ""
             if now - self.started > self.config.timeout:
-                return self._fail(f"the board did not apply command {self.sequence} within {self.config.timeout:g} s")
+                return self._fail(f"the board did not apply command {self.sequence} within "
+                                  f"{self.config.timeout:g} s{held_by}")
+            if foreign_owner and self._owner_reported != foreign_owner:
+                # Another source holds the board: the driver refuses this one until that source's
+                # heartbeat ends (a restarted planner's predecessor) or it releases.
+                self._owner_reported = foreign_owner
+                return TrackerUpdate(self.phase, f"settling: the board is commanded by {foreign_owner!r}; command "
+                                                 f"{self.sequence} is refused until it stops or releases")
             return TrackerUpdate(self.phase)
         if vented:
             return self._fail("the board is vented (fail-safe): "

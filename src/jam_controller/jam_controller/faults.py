@@ -36,6 +36,7 @@ class FaultCode(enum.Enum):
     VENTED_WATCHDOG = "vented_watchdog"  # the driver's watchdog vented (no command for command_timeout)
     VENTED_REQUEST = "vented_request"    # vented by a vent command, the vent service or shutdown
     VENTED_LINK = "vented_link"          # vented because the link to the board was lost
+    FOREIGN_SOURCE = "foreign_source"    # a command from a source other than the board's owner, refused
     UNKNOWN = "unknown"                  # a fault its sender did not type (a text without a code)
 
 
@@ -51,7 +52,8 @@ class Level(enum.IntEnum):
 
 
 _ERROR = {FaultCode.STUCK, FaultCode.SENSOR, FaultCode.OVERPRESSURE, FaultCode.BOARD_WATCHDOG,
-          FaultCode.LINK_DOWN, FaultCode.LINK_SILENT, FaultCode.VENTED_WATCHDOG, FaultCode.VENTED_LINK}
+          FaultCode.LINK_DOWN, FaultCode.LINK_SILENT, FaultCode.VENTED_WATCHDOG, FaultCode.VENTED_LINK,
+          FaultCode.FOREIGN_SOURCE}
 _WARN = {FaultCode.SLOW, FaultCode.LEAK, FaultCode.LINK_DROPS, FaultCode.BOARD_REFUSED, FaultCode.SUPPLY}
 
 
@@ -131,8 +133,8 @@ def vent_fault(reason, command_timeout: float) -> Fault | None:
     return Fault(FaultCode.VENTED_REQUEST, f"vented: by {value} (until a new command)")
 
 
-def rejection_fault(text: str) -> Fault:
-    return Fault(FaultCode.REJECTED, text)
+def rejection_fault(text: str, code: FaultCode = FaultCode.REJECTED) -> Fault:
+    return Fault(code, text)
 
 
 # characters: a rejection's reason as logged and published in valve_state.faults. A malformed command

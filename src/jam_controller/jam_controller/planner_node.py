@@ -135,6 +135,10 @@ class PlannerNode(Node):
                 raise ConfigurationError(f"cannot build the solver: {exc}") from exc
             self.chain_index = chain_names.index(target_chain)
         self.sequence = 0
+        # The driver serves one source at a time (ValveCommand.source): this planner's, for its lifetime.
+        import uuid
+
+        self.source = f"{self.get_fully_qualified_name()}:{uuid.uuid4().hex[:12]}"
         self.targets_dropped = 0      # targets replaced by a newer one before they were planned
         self.current = None
         self.last_command = None
@@ -168,7 +172,11 @@ class PlannerNode(Node):
 
             self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
             targets.append("target_shape")
-        self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
+        from .live_writers import LiveWriters
+
+        self.state_writers = LiveWriters()       # valve drivers heard from lately: two means two stacks here
+        self.rivals: str | None = None
+        self.create_subscription(ValveState, "valve_state", self._on_state_from, STATE_SUB)
         self.cancel_action = declare(
             self, "cancel_action", "release",
             "what canceling a reach_target goal does to the plan: release (end the heartbeat; the driver vents "
@@ -406,6 +414,8 @@ class PlannerNode(Node):
         R = self.ReachTarget.Result
         request = goal_handle.request
         plan = self.plan_request(request, request.header.frame_id)
+        if self.rivals and plan.status not in (self.Status.INVALID, self.Status.UNREACHABLE) and not self.dry_run:
+            plan = self._invalid(f"not executed: {self.rivals}")
         if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.execute(plan)          # publishes the plan; sends nothing; preempts nothing
             outcome = {self.Status.INVALID: R.INVALID, self.Status.UNREACHABLE: R.UNREACHABLE}.get(plan.status,
@@ -481,6 +491,7 @@ class PlannerNode(Node):
         cmd.header.stamp = self.get_clock().now().to_msg()
         cmd.header.frame_id = self.scene.frame_id
         cmd.sequence = sequence
+        cmd.source = self.source
         cmd.fiber_names = list(plan.fibers)
         cmd.fiber_jammed = [bool(v) for v in plan.fibers.values()]
         cmd.vacuum_pressure = float(plan.vacuum_pressure)
@@ -519,7 +530,10 @@ class PlannerNode(Node):
 
     def execute(self, plan) -> None:
         # INVALID and UNREACHABLE targets send nothing (the closest plan is reported, not run), and
-        # change nothing: a plan being held stays held.
+        # change nothing: a plan being held stays held. So does any target while two stacks share the
+        # namespace (the held plan, if any, stays held: its driver serves only this planner).
+        if self.rivals and plan.status not in (self.Status.INVALID, self.Status.UNREACHABLE) and not self.dry_run:
+            plan = self._invalid(f"not executed: {self.rivals}")
         if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.plan_pub.publish(self.to_message(plan, self.command_for(plan, 0)))
             if plan.status == self.Status.INVALID:
@@ -554,7 +568,7 @@ class PlannerNode(Node):
         """Publish a vent command with a new sequence; it is what a heartbeat resends until the board
         reports it (ExecutionTracker.stop). Returns its sequence."""
         self.sequence += 1
-        vent = self.ValveCommand(sequence=self.sequence, vent=True)
+        vent = self.ValveCommand(sequence=self.sequence, vent=True, source=self.source)
         vent.header.stamp = self.get_clock().now().to_msg()
         vent.header.frame_id = self.scene.frame_id
         self.command_pub.publish(vent)
@@ -595,11 +609,28 @@ class PlannerNode(Node):
             self.carry_out(self.tracker.release())
 
     # ------------------------------------------------------------------ closed loop
-    def on_state(self, msg) -> None:
+    def _on_state_from(self, msg) -> None:
+        """A valve_state: a usable one counts its driver (ValveState.driver) as live."""
+        if self.on_state(msg) and msg.driver:
+            self.state_writers.heard(msg.driver, time.monotonic())
+            self._check_rivals()
+
+    def _check_rivals(self) -> None:
+        drivers = self.state_writers.alive(time.monotonic())
+        rivals = (f"{drivers} valve drivers publish valve_state in {self.get_namespace()}: two stacks share this "
+                  f"namespace; new targets are not executed until one stops") if drivers > 1 else None
+        if rivals != self.rivals:
+            self.rivals = rivals
+            if rivals:
+                self.get_logger().error(rivals)
+                self.status_pub.publish(self.String(data=f"conflict: {rivals}"))
+
+    def on_state(self, msg) -> bool:
+        """The closed loop on one valve_state; True when the state was usable (known channels)."""
         self._learn_driver_timeout(float(msg.command_timeout))
         if self.tracker.phase not in ACTIVE:
             self.tracker.vent_seen(int(msg.last_sequence), bool(msg.vented))   # a stop's vent acknowledged
-            return
+            return self._usable(msg)
         try:
             from jam_model.measurement import measured_inputs
 
@@ -613,13 +644,25 @@ class PlannerNode(Node):
                 now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented,
                 faults=faults_from_state(list(msg.faults), list(msg.fault_codes)),
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
-                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
+                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan,
+                foreign_owner=msg.owner if msg.owner not in ("", self.source) else None)
         except Exception as exc:  # a malformed state must not stop the planner
             self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
                                       throttle_duration_sec=2.0)
-            return
+            return False
         self.publish_feedback(msg, force=update.outcome is not None)   # the judgement that ends a goal too
         self.carry_out(update)
+        return True
+
+    def _usable(self, msg) -> bool:
+        from jam_model.measurement import chamber_inputs, measured_inputs
+
+        try:
+            measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure), self.scene.jam_threshold)
+            chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
+        except Exception:       # a state no reader may use (a malformed message): not a driver's
+            return False
+        return True
 
     def carry_out(self, update, end_goal: bool = True) -> None:
         """Publish what the execution policy decided: a trimmed command, a heartbeat, a report."""

@@ -32,6 +32,7 @@ from jam_model.node_tools import ConfigurationError, LiveParameters, declare, de
 from .boards.base import BoardUnavailable
 from .boards.registry import available_boards, load_board_class
 from .command_gate import Action, CommandGate, VentReason
+from .command_owner import CommandOwner, Verdict
 from .commands import CommandRejected, validate_command
 from .fault_wire import wire_codes
 from .faults import (FaultCode, RejectionLog, SettleMonitor, clipped, diagnostic_level, diagnostic_message,
@@ -70,8 +71,13 @@ class ValveDriver(LifecycleNode):
         self.board = board_class.from_node(self, self.scene, live)   # parameters only; opened by configure
         self.period = 1.0 / rate
         self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
+        self.owner = CommandOwner()
+        import uuid
+
+        self.driver_id = f"{self.get_fully_qualified_name()}:{uuid.uuid4().hex[:12]}"
         self.last_step = self.gate.last_valid
         self.rejection: str | None = None
+        self.rejection_code = FaultCode.REJECTED
         self.rejected_count = 0
         self.rejected_since_diag = 0
         self.rejection_log = RejectionLog()
@@ -160,6 +166,7 @@ class ValveDriver(LifecycleNode):
         self._timers = []
         try:
             self.gate.on_vent(VentReason.SHUTDOWN, now)
+            self.owner.release()
             self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
             self.board.advance(self.period)
@@ -178,8 +185,14 @@ class ValveDriver(LifecycleNode):
         if not self.active:
             self.reject(msg.sequence, "the driver is not active (lifecycle): outputs disabled")
             return
+        verdict, why = self.owner.check(msg.source, msg.sequence, vent=msg.vent)
+        if verdict != Verdict.ACCEPT:
+            self.reject(msg.sequence, why, code=FaultCode.FOREIGN_SOURCE if verdict == Verdict.FOREIGN
+                        else FaultCode.REJECTED)
+            return
         if msg.vent:
-            self.vent(VentReason.COMMAND, f"vent command {msg.sequence}", now, sequence=msg.sequence)
+            self.vent(VentReason.COMMAND, f"vent command {msg.sequence}" + (f" from {msg.source!r}" if msg.source
+                                                                            else ""), now, sequence=msg.sequence)
             return
         try:
             command = validate_command(
@@ -200,12 +213,13 @@ class ValveDriver(LifecycleNode):
         # command: applied on the new session and only then noticed, it was forgotten at once.
         self._follow_link(self.board.read(), now)
         was_vented = self.gate.vented
-        action = self.gate.on_command(command, now)
+        action = self.gate.on_command(command, now, msg.source)
         if action == Action.IGNORED_VENTED:
             self.get_logger().warning(f"heartbeat of command {command.sequence} while vented: staying vented "
                                    f"(send a new command to leave it)", throttle_duration_sec=5.0)
             return
         if action == Action.HEARTBEAT:
+            self.owner.claimed(msg.source, command.sequence)
             return
         try:
             self.board.apply(command.fibers, command.vacuum_pressure, command.chambers, sequence=command.sequence)
@@ -215,7 +229,8 @@ class ValveDriver(LifecycleNode):
         except Exception as exc:  # the board refused it: nothing applied, the gate as before
             self.reject(msg.sequence, f"{type(exc).__name__}: {exc}")
             return
-        self.gate.applied(command, now)
+        self.gate.applied(command, now, msg.source)
+        self.owner.claimed(msg.source, command.sequence)
         self.rejection = None
         if was_vented:
             self.get_logger().info(f"command {command.sequence} accepted: leaving the vented state")
@@ -232,13 +247,15 @@ class ValveDriver(LifecycleNode):
 
     def vent(self, reason: VentReason, what: str, now: float, sequence: int | None = None) -> None:
         self.gate.on_vent(reason, now, sequence)
+        self.owner.release()
         self._vent_wall = time.time()
         self.board.vent(self.gate.last_sequence)
         self.get_logger().warning(f"{what}: every channel vented")
         self.publish_state(now)          # the vent shows at once, not one period later
 
-    def reject(self, sequence: int, reason: str, throttle: bool = False) -> None:
+    def reject(self, sequence: int, reason: str, throttle: bool = False, code: FaultCode = FaultCode.REJECTED) -> None:
         self.rejection = clipped(f"command {sequence} rejected: {reason}")
+        self.rejection_code = code
         self.rejected_count += 1
         self.rejected_since_diag += 1
         if throttle:
@@ -256,6 +273,7 @@ class ValveDriver(LifecycleNode):
         dt = min(max(now - self.last_step, 0.0), 10 * self.period)
         self.last_step = now
         if self.gate.on_tick(now) == Action.VENT:
+            self.owner.release()            # the owner's heartbeat ended: the board is free
             self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
             self.get_logger().warning(
@@ -297,6 +315,8 @@ class ValveDriver(LifecycleNode):
         # the gate applies one again the board holds nothing for the host, and the state says so.
         msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None or \
             self.gate.vent_reason == VentReason.LINK else (reading.acked_sequence if reading.connected else 0)
+        msg.owner = self.owner.owner or ""
+        msg.driver = self.driver_id
         msg.fiber_names = list(self.board.fiber_names)
         msg.fiber_valve_open = list(reading.fiber_open)
         msg.fiber_pressure = [float(p) for p in reading.fiber_pressure]
@@ -314,7 +334,7 @@ class ValveDriver(LifecycleNode):
         if vented is not None:
             faults.append(vented)
         if self.rejection:
-            faults.append(rejection_fault(self.rejection))
+            faults.append(rejection_fault(self.rejection, self.rejection_code))
         msg.faults = [str(f) for f in faults]
         msg.fault_codes = wire_codes(faults)
         self.last_faults = faults

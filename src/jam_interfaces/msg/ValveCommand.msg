@@ -3,6 +3,8 @@ std_msgs/Header header          # stamp: when the command was issued; frame_id u
 uint32 sequence                 # increasing per sender; echoed as ValveState.last_sequence. A command
                                 # resent with the sequence and content last applied is a heartbeat: it
                                 # only feeds the driver's watchdog (and does not leave the vented state)
+string source                   # who sends it: a session id a planner draws at start-up. The driver serves one
+                                # source at a time (ValveState.owner); others are refused until it vents
 bool vent                       # true: vent every channel now (stop); the fields below are then ignored
 
 # Fiber vacuum valves, JointState style: parallel arrays, names "<segment>/f<j>".

@@ -2,6 +2,9 @@
 # so that clients learn the channel names from it.
 std_msgs/Header header          # stamp: time of the measurement
 uint32 last_sequence            # sequence of the last command applied (0: none yet)
+string owner                    # ValveCommand.source that commands the board ('' : free, or an anonymous sender)
+string driver                   # who publishes this: the valve driver's session id (its name and a part drawn at
+                                # start-up): two ids at once in one namespace are two stacks
 
 string[] fiber_names            # "<segment>/f<j>"
 bool[] fiber_valve_open         # true: sleeve connected to the vacuum supply (jammed); false: vented
@@ -32,4 +35,5 @@ uint8 FAULT_REJECTED=12         # the driver rejected a command whole
 uint8 FAULT_VENTED_WATCHDOG=13  # the driver's watchdog vented (no valid command for command_timeout)
 uint8 FAULT_VENTED_REQUEST=14   # vented by a vent command, the vent service, a lifecycle transition or shutdown
 uint8 FAULT_VENTED_LINK=15      # vented because the link to the board was lost
+uint8 FAULT_FOREIGN_SOURCE=16   # a command from a source other than the owner was refused (names both)
 uint8 FAULT_UNKNOWN=255         # a fault without a type
