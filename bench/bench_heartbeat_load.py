@@ -31,7 +31,6 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
 import threading
@@ -42,10 +41,6 @@ REPO = Path(__file__).resolve().parents[1]
 SCENES = REPO / "config" / "scenes"
 RAMP = 0.5                 # s: the hogs run this long before the window opens (every one of them busy)
 COOL_DOWN = 1.0            # s between windows: the hogs of one window are gone before the next
-HOG_CODE = ("import sys, time\n"
-            "end = time.monotonic() + float(sys.argv[1])\n"
-            "while time.monotonic() < end:\n"
-            "    pass\n")
 
 
 def ensure_ros_environment() -> str:
@@ -56,19 +51,6 @@ def ensure_ros_environment() -> str:
     if os.environ.get("ROS_DOMAIN_ID", "") in ("", "0"):
         os.environ["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
     return os.environ["ROS_DOMAIN_ID"]
-
-
-def start_hogs(count: int, seconds: float) -> list:
-    """``count`` busy loops, each its own process, each ending by itself after ``seconds``."""
-    return [subprocess.Popen([sys.executable, "-c", HOG_CODE, f"{seconds:.3f}"], stdin=subprocess.DEVNULL)
-            for _ in range(count)]
-
-
-def stop_hogs(hogs: list) -> None:
-    for h in hogs:
-        if h.poll() is None:
-            h.kill()
-        h.wait(5)
 
 
 def quantile(xs, p: float) -> float:
@@ -202,8 +184,9 @@ class Stack:
     def window(self, hogs: int, seconds: float) -> dict:
         """``seconds`` of the held plan with ``hogs`` CPU hogs beside the stack."""
         c0, s0, st0 = len(self.commands.items), len(self.states.items), len(self.status.items)
-        procs = start_hogs(hogs, RAMP + seconds + 0.5)
-        try:
+        from jam_controller.processes import CpuHogs
+
+        with CpuHogs(hogs, RAMP + seconds + 0.5):
             time.sleep(RAMP)
             cpu0 = {n: cpu_seconds(p.proc.pid) for n, p in self.procs.items()}
             start = time.monotonic()
@@ -212,8 +195,6 @@ class Stack:
             end = time.monotonic()
             wall_end = time.time()
             cpu1 = {n: cpu_seconds(p.proc.pid) for n, p in self.procs.items()}
-        finally:
-            stop_hogs(procs)
         from jam_model.node_tools import stamp_to_seconds
 
         commands = self.commands.since(max(c0 - 1, 0))

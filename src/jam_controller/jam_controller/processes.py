@@ -11,12 +11,13 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-__all__ = ["Client", "NodeProcess", "localhost_env", "package_prefix", "resolve_executable", "wait_for"]
+__all__ = ["Client", "CpuHogs", "NodeProcess", "localhost_env", "package_prefix", "resolve_executable", "wait_for"]
 
 
 def localhost_env(domain_id: int | None = None, base: dict | None = None) -> dict:
@@ -110,6 +111,44 @@ class NodeProcess:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
             raise AssertionError(f"{self.name} still running after {timeout} s; log:\n{self.log()}")
+
+
+_HOG = ("import sys, time\n"
+        "end = time.monotonic() + float(sys.argv[1])\n"
+        "while time.monotonic() < end:\n"
+        "    pass\n")
+
+
+class CpuHogs:
+    """``count`` busy loops beside the stack, each a process of its own at this process's niceness, for
+    load tests and benchmarks. Each ends by itself after ``seconds`` (a bound even if nobody stops it);
+    :meth:`stop` (or leaving the ``with`` block) kills the ones still running."""
+
+    def __init__(self, count: int, seconds: float):
+        self.procs = []
+        try:
+            for _ in range(count):
+                self.procs.append(subprocess.Popen([sys.executable, "-c", _HOG, f"{seconds:.3f}"],
+                                                   stdin=subprocess.DEVNULL))
+        except BaseException:
+            self.stop()
+            raise
+
+    def running(self) -> int:
+        return sum(p.poll() is None for p in self.procs)
+
+    def stop(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+        for p in self.procs:
+            p.wait(5)
+
+    def __enter__(self) -> "CpuHogs":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
 
 def wait_for(predicate: Callable[[], object], timeout: float, what: str, poll: float = 0.01):
