@@ -5,8 +5,9 @@ For each scene (omni: a direction target; arm: a pose target) the driver, the mo
 run as their own processes (jam_controller.processes, as ``ros2 run`` starts them, shipped defaults:
 command_timeout 1 s, the automatic heartbeat of a tenth of it). A plan is reached and then held while
 N CPU hogs run beside the stack (N = 0, 1, 2, 4 by default; each hog a busy loop in its own process at
-the default niceness that ends by itself after the window). This process records every valve_command
-(reliable reader: every one the planner sent) and every valve_state:
+this process's niceness, the stack's too, that ends by itself after the window: processes.CpuHogs).
+This process records every valve_command (reliable reader: every one the planner sent) and every
+valve_state:
 
 - heartbeat gap: between the header stamps of consecutive valve_commands (the planner stamps a
   heartbeat when it sends it), the last one measured to the end of the window (a silence that is still

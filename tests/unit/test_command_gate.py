@@ -108,3 +108,16 @@ def test_a_lost_link_forgets_the_applied_command_as_a_gate_that_just_started():
     assert gate.vented and gate.last_sequence == 0
     assert applied(gate, cmd(4), 0.4) == Action.APPLY          # the held plan's next heartbeat is applied again
     assert not gate.vented and gate.vent_reason is None
+
+
+def test_expired_says_whether_the_watchdog_would_vent_and_changes_nothing():
+    gate = CommandGate(command_timeout=1.0)
+    assert not gate.expired(100.0)                   # vented at start-up: nothing to expire
+    applied(gate, cmd(1), 10.0)
+    assert not gate.expired(11.0)                    # exactly the timeout: not yet (on_tick agrees)
+    assert gate.expired(11.0 + 1e-9)
+    assert not gate.vented and gate.last_valid == 10.0    # asking vented nothing
+    applied(gate, cmd(1), 11.0 + 2e-9)               # a heartbeat taken late still counts from its taking
+    assert not gate.expired(11.5) and gate.on_tick(11.5) is None
+    assert gate.expired(12.1) and gate.on_tick(12.1) == Action.VENT
+    assert not gate.expired(20.0)                    # once vented, never again

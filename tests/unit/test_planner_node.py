@@ -171,3 +171,72 @@ def test_stop_resends_its_vent_until_a_state_shows_it_then_sends_nothing(planner
         clock[0] += 0.1 + 1e-6
         planner.on_tick()
     assert len(sent) == 6
+
+
+class Recorder:
+    """A publisher stand-in that records (sequence, vent, monotonic time); ``pause`` s in each publish
+    (released GIL, as a real publish releases it) widens the window another thread could send in."""
+
+    def __init__(self, pause: float = 0.0):
+        self.sent, self.pause = [], pause
+
+    def publish(self, msg) -> None:
+        import time
+
+        self.sent.append((msg.sequence, msg.vent, time.monotonic()))
+        if self.pause:
+            time.sleep(self.pause)
+
+
+SINK = type("Sink", (), {"publish": lambda self, m: None})()
+
+
+def test_the_heartbeat_thread_resends_the_held_command_while_the_executor_thread_is_busy(planner):
+    """Nothing spins the node and this (the executor's) thread runs Python flat out for 0.6 s: the
+    heartbeat thread still resends the plan's command at the automatic 0.1 s (6 expected, at least 3 on
+    a loaded machine); after release() returns nothing more is sent; stopping ends the thread."""
+    import time
+
+    planner.command_pub, planner.plan_pub, planner.status_pub = Recorder(), SINK, SINK
+    planner.execute(planner.plan_direction("", vector(1, 0, 1)))
+    (sequence, _, _), = planner.command_pub.sent
+    planner.start_heartbeat()
+    clock = planner._heartbeat_clock
+    end = time.monotonic() + 0.6
+    while time.monotonic() < end:
+        sum(range(1000))                              # an executor thread busy with the closed loop
+    beats = planner.command_pub.sent[1:]
+    assert 3 <= len(beats) <= 7, beats
+    assert {(s, vent) for s, vent, _ in beats} == {(sequence, False)}
+    planner.on_release(None, type("R", (), {})())
+    after_release = len(planner.command_pub.sent)
+    time.sleep(0.3)
+    assert len(planner.command_pub.sent) == after_release
+    planner.stop_heartbeat()
+    assert not clock.alive and planner._heartbeat_clock is None
+
+
+def test_a_heartbeat_never_resends_a_command_older_than_one_already_sent(planner):
+    """Targets executed back to back while the heartbeat thread ticks every 20 ms (and may resend 1 ms after
+    a command): each publish gives the GIL away for 2 ms, in the middle of execute(). The lock keeps a
+    heartbeat from sending the previous last_command after the new one went out (the driver would apply
+    the old setpoints again)."""
+    import time
+
+    planner.command_pub, planner.plan_pub = Recorder(pause=0.002), SINK
+    assert set_param(planner, "heartbeat_period", 0.001).successful   # a heartbeat at every tick
+    plan = planner.plan_direction("", vector(1, 0, 1))
+    ticks = []
+    tick = planner.on_tick
+    planner.on_tick = lambda: (ticks.append(1), tick())
+    planner.start_heartbeat()
+    try:
+        for _ in range(150):
+            planner.execute(plan)
+            time.sleep(0.001)                         # an executor waits for its next event
+    finally:
+        planner.stop_heartbeat()
+    sequences = [s for s, _, _ in planner.command_pub.sent]
+    assert len(ticks) >= 5, f"only {len(ticks)} ticks: the test did not exercise the race"
+    assert all(a <= b for a, b in zip(sequences, sequences[1:])), [
+        (a, b) for a, b in zip(sequences, sequences[1:]) if a > b][:5]

@@ -233,3 +233,47 @@ def test_a_heartbeat_that_comes_after_a_new_session_but_before_a_tick_is_applied
     state = tick(d, 1000.07)
     assert not state.vented and state.last_sequence == 1
     assert [t for level, t in d.logged if "new board session" in t]
+
+
+def _waiting(d, *messages):
+    """Publish ``messages`` to the driver's own valve_command reader (same process, same context) and leave
+    them there: nothing spins the node, as nothing spins a starved driver's executor."""
+    from jam_model.qos import COMMAND
+
+    from harness import wait_for
+
+    pub = d.node.create_publisher(type(messages[0]), "valve_command", COMMAND)
+    wait_for(lambda: pub.get_subscription_count() >= 1, 10, "the driver's valve_command reader")
+    for msg in messages:
+        pub.publish(msg)
+    return pub
+
+
+def test_a_heartbeat_waiting_in_the_reader_is_not_silence(driver):
+    """The heartbeat was sent in time but the driver's executor has not handed it over (it is behind): the
+    tick that would vent takes it first. Real silence still vents: the next timeout after it."""
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    d.clock.t = 1000.9
+    _waiting(d, command(1))                        # sent at 1000.9, not yet taken by the executor
+    state = tick(d, 1001.2)                        # 1.2 s after the last command the driver handled
+    assert not state.vented, list(state.faults)
+    assert d.vents == [] and d.node.gate.heartbeats == 1
+    assert applied(d) == (True, 5e3)
+    assert not tick(d, 1002.15).vented
+    assert tick(d, 1002.25).vented                 # then nothing more: just over 1 s after it was taken
+    assert d.vents == [1002.25]
+
+
+def test_commands_waiting_at_the_watchdog_are_handled_in_order_and_a_bad_one_changes_nothing(driver):
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    bad = command(3)
+    bad.chamber_names = ["nope"]
+    _waiting(d, command(2, pressure=6e3), command(2, pressure=6e3), bad)
+    state = tick(d, 1001.5)
+    assert not state.vented and state.last_sequence == 2
+    assert applied(d) == (True, 6e3) and d.node.gate.heartbeats == 1
+    assert d.node.rejected_count == 1 and "command 3 rejected" in d.node.rejection

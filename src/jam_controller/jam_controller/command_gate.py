@@ -96,9 +96,14 @@ class CommandGate:
         self.last_sequence = 0
         self._last_content = None
 
+    def expired(self, now: float) -> bool:
+        """The watchdog would vent at ``now`` (changes nothing): the driver's cue to take the commands
+        already waiting in its reader first, which were sent in time and are not silence."""
+        return not self.vented and now - self.last_valid > self.command_timeout
+
     def on_tick(self, now: float) -> Action | None:
         """The driver's clock: VENT when the watchdog runs out (once), else None."""
-        if not self.vented and now - self.last_valid > self.command_timeout:
+        if self.expired(now):
             self.on_vent(VentReason.WATCHDOG, now)
             return Action.VENT
         return None

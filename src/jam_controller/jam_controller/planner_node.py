@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass, replace
 
@@ -35,6 +36,7 @@ from jam_model.qos import COMMAND, LATCHED, STATE_SUB
 
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
+from .clock_thread import ClockThread
 from .execution import (ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, auto_heartbeat_period,
                         heartbeat_problem)
 
@@ -134,6 +136,11 @@ class PlannerNode(Node):
             except Exception as exc:
                 raise ConfigurationError(f"cannot build the solver: {exc}") from exc
             self.chain_index = chain_names.index(target_chain)
+        # The heartbeat clock runs on a thread of its own (start_heartbeat): this lock is what it shares
+        # with the executor's callbacks (the tracker, the command it resends, the goal). Planning runs
+        # outside it; one state's judgement (well under a millisecond on the shipped scenes) runs inside.
+        self._lock = threading.RLock()
+        self._heartbeat_clock: ClockThread | None = None
         self.sequence = 0
         self.targets_dropped = 0      # targets replaced by a newer one before they were planned
         self.current = None
@@ -183,7 +190,6 @@ class PlannerNode(Node):
         self.create_service(Solve, "solve", self.on_solve)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "release", self.on_release)
-        self.create_timer(_TICK_PERIOD, self.on_tick)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -413,12 +419,14 @@ class PlannerNode(Node):
             message = plan.message if outcome != R.FAILED else "dry_run: planned, not executed"
             goal_handle.abort()
             return R(plan=self.to_message(plan, self.command_for(plan, 0)), outcome=outcome, message=message)
-        self.execute(plan)             # ends a running goal as PREEMPTED
-        run = GoalRun(handle=goal_handle, future=Future(), plan=plan, plan_msg=self.last_plan_msg)
-        self.goal = run
+        with self._lock:
+            self.execute(plan)             # ends a running goal as PREEMPTED
+            run = GoalRun(handle=goal_handle, future=Future(), plan=plan, plan_msg=self.last_plan_msg)
+            self.goal = run
         outcome, message = await run.future
-        if self.goal is run:
-            self.goal = None
+        with self._lock:
+            if self.goal is run:
+                self.goal = None
         if outcome == R.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif outcome in (R.REACHED, R.HELD_APPROXIMATE):
@@ -428,19 +436,21 @@ class PlannerNode(Node):
         return R(plan=run.plan_msg, outcome=outcome, message=message)
 
     def end_goal(self, outcome: int, message: str) -> None:
+        # From either thread: the goal's coroutine awaits the future and goes on in the executor.
         run, self.goal = self.goal, None
         if run is not None and not run.future.done():
             run.future.set_result((outcome, message))
 
     def on_cancel_goal(self, goal_handle):
-        if self.goal is None or self.goal.handle is not goal_handle:
-            return CancelResponse.REJECT
-        if self.cancel_action == "vent":
-            update = self.tracker.stop(self.send_vent(), time.monotonic())
-        else:
-            update = self.tracker.release()
-        self.carry_out(update, end_goal=False)
-        self.end_goal(self.ReachTarget.Result.CANCELED, f"canceled ({self.cancel_action}): {update.report}")
+        with self._lock:
+            if self.goal is None or self.goal.handle is not goal_handle:
+                return CancelResponse.REJECT
+            if self.cancel_action == "vent":
+                update = self.tracker.stop(self.send_vent(), time.monotonic())
+            else:
+                update = self.tracker.release()
+            self.carry_out(update, end_goal=False)
+            self.end_goal(self.ReachTarget.Result.CANCELED, f"canceled ({self.cancel_action}): {update.report}")
         return CancelResponse.ACCEPT
 
     def goal_outcome(self, outcome: Outcome) -> int:
@@ -527,28 +537,53 @@ class PlannerNode(Node):
             elif plan.status == self.Status.UNREACHABLE:
                 self.get_logger().warning(f"target unreachable, nothing sent: {plan.message}")
             return
-        if self.goal is not None:
-            self.end_goal(self.ReachTarget.Result.PREEMPTED, "preempted by a newer target")
-        self.sequence += 1
-        command = self.command_for(plan, self.sequence)
-        self.command_pub.publish(command)          # first: the plan message costs more to build than the command
-        self.last_plan_msg = self.to_message(plan, command)
-        self.plan_pub.publish(self.last_plan_msg)
-        self.current = plan
-        self.last_command = command
-        # Chain plans are followed until the model's measured pose matches; fiber and membrane
-        # plans until the board acknowledges them. Then both are held (heartbeat, re-trims).
-        self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
+        with self._lock:
+            if self.goal is not None:
+                self.end_goal(self.ReachTarget.Result.PREEMPTED, "preempted by a newer target")
+            self.sequence += 1
+            command = self.command_for(plan, self.sequence)
+            self.command_pub.publish(command)          # first: the plan message costs more to build than the command
+            self.last_plan_msg = self.to_message(plan, command)
+            self.plan_pub.publish(self.last_plan_msg)
+            self.current = plan
+            self.last_command = command
+            # Chain plans are followed until the model's measured pose matches; fiber and membrane
+            # plans until the board acknowledges them. Then both are held (heartbeat, re-trims).
+            self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
 
     # ------------------------------------------------------------------ holding, stop, release
+    def start_heartbeat(self) -> None:
+        """Run the heartbeat clock (:meth:`on_tick` every 20 ms) on a thread of its own, so that it never
+        waits behind the executor's queue of states, targets and solves; ``main`` starts it. In-process
+        tests that call on_tick themselves leave it off."""
+        if self._heartbeat_clock is None:
+            def on_error(exc: BaseException) -> None:
+                self.get_logger().error(f"heartbeat clock: {type(exc).__name__}: {exc}", throttle_duration_sec=2.0)
+
+            self._heartbeat_clock = ClockThread(self.on_tick, _TICK_PERIOD, "heartbeat", on_error).start()
+
+    def stop_heartbeat(self) -> None:
+        """Stop the heartbeat clock and wait for a tick in progress (before the context goes away)."""
+        clock, self._heartbeat_clock = self._heartbeat_clock, None
+        if clock is not None:
+            clock.stop()
+
+    def destroy_node(self):
+        self.stop_heartbeat()
+        return super().destroy_node()
+
     def on_tick(self) -> None:
-        update = self.tracker.tick(time.monotonic())
-        if update.report and update.report.startswith("holding blind") and self.goal is not None:
-            feedback = self.ReachTarget.Feedback(phase="holding blind", trims=self.tracker.trims + self.tracker.hold_trims,
-                                                 predicted_error=math.nan, predicted_error_std=math.nan)
-            feedback.measured_tip.orientation.w = 1.0
-            self.goal.handle.publish_feedback(feedback)
-        self.carry_out(update)
+        """The execution policy's clock: whatever it decides (a heartbeat, a vent resent, a blind or
+        timed-out report) is carried out here, on the heartbeat thread (or by a test)."""
+        with self._lock:
+            update = self.tracker.tick(time.monotonic())
+            if update.report and update.report.startswith("holding blind") and self.goal is not None:
+                feedback = self.ReachTarget.Feedback(phase="holding blind",
+                                                     trims=self.tracker.trims + self.tracker.hold_trims,
+                                                     predicted_error=math.nan, predicted_error_std=math.nan)
+                feedback.measured_tip.orientation.w = 1.0
+                self.goal.handle.publish_feedback(feedback)
+            self.carry_out(update)
 
     def send_vent(self) -> int:
         """Publish a vent command with a new sequence; it is what a heartbeat resends until the board
@@ -565,61 +600,69 @@ class PlannerNode(Node):
         """1 Hz: the execution's health (a blind hold, a limited or failed plan) for diagnostic tools."""
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-        level, why = self.tracker.health(time.monotonic())
+        with self._lock:    # one consistent picture of the tracker
+            level, why = self.tracker.health(time.monotonic())
+            t = self.tracker
+            values = (("phase", t.phase.value), ("sequence", t.sequence), ("trims", t.trims),
+                      ("hold_trims", t.hold_trims), ("targets_dropped", self.targets_dropped),
+                      ("heartbeat_period_s", f"{t.config.heartbeat_period:.3g}"),
+                      ("driver_command_timeout_s", self.driver_timeout))
         status = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: execution", hardware_id="planner",
                                   level={"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
                                          "ERROR": DiagnosticStatus.ERROR}[level], message=why)
-        t = self.tracker
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ("phase", t.phase.value), ("sequence", t.sequence), ("trims", t.trims), ("hold_trims", t.hold_trims),
-            ("targets_dropped", self.targets_dropped), ("heartbeat_period_s", f"{t.config.heartbeat_period:.3g}"),
-            ("driver_command_timeout_s", self.driver_timeout))]
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
 
     def on_stop(self, request, response):
-        update = self.tracker.stop(self.send_vent(), time.monotonic())
-        self.carry_out(update)
+        with self._lock:
+            update = self.tracker.stop(self.send_vent(), time.monotonic())
+            self.carry_out(update)
         response.success, response.message = True, update.report
         return response
 
     def on_release(self, request, response):
-        update = self.tracker.release()
-        self.carry_out(update)
+        with self._lock:
+            update = self.tracker.release()
+            self.carry_out(update)
         response.success, response.message = True, update.report
         return response
 
     def on_shutdown(self) -> None:
-        if self.tracker.phase in ACTIVE:
-            self.carry_out(self.tracker.release())
+        self.stop_heartbeat()        # first: nothing may be sent after the release
+        with self._lock:
+            if self.tracker.phase in ACTIVE:
+                self.carry_out(self.tracker.release())
 
     # ------------------------------------------------------------------ closed loop
     def on_state(self, msg) -> None:
-        self._learn_driver_timeout(float(msg.command_timeout))
-        if self.tracker.phase not in ACTIVE:
-            self.tracker.vent_seen(int(msg.last_sequence), bool(msg.vented))   # a stop's vent acknowledged
-            return
-        try:
-            from jam_model.measurement import measured_inputs
+        with self._lock:
+            self._learn_driver_timeout(float(msg.command_timeout))
+            if self.tracker.phase not in ACTIVE:
+                self.tracker.vent_seen(int(msg.last_sequence), bool(msg.vented))   # a stop's vent acknowledged
+                return
+            try:
+                from jam_model.measurement import measured_inputs
 
-            fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
-                                     self.scene.jam_threshold)
-            off_plan = [name for name, jammed in self.current.fibers.items()
-                        if name in fibers and fibers[name][0] != bool(jammed)]
-            update = self.tracker.update(
-                now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented, faults=list(msg.faults),
-                measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
-                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
-        except Exception as exc:  # a malformed state must not stop the planner
-            self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
-                                      throttle_duration_sec=2.0)
-            return
-        self.publish_feedback(msg, force=update.outcome is not None)   # the judgement that ends a goal too
-        self.carry_out(update)
+                fibers = measured_inputs(self.scene, list(msg.fiber_names), list(msg.fiber_pressure),
+                                         self.scene.jam_threshold)
+                off_plan = [name for name, jammed in self.current.fibers.items()
+                            if name in fibers and fibers[name][0] != bool(jammed)]
+                update = self.tracker.update(
+                    now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented, faults=list(msg.faults),
+                    measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
+                    predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
+            except Exception as exc:  # a malformed state must not stop the planner
+                self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
+                                          throttle_duration_sec=2.0)
+                return
+            self.publish_feedback(msg, force=update.outcome is not None)   # the judgement that ends a goal too
+            self.carry_out(update)
 
     def carry_out(self, update, end_goal: bool = True) -> None:
-        """Publish what the execution policy decided: a trimmed command, a heartbeat, a report."""
+        """Publish what the execution policy decided: a trimmed command, a heartbeat, a report. Called with
+        the lock held: a heartbeat of the old command must not follow a trim that replaced it."""
         if update.new_setpoints is not None and self.current is not None:
             self.sequence += 1
             self.last_command = self.command_for(self.current, self.sequence, update.new_setpoints)
@@ -687,7 +730,12 @@ class GoalRun:
 
 
 def main(args=None) -> int:
-    return run_node(PlannerNode, args, name="planner")
+    def make_node(argv, context=None):
+        node = PlannerNode(argv, context=context)
+        node.start_heartbeat()
+        return node
+
+    return run_node(make_node, args, name="planner")
 
 
 if __name__ == "__main__":

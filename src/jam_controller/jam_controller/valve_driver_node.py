@@ -254,6 +254,10 @@ class ValveDriver(LifecycleNode):
         # not ask the integrator for a huge step at once).
         dt = min(max(now - self.last_step, 0.0), 10 * self.period)
         self.last_step = now
+        if self.gate.expired(now):
+            # A starved driver can reach this tick before the executor has handed over heartbeats that
+            # are already waiting in its reader: they are not silence, so they are handled first.
+            self._take_waiting_commands()
         if self.gate.on_tick(now) == Action.VENT:
             self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
@@ -263,6 +267,25 @@ class ValveDriver(LifecycleNode):
         if dt > 0.0:
             self.board.advance(dt)
         self.publish_state(now)
+
+    def _take_waiting_commands(self) -> int:
+        """Take the valve_commands waiting in the reader (oldest first, at most the reader's depth: a
+        flood cannot keep the tick here) and handle each as on_command would; returns how many."""
+        from jam_model.qos import COMMAND_SUB
+
+        subscription = next((s for s in self.subscriptions if s.msg_type is ValveCommand), None)
+        taken = 0
+        while subscription is not None and taken < COMMAND_SUB.depth:
+            try:
+                with subscription.handle:
+                    message = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            except Exception:   # an rclpy without this take: the executor hands them over later
+                break
+            if message is None:
+                break
+            taken += 1
+            self.on_command(message[0])
+        return taken
 
     def _follow_link(self, reading, now: float) -> None:
         """A lost link, a new board session or the board's own watchdog vent: the board no longer
