@@ -114,6 +114,7 @@ class Stack:
     """Driver, model and planner of one scene as processes, and the reader of their outputs."""
 
     def __init__(self, scene: str, logs: Path):
+        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped, Vector3Stamped
         from jam_interfaces.msg import Plan, ValveCommand, ValveState
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -139,6 +140,7 @@ class Stack:
             self.states = Inbox(self.client, ValveState, "valve_state", every)
             self.status = Inbox(self.client, String, "execution_status", LATCHED)
             self.plans = Inbox(self.client, Plan, "plan", LATCHED)
+            self.diagnostics = Inbox(self.client, DiagnosticArray, "/diagnostics", 10)
             msg_type, topic = (Vector3Stamped, "target_direction") if scene == "omni" else (PoseStamped, "target_pose")
             self.target_pub = self.client.publisher(msg_type, topic, COMMAND)
             self.client.wait_for_subscribers(self.target_pub, timeout=30)
@@ -181,6 +183,20 @@ class Stack:
         if not done.data.startswith("reached"):
             raise RuntimeError(f"the target was not reached: {done.data}")
         return plan
+
+    def settings(self) -> dict:
+        """What the stack runs with, as it reports it: the driver's watchdog (valve_state) and the
+        planner's heartbeat period (its /diagnostics)."""
+        def period(d):
+            for status in d.status:
+                for kv in status.values:
+                    if kv.key == "heartbeat_period_s" and status.name.startswith("/jam/planner"):
+                        return kv.value
+            return None
+
+        value = period(self.diagnostics.wait(lambda d: period(d) is not None, 0, 10, "the planner's diagnostics"))
+        state = self.states.since(len(self.states.items) - 1)[-1][1]
+        return {"command_timeout_s": float(state.command_timeout), "heartbeat_period_s": float(value)}
 
     def window(self, hogs: int, seconds: float) -> dict:
         """``seconds`` of the held plan with ``hogs`` CPU hogs beside the stack."""
@@ -233,11 +249,12 @@ class Stack:
             p.stop()
 
 
-def measure(scene: str, hog_counts: list, seconds: float, logs: Path, log=print) -> list:
+def measure(scene: str, hog_counts: list, seconds: float, logs: Path, log=print) -> tuple[list, dict]:
     stack = Stack(scene, logs)
     rows = []
     try:
         plan = stack.hold()
+        settings = stack.settings()
         for n in hog_counts:
             stack.alive()
             row = stack.window(n, seconds)
@@ -254,7 +271,7 @@ def measure(scene: str, hog_counts: list, seconds: float, logs: Path, log=print)
         stack.alive()
     finally:
         stack.close()
-    return rows
+    return rows, settings
 
 
 def main(argv=None) -> int:
@@ -269,14 +286,14 @@ def main(argv=None) -> int:
     seconds = args.duration or (3.0 if args.quick else 6.0)
     scenes = [s.strip() for s in (args.scenes or ("omni" if args.quick else "omni,arm")).split(",")]
     domain = ensure_ros_environment()
-    rows = []
+    rows, settings = [], {}
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="jam_bench_heartbeat_") as tmp:
         for scene in scenes:
-            rows += measure(scene, hog_counts, seconds, Path(tmp))
+            scene_rows, settings = measure(scene, hog_counts, seconds, Path(tmp))
+            rows += scene_rows
     data = {"config": {"scenes": scenes, "hogs": hog_counts, "window_s": seconds, "cores": os.cpu_count(),
-                       "command_timeout_s": 1.0, "heartbeat_period_s": 0.1,
-                       "rmw": os.environ.get("RMW_IMPLEMENTATION"), "ros_domain_id": domain},
+                       **settings, "rmw": os.environ.get("RMW_IMPLEMENTATION"), "ros_domain_id": domain},
             "rows": rows, "wall_s": time.monotonic() - t0}
     if args.json:
         Path(args.json).write_text(json.dumps(data, indent=1))

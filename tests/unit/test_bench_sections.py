@@ -38,3 +38,32 @@ def test_a_figure_in_a_sentence_is_its_value_registered_and_compared_with_the_pr
     assert "20000 sent, 1,529/s (previous run: 1,266 (×1.21)) planned (15294)" in flood
     assert rep.metrics["ros.flood.planned_rate_hz"] == {"value": 1529.4, "unit": "/s"}
     assert Report(None).figure(M("x", 2.5, " s")) == "2.5 s"
+
+
+def _heartbeat_data(vented_arm_4):
+    def row(scene, hogs, gap, vented):
+        return {"scene": scene, "hogs": hogs, "heartbeat": {"n": 55, "max_ms": gap, "p99_ms": gap - 2.0,
+                                                            "median_ms": 110.0},
+                "arrival": {"max_ms": gap + 40.0}, "states": 600, "vented_states": vented,
+                "vent_events": int(bool(vented)),
+                "vent_faults": ["vented: no valid command for more than 1 s"] if vented else [],
+                "cpu_percent": {"planner": 9.5}}
+    return {"config": {"command_timeout_s": 1.0, "heartbeat_period_s": 0.1, "cores": 2, "window_s": 6.0},
+            "rows": [row("omni", 0, 121.0, 0), row("omni", 4, 131.0, 0), row("arm", 4, 1350.0, vented_arm_4)]}
+
+
+def test_the_heartbeat_table_has_a_row_per_scene_and_hog_count_and_names_vents():
+    from bench.report.markdown import Report
+    from bench.report.sections import ros_heartbeat_load
+
+    rep = Report(None)
+    ros_heartbeat_load.render(rep, _heartbeat_data(20), {})
+    rows = [line for line in rep.lines if line.startswith(("| omni", "| arm"))]
+    assert len(rows) == 3
+    assert rows[2].startswith("| arm | 4 | 1,350 | 1,348 | 110 | 55 | 1,390 | 20/600 (**vented**) | 1 | 9.5 |"), rows[2]
+    assert "(**vented**)" not in rows[1]
+    assert rep.metrics["ros.heartbeat_load.arm.4hogs.gap_max_ms"] == {"value": 1350.0, "unit": "ms"}
+    assert any("`vented: no valid command for more than 1 s`" in line for line in rep.lines)
+    clause = ros_heartbeat_load.headline_clause(_heartbeat_data(0))
+    assert clause == "; a held plan beside 4 CPU hogs: heartbeat gap max 1,350 ms (watchdog 1 s), 0 vented states"
+    assert ros_heartbeat_load.headline_clause({"rows": []}) == ""
