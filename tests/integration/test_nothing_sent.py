@@ -97,6 +97,17 @@ def test_unreachable_invalid_and_dry_run_targets_send_nothing_and_move_nothing(l
     assert plan.status in (Plan.OK, Plan.APPROXIMATE), plan.message
     assert plan.command.sequence == 0 and plan.command.chamber_names, plan.command
     board_idle(sent)
+    goal = ReachTarget.Goal(target_type=ReachTarget.Goal.TARGET_POSE)
+    goal.pose = reachable.pose
+    sent = time.time()
+    future = action.send_goal_async(goal)
+    wait_for(future.done, 10, "the dry-run goal response")
+    result = future.result().get_result_async()
+    wait_for(result.done, 10, "the dry-run goal result")
+    outcome = result.result().result
+    assert outcome.outcome == R.DRY_RUN and outcome.plan.command.sequence == 0 and outcome.plan.command.chamber_names, \
+        (outcome.outcome, outcome.message)
+    board_idle(sent)
 
     # The same target with dry_run off: one command, applied by the board.
     future = setter.call_async(SetParameters.Request(parameters=[Parameter("dry_run", value=False).to_parameter_msg()]))

@@ -111,6 +111,10 @@ BAD_TARGETS = [
     ("pose", dict(x=float("inf"), y=0.0, z=0.1), "finite"),
     ("mode", dict(mode="pinch"), "no named modes"),
     ("stiffness", dict(value=100.0), "no fiber component"),
+    # the same kinds on their topics: a scene without them still answers, with an INVALID plan
+    ("mode topic", dict(mode="pinch"), "no named modes"),
+    ("stiffness topic", dict(value=100.0), "no fiber component"),
+    ("shape topic", dict(shape="dome"), "no membrane"),
 ]
 
 
@@ -125,8 +129,14 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client):
     plans = client.collect(Plan, "plan")
     commands = client.collect(ValveCommand, "valve_command")
     solve = client.service_client(Solve, "solve", "/jam/planner")
+    from jam_interfaces.msg import ShapeTarget
+    from std_msgs.msg import Float64, String
+
     publishers = {"direction": client.publisher(Vector3Stamped, "target_direction"),
-                  "pose": client.publisher(PoseStamped, "target_pose")}
+                  "pose": client.publisher(PoseStamped, "target_pose"),
+                  "mode topic": client.publisher(String, "target_mode"),
+                  "stiffness topic": client.publisher(Float64, "target_stiffness"),
+                  "shape topic": client.publisher(ShapeTarget, "target_shape")}
     for pub in publishers.values():
         client.wait_for_subscribers(pub)
     wait_for(lambda: client.node.count_publishers("/jam/valve_command") >= 1, 15, "the planner's valve_command")
@@ -142,6 +152,12 @@ def test_bad_targets_are_invalid_and_send_nothing(launch, client):
             plan = call(Solve.Request(target_type=Solve.Request.TARGET_MODE, mode=fill["mode"]))
         elif kind == "stiffness":
             plan = call(Solve.Request(target_type=Solve.Request.TARGET_STIFFNESS, stiffness=fill["value"]))
+        elif kind.endswith(" topic"):
+            msg = {"mode topic": lambda: String(data=fill.get("mode", "")),
+                   "stiffness topic": lambda: Float64(data=fill.get("value", 0.0)),
+                   "shape topic": lambda: ShapeTarget(shape_class=fill.get("shape", ""), curvature=5.0)}[kind]()
+            publishers[kind].publish(msg)
+            plan = wait_for(lambda: plans[:1], 10, f"a Plan for the {kind} target the scene lacks")[0]
         else:
             if kind == "direction":
                 msg = Vector3Stamped()

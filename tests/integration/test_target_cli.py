@@ -13,6 +13,9 @@ import pytest
 from harness import resolve_executable
 
 
+APPROXIMATE_X = 0.123    # m: the stand-in holds a pose goal with this x as HELD_APPROXIMATE
+
+
 @pytest.fixture
 def standin(client):
     from jam_interfaces.action import ReachTarget
@@ -42,6 +45,8 @@ def standin(client):
             time.sleep(0.05)
         handle.succeed()
         outcome = ReachTarget.Result.UNREACHABLE if plan.status == 2 else ReachTarget.Result.REACHED
+        if goal.pose.position.x == APPROXIMATE_X:
+            outcome = ReachTarget.Result.HELD_APPROXIMATE
         return ReachTarget.Result(plan=plan, outcome=outcome, message="stand-in result")
 
     def solve(request, response):
@@ -144,3 +149,11 @@ def test_every_command_has_help(command, capsys):
     assert exit_.value.code == 0
     text = capsys.readouterr().out
     assert "usage: target" in text and "--timeout" in text
+
+
+def test_a_held_approximate_goal_exits_1_unless_approximate_is_accepted(standin, ros_env):
+    """Scripts read the exit code: 'held, but off the target' is not success unless asked for."""
+    out = run_tool(ros_env, "pose", str(APPROXIMATE_X), "0", "0.2", "--timeout", "20")
+    assert out.returncode == 1 and "result: HELD_APPROXIMATE" in out.stdout, out.stdout + out.stderr
+    out = run_tool(ros_env, "pose", str(APPROXIMATE_X), "0", "0.2", "--timeout", "20", "--accept-approximate")
+    assert out.returncode == 0 and "result: HELD_APPROXIMATE" in out.stdout, out.stdout + out.stderr

@@ -244,3 +244,20 @@ def test_a_heartbeat_never_resends_a_command_older_than_one_already_sent(planner
     assert len(ticks) >= 5, f"only {len(ticks)} ticks: the test did not exercise the race"
     assert all(a <= b for a, b in zip(sequences, sequences[1:])), [
         (a, b) for a, b in zip(sequences, sequences[1:]) if a > b][:5]
+
+
+def test_an_orientation_that_is_not_a_unit_quaternion_is_invalid_when_it_is_weighted(planner):
+    from geometry_msgs.msg import Pose
+
+    from jam_controller.plan_status import Status
+
+    target = Pose()
+    target.position.z = 0.1
+    target.orientation.w = 0.0                        # the zero quaternion: no rotation at all
+    plan = planner.plan_pose("", target, orientation_weight=1.0)
+    assert plan.status == Status.INVALID and "norm 0" in plan.message
+    assert planner.plan_pose("", target, orientation_weight=0.0).status != Status.INVALID   # ignored: fine
+    target.orientation.w = 2.0
+    assert planner.plan_pose("", target, orientation_weight=1.0).status == Status.INVALID
+    target.orientation.w = 1.0
+    assert planner.plan_pose("", target, orientation_weight=1.0).status != Status.INVALID

@@ -158,26 +158,24 @@ class PlannerNode(Node):
         self.plan_pub = self.create_publisher(Plan, "plan", LATCHED)
         self.command_pub = self.create_publisher(ValveCommand, "valve_command", COMMAND)
         self.status_pub = self.create_publisher(String, "execution_status", LATCHED)
+        # Every target topic is read, whatever the scene has: a target of a kind the scene lacks gets an
+        # INVALID plan with the reason (never silence); the log line names the kinds the scene takes.
+        from geometry_msgs.msg import PoseStamped, Vector3Stamped
+        from jam_interfaces.msg import ShapeTarget
+        from std_msgs.msg import Float64
+
+        self.target_subscription(Vector3Stamped, "target_direction",
+                                 lambda m: self.plan_direction(m.header.frame_id, m.vector))
+        self.target_subscription(PoseStamped, "target_pose", lambda m: self.plan_pose(m.header.frame_id, m.pose))
+        self.target_subscription(String, "target_mode", lambda m: self.plan_mode(m.data))
+        self.target_subscription(Float64, "target_stiffness", lambda m: self.plan_stiffness(m.data))
+        self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
         targets = []
         if scene.has("actuator"):
-            from geometry_msgs.msg import PoseStamped, Vector3Stamped
-
-            self.target_subscription(Vector3Stamped, "target_direction",
-                                     lambda m: self.plan_direction(m.header.frame_id, m.vector))
-            self.target_subscription(PoseStamped, "target_pose", lambda m: self.plan_pose(m.header.frame_id, m.pose))
-            targets += ["target_direction", "target_pose"]
-            if len(scene.chains) > 1:
-                self.target_subscription(String, "target_mode", lambda m: self.plan_mode(m.data))
-                targets.append("target_mode")
+            targets += ["target_direction", "target_pose"] + (["target_mode"] if len(scene.chains) > 1 else [])
         if scene.has("fiber"):
-            from std_msgs.msg import Float64
-
-            self.target_subscription(Float64, "target_stiffness", lambda m: self.plan_stiffness(m.data))
             targets.append("target_stiffness")
         if scene.has("membrane"):
-            from jam_interfaces.msg import ShapeTarget
-
-            self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
             targets.append("target_shape")
         from .live_writers import LiveWriters
 
@@ -317,6 +315,12 @@ class PlannerNode(Node):
             return self._invalid(f"orientation_weight must be finite and >= 0 m/rad, got {orientation_weight}")
         p, q = pose.position, pose.orientation
         orientation = [q.x, q.y, q.z, q.w] if orientation_weight > 0 else None
+        if orientation is not None:
+            norm = math.sqrt(sum(v * v for v in orientation))
+            if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3:
+                return self._invalid(f"orientation quaternion (x, y, z, w) = {tuple(orientation)} has norm {norm:.6g}: "
+                                     f"give a unit quaternion with orientation_weight {orientation_weight:g} m/rad "
+                                     f"(or orientation_weight 0 to ignore it)")
         result = self.solvers[self.chain_index].solve_pose([p.x, p.y, p.z], orientation,
                                                            orientation_weight=orientation_weight,
                                                            max_time=self.max_solve_time)
@@ -425,9 +429,12 @@ class PlannerNode(Node):
         if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
             self.execute(plan)          # publishes the plan; sends nothing; preempts nothing
             outcome = {self.Status.INVALID: R.INVALID, self.Status.UNREACHABLE: R.UNREACHABLE}.get(plan.status,
-                                                                                              R.FAILED)
-            message = plan.message if outcome != R.FAILED else "dry_run: planned, not executed"
-            goal_handle.abort()
+                                                                                              R.DRY_RUN)
+            message = plan.message if outcome != R.DRY_RUN else f"dry_run: planned, not executed ({plan.message})"
+            if outcome == R.DRY_RUN:
+                goal_handle.succeed()       # what was asked (a plan) was done
+            else:
+                goal_handle.abort()
             return R(plan=self.to_message(plan, self.command_for(plan, 0)), outcome=outcome, message=message)
         with self._lock:
             self.execute(plan)             # ends a running goal as PREEMPTED

@@ -8,8 +8,9 @@
     target state                            # print the measured and modelled state once
     target --record run_bag pose 0.05 0.02 0.2   # also record the run (rosbag2, MCAP)
 
-Exit code: 0 when the goal ends REACHED or HELD_APPROXIMATE (or the call succeeded), 1 when it
-ends otherwise, 2 when the stack cannot be reached in ``--timeout``. Ctrl-C cancels a running
+Exit code: 0 when the goal ends REACHED or DRY_RUN (or the call succeeded; HELD_APPROXIMATE too
+with ``--accept-approximate``), 1 when it ends otherwise, 2 when the stack cannot be reached in
+``--timeout``. Ctrl-C cancels a running
 goal (what cancel does is the planner's ``cancel_action`` parameter) and prints its result.
 """
 
@@ -22,8 +23,17 @@ import time
 
 __all__ = ["OUTCOMES", "build_parser", "main"]
 
-OUTCOMES = {0: "REACHED", 1: "HELD_APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID", 4: "FAILED", 5: "CANCELED",
-            6: "PREEMPTED"}
+
+
+def _outcome_names() -> dict[int, str]:
+    """ReachTarget.Result's outcome constants by value (the message owns the names)."""
+    from jam_interfaces.action import ReachTarget
+
+    R = ReachTarget.Result
+    return {getattr(R, n): n for n in dir(R) if n.isupper() and isinstance(getattr(R, n), int)}
+
+
+OUTCOMES = _outcome_names()
 PLAN_STATUS = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
 TARGETS = ("direction", "pose", "mode", "stiffness", "shape")
 
@@ -42,6 +52,9 @@ def _common() -> argparse.ArgumentParser:
                         help="record the run into a new bag folder (rosbag2, MCAP)")
     common.add_argument("--frame", default=argparse.SUPPRESS,
                         help="frame_id of a direction or pose (default empty: the scene's base frame)")
+    common.add_argument("--accept-approximate", action="store_true", default=argparse.SUPPRESS,
+                        help="exit 0 also when the goal ends HELD_APPROXIMATE (held, but off the target by more "
+                             "than the tolerance; the result says by how much)")
     return common
 
 
@@ -236,7 +249,10 @@ def run_goal(session, kind: str, args, timeout: float) -> int:
     outcome = OUTCOMES.get(result.outcome, str(result.outcome))
     print(plan_text(result.plan))
     print(f"result: {outcome}" + (f": {result.message}" if result.message else ""))
-    return 0 if result.outcome in (0, 1) else 1
+    R = ReachTarget.Result
+    success = (R.REACHED, R.DRY_RUN, R.HELD_APPROXIMATE) if getattr(args, "accept_approximate", False) else \
+        (R.REACHED, R.DRY_RUN)
+    return 0 if result.outcome in success else 1
 
 
 def run_solve(session, kind: str, args, timeout: float) -> int:
