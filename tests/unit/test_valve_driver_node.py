@@ -136,6 +136,24 @@ def test_a_rejected_command_does_not_leave_the_vented_state(driver):
     assert any("command 2 rejected" in f for f in state.faults)
 
 
+def test_a_rejection_is_an_active_fault_for_a_second_then_it_clears(driver):
+    """A cause that is gone (a sender that stopped, a link that came back) does not keep the driver red."""
+    from jam_controller.faults import REJECTION_SHOWN, FaultCode, diagnostic_level, Level
+
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, d.clock.t + 0.01)
+    d.node.on_command(command(2, pressure=1e9))    # rejected at this instant
+    rejected_at = d.clock.t
+    state = tick(d, rejected_at + REJECTION_SHOWN - 0.01)
+    assert any("command 2 rejected" in f for f in state.faults)
+    assert FaultCode.REJECTED in {f.code for f in d.node.last_faults}
+    d.node.on_command(command(1))                  # the held command's heartbeat goes on
+    state = tick(d, rejected_at + REJECTION_SHOWN + 0.02)
+    assert not any("rejected" in f for f in state.faults), list(state.faults)
+    assert diagnostic_level(d.node.last_faults) == Level.OK
+
+
 def set_param(node, name, value):
     from rclpy.parameter import Parameter
 

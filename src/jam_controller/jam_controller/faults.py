@@ -133,6 +133,12 @@ def vent_fault(reason, command_timeout: float) -> Fault | None:
     return Fault(FaultCode.VENTED_REQUEST, f"vented: by {value} (until a new command)")
 
 
+# s: a rejection stays among the active faults this long after the last one: long enough for every reader
+# of valve_state (and the 1 Hz diagnostics, which count rejections separately) to see it, short enough that
+# a cause that is gone (a link that came back, a sender that stopped) does not keep the driver red.
+REJECTION_SHOWN = 1.0
+
+
 def rejection_fault(text: str, code: FaultCode = FaultCode.REJECTED) -> Fault:
     return Fault(code, text)
 

@@ -35,8 +35,8 @@ from .command_gate import Action, CommandGate, VentReason
 from .command_owner import CommandOwner, Verdict
 from .commands import CommandRejected, validate_command
 from .fault_wire import wire_codes
-from .faults import (FaultCode, RejectionLog, SettleMonitor, clipped, diagnostic_level, diagnostic_message,
-                     rejection_fault, vent_fault)
+from .faults import (REJECTION_SHOWN, FaultCode, RejectionLog, SettleMonitor, clipped, diagnostic_level,
+                     diagnostic_message, rejection_fault, vent_fault)
 
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
@@ -78,6 +78,7 @@ class ValveDriver(LifecycleNode):
         self.last_step = self.gate.last_valid
         self.rejection: str | None = None
         self.rejection_code = FaultCode.REJECTED
+        self.rejected_at = -float("inf")          # s, monotonic: the last rejection
         self.rejected_count = 0
         self.rejected_since_diag = 0
         self.rejection_log = RejectionLog()
@@ -256,6 +257,7 @@ class ValveDriver(LifecycleNode):
     def reject(self, sequence: int, reason: str, throttle: bool = False, code: FaultCode = FaultCode.REJECTED) -> None:
         self.rejection = clipped(f"command {sequence} rejected: {reason}")
         self.rejection_code = code
+        self.rejected_at = time.monotonic()
         self.rejected_count += 1
         self.rejected_since_diag += 1
         if throttle:
@@ -356,7 +358,7 @@ class ValveDriver(LifecycleNode):
         vented = vent_fault(self.gate.vent_reason if self.gate.vented else None, self.command_timeout)
         if vented is not None:
             faults.append(vented)
-        if self.rejection:
+        if self.rejection and now - self.rejected_at <= REJECTION_SHOWN:
             faults.append(rejection_fault(self.rejection, self.rejection_code))
         msg.faults = [str(f) for f in faults]
         msg.fault_codes = wire_codes(faults)
