@@ -24,6 +24,10 @@
   <exec_depend version_gte="1.21.5">python3-numpy</exec_depend>
   <exec_depend version_gte="1.8.0">python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- board:=serial (boards/serial.py, virtual_board) and board:=modbus (boards/modbus.py) -->
+  <exec_depend>python3-serial</exec_depend>
+  <exec_depend>python3-pymodbus</exec_depend>
   <!-- the demo's plots -->
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- recording and replay (make demo, target record, replay): rosbags has no rosdep key; it is

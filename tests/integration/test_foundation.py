@@ -135,3 +135,19 @@ def test_an_invalid_scene_file_stops_the_node_with_one_line(launch, package, exe
     fatal = [line for line in log.splitlines() if "FATAL" in line]
     assert len(fatal) == 1 and "8 angles" in fatal[0] and "fiber_count = 4" in fatal[0], log
     assert "Traceback" not in log
+
+
+@pytest.mark.parametrize("package,executable,parameter,unit", [
+    ("jam_controller", "planner", "position_tolerance = 0.001", "m;"),
+    ("jam_controller", "valve_driver", "command_timeout = 1.0", "s;"),
+    ("jam_model", "model", "display_rate = 20.0", "Hz ")])
+def test_help_prints_every_parameter_with_its_unit_and_exits_0(ros_env, package, executable, parameter, unit):
+    import subprocess
+
+    out = subprocess.run([str(resolve_executable(package, executable)), "--help"], env=ros_env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.startswith(f"usage: {executable} ")
+    line = next(ln for ln in out.stdout.splitlines() if ln.strip().startswith(parameter))
+    assert unit in line, line
+    assert "Traceback" not in out.stderr and "ready" not in out.stderr     # nothing was started (no board opened)

@@ -72,3 +72,28 @@ def test_on_this_scipy_two_default_boards_advance_in_one_process():
         first.advance(0.02)
         second.advance(0.02)
     assert first.time == pytest.approx(second.time) == pytest.approx(0.06)
+
+
+# third-party module imported by jam_controller -> its rosdep key in package.xml
+_ROSDEP_KEYS = {"serial": "python3-serial", "pymodbus": "python3-pymodbus", "yaml": "python3-yaml",
+                "numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib",
+                "lifecycle_msgs": "lifecycle_msgs"}
+
+
+def test_every_third_party_module_jam_controller_imports_has_its_rosdep_key():
+    import ast
+
+    package = REPO / "src/jam_controller"
+    imported = set()
+    for path in (package / "jam_controller").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                imported.add(node.module.split(".")[0])
+    xml = (package / "package.xml").read_text()
+    missing = sorted(key for module, key in _ROSDEP_KEYS.items()
+                     if module in imported and f"<exec_depend>{key}</exec_depend>" not in xml
+                     and f">{key}</exec_depend>" not in xml)
+    assert "serial" in imported and "pymodbus" in imported      # the check sees the boards' imports
+    assert missing == []

@@ -27,7 +27,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
-from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, run_node
+from jam_model.node_tools import (ConfigurationError, LiveParameters, building_for_usage, declare,
+                                  declare_scene, run_node)
 
 from .boards.base import BoardUnavailable
 from .boards.registry import available_boards, load_board_class
@@ -98,7 +99,7 @@ class ValveDriver(LifecycleNode):
         self.create_service(Trigger, "vent", self.on_vent_service)
         self._autostart = autostart
         self._configure_error = None
-        if autostart:
+        if autostart and not building_for_usage():
             self.trigger_configure()
             if self._configure_error is not None:
                 raise self._configure_error

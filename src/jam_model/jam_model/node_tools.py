@@ -190,6 +190,60 @@ def make_executor(context):
     return SingleThreadedExecutor(context=context)
 
 
+_RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}   # every rclpy node's own
+_BUILDING_FOR_USAGE = False
+
+
+def building_for_usage() -> bool:
+    """True while a node is built only to print its parameters (--help): it must start nothing."""
+    return _BUILDING_FOR_USAGE
+
+
+def _wants_help(argv: Sequence[str]) -> bool:
+    """-h or --help among the arguments before --ros-args (the node's own, not ROS's)."""
+    own = list(argv[:argv.index("--ros-args")]) if "--ros-args" in argv else list(argv)
+    return any(a in ("-h", "--help") for a in own)
+
+
+def print_usage(make_node: Callable[[Sequence[str]], Node], argv: Sequence[str], name: str) -> int:
+    """Print how to run the node and every parameter it declares (default or the given value, its
+    description with units, read-only or live, range), from the declarations themselves; exit code 0.
+    The node is built without starting anything (``autostart:=false`` for a driver), then destroyed."""
+    from rclpy.signals import SignalHandlerOptions
+
+    global _BUILDING_FOR_USAGE
+    ros = [a for a in argv if a not in ("-h", "--help")]
+    context = rclpy.Context()
+    _BUILDING_FOR_USAGE = True
+    try:
+        rclpy.init(args=ros, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        node = make_node(ros, context=context)
+    except ConfigurationError as exc:
+        print(f"[FATAL] [{name}]: {exc}", file=sys.stderr, flush=True)
+        return 2
+    finally:
+        _BUILDING_FOR_USAGE = False
+    try:
+        print(f"usage: {name} [--ros-args --params-file SCENE.yaml] [-p NAME:=VALUE ...]\n\n"
+              f"node {node.get_fully_qualified_name()}; parameters (SI units; live: settable at run time):")
+        for pname in sorted(set(node._parameters) - _RCLPY_PARAMETERS):
+            value = node.get_parameter(pname).value
+            d = node.describe_parameter(pname)
+            span = "".join(f" in [{r.from_value:g}, {r.to_value:g}]"
+                           for r in list(d.floating_point_range) + list(d.integer_range))
+            kind = "" if "read-only" in d.description else (" (read-only)" if d.read_only else " (live)")
+            print(f"  {pname} = {value!r}{span}{kind}: {d.description}")
+        sys.stdout.flush()
+        return 0
+    except BrokenPipeError:      # the reader (head, less) went away
+        return 0
+    finally:
+        try:
+            node.destroy_node()
+        finally:
+            context.try_shutdown()
+
+
 def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | None = None,
              name: str = "node") -> int:
     """Start rclpy, build the node, spin until SIGINT or SIGTERM; exit 0 then, 2 on bad configuration.
@@ -210,9 +264,11 @@ def run_node(make_node: Callable[[Sequence[str]], Node], args: Sequence[str] | N
     def on_signal(signum, frame):
         stop.set()
 
+    argv = list(sys.argv if args is None else args)
+    if _wants_help(argv):
+        return print_usage(make_node, argv, name)
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, on_signal)
-    argv = list(sys.argv if args is None else args)
     for path in params_files(argv):
         try:
             read_parameter_file(path)
