@@ -8,7 +8,8 @@ the module the tests import. Its forced-fail check proves that the mutated copy 
 
 Add a module: one line in TARGETS (its file under a package, the mutant names to run, the fast
 unit tests that pin it). Accepted survivors (equivalent mutants) are in EQUIVALENT, keyed by the
-module, the function and the mutated line, each with the reason it is equivalent.
+module, the function, the original line and the mutated line (so an accepted reason never covers a
+different mutant that happens to produce the same text), each with the reason it is equivalent.
 """
 
 from __future__ import annotations
@@ -35,7 +36,17 @@ TARGETS = [
     ("jam_controller/boards/protocol.py", "jam_controller.boards.protocol.*",
      ["tests/unit/test_protocol.py"]),  # (not test_protocol_fuzz.py: 100k strings per mutant; see DESELECT)
     ("jam_controller/faults.py", "jam_controller.faults.*", ["tests/unit/test_faults.py"]),
+    ("jam_controller/command_owner.py", "jam_controller.command_owner.*", ["tests/unit/test_command_owner.py"]),
+    ("jam_controller/slip_check.py", "jam_controller.slip_check.*", ["tests/unit/test_graded.py"]),
+    ("jam_controller/boards/link.py", "jam_controller.boards.link.*",
+     ["tests/unit/test_faults.py", "tests/unit/test_serial_board.py"]),
+    ("jam_controller/boards/serial.py", "jam_controller.boards.serial.*", ["tests/unit/test_serial_board.py"]),
+    ("jam_controller/boards/modbus.py", "jam_controller.boards.modbus.*", ["tests/unit/test_modbus_board.py"]),
 ]
+# Not here, and why: the nodes (valve_driver_node, planner_node) and their in-process tests create rclpy
+# contexts, and Fast DDS's process-wide threads do not survive mutmut's fork of the test process; their
+# policies are the pure modules above (command_gate, command_owner, execution, faults), and their glue is
+# pinned by the integration tests (tests/integration/test_vent_paths.py judges every vent path on the board).
 
 # Property tests left out of the mutation run: each runs for 5-30 s per mutant (1000 mutants of the codec),
 # and the example tests of the same file pin the same rules (round trips of every frame type, exact bytes).
@@ -47,7 +58,8 @@ DESELECT = [
 PACKAGES = {"jam_controller": ROOT / "src/jam_controller/jam_controller",
             "jam_model": ROOT / "src/jam_model/jam_model"}
 
-# (module, function, the mutated line as mutmut writes it, stripped) -> why the mutant is equivalent
+# (module, function, the original line, the mutated line as mutmut writes it; both stripped) -> why the
+# mutant is equivalent
 _EXACT_TOLERANCE = ("differs from the original only when a difference is exactly 1e-6 Pa: the tolerance is there "
                     "for float rounding of a clipped value, and no pressure lands on it exactly")
 _FLOAT_TIPS = ("the tips are float transforms (the model's, the plan's), and every later use is float arithmetic: "
@@ -56,59 +68,79 @@ _AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
 _NO_EQ = (" (a private field: only the dataclass's == would see it, and trackers are never compared; a pose "
           "plan's array makes that == raise anyway)")
 _CODEC_CASE = "Python looks codec names up case-insensitively: 'ASCII' is the 'ascii' codec"
-EQUIVALENT: dict[tuple[str, str, str], str] = {
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {
     ("jam_controller.commands", "validate_command",
+     '+ (f", {value - pressure_max:.6g} Pa over" if value > pressure_max else ""))',
      '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):
         "the clause is built only for a value outside [0, pressure_max], where >= and > agree",
-    ("jam_controller.command_gate", "CommandGate.on_tick", "self.on_vent(VentReason.WATCHDOG, None)"):
+    ("jam_controller.command_gate", "CommandGate.on_tick", 'self.on_vent(VentReason.WATCHDOG, now)',
+     "self.on_vent(VentReason.WATCHDOG, None)"):
         "on_vent reads `now` only with a sequence (a vent command); the watchdog passes none",
     ("jam_controller.execution", "ExecutionTracker._trimmed",
+     'if all(abs(trimmed[n] - self.setpoints[n]) < 1e-6 for n in trimmed):',
      "if all(abs(trimmed[n] - self.setpoints[n]) <= 1e-6 for n in trimmed):"): _EXACT_TOLERANCE,
     ("jam_controller.execution", "ExecutionTracker._trimmed",
+     'self.limited = any(abs(v - self.config.pressure_max) < 1e-6 or v == 0.0 for v in trimmed.values())',
      "self.limited = any(abs(v - self.config.pressure_max) <= 1e-6 or v == 0.0 for v in trimmed.values())"):
         _EXACT_TOLERANCE,
     ("jam_controller.execution", "ExecutionTracker._limit_text",
+     'at = [n for n, v in self.setpoints.items() if abs(v - self.config.pressure_max) < 1e-6]',
      "at = [n for n, v in self.setpoints.items() if abs(v - self.config.pressure_max) <= 1e-6]"): _EXACT_TOLERANCE,
-    ("jam_controller.execution", "_points", "arr = np.asarray(tips, dtype=None)"): _FLOAT_TIPS,
-    ("jam_controller.execution", "_points", "arr = np.asarray(tips, )"): _FLOAT_TIPS,
+    ("jam_controller.execution", "_points", 'arr = np.asarray(tips, dtype=float)',
+     "arr = np.asarray(tips, dtype=None)"): _FLOAT_TIPS,
+    ("jam_controller.execution", "_points", 'arr = np.asarray(tips, dtype=float)',
+     "arr = np.asarray(tips, )"): _FLOAT_TIPS,
     ("jam_controller.execution", "ExecutionTracker._error",
+     'return float(np.max(np.linalg.norm(tips - self.planned_points, axis=-1)))',
      "return float(np.max(np.linalg.norm(tips - self.planned_points, axis=+1)))"): _AXIS,
     ("jam_controller.execution", "ExecutionTracker.error_std",
+     'variance += float(np.max(np.sum(slope * slope, axis=-1))) * f.std_of_value(alpha) ** 2',
      "variance += float(np.max(np.sum(slope * slope, axis=+1))) * f.std_of_value(alpha) ** 2"): _AXIS,
-    ("jam_controller.execution", "ExecutionTracker.start", 'self._out_of_band_since = ""'):
+    ("jam_controller.execution", "ExecutionTracker.start", 'self._out_of_band_since = None',
+     'self._out_of_band_since = ""'):
         "HOLDING is entered only through _hold, which sets it to None before any hold is judged",
-    ("jam_controller.execution", "ExecutionTracker.tick", 'report = ""'):
-        "'' and None both say 'nothing to report': the node publishes a report only when it is truthy",
-    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._blind_reported = None"):
+    ("jam_controller.execution", "ExecutionTracker._judge_state", 'self._blind_reported = False',
+     "self._blind_reported = None"):
         "read only for its truth value (`not self._blind_reported`, `was_blind = self._blind_reported and ...`): "
         "None and False are both falsy" + _NO_EQ,
-    ("jam_controller.execution", "ExecutionTracker._judge_state", "self._fibers_reported = None"):
+    ("jam_controller.execution", "ExecutionTracker._judge_state", 'self._fibers_reported = False',
+     "self._fibers_reported = None"):
         "read only as `not self._fibers_reported`: None and False are both falsy" + _NO_EQ,
     ("jam_controller.execution", "ExecutionTracker.update",
+     'silent = now - self._last_state if self._last_state is not None else 0.0',
      "silent = now - self._last_state if self._last_state is not None else 1.0"):
         "silent is read only after a blind spell (was_blind), which needs a previous state: the value without one "
         "is never used",
     ("jam_controller.execution", "ExecutionTracker._smooth",
+     'dt = 0.01 if self._last_state is None else max(now - self._last_state, 0.0)',
      "dt = 1.01 if self._last_state is None else max(now - self._last_state, 0.0)"):
         "the first state only starts the filters; its alpha reaches only the std, and with no noise estimate yet "
         "(one sample) the std is 0 whatever alpha is",
     ("jam_controller.execution", "ExecutionTracker._trimmed",
+     'self.limited = any(abs(v - self.config.pressure_max) < 1e-6 or v == 0.0 for v in trimmed.values())',
      "self.limited = any(abs(v - self.config.pressure_max) < 1.000001 or v == 0.0 for v in trimmed.values())"):
         "differs only for a setpoint within 1 Pa below pressure_max (not at it) while every filtered pressure equals "
         "its plan to 1e-6 Pa (no trim left): measured pressures are never that exact",
-    ("jam_controller.boards.protocol", "Decoder.__init__", "self._skipping = None"):
+    ("jam_controller.boards.protocol", "Decoder.__init__", 'self.reason = reason',
+     "self._skipping = None"):
         "read only as `if self._skipping`: None and False are both falsy",
-    ("jam_controller.boards.protocol", "Decoder.feed", "self._skipping = None"):
+    ("jam_controller.boards.protocol", "Decoder.feed", 'self._skipping = False',
+     "self._skipping = None"):
         "read only as `if self._skipping`: None and False are both falsy",
-    ("jam_controller.boards.protocol", "_name", 'raw = text.encode("ASCII", errors="replace")'): _CODEC_CASE,
-    ("jam_controller.boards.protocol", "_decode_names", 'names.append(raw.decode("ASCII"))'): _CODEC_CASE,
-    ("jam_controller.boards.protocol", "_name", 'raw = text.encode(errors="replace")'):
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode("ascii", errors="replace")',
+     'raw = text.encode("ASCII", errors="replace")'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_decode_names", 'names.append(raw.decode("ascii"))',
+     'names.append(raw.decode("ASCII"))'): _CODEC_CASE,
+    ("jam_controller.boards.protocol", "_name", 'raw = text.encode("ascii", errors="replace")',
+     'raw = text.encode(errors="replace")'):
         "UTF-8 instead of ASCII: a name is refused unless text.isascii(), and an ASCII text has the same bytes in both "
         "(the refusal's message quotes the text, not the bytes)",
-    ("jam_controller.execution", "ExecutionTracker.error_std", "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
+    ("jam_controller.execution", "ExecutionTracker.error_std", 'shifted[name] = pressures[name] + _SENSITIVITY_STEP',
+     "shifted[name] = pressures[name] - _SENSITIVITY_STEP"):
         "a backward instead of a forward difference of the same step: the slope is squared, so both estimate the "
         "same sensitivity to first order (exactly, for the linear toy model and for any model linear over 50 Pa)",
-    ("jam_controller.faults", "RejectionLog.__init__", "self._unlogged = None"):
+    ("jam_controller.faults", "RejectionLog.__init__", 'self._unlogged = 0',
+     "self._unlogged = None"):
         "read only after the first line() call, which sets it to 0 (the first rejection is always logged, "
         "and None and 0 are both falsy there)",
 }
@@ -174,7 +206,8 @@ def collect(work: Path) -> list[dict]:
             if row["status"] != "killed":
                 out = get_diff_for_mutant(name, path=Path("src") / file)
                 row["removed"], row["added"] = diff_lines(out)
-                key = (module, row["function"], row["added"][0] if row["added"] else "")
+                key = (module, row["function"], row["removed"][0] if row["removed"] else "",
+                       row["added"][0] if row["added"] else "")
                 row["equivalent"] = EQUIVALENT.get(key)
             rows.append(row)
     return rows
