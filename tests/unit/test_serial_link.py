@@ -343,3 +343,20 @@ def test_a_refused_set_is_a_board_refused_fault_and_is_not_resent(host, device):
     assert len(device.frames(p.SetChambers, since=since)) == copies
     assert host.link_values()["board_refused"] == copies
 
+
+# ---------------------------------------------------------------------------------------- life cycle
+def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_commands(host, device):
+    pressurize(host, 1)
+    host.vent(2)
+    reading_where(host, lambda r: r.acked_sequence == 2, "vent 2 acknowledged")
+    host.close()
+    assert not host.read().connected
+    since = device.mark()
+    host.open()
+    assert device.frames(since=since)[:1] == [p.Hello(FAST["state_rate"], int(FAST["board_watchdog"] * 1000))]
+    r = reading_where(host, lambda r: r.connected, "a state of the second session")
+    assert r.session == 2 and r.acked_sequence == 0
+    pressurize(host, 3)
+    host.vent(4)
+    reading_where(host, lambda r: r.acked_sequence == 4 and vented(r), "vent 4 on the second session")
+    assert commands(device.frames(p.Vent, since=since)) == [p.Vent(4)]

@@ -109,6 +109,16 @@ class SerialBoard(WholeCommandBoard):
 
     # ------------------------------------------------------------------ life cycle
     def open(self) -> None:
+        # Again after close() (the driver's cleanup -> configure on the same object): what close
+        # destroyed is made anew, and no state of the last session counts as connected.
+        if self._wake_r < 0:
+            self._wake_r, self._wake_w = os.pipe()
+        self._stop.clear()
+        with self._lock:
+            self._connected = False
+            self._fatal = None
+            self._pending = None
+            self._outbox.clear()
         start_and_wait(self, self._run, f"serial board {self.port}", lambda: (
             f"no board answered the handshake on {self.port} within {self.connect_timeout:g} s ({self._problem})"))
 
@@ -125,6 +135,11 @@ class SerialBoard(WholeCommandBoard):
             self._wake()
             self._thread.join(2.0)
             self._thread = None
+        with self._lock:
+            self._connected = False
+            self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {self.port} closed")
+            self._reading = reading_with_link_fault(self._reading, self._problem, connected=False,
+                                                    session=self._session, stamp=self.clock(), acked_sequence=0)
         for fd in (self._wake_r, self._wake_w):
             try:
                 os.close(fd)
