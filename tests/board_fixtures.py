@@ -54,6 +54,7 @@ class PtyBoard:
         self._recorder = p.Decoder()
         self._t0 = time.monotonic()
         self._stop = threading.Event()
+        self.error: BaseException | None = None
         self.pty = PtyLink(self.link)
         self._thread = threading.Thread(target=self._run, name="pty board", daemon=True)
         self._thread.start()
@@ -77,6 +78,8 @@ class PtyBoard:
         self._stop.set()
         self._thread.join(5.0)
         self.pty.close()
+        if self.error is not None:          # a board loop that died fails the test that used it
+            raise AssertionError(f"the pty board's loop stopped: {self.error!r}") from self.error
 
     # ------------------------------------------------------------------ records
     def frames(self, *types, since: int = 0) -> list[p.Frame]:
@@ -104,14 +107,20 @@ class PtyBoard:
         return time.monotonic() - self._t0       # s, the board's clock
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:
+            self.error = exc
+
+    def _loop(self) -> None:
         last_step = 0.0
         next_state = 0.0
         while not self._stop.is_set():
-            if self.pty.is_open:
-                data = self.pty.read(self.step)
-            else:                                  # unplugged: the board runs on and its watchdog vents
+            with self.lock:                       # unplug() closes the pty under it, never mid-read
+                plugged = self.pty.is_open
+                data = self.pty.read(self.step) if plugged else b""
+            if not plugged:                       # unplugged: the board runs on and its watchdog vents
                 time.sleep(self.step)
-                data = b""
             out = b""
             with self.lock:
                 now = self._now()
