@@ -8,7 +8,8 @@
   :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link).
 - :class:`RecordingModbusDevice`: the simulated Modbus device, recording every write request it
   received (function code, address, values) in order, with ``hang`` (requests get no answer
-  until it is cleared) and :meth:`restart` (the server gone and back, the outputs kept).
+  until it is cleared), ``refuse_reads`` (every read answered with a Modbus exception) and
+  :meth:`start_again` after ``stop`` (the server gone and back, the outputs kept).
 """
 
 from __future__ import annotations
@@ -158,16 +159,17 @@ class RecordingModbusDevice(SimulatedModbusDevice):
     """The simulated Modbus device, recording every write request (``writes``) in order."""
 
     WRITE_CODES = (5, 6, 15, 16)
+    READ_CODES = (1, 2, 3, 4)
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.writes: list[Write] = []
-        self.hang = threading.Event()      # set: requests wait, unanswered, until it is cleared
+        self.hang = threading.Event()            # set: requests wait, unanswered, until it is cleared
+        self.refuse_reads = threading.Event()    # set: every read is answered with DEVICE_FAILURE
 
-    def restart(self, timeout: float = 5.0) -> "RecordingModbusDevice":
-        """Stop the server and start it again on the same port: the coils, registers and pneumatics
-        stay as they were (a device whose network went away, its outputs on)."""
-        self.stop()
+    def start_again(self, timeout: float = 5.0) -> "RecordingModbusDevice":
+        """After stop(): the server again on the same port, the coils, registers and pneumatics as
+        they were (a device whose network went away while its outputs stayed on)."""
         self._ready.clear()
         return self.start(timeout)
 
@@ -177,6 +179,10 @@ class RecordingModbusDevice(SimulatedModbusDevice):
     async def _action(self, function_code, start_address, address, count, registers, values):
         while self.hang.is_set():
             await asyncio.sleep(0.005)
+        if function_code in self.READ_CODES and self.refuse_reads.is_set():
+            from pymodbus.constants import ExcCodes
+
+            return ExcCodes.DEVICE_FAILURE
         if function_code in self.WRITE_CODES and values is not None:
             self.writes.append(Write(function_code, address, tuple(values)))
         return await super()._action(function_code, start_address, address, count, registers, values)

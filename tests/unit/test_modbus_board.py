@@ -1,6 +1,8 @@
 """board:=modbus against pymodbus's own server with the simulated pneumatics behind it
-(jam_controller.boards.modbus_device), in-process, on 127.0.0.1: commands, vents, refusals,
-a lost and returning device, a map the device does not have. Every wait is bounded."""
+(jam_controller.boards.modbus_device, recording every write it receives: tests/board_fixtures),
+in-process, on 127.0.0.1: the writes of each call, in order; commands, vents, refusals; an
+unanswered poll, a lost and returning device, a map the device does not have. Every wait is
+bounded; where a time bound is the point the test says its margin."""
 
 from __future__ import annotations
 
@@ -9,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from jam_controller.boards.modbus import ModbusBoard
+from board_fixtures import RecordingModbusDevice, Write
+from jam_controller.boards.modbus import REHANDSHAKE_AFTER, ModbusBoard
 from jam_controller.boards.modbus_device import SimulatedModbusDevice
 from jam_controller.boards.modbus_map import RegisterMap, load_map_file
 from jam_controller.faults import FaultCode
@@ -19,6 +22,14 @@ from jam_model.scene import load_scene
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 OMNI = load_scene(CONFIG / "scenes" / "omni.yaml")
 MAP = load_map_file(CONFIG / "boards" / "modbus-omni.yaml", OMNI)
+WAIT = 5.0                   # s, bound of every wait for an event
+ATMOSPHERE = 50.0            # Pa gauge: |measured| below this is vented (the sensors count 10 Pa)
+LINK_TIMEOUT = 0.1           # s
+# The map's addresses (config/boards/modbus-omni.yaml): fiber coils 0..7, the vent coil 8, the chamber
+# setpoint in holding register 0 (10 Pa per count), the vacuum setpoint in 1 (-10 Pa per count).
+VENT_COIL = 8
+# The safe state as the device receives it: the vent coil first, the chamber setpoint 0 Pa, every fiber coil 0.
+SAFE_STATE = [Write(5, VENT_COIL, (True,)), Write(16, 0, (0,)), Write(15, 0, (False,) * 8)]
 
 
 def until(predicate, timeout, what):
@@ -33,14 +44,15 @@ def until(predicate, timeout, what):
 
 @pytest.fixture
 def device():
-    dev = SimulatedModbusDevice(OMNI, MAP, noise_std=0.0).start()
+    dev = RecordingModbusDevice(OMNI, MAP, noise_std=0.0).start()
     yield dev
     dev.stop()
 
 
 @pytest.fixture
 def board(device):
-    b = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0)
+    b = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0, link_timeout=LINK_TIMEOUT,
+                    reconnect_period=0.05)
     b.open()
     yield b
     b.close()
@@ -50,24 +62,76 @@ def codes(reading):
     return {f.code for f in reading.faults}
 
 
+def reading_where(board, predicate, what: str, timeout: float = WAIT):
+    try:
+        return until(lambda: (lambda r: r if predicate(r) else None)(board.read()), timeout, what)
+    except AssertionError as exc:        # say where the board was instead
+        raise AssertionError(f"{exc}; last reading {board.read()}; link {board.link_values()}") from None
+
+
+def pressurize(board, sequence: int):
+    """Every fiber on 10 kPa vacuum, the chamber at 8 kPa; returns the reading that measures it."""
+    board.apply({n: True for n in OMNI.fiber_names}, -10e3, {"seg0": 8e3}, sequence=sequence)
+    return reading_where(board, lambda r: r.acked_sequence == sequence and r.chamber_pressure[0] > 7.5e3
+                         and max(r.fiber_pressure) < -9e3, f"command {sequence} measured (8 kPa, fibers at vacuum)")
+
+
+def measured_vented(reading) -> bool:
+    return (reading.fiber_open == (False,) * 8 and reading.chamber_setpoint == (0.0,)
+            and abs(reading.chamber_pressure[0]) < ATMOSPHERE
+            and max(abs(x) for x in reading.fiber_pressure) < ATMOSPHERE)
+
+
+def device_in_safe_state(device) -> bool:
+    return (device.coils == {**{j: False for j in range(8)}, VENT_COIL: True} and device.holding[0] == 0)
+
+
+def test_a_session_starts_by_writing_the_safe_state_with_the_vent_coil_first(board, device):
+    assert device.writes == SAFE_STATE and device_in_safe_state(device)
+
+
 def test_a_command_is_written_acknowledged_and_measured_back(board, device):
     first = board.read()
     assert first.connected and first.session == 1 and first.acked_sequence == 0
     assert first.fiber_open == (False,) * 8 and device.coils[MAP.vent_coil]       # the session starts vented
+    since = device.mark()
     board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, -10e3, {"seg0": 8e3}, sequence=5)
     r = until(lambda: (lambda r: r if r.acked_sequence == 5 and abs(r.chamber_pressure[0] - 8e3) < 100 and
                        r.fiber_pressure[1] < -9e3 else None)(board.read()), 5, "chamber at 8 kPa, fiber 1 at vacuum")
     assert r.fiber_open == tuple(j == 1 for j in range(8)) and r.chamber_setpoint == (8e3,)
     assert not device.coils[MAP.vent_coil] and device.holding[1] == 1000          # vacuum regulator at -10 kPa
     assert r.stamp is not None and abs(r.stamp - time.time()) < 1.0 and not r.faults
+    # Registers first (8 kPa = 800 counts, -10 kPa = 1000 counts), then the coils, then the vent coil cleared.
+    assert device.writes[since:] == [Write(16, 0, (800, 1000)), Write(15, 0, tuple(j == 1 for j in range(8))),
+                                     Write(5, VENT_COIL, (False,))]
 
 
-def test_a_vent_writes_the_safe_state_and_sets_the_vent_coil(board, device):
-    board.apply({n: True for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=3)
-    until(lambda: board.read().acked_sequence == 3, 5, "command 3 acknowledged")
+def test_a_fiber_only_command_writes_only_coils_and_a_chamber_only_one_only_registers(board, device):
+    since = device.mark()
+    board.apply({"seg0/f3": True}, None, {}, sequence=7)
+    reading_where(board, lambda r: r.acked_sequence == 7 and r.fiber_open[3], "fiber-only command 7 applied")
+    assert device.writes[since:] == [Write(15, 3, (True,)), Write(5, VENT_COIL, (False,))]
+    since = device.mark()
+    board.apply({}, None, {"seg0": 5e3}, sequence=8)                      # 5 kPa = 500 counts
+    reading_where(board, lambda r: r.acked_sequence == 8 and r.chamber_setpoint == (5e3,), "chamber-only command 8")
+    assert device.writes[since:] == [Write(16, 0, (500,)), Write(5, VENT_COIL, (False,))]
+
+
+def test_a_vent_writes_the_safe_state_once_and_the_device_then_measures_atmosphere_everywhere(board, device):
+    pressurize(board, 3)
+    since = device.mark()
     board.vent(4)
-    r = until(lambda: (lambda r: r if r.acked_sequence == 4 else None)(board.read()), 5, "vent 4 acknowledged")
-    assert r.fiber_open == (False,) * 8 and r.chamber_setpoint == (0.0,) and device.coils[MAP.vent_coil]
+    reading_where(board, lambda r: r.acked_sequence == 4 and measured_vented(r), "vent 4 acknowledged and measured")
+    time.sleep(10 * board.poll_period)                     # a vent is written once
+    assert device.writes[since:] == SAFE_STATE and device_in_safe_state(device)
+
+
+def test_a_vent_just_before_close_still_reaches_the_device(board, device):
+    pressurize(board, 3)
+    since = device.mark()
+    board.vent(4)
+    board.close()
+    assert device.writes[since:] == SAFE_STATE and device_in_safe_state(device)
 
 
 def test_a_value_the_device_refuses_is_a_board_refused_fault_and_nothing_is_acknowledged(board, device):
@@ -125,3 +189,59 @@ def test_an_rtu_port_that_does_not_exist_fails_configure_naming_the_port(tmp_pat
                         connect_timeout=0.5)
     with pytest.raises(ConfigurationError, match="no-such-tty .RTU, 19200 bit/s, E1."):
         board.open()
+
+
+def test_an_unanswered_poll_is_link_silent_within_the_link_timeout_then_a_new_session_in_the_safe_state(board, device):
+    """LINK_SILENT (still connected) within link_timeout (0.1 s) + 0.5 s of margin after the device stopped
+    answering; the link down (to reconnect) no sooner than the re-handshake delay (1 s), and within it + 2 s."""
+    pressurize(board, 2)
+    device.hang.set()                               # the device keeps its outputs on and answers nothing
+    stopped = time.monotonic()
+    r = reading_where(board, lambda r: FaultCode.LINK_SILENT in codes(r), "LINK_SILENT")
+    assert time.monotonic() - stopped <= LINK_TIMEOUT + 0.5 and r.connected and r.session == 1
+    r = reading_where(board, lambda r: not r.connected, "the link down", timeout=REHANDSHAKE_AFTER + 2.0)
+    down_after = time.monotonic() - stopped
+    assert REHANDSHAKE_AFTER - 0.05 <= down_after <= REHANDSHAKE_AFTER + 2.0 and codes(r) == {FaultCode.LINK_DOWN}
+    assert device.coils[0] and device.holding[0] == 800          # nothing reached the device meanwhile
+    since = device.mark()
+    device.hang.clear()
+    r = reading_where(board, lambda r: r.connected and r.session >= 2, "a new session")
+    assert r.acked_sequence == 0 and device_in_safe_state(device)
+    # Only the safe state went out (requests of attempts that timed out may land late, all of them safe).
+    assert set(device.writes[since:]) == set(SAFE_STATE)
+    reading_where(board, measured_vented, "the device at atmosphere on the new session")
+
+
+def test_a_device_back_with_its_outputs_on_is_put_in_the_safe_state_before_anything_else(board, device):
+    pressurize(board, 2)
+    device.stop()                                   # the network gone; the device's outputs stay on
+    r = reading_where(board, lambda r: not r.connected, "the link down")
+    assert codes(r) == {FaultCode.LINK_DOWN} and r.acked_sequence == 0
+    assert device.coils[0] and not device.coils[VENT_COIL] and device.holding[0] == 800
+    since = device.mark()
+    device.start_again()
+    r = reading_where(board, lambda r: r.connected and r.session == 2, "session 2")
+    assert r.acked_sequence == 0 and device.writes[since:] == SAFE_STATE and device_in_safe_state(device)
+    reading_where(board, measured_vented, "the device at atmosphere on the new session")
+
+
+@pytest.mark.xfail(strict=True, reason="a device that answers every poll with a Modbus exception leaves the "
+                                       "reading as it was, connected and without a fault: _cycle returns on "
+                                       "DeviceRefused before _publish, so neither LINK_SILENT (no answered poll "
+                                       "for link_timeout) nor BOARD_REFUSED ever shows")
+def test_a_device_that_refuses_every_poll_is_a_fault_within_the_link_timeout(board, device):
+    device.refuse_reads.set()
+    reading_where(board, lambda r: codes(r) & {FaultCode.LINK_SILENT, FaultCode.BOARD_REFUSED},
+                  "LINK_SILENT or BOARD_REFUSED", timeout=LINK_TIMEOUT + 1.0)
+
+
+@pytest.mark.xfail(strict=True, reason="ModbusBoard.close() leaves its stop event set and _connected True: a "
+                                       "second open() on the same object (the driver's cleanup -> configure) "
+                                       "returns at once with an I/O thread that has already exited")
+def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_commands(board, device):
+    pressurize(board, 1)
+    board.close()
+    since = device.mark()
+    board.open()
+    assert device.writes[since:] == SAFE_STATE, "no safe state written: no new session"
+    pressurize(board, 2)
