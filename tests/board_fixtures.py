@@ -8,7 +8,8 @@
   :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link).
 - :class:`RecordingModbusDevice`: the simulated Modbus device, recording every write request it
   received (function code, address, values) in order, with ``hang`` (requests get no answer
-  until it is cleared) and :meth:`restart` (the server gone and back, the outputs kept).
+  until it is cleared), ``refuse_reads`` (every read answered with a Modbus exception) and
+  :meth:`start_again` after ``stop`` (the server gone and back, the outputs kept).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class PtyBoard:
         self._recorder = p.Decoder()
         self._t0 = time.monotonic()
         self._stop = threading.Event()
+        self.error: BaseException | None = None
         self.pty = PtyLink(self.link)
         self._thread = threading.Thread(target=self._run, name="pty board", daemon=True)
         self._thread.start()
@@ -77,6 +79,8 @@ class PtyBoard:
         self._stop.set()
         self._thread.join(5.0)
         self.pty.close()
+        if self.error is not None:          # a board loop that died fails the test that used it
+            raise AssertionError(f"the pty board's loop stopped: {self.error!r}") from self.error
 
     # ------------------------------------------------------------------ records
     def frames(self, *types, since: int = 0) -> list[p.Frame]:
@@ -104,14 +108,20 @@ class PtyBoard:
         return time.monotonic() - self._t0       # s, the board's clock
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:
+            self.error = exc
+
+    def _loop(self) -> None:
         last_step = 0.0
         next_state = 0.0
         while not self._stop.is_set():
-            if self.pty.is_open:
-                data = self.pty.read(self.step)
-            else:                                  # unplugged: the board runs on and its watchdog vents
+            with self.lock:                       # unplug() closes the pty under it, never mid-read
+                plugged = self.pty.is_open
+                data = self.pty.read(self.step) if plugged else b""
+            if not plugged:                       # unplugged: the board runs on and its watchdog vents
                 time.sleep(self.step)
-                data = b""
             out = b""
             with self.lock:
                 now = self._now()
@@ -149,16 +159,17 @@ class RecordingModbusDevice(SimulatedModbusDevice):
     """The simulated Modbus device, recording every write request (``writes``) in order."""
 
     WRITE_CODES = (5, 6, 15, 16)
+    READ_CODES = (1, 2, 3, 4)
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.writes: list[Write] = []
-        self.hang = threading.Event()      # set: requests wait, unanswered, until it is cleared
+        self.hang = threading.Event()            # set: requests wait, unanswered, until it is cleared
+        self.refuse_reads = threading.Event()    # set: every read is answered with DEVICE_FAILURE
 
-    def restart(self, timeout: float = 5.0) -> "RecordingModbusDevice":
-        """Stop the server and start it again on the same port: the coils, registers and pneumatics
-        stay as they were (a device whose network went away, its outputs on)."""
-        self.stop()
+    def start_again(self, timeout: float = 5.0) -> "RecordingModbusDevice":
+        """After stop(): the server again on the same port, the coils, registers and pneumatics as
+        they were (a device whose network went away while its outputs stayed on)."""
         self._ready.clear()
         return self.start(timeout)
 
@@ -168,6 +179,10 @@ class RecordingModbusDevice(SimulatedModbusDevice):
     async def _action(self, function_code, start_address, address, count, registers, values):
         while self.hang.is_set():
             await asyncio.sleep(0.005)
+        if function_code in self.READ_CODES and self.refuse_reads.is_set():
+            from pymodbus.constants import ExcCodes
+
+            return ExcCodes.DEVICE_FAILURE
         if function_code in self.WRITE_CODES and values is not None:
             self.writes.append(Write(function_code, address, tuple(values)))
         return await super()._action(function_code, start_address, address, count, registers, values)
