@@ -49,6 +49,7 @@ def test_a_second_planner_is_refused_and_the_first_keeps_its_plan_held(launch, c
 
     second = launch("jam_controller", "planner", *OMNI)
     second.wait_for_log("targets on", 30)
+    client.wait_for_subscribers(pub, count=2)        # the target must reach the second planner too
     # Both planners subscribe to target_direction: the target reaches both, the driver applies the owner's
     # command and refuses the other's; what each did is told apart by the commands' sources.
     status.clear()
