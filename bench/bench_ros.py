@@ -298,10 +298,11 @@ def run(args, log_dir: Path) -> dict:
         lat, lost = round_trips(rig, targets, lambda i: vec(i, "jam_base"), command_after, n, warmup,
                                 args.timeout)
         measured_plans = [m for _, m in plans[plans_before:]][warmup:]
-        names = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
+        from jam_controller.plan_status import status_name
+
         statuses: dict = {}
         for m in measured_plans:
-            statuses[names.get(m.status, str(m.status))] = statuses.get(names.get(m.status, str(m.status)), 0) + 1
+            statuses[status_name(m.status)] = statuses.get(status_name(m.status), 0) + 1
         solve_ms = [1e3 * m.solve_time for m in measured_plans]
         plan_res = {"latency_ms": stats_ms(lat, lost), "latency_samples_ms": [round(1e3 * x, 4) for x in lat],
                     "statuses": statuses,

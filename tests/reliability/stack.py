@@ -16,6 +16,7 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
+from jam_controller.plan_status import status_name
 from jam_controller.processes import Client, NodeProcess, localhost_env, wait_for
 
 from . import fuzz
@@ -300,7 +301,7 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
             r["categories"][cat] += 1
             stack.plans.wait_match(lambda p: True, n, 10, f"the plan of fuzzed {name} {k} ({cat})")
             r["answered"] += 1
-            r["outcomes"][{0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}[stack.plans.items[n].status]] += 1
+            r["outcomes"][status_name(stack.plans.items[n].status)] += 1
         after(name, c0, s0, serve_target)
     # --- solve
     c0, s0, r = len(stack.commands), len(stack.states), _result()
@@ -311,7 +312,7 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
         r["categories"][cat] += 1
         plan = call(stack.solve, req, 10, f"the answer to fuzzed solve {k} ({cat})").plan
         r["answered"] += 1
-        r["outcomes"][{0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}[plan.status]] += 1
+        r["outcomes"][status_name(plan.status)] += 1
     if len(stack.commands) > c0 and any(c.sequence not in stack.planner_sequences() for c in stack.commands.items[c0:]):
         violations.append("solve: a valve_command was sent by solve")
 

@@ -261,3 +261,13 @@ def test_an_orientation_that_is_not_a_unit_quaternion_is_invalid_when_it_is_weig
     assert planner.plan_pose("", target, orientation_weight=1.0).status == Status.INVALID
     target.orientation.w = 1.0
     assert planner.plan_pose("", target, orientation_weight=1.0).status != Status.INVALID
+
+
+def test_plan_status_names_come_from_one_place_and_match_the_message():
+    from jam_interfaces.msg import Plan
+
+    from jam_controller.plan_status import Status, status_name
+
+    assert {s.name: int(s) for s in Status} == {n: getattr(Plan, n) for n in ("OK", "APPROXIMATE", "UNREACHABLE",
+                                                                              "INVALID")}
+    assert status_name(Plan.UNREACHABLE) == "UNREACHABLE" and status_name(42) == "42"

@@ -33,10 +33,10 @@ from jam_model.node_tools import stamp_to_seconds
 from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 
+from .plan_status import status_name
 from .processes import Client, NodeProcess, localhost_env, wait_for
 from .scene_files import SceneNotFound, resolve_scene
 
-STATUS_NAMES = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
 
 
 @dataclass
@@ -190,7 +190,7 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
         msg.header.frame_id = demo.scene.frame_id
         msg.vector.x, msg.vector.y = math.cos(azimuth), math.sin(azimuth)
         plan, t0 = demo.publish(Vector3Stamped, "target_direction", msg)
-        row = Row(f"{math.degrees(azimuth):6.1f} deg", STATUS_NAMES[plan.status], pattern_text(plan.command),
+        row = Row(f"{math.degrees(azimuth):6.1f} deg", status_name(plan.status), pattern_text(plan.command),
                   pressure_text(plan.command), solve_time=plan.solve_time, error_unit="deg")
         if plan.status in (0, 1):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
@@ -365,7 +365,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
         msg.pose.orientation.w = 1.0
         plan, t0 = demo.publish(PoseStamped, "target_pose", msg)
         label = f"{kind} ({target[0] * 1e3:.0f}, {target[1] * 1e3:.0f}, {target[2] * 1e3:.0f}) mm"
-        row = Row(label, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+        row = Row(label, status_name(plan.status), pattern_text(plan.command), pressure_text(plan.command),
                   solve_time=plan.solve_time, error_unit="mm", error=plan.position_error * 1e3,
                   data={"kind": kind, "target": target.tolist(), "plan_error": plan.position_error})
         if plan.status in (0, 1):
@@ -399,7 +399,7 @@ def run_gripper(demo: Demo, quick: bool) -> list[Row]:
     bases = [c.base[:3, 3] for c in demo.scene.chains]
     for i, mode in enumerate(("pinch", "hook", "twist")):
         plan, t0 = demo.publish(String, "target_mode", String(data=mode))
-        row = Row(mode, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+        row = Row(mode, status_name(plan.status), pattern_text(plan.command), pressure_text(plan.command),
                   solve_time=plan.solve_time, error_unit="deg", error=math.degrees(plan.orientation_error))
         if plan.status in (0, 1):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the grasp to settle")
@@ -434,7 +434,7 @@ def run_membrane(demo: Demo, quick: bool) -> list[Row]:
         msg = ShapeTarget(shape_class=shape, curvature=curvature)
         msg.header.frame_id = demo.scene.frame_id
         plan, t0 = demo.publish(ShapeTarget, "target_shape", msg)
-        row = Row(shape, STATUS_NAMES[plan.status], pattern_text(plan.command), pressure_text(plan.command),
+        row = Row(shape, status_name(plan.status), pattern_text(plan.command), pressure_text(plan.command),
                   solve_time=plan.solve_time, error_unit="1/m")
         case = {"dome": "cap"}.get(shape, shape)
         wanted = plan.command.chamber_pressure[0] if plan.command.chamber_pressure else 0.0
@@ -484,7 +484,7 @@ def run_fiber(demo: Demo, quick: bool) -> list[Row]:
     for i, k_target in enumerate(targets):
         plan, t0 = demo.publish(Float64, "target_stiffness", Float64(data=float(k_target)))
         vacuum = plan.command.vacuum_pressure
-        row = Row(f"{k_target:8.1f} N/m", STATUS_NAMES[plan.status], pattern_text(plan.command),
+        row = Row(f"{k_target:8.1f} N/m", status_name(plan.status), pattern_text(plan.command),
                   f"vacuum {vacuum / 1e3:.2f} kPa", solve_time=plan.solve_time, error_unit="N/m")
         planned = k_target - plan.target_error if k_target > k_high else k_target
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Status"]
+__all__ = ["Status", "status_name"]
 
 
 class Status(IntEnum):
@@ -14,3 +14,11 @@ class Status(IntEnum):
     APPROXIMATE = 1
     UNREACHABLE = 2
     INVALID = 3
+
+
+def status_name(value: int) -> str:
+    """The name of a Plan status value (its number, for a value this version does not know)."""
+    try:
+        return Status(value).name
+    except ValueError:
+        return str(value)

@@ -21,8 +21,9 @@ import math
 import sys
 import time
 
-__all__ = ["OUTCOMES", "build_parser", "main"]
+from .plan_status import status_name
 
+__all__ = ["OUTCOMES", "build_parser", "main"]
 
 
 def _outcome_names() -> dict[int, str]:
@@ -34,7 +35,6 @@ def _outcome_names() -> dict[int, str]:
 
 
 OUTCOMES = _outcome_names()
-PLAN_STATUS = {0: "OK", 1: "APPROXIMATE", 2: "UNREACHABLE", 3: "INVALID"}
 TARGETS = ("direction", "pose", "mode", "stiffness", "shape")
 
 
@@ -135,7 +135,7 @@ def plan_text(plan) -> str:
     pressures = " ".join(f"{n}={p / 1e3:.2f}kPa" for n, p in zip(plan.command.chamber_names,
                                                                  plan.command.chamber_pressure))
     tip = f", predicted tip {_mm(plan.predicted_tip.position)}" if hasattr(plan, "predicted_tip") else ""
-    return (f"plan {PLAN_STATUS.get(plan.status, plan.status)}: jammed {','.join(jammed) or '-'}; "
+    return (f"plan {status_name(plan.status)}: jammed {','.join(jammed) or '-'}; "
             f"{pressures or 'no chamber'}{tip}; position error {plan.position_error * 1e3:.3g} mm, "
             f"orientation error {math.degrees(plan.orientation_error):.3g} deg, solve {plan.solve_time * 1e3:.2f} ms"
             + (f"; {plan.message}" if plan.message else ""))
