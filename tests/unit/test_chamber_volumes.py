@@ -183,7 +183,7 @@ def test_fill_time_follows_the_pattern_volume(jammed_set, s_over_L):
 
 def test_simulated_board_fills_a_bent_segment_faster_than_a_free_one():
     # The board built from the omni scene: its chamber follows the commanded pattern.
-    from jam_controller.sim_board import SimulatedBoard
+    from jam_controller.boards.sim import SimulatedBoard
     from jam_model.scene import default_scene
 
     times = {}

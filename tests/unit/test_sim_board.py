@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from jam_controller.sim_board import SimulatedBoard
+from jam_controller.boards.sim import SimulatedBoard
 from jam_model import ModelError
 from jam_model.scene import default_scene, load_scene
 
