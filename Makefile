@@ -14,7 +14,7 @@ PYTEST_ARGS ?=
 PYTEST_WORKERS ?= 2
 ENV := source ./env.sh &&
 
-.PHONY: setup build test test-unit demo bench bench-quick mutate soak reliability clean
+.PHONY: setup build lint test test-unit demo bench bench-quick mutate soak reliability clean
 
 setup: $(BUILD_STAMP)
 
@@ -35,7 +35,11 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
 
 build: $(BUILD_STAMP)
 
-test: $(BUILD_STAMP)
+# The linter (ruff.toml); `make test` runs it first.
+lint: $(VENV_STAMP)
+	$(ENV) ruff check src tests tools bench
+
+test: lint $(BUILD_STAMP)
 	$(ENV) JAM_MAKE_TEST=1 python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile --durations=15 $(PYTEST_ARGS)
 
 # The inner loop: the unit tests alone (pure modules and in-process nodes), no node processes.

@@ -71,7 +71,8 @@ def bench_patterns(repeat):
         rows.append({
             "pattern": name, "jammed": np.flatnonzero(mask).tolist(),
             "kinematic_bend_deg": math.degrees(kin.bend_angle), "kinematic_direction_deg": math.degrees(kin.direction),
-            "equilibrium_bend_deg": math.degrees(eq.bend_angle), "equilibrium_direction_deg": math.degrees(eq.direction),
+            "equilibrium_bend_deg": math.degrees(eq.bend_angle),
+            "equilibrium_direction_deg": math.degrees(eq.direction),
             "stiff_bend_deg": math.degrees(stiff.bend_angle), "stiff_direction_deg": math.degrees(stiff.direction),
             "ratio_to_stiff": eq.bend_angle / stiff.bend_angle, "ratio_to_kinematic": eq.bend_angle / kin.bend_angle,
             "stiff_ratio_to_kinematic": stiff.bend_angle / kin.bend_angle,

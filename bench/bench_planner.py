@@ -433,8 +433,9 @@ def main(argv=None):
             print(f"  equal error: exhaustive ({ex}, p90 {e['exhaustive_p90_m']:.1e} m): no solver setting as good")
         else:
             sv = ", ".join(f"{k}={v}" for k, v in e["solver"].items())
-            print(f"  equal error: exhaustive ({ex}, p90 {e['exhaustive_p90_m']:.1e} m) {e['exhaustive_median_ms']:.1f} ms"
-                  f" vs solver ({sv}) {e['solver_median_ms']:.2f} ms: x{e['ratio']:.0f}")
+            print(f"  equal error: exhaustive ({ex}, p90 {e['exhaustive_p90_m']:.1e} m) "
+                  f"{e['exhaustive_median_ms']:.1f} ms vs solver ({sv}) "
+                  f"{e['solver_median_ms']:.2f} ms: x{e['ratio']:.0f}")
     out["direction_work_precision"] = bench_direction_work_precision(n_dwp, args.seed, args.quick, repeat)
     dwp = out["direction_work_precision"]
     print(f"[direction work-precision] omni 1x8, {dwp['n_patterns']} patterns x G pressures, "
@@ -453,7 +454,8 @@ def main(argv=None):
                 print(f"    equal error: {ex} (p90 {e['exhaustive_p90_rad']:.1e} rad): no solver setting as good")
             else:
                 print(f"    equal error: {ex} (p90 {e['exhaustive_p90_rad']:.1e} rad) "
-                      f"{e['exhaustive_median_ms']:.3f} ms vs solver {e['solver']['solver']} {e['solver_median_ms']:.3f} ms: x{e['ratio']:.3g}")
+                      f"{e['exhaustive_median_ms']:.3f} ms vs solver {e['solver']['solver']} "
+                      f"{e['solver_median_ms']:.3f} ms: x{e['ratio']:.3g}")
     out["wall_time_s"] = time.perf_counter() - t0
     print(f"total {out['wall_time_s']:.1f} s")
     if args.json:

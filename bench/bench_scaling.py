@@ -125,7 +125,8 @@ def plot(rows, path):
     for q, mk in ((4, "o"), (8, "s"), (16, "^")):
         rs = sorted((r for r in rows if r["fibers"] == q), key=lambda r: r["combinations"])
         if rs:
-            ax.plot([r["combinations"] for r in rs], [r["median_ms"] for r in rs], mk + "-", label=f"{q} fibers, median")
+            ax.plot([r["combinations"] for r in rs], [r["median_ms"] for r in rs], mk + "-",
+                    label=f"{q} fibers, median")
             ax.plot([r["combinations"] for r in rs], [r["p99_ms"] for r in rs], mk + ":", alpha=0.5,
                     label=f"{q} fibers, p99")
             for r in rs:
@@ -157,9 +158,10 @@ def main(argv=None):
         r = bench_chain(n, q, n_reach, n_random, starts, repeat, args.seed)
         rows.append(r)
         v = r["random_vs_reference"]
-        print(f"[scaling] {n}x{q}: {r['combinations']} combinations, {'/'.join(r['method'])}, build {r['build_s']:.2f} s, "
-              f"median {r['median_ms']:.2f} ms, p99 {r['p99_ms']:.2f} ms, reachable error max "
-              f"{r['reachable_error_m']['max']:.2e} m; random vs reference: within {100 * v['fraction_within_1pct_or_0.1mm']:.0f} %, "
+        print(f"[scaling] {n}x{q}: {r['combinations']} combinations, {'/'.join(r['method'])}, "
+              f"build {r['build_s']:.2f} s, median {r['median_ms']:.2f} ms, p99 {r['p99_ms']:.2f} ms, "
+              f"reachable error max {r['reachable_error_m']['max']:.2e} m; random vs reference: "
+              f"within {100 * v['fraction_within_1pct_or_0.1mm']:.0f} %, "
               f"excess max {v['excess_max_m']:.2e} m", flush=True)
     base = next((r["median_ms"] for r in rows if (r["segments"], r["fibers"]) == (2, 4)), None)
     for r in rows:

@@ -126,7 +126,8 @@ def write_report(out: Path, results: dict, prev: dict | None, rendered: Report, 
              f"{m.get('matplotlib')} |",
              f"| OPENBLAS_CORETYPE | {m.get('OPENBLAS_CORETYPE') or 'not set'} |",
              f"| RMW / ROS_DOMAIN_ID | {m.get('rmw')} / {results.get('ros_domain_id')} (discovery LOCALHOST) |",
-             f"| load average (1, 5, 15 min) at start / end | {results.get('load_start')} / {results.get('load_end')} |",
+             f"| load average (1, 5, 15 min) at start / end | {results.get('load_start')} / "
+             f"{results.get('load_end')} |",
              f"| git | {q(m, 'git', 'commit')} ({q(m, 'git', 'modified_files')} tracked files modified) |",
              f"| total wall time | {fnum(results.get('total_wall_s'))} s |", ""]
     if prev is not None:

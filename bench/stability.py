@@ -461,7 +461,8 @@ def c_locked_chain(quick):
                  [pat(0, 3, 5), pat(1, 3, 5, 7)]):
         for f in (0.0, 0.5, 0.9, 0.999):
             cp = forward_kinematics(segs, pats, [f * p_max, f * p_max], OG)
-            e = max(float(np.max(np.abs(cp.tip[:3, 3] - [0, 0, 0.2]))), float(np.max(np.abs(cp.tip[:3, :3] - np.eye(3)))))
+            e = max(float(np.max(np.abs(cp.tip[:3, 3] - [0, 0, 0.2]))),
+                    float(np.max(np.abs(cp.tip[:3, :3] - np.eye(3)))))
             if e > worst:
                 worst, at = e, f"P = {f:g} P_max"
     return dict(worst=worst, bound=0.2e-15, at=at)

@@ -157,12 +157,13 @@ def stage(work: Path) -> None:
     shutil.copy2(ROOT / "pytest.ini", work / "pytest.ini")
     tests = sorted({t for _, _, files in TARGETS for t in files})
     quoted = lambda items: "[" + ", ".join(json.dumps(i) for i in items) + "]"  # noqa: E731
+    pytest_args = ["-p", "no:randomly", "-x", "-q", *(a for t in DESELECT for a in ("--deselect", t))]
     (work / "pyproject.toml").write_text(
         "[tool.mutmut]\n"
         'source_paths = ["src"]\n'
         f"only_mutate = {quoted('src/' + f for f, _, _ in TARGETS)}\n"
         f"pytest_add_cli_args_test_selection = {quoted(tests)}\n"
-        f'pytest_add_cli_args = {quoted(["-p", "no:randomly", "-x", "-q", *(a for t in DESELECT for a in ("--deselect", t))])}\n'
+        f"pytest_add_cli_args = {quoted(pytest_args)}\n"
         'also_copy = ["config", "pytest.ini"]\n'
         "use_git_change_detection = false\n")
 
@@ -193,7 +194,7 @@ def collect(work: Path) -> list[dict]:
     from mutmut.stats import status_by_exit_code
 
     rows = []
-    for file, pattern, tests in TARGETS:
+    for file, pattern, _ in TARGETS:
         meta = work / "mutants" / "src" / (file + ".meta")
         codes = json.loads(meta.read_text())["exit_code_by_key"]
         module = file[:-3].replace("/", ".")
@@ -219,9 +220,10 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
              f"{seconds:.0f} s on {os.cpu_count()} cores at nice {nice}. Each mutant runs only the unit tests "
              "that cover its function (`TARGETS` in tools/mutate.py names the test files per module). "
              "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
-             "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
+             "| module | mutants | killed | survived (equivalent) | other | kill rate "
+             "| kill rate, equivalents excluded |",
              "|---|---|---|---|---|---|---|"]
-    for file, pattern, tests in TARGETS:
+    for file, pattern, _ in TARGETS:
         module = file[:-3].replace("/", ".")
         mine = [r for r in rows if r["module"] == module]
         killed = sum(r["status"] == "killed" for r in mine)

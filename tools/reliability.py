@@ -132,17 +132,21 @@ def render(d: dict) -> str:
         L += ["| event | figure |", "|---|---|",
               f"| driver killed: `holding blind` reported after | {_f(rs['driver_kill_reported_after_s'])} s "
               "(the planner's execution_timeout, 5 s) |",
-              f"| heartbeats while blind | {rs['heartbeats_per_s_while_blind']} per s (kept for a driver that returns) |",
-              f"| driver restarted: held plan re-applied (same sequence) after | {_f(rs['driver_restart_to_plan_applied_s'])} s "
-              "(process start, discovery, first heartbeat) |",
-              f"| ... reported after | {_f(rs['driver_restart_to_reached_s'])} s: {rs['driver_restart_report']!s:.80} |",
-              f"| model killed: a new target reached by the planner alone in | {_f(rs['model_dead_target_reached_s'])} s "
+              f"| heartbeats while blind | {rs['heartbeats_per_s_while_blind']} per s "
+              "(kept for a driver that returns) |",
+              f"| driver restarted: held plan re-applied (same sequence) after | "
+              f"{_f(rs['driver_restart_to_plan_applied_s'])} s (process start, discovery, first heartbeat) |",
+              f"| ... reported after | {_f(rs['driver_restart_to_reached_s'])} s: "
+              f"{rs['driver_restart_report']!s:.80} |",
+              f"| model killed: a new target reached by the planner alone in | "
+              f"{_f(rs['model_dead_target_reached_s'])} s "
               f"(actuator_state while dead: {rs['model_dead_actuator_states']}) |",
               f"| model restarted: first output after | {_f(rs['model_restart_to_first_output_s'])} s |",
               f"| planner killed: driver vented after its last command | {_f(rs['planner_kill_silence_to_vent_s'])} s "
               f"(command_timeout {rs['command_timeout_s']} s + one 10 ms period) |",
               f"| planner restarted: a target reached after | {_f(rs['planner_restart_to_reached_s'])} s |",
-              f"| sequence problems (per driver / planner lifetime) | {len(rs['sequence_problems'])} {rs['sequence_problems']} |",
+              f"| sequence problems (per driver / planner lifetime) | {len(rs['sequence_problems'])} "
+              f"{rs['sequence_problems']} |",
               f"| unsafe commands / invalid applied | {rs['unsafe_commands']} / {rs['invalid_applied']} |", "",
               "The model's death does not blind the planner: its closed loop computes the pose from the measured "
               "state itself (jam_model, in-process); only the model's outputs (actuator_state, markers) stop. "
@@ -164,7 +168,8 @@ def render(d: dict) -> str:
               f"{_f(fl['latency_p99_s'])} / {_f(fl['latency_max_s'])} s |",
               f"| the last (distinct) target planned after | {_f(fl['last_target_latency_s'])} s; last plan is it: "
               f"{fl['last_plan_is_last_target']} |",
-              f"| planner RSS before / max / after | {fl['rss_kb_before']} / {fl['rss_kb_max']} / {fl['rss_kb_after']} kB |",
+              f"| planner RSS before / max / after | {fl['rss_kb_before']} / {fl['rss_kb_max']} / "
+              f"{fl['rss_kb_after']} kB |",
               "", "Staleness: receipt time of a plan minus the send time of the target it answers (index = command "
               "sequences + targets dropped since the flood began; an upper bound when DDS dropped some).", ""]
     else:
@@ -181,14 +186,17 @@ def render(d: dict) -> str:
               "| phase | figure |", "|---|---|",
               f"| first target reached across the link | {_f(th['first_reached_s'])} s after start-up |",
               f"| clean hold, {ch['seconds']} s | vented states {ch['vented_states']}, commands at the driver's host "
-              f"{ch['commands_at_driver_host']} ({_f(ch['heartbeat_rate_hz'])} Hz), in order {ch['commands_in_order']} |",
-              f"| 2 s outage (veth down) | vented {_f(th['outage_vent_after_last_command_s'])} s after the last command; "
-              f"planner: `{th['outage_report'][:60]}...` {_f(th['outage_failed_report_after_link_up_s'])} s after link up |",
-              f"| after the outage | stayed vented until a new target: {th['stayed_vented_until_new_target']}; commands "
-              f"after `failed`: {th['commands_after_failed']}; new target reached in {_f(th['recovery_new_target_reached_s'])} s, "
-              f"held: {th['held_after_recovery']} |",
-              f"| 10 % loss, {lh['seconds']} s | vented states {lh['vented_states']} of {lh['driver_states']} (first vent "
-              f"after {_f(lh.get('first_vent_after_s'))} s); commands at the driver's host {lh['commands_at_driver_host']} "
+              f"{ch['commands_at_driver_host']} ({_f(ch['heartbeat_rate_hz'])} Hz), "
+              f"in order {ch['commands_in_order']} |",
+              f"| 2 s outage (veth down) | vented {_f(th['outage_vent_after_last_command_s'])} s "
+              f"after the last command; planner: `{th['outage_report'][:60]}...` "
+              f"{_f(th['outage_failed_report_after_link_up_s'])} s after link up |",
+              f"| after the outage | stayed vented until a new target: {th['stayed_vented_until_new_target']}; "
+              f"commands after `failed`: {th['commands_after_failed']}; "
+              f"new target reached in {_f(th['recovery_new_target_reached_s'])} s, held: {th['held_after_recovery']} |",
+              f"| 10 % loss, {lh['seconds']} s | vented states {lh['vented_states']} of {lh['driver_states']} "
+              f"(first vent after {_f(lh.get('first_vent_after_s'))} s); "
+              f"commands at the driver's host {lh['commands_at_driver_host']} "
               f"({_f(lh['heartbeat_rate_hz'])} Hz, longest gap {_f(lh.get('longest_command_gap_s'))} s); in order "
               f"{lh['commands_in_order']} |",
               f"| all commands in order / driver sequence never back / all alive | {th['all_commands_in_order']} / "

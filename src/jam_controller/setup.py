@@ -21,7 +21,8 @@ setup(
     zip_safe=True,
     maintainer='jam stack developers',
     maintainer_email='dev@jam-stack.invalid',
-    description='Planner (target direction or pose to valve pattern and pressure) valve driver (lifecycle) with simulated, serial and Modbus boards, virtual board.',
+    description=('Planner (target direction or pose to valve pattern and pressure) valve driver (lifecycle) with '
+                 'simulated, serial and Modbus boards, virtual board.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='jam stack developers',
     maintainer_email='dev@jam-stack.invalid',
-    description='Pure numpy/scipy models of tensile jamming fibers, Ogden actuators, constant-curvature chains and membranes, plus the model node.',
+    description=('Pure numpy/scipy models of tensile jamming fibers, Ogden actuators, constant-curvature chains '
+                 'and membranes, plus the model node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -56,8 +56,9 @@ def test_command_settles_and_is_echoed(launch, client):
     def settled():
         for s in list(states)[-5:]:
             t = s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
-            if s.last_sequence == 5 and abs(s.chamber_pressure[0] - 8e3) < 80 and \
-                    abs(s.fiber_pressure[1] - (-10e3)) < 500 and all(abs(p) < 500 for j, p in enumerate(s.fiber_pressure) if j != 1):
+            if (s.last_sequence == 5 and abs(s.chamber_pressure[0] - 8e3) < 80 and
+                    abs(s.fiber_pressure[1] - (-10e3)) < 500 and
+                    all(abs(p) < 500 for j, p in enumerate(s.fiber_pressure) if j != 1)):
                 return t
         return None
 
@@ -151,7 +152,8 @@ def test_bad_commands_are_rejected_whole(launch, client):
         for key, value in bad.items():
             setattr(msg, key, value)
         pub.publish(msg)
-        rejected = wait_for(lambda: [s for s in list(states) if any(f"command {wrong} rejected" in f for f in s.faults)],
+        rejected = wait_for(lambda: [s for s in list(states)
+                                     if any(f"command {wrong} rejected" in f for f in s.faults)],
                             5, f"the rejection of command {wrong} ({reason}) reported in faults")
         assert any(reason in f for f in rejected[-1].faults), rejected[-1].faults
         later = list(states)[-1]

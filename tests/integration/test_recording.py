@@ -46,7 +46,8 @@ def test_the_demo_bag_opens_with_rosbags_and_every_message_decodes(arm_bag):
     # every model output's valve state is in the bag too (a recorder that fell behind the driver's
     # writer history once lost a quarter of them on a loaded machine, and the replay cannot reproduce those)
     missing = stamps["/jam/actuator_state"] - stamps["/jam/valve_state"]
-    assert not missing, f"{len(missing)} of {len(stamps['/jam/actuator_state'])} actuator states without their valve state"
+    assert not missing, (f"{len(missing)} of {len(stamps['/jam/actuator_state'])} actuator states "
+                         "without their valve state")
     # display topics at 20 Hz, state topics at every state
     assert decoded["/jam/markers"] < decoded["/jam/actuator_state"] / 3
 

@@ -47,6 +47,7 @@ def test_a_1_khz_flood_of_targets_keeps_the_newest_bounded_memory_and_latency(la
     assert r["last_plan_is_last_target"], r
     assert r["dropped"] > 0 and r["planned"] + r["dropped"] <= r["sent"], r
     assert r["last_target_latency_s"] <= 0.25, r
-    assert r["latency_max_s"] is not None and r["latency_max_s"] <= 0.25, {k: v for k, v in r.items() if k != "rss_samples"}
+    assert (r["latency_max_s"] is not None and
+            r["latency_max_s"] <= 0.25), {k: v for k, v in r.items() if k != "rss_samples"}
     assert r["rss_kb_max"] - r["rss_kb_before"] < 20_000, r["rss_samples"]
     assert all(r["alive"].values()) and r["unsafe_commands"] == 0, r

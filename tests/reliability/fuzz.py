@@ -125,7 +125,6 @@ SOLVE_CATEGORIES = ["unknown-target-type", "nan-direction", "zero-direction", "i
 
 
 def _fill_target(req, rng: random.Random, cat: str, set_frame) -> None:
-    R = req
     req.target_type = 0
     req.direction.x, req.direction.y, req.direction.z = 0.3, 0.1, 1.0
     if cat == "unknown-target-type":
@@ -367,8 +366,8 @@ def parameter_request(rng: random.Random, k: int, writable: dict):
         name = rng.choice(["no_such_parameter", "dry_run ", "sim.fault.nothing", "use_sim_timex"])
         pv = value(T.PARAMETER_DOUBLE, 1.0)
     elif cat == "read-only":
-        name = rng.choice(["scene_file", "publish_rate", "trim_headroom", "cancel_action", "board", "samples_per_segment",
-                           "direction_mode", "target_chain"])
+        name = rng.choice(["scene_file", "publish_rate", "trim_headroom", "cancel_action", "board",
+                           "samples_per_segment", "direction_mode", "target_chain"])
         pv = value(T.PARAMETER_DOUBLE, 3.0)
     elif cat == "empty-name":
         name = ""

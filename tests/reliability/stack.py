@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 import os
 import random
-import signal
 import threading
 import time
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
 
 from jam_controller.processes import Client, NodeProcess, localhost_env, wait_for
@@ -160,7 +159,8 @@ class Stack:
         self.client = c = client or Client("reliability_probe")
         from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.plans = Feed(c, Plan, "plan", latched)
         self.commands = Feed(c, ValveCommand, "valve_command", 1000)
         self.states = Feed(c, ValveState, "valve_state", 1000)
@@ -647,7 +647,7 @@ def restarts(stack: Stack, log=print) -> dict:
         f"{res['driver_restart_to_plan_applied_s']:.2f} s after the restart; {res['driver_restart_report'][:60]!r} "
         f"at {res['driver_restart_to_reached_s']}")
     # --- the model (the planner's closed loop runs its own model: it keeps working)
-    a0, s1 = len(stack.actuator), len(stack.status)
+    s1 = len(stack.status)
     stack.procs["model"].proc.kill()
     stack.procs["model"].proc.wait(5)
     time.sleep(0.5)
@@ -678,8 +678,8 @@ def restarts(stack: Stack, log=print) -> dict:
     # The dead planner's endpoints stay matched until their lease runs out: wait for the new one's answer
     # start-up line, then for its plan of a target (published again until one comes, bounded).
     stack.procs["planner"].wait_for_log("targets on", 30)
-    p0, c_new = len(stack.plans), len(stack.commands)
-    for attempt in range(10):
+    p0 = len(stack.plans)
+    for _ in range(10):
         stack.direction_pub.publish(stack.direction(40, 90))
         try:
             stack.plans.wait_match(lambda p: True, p0, 1.0, "a plan from the restarted planner")
@@ -837,7 +837,8 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
             start(h.b, "B.probe", ["python", probe, "--out", str(rec_b), "--target", "45", "135", "--trigger",
                                    str(trigger), "--second", "35", "270"])
             t0 = time.monotonic()
-            reached = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
+            reached = _wait_event(rec_b,
+                                  lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
                                   90, "the first target reached across the veth")
             res["first_reached_s"] = reached["t"] - t0
             res["first_report"] = reached["data"]
@@ -854,7 +855,8 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
                 states_a = window(rec_a, "state", a, b)
                 cmds_a = [e["seq"] for e in window(rec_a, "command", a, b)]
                 states_b = window(rec_b, "state", a, b)
-                res[name] = {"seconds": seconds, "driver_states": len(states_a), "vented_states": sum(e["vented"] for e in states_a),
+                res[name] = {"seconds": seconds, "driver_states": len(states_a),
+                             "vented_states": sum(e["vented"] for e in states_a),
                              "commands_at_driver_host": len(cmds_a),
                              "commands_in_order": all(x <= y for x, y in zip(cmds_a, cmds_a[1:])),
                              "states_at_planner_host": len(states_b),

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 from jam_controller import demo
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"

@@ -16,7 +16,8 @@ SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
 def equilibrium_scene(tmp_path: Path, name: str = "arm") -> Path:
     text = (SCENES / f"{name}.yaml").read_text()
     path = tmp_path / f"{name}_equilibrium.yaml"
-    path.write_text(text.replace("    components: [actuator]", "    components: [actuator]\n    segment_model: equilibrium"))
+    path.write_text(text.replace("    components: [actuator]",
+                                 "    components: [actuator]\n    segment_model: equilibrium"))
     return path
 
 

@@ -25,7 +25,7 @@ from jam_model.scene import default_scene
     ((FaultCode.STUCK,), 0, Level.ERROR), ((FaultCode.VENTED_WATCHDOG,), 0, Level.ERROR),
     ((FaultCode.LINK_DOWN,), 0, Level.ERROR), ((FaultCode.LINK_SILENT,), 0, Level.ERROR),
     ((FaultCode.BOARD_WATCHDOG,), 0, Level.ERROR), ((FaultCode.LEAK, FaultCode.STUCK), 0, Level.ERROR),
-    ((FaultCode.REJECTED,), 0, Level.OK),                    # an old rejection: only the count since the last diagnostic
+    ((FaultCode.REJECTED,), 0, Level.OK),                   # an old rejection: only the count since the last diagnostic
     ((), 1, Level.ERROR),
 ])
 def test_the_level_comes_from_the_codes(codes, rejected, level):

@@ -69,7 +69,8 @@ def corrupt(rng, frames) -> tuple[bytes, str]:
     if kind == "oversize":
         return rng.randbytes(p.MAX_PAYLOAD + rng.randrange(10, 200)).replace(b"\x00", b"\x01") + b"\x00", kind
     # length: a count that does not fit the body, with a correct CRC (a buggy sender)
-    body = bytes([p.VERSION, p.FrameType.SET_FIBERS]) + struct.pack("<IiB", 7, -1000, rng.randrange(9, 255)) + b"\x01\x01"
+    body = (bytes([p.VERSION, p.FrameType.SET_FIBERS]) + struct.pack("<IiB", 7, -1000, rng.randrange(9, 255))
+            + b"\x01\x01")
     return p.cobs_encode(body + struct.pack("<H", p.crc16(body))) + b"\x00", kind
 
 

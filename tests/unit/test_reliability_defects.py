@@ -6,7 +6,6 @@ hold filter for good."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from jam_controller.execution import ExecutionConfig, ExecutionTracker, Phase
 

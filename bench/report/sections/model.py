@@ -61,7 +61,8 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     rep.table(["evaluation", "per second", "µs each", "vs in-run baseline", "baseline"], rows)
     rep.add("<details><summary>All figures of bench_model.py</summary>", "")
     rep.table(["name", "value", "unit"],
-              [[k, M("model." + re.sub(r"_(\d{4,})", "_N", k) + ".value", q(data, k, "value"), q(data, k, "unit", default="")),
+              [[k, M("model." + re.sub(r"_(\d{4,})", "_N", k) + ".value", q(data, k, "value"),
+                     q(data, k, "unit", default="")),
                 q(data, k, "unit", default="")] for k in sorted(data) if isinstance(data[k], dict)])
     rep.add("</details>", "")
     image(rep, ctx.get("plot"), "model throughput: evaluations per second")

@@ -51,7 +51,8 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     f = pl.get("flood")
     if f:
         rep.add(f"Flood (targets at {fnum(f.get('rate_asked_hz'))}/s for {fnum(f.get('duration_s'))} s, regardless of "
-                f"answers): {f.get('sent')} sent, {rep.figure(M('ros.flood.planned_rate_hz', f.get('planned_rate_hz'), '/s'))} "
+                f"answers): {f.get('sent')} sent, "
+                f"{rep.figure(M('ros.flood.planned_rate_hz', f.get('planned_rate_hz'), '/s'))} "
                 f"planned ({f.get('planned')}), {f.get('dropped')} dropped by the planner (the newest waiting target "
                 f"wins; counted in Plan.targets_dropped), {f.get('unaccounted')} lost before it (DDS queues); the last "
                 f"target answered {fnum(f.get('last_answer_after_last_target_ms'))} ms after it was sent.", "")

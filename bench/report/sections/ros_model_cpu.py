@@ -33,4 +33,5 @@ def headline_clause(data: dict) -> str:
     before, after = by.get(("arm", 1000.0)), by.get(("arm", 20.0))
     if before is None or after is None:
         return ""
-    return f"; model node at 100 Hz state (arm): {fnum(before)} % of a core with display at every state, {fnum(after)} % at 20 Hz"
+    return (f"; model node at 100 Hz state (arm): {fnum(before)} % of a core with display at every state, "
+            f"{fnum(after)} % at 20 Hz")

@@ -28,7 +28,8 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
                                    f"re-applied {fnum(data.get('driver_back_applied_s'))} s after its restart"],
         ["model killed", f"a new target reached by the planner alone in {fnum(data.get('model_dead_reached_s'))} s"],
         ["planner killed", f"driver vented {fnum(data.get('planner_kill_vent_s'))} s after the last command"],
-        ["1 kHz flood", f"{data.get('flood_sent')} sent, {data.get('flood_planned')} planned, {data.get('flood_dropped')} "
-                        f"dropped; staleness max {fnum(data.get('flood_staleness_max_s'))} s; planner RSS +"
+        ["1 kHz flood", f"{data.get('flood_sent')} sent, {data.get('flood_planned')} planned, "
+                        f"{data.get('flood_dropped')} dropped; "
+                        f"staleness max {fnum(data.get('flood_staleness_max_s'))} s; planner RSS +"
                         f"{data.get('flood_rss_growth_kb')} kB"],
         ["two hosts", loss]])

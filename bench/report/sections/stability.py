@@ -26,8 +26,8 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
         note = "; ".join(x for x in (r.get("at"), r.get("note")) if x)
         rows.append([r.get("name"), r.get("quantity"), worst, r.get("unit", ""), r.get("bound_text", ""), within,
                      tests, note])
-    rep.table(["case", "quantity checked", "worst seen", "unit", "test's bound", "within", "checked by", "where / note"],
-              rows)
+    rep.table(["case", "quantity checked", "worst seen", "unit", "test's bound", "within", "checked by",
+               "where / note"], rows)
     image(rep, ctx.get("plot"), "stability: worst error relative to the test's bound")
 
 

@@ -234,7 +234,8 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
     measured = {}
     try:
         for k, pattern in enumerate(natural_patterns(len(seg.fiber_angles))[:limit]):
-            cmd = ValveCommand(sequence=1_000_000 + k, fiber_names=[f"{seg.name}/f{j}" for j in range(len(pattern.jammed))],
+            cmd = ValveCommand(sequence=1_000_000 + k,
+                               fiber_names=[f"{seg.name}/f{j}" for j in range(len(pattern.jammed))],
                                fiber_jammed=list(pattern.jammed), vacuum_pressure=scene.vacuum_pressure,
                                chamber_names=[seg.name], chamber_pressure=[scene.nominal_pressure])
             heartbeat.publish(cmd)
@@ -268,7 +269,8 @@ def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = 
           f"(predicted by the model; measured through the simulated board and the model node)")
     for p in points:
         x, y, z = (1e3 * v for v in p.tip)
-        line = f"  {p.label:10s} predicted ({x:7.1f}, {y:7.1f}, {z:7.1f})  bend {math.degrees(p.bend_direction) % 360:6.1f} deg"
+        line = (f"  {p.label:10s} predicted ({x:7.1f}, {y:7.1f}, {z:7.1f})  "
+                f"bend {math.degrees(p.bend_direction) % 360:6.1f} deg")
         if p.label in measured:
             m = np.array(measured[p.label]) * 1e3
             line += (f"  measured ({m[0]:7.1f}, {m[1]:7.1f}, {m[2]:7.1f})  "

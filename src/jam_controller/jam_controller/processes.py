@@ -109,8 +109,8 @@ class NodeProcess:
     def wait_exit(self, timeout: float) -> int:
         try:
             return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} still running after {timeout} s; log:\n{self.log()}")
+        except subprocess.TimeoutExpired as exc:
+            raise AssertionError(f"{self.name} still running after {timeout} s; log:\n{self.log()}") from exc
 
 
 _HOG = ("import sys, time\n"

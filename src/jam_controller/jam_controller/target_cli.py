@@ -144,7 +144,8 @@ def plan_text(plan) -> str:
 def feedback_text(fb) -> str:
     error = "n/a" if math.isnan(fb.predicted_error) else f"{fb.predicted_error * 1e3:.3f} mm"
     spread = "" if math.isnan(fb.predicted_error_std) else f" +- {fb.predicted_error_std * 1e3:.3f}"
-    return f"feedback: {fb.phase}, {fb.trims} trims, predicted error {error}{spread}, tip {_mm(fb.measured_tip.position)}"
+    return (f"feedback: {fb.phase}, {fb.trims} trims, predicted error {error}{spread}, "
+            f"tip {_mm(fb.measured_tip.position)}")
 
 
 # ------------------------------------------------------------------ ROS

@@ -96,7 +96,8 @@ def declare_channel_parameters(node, scene_names: Sequence[str]) -> tuple[Channe
     board = array("channels.board", Parameter.Type.STRING_ARRAY, "the board's names for channels.scene, same order")
     sensors = array("calibration.sensors", Parameter.Type.STRING_ARRAY,
                     f"scene sensor names (or '{SUPPLY_SENSOR}') with a calibration")
-    gain = array("calibration.gain", Parameter.Type.DOUBLE_ARRAY, "1; measured = gain * reported + offset, in [0.1, 10]")
+    gain = array("calibration.gain", Parameter.Type.DOUBLE_ARRAY,
+                 "1; measured = gain * reported + offset, in [0.1, 10]")
     offset = array("calibration.offset", Parameter.Type.DOUBLE_ARRAY, "Pa; measured = gain * reported + offset")
     try:
         return (ChannelMap.build(scene_names, scene, board),
