@@ -440,20 +440,29 @@ def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa) -> np.nda
 
 
 def segment_equilibrium(segment: SegmentParams, ogden: OgdenParams | None, fiber: FiberParams | None, jammed,
-                        vacuum_pa, pressure) -> SegmentEquilibrium:
+                        vacuum_pa, pressure, free_stiffness: float = 0.0) -> SegmentEquilibrium:
     """Equilibrium of one segment for a jamming pattern, its vacuum (Pa magnitude, scalar or
-    per fiber) and a chamber pressure (Pa gauge)."""
+    per fiber) and a chamber pressure (Pa gauge). ``free_stiffness`` (N/m): the spring of each
+    free fiber (0, the paper's kinematics; eq 9's unjammed stiffness is the physical one)."""
     seg = _check_segment(segment)
     mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
-    return solve_segment(seg, ogden, taut_fiber_stiffness(fiber, mask, vacuum_pa), pressure)
+    k = taut_fiber_stiffness(fiber, mask, vacuum_pa)
+    free = _check_real("free_stiffness", free_stiffness)
+    if free < 0.0:
+        raise ModelError(f"free_stiffness must be >= 0 N/m, got {_fmt(free)} N/m")
+    if free > 0.0:
+        k = np.where(mask, k, free)
+    return solve_segment(seg, ogden, k, pressure)
 
 
 def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, vacuums, ogden: OgdenParams | None = None,
-                      fiber: FiberParams | None = None, base=None, samples_per_segment: int = 16):
+                      fiber: FiberParams | None = None, base=None, samples_per_segment: int = 16,
+                      free_stiffness: float = 0.0):
     """Pose of a chain of equilibrium segments (one chain, no batch dims).
 
     patterns: one bool (q_i,) array per segment; pressures (n_seg,) Pa gauge; vacuums: one
-    per segment, each a scalar or a (q_i,) array of vacuum magnitudes (Pa).  Returns
+    per segment, each a scalar or a (q_i,) array of vacuum magnitudes (Pa); free_stiffness
+    (N/m): the spring of every free fiber (:func:`segment_equilibrium`).  Returns
     (ChainPose, [SegmentEquilibrium]); the ChainPose's ``stretch`` is the centreline stretch
     s / L (not eq 28's free stretch) and ``half_angle`` is 0.
     """
@@ -469,7 +478,7 @@ def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, va
                          f"{P.shape} and {len(vac)}")
     S = _check_int("samples_per_segment", samples_per_segment, 0)
     B = _check_base(base)
-    states = [segment_equilibrium(sg, ogden, fiber, pats[i], vac[i], P[i]) for i, sg in enumerate(segs)]
+    states = [segment_equilibrium(sg, ogden, fiber, pats[i], vac[i], P[i], free_stiffness) for i, sg in enumerate(segs)]
     Tc = np.eye(4) if B is None else np.array(B, dtype=float)
     tips = np.empty((n, 4, 4))
     centre = np.empty((n * S + 1, 3))

@@ -1,0 +1,164 @@
+"""The simulated actuator (the "plant"): its true shape from the board's true pressures (pure).
+
+The model node and the planner compute the shape with the scene's constants. A real actuator
+has its own, which the paper does not pin down: the Ogden unit matched to the FEA's
+Mooney-Rivlin modulus, the fiber radius (r = 12.5 mm against "r = R" in Note S3), the rest
+length as built, and the stiffness of the free fibers (0 in the paper's kinematics, eq 9 gives
+N k_s + k_m ~ 35 N/m). The plant takes each of them, defaulting to the scene's, and computes
+the shape with the same functions the model uses (:func:`jam_model.chain_model.chain_model`),
+so that with no override it is the model exactly, and with one it is a different actuator:
+
+- ``segment_model``: ``kinematic`` (the paper's rule) or ``equilibrium`` (finite fiber stiffness);
+- ``ogden_unit`` (Pa): mu_p = coefficients_p x this;
+- ``fiber_radius`` (m): r of every segment (None: each segment's own);
+- ``length_scale`` (1): every segment's rest length times this;
+- ``unjammed_stiffness`` (N/m): each free fiber is a tension-only spring of this stiffness
+  (equilibrium model only: the kinematic rule has no fiber stiffness).
+
+A fiber counts as jammed when its true vacuum exceeds the scene's ``jam_threshold``, as in the
+model. What the plant has that the model lacks is listed in docs/plant.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Mapping
+
+import numpy as np
+
+from .errors import ModelError
+from .scene import SEGMENT_MODELS, Scene
+
+__all__ = ["Plant", "PlantConstants", "plant_problem"]
+
+
+@dataclass(frozen=True)
+class PlantConstants:
+    """The plant's own constants (SI units)."""
+
+    segment_model: str                 # kinematic | equilibrium
+    ogden_unit: float                  # Pa: mu_p = coefficients_p x this
+    fiber_radius: float | None = None  # m: r of every segment (None: each segment's own)
+    length_scale: float = 1.0          # 1: multiplies every segment's rest length
+    unjammed_stiffness: float = 0.0    # N/m: tension-only spring of each free fiber (equilibrium only)
+
+    @classmethod
+    def of_scene(cls, scene: Scene) -> "PlantConstants":
+        """The scene's own constants: a plant that is the model."""
+        return cls(segment_model=scene.segment_model, ogden_unit=scene.ogden.unit)
+
+    def differences(self, scene: Scene) -> list[str]:
+        """What differs from the scene, for people (empty: the plant is the model)."""
+        out = []
+        if self.segment_model != scene.segment_model:
+            out.append(f"segment_model {self.segment_model} (scene: {scene.segment_model})")
+        if self.ogden_unit != scene.ogden.unit:
+            change = 100.0 * (self.ogden_unit / scene.ogden.unit - 1.0)
+            out.append(f"Ogden unit {self.ogden_unit:.6g} Pa ({change:+.3g} % of the scene's)")
+        if self.fiber_radius is not None and any(s.fiber_radius != self.fiber_radius for s in scene.segments):
+            out.append(f"fiber radius {self.fiber_radius * 1e3:.4g} mm (scene: "
+                       f"{', '.join(f'{s.fiber_radius * 1e3:.4g}' for s in scene.segments)} mm)")
+        if self.length_scale != 1.0:
+            out.append(f"rest lengths x {self.length_scale:.6g}")
+        if self.unjammed_stiffness != 0.0:
+            out.append(f"free fibers {self.unjammed_stiffness:.4g} N/m")
+        return out
+
+
+def _finite(name: str, value, unit: str) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return f"{name} must be a finite number ({unit}), got {value!r}"
+    return None
+
+
+def plant_problem(scene: Scene, constants: PlantConstants) -> str | None:
+    """Why a plant with these constants cannot stand for the scene's actuator (None: it can)."""
+    c = constants
+    if c.segment_model not in SEGMENT_MODELS:
+        return f"segment_model must be one of {list(SEGMENT_MODELS)}, got {c.segment_model!r}"
+    for name, value, unit in (("ogden_unit", c.ogden_unit, "Pa"), ("length_scale", c.length_scale, "1"),
+                              ("unjammed_stiffness", c.unjammed_stiffness, "N/m")):
+        reason = _finite(name, value, unit)
+        if reason:
+            return reason
+    if c.fiber_radius is not None:
+        reason = _finite("fiber_radius", c.fiber_radius, "m")
+        if reason:
+            return reason
+        if not c.fiber_radius > 0.0:
+            return f"fiber_radius must be > 0 m, got {c.fiber_radius!r}"
+    if not c.ogden_unit > 0.0:
+        return f"ogden_unit must be > 0 Pa, got {c.ogden_unit!r}"
+    if not c.length_scale > 0.0:
+        return f"length_scale must be > 0, got {c.length_scale!r}"
+    if c.unjammed_stiffness < 0.0:
+        return f"unjammed_stiffness must be >= 0 N/m, got {c.unjammed_stiffness!r}"
+    if c.unjammed_stiffness > 0.0 and c.segment_model != "equilibrium":
+        return (f"unjammed_stiffness {c.unjammed_stiffness:g} N/m needs segment_model equilibrium: the kinematic rule "
+                f"has no fiber stiffness (set segment_model first)")
+    if scene.segments:
+        from .actuator import limit_point
+
+        ogden = replace(scene.ogden, unit=c.ogden_unit)
+        for seg in scene.segments:
+            _, p_limit = limit_point(ogden, seg.inner_radius, seg.wall_thickness)
+            if scene.pressure_max >= p_limit:
+                return (f"with Ogden unit {c.ogden_unit:.6g} Pa the limit-point pressure of segment {seg.name!r} is "
+                        f"{p_limit:.6g} Pa, not above pressure_max {scene.pressure_max:.6g} Pa: the plant would burst")
+    return None
+
+
+class Plant:
+    """The true actuator of a scene: its chains' tips from true fiber and chamber pressures."""
+
+    def __init__(self, scene: Scene, constants: PlantConstants | None = None):
+        constants = PlantConstants.of_scene(scene) if constants is None else constants
+        problem = plant_problem(scene, constants)
+        if problem:
+            raise ModelError(f"plant: {problem}")
+        self.constants = constants
+        self.model_scene = scene
+        segments = tuple(replace(s, length=s.length * constants.length_scale,
+                                 fiber_radius=s.fiber_radius if constants.fiber_radius is None
+                                 else constants.fiber_radius) for s in scene.segments)
+        #: The scene with the plant's constants (a Scene: the same chain functions read it).
+        self.scene = replace(scene, segments=segments, ogden=replace(scene.ogden, unit=constants.ogden_unit),
+                             segment_model=constants.segment_model)
+        self._chains = [(chain.name, self.scene.chain_segments(chain), chain.base) for chain in self.scene.chains]
+
+    @property
+    def chain_names(self) -> tuple[str, ...]:
+        return tuple(name for name, _, _ in self._chains)
+
+    def tips(self, fiber_pressure: Mapping[str, float], chamber_pressure: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Chain name -> its tip (4, 4) in the scene's base frame (m), from the true pressures
+        (Pa gauge) of every fiber and chamber of the scene. Raises ModelError when the plant has no
+        shape there (a pressure past its limit point, an equilibrium that does not converge)."""
+        from .chain_model import chain_vacuums
+        from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
+
+        try:
+            fibers = measured_inputs(self.scene, list(fiber_pressure), list(fiber_pressure.values()),
+                                     self.scene.jam_threshold)
+            chambers = chamber_inputs(self.scene, list(chamber_pressure), list(chamber_pressure.values()))
+        except StateError as exc:
+            raise ModelError(f"plant: {exc}") from None
+        out = {}
+        for name, segments, base in self._chains:
+            patterns, pressures = chain_inputs(segments, fibers, chambers)
+            out[name] = self._chain_tip(segments, patterns, pressures, chain_vacuums(segments, fibers), base)
+        return out
+
+    def _chain_tip(self, segments, patterns, pressures, vacuums, base) -> np.ndarray:
+        if self.constants.unjammed_stiffness > 0.0:
+            from .equilibrium import equilibrium_chain
+
+            pose, _ = equilibrium_chain(segments, patterns, pressures, vacuums, self.scene.ogden, self.scene.fiber,
+                                        base=base, samples_per_segment=0,
+                                        free_stiffness=self.constants.unjammed_stiffness)
+        else:
+            from .chain_model import chain_model
+
+            pose = chain_model(self.scene, segments, patterns, pressures, vacuums, base=base).pose
+        return np.array(pose.tips[-1], dtype=float)
