@@ -81,7 +81,7 @@ class ValveDriver(LifecycleNode):
         self.connected = True
         self._board_watchdog = False
         self._vent_wall = 0.0         # s since the epoch: when the driver last vented (0: at start-up)
-        self._timers = []
+        self._board_timers = []
 
         from jam_model.qos import COMMAND_SUB, STATE
 
@@ -119,7 +119,7 @@ class ValveDriver(LifecycleNode):
         self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
         self.last_step = time.monotonic()
         self.configured = True
-        self._timers = [self.create_timer(self.period, self.on_tick), self.create_timer(1.0, self.on_diagnostics)]
+        self._board_timers = [self.create_timer(self.period, self.on_tick), self.create_timer(1.0, self.on_diagnostics)]
         self.get_logger().info(
             f"valve board '{self.board_kind}' ready ({self.board.hardware_id}): {len(self.board.fiber_names)} fibers, "
             f"{len(self.board.chamber_names)} chambers, safe maximum {self.scene.pressure_max:.0f} Pa, "
@@ -155,9 +155,9 @@ class ValveDriver(LifecycleNode):
             return
         self.configured = self.active = False
         now = time.monotonic()
-        for timer in self._timers:
+        for timer in self._board_timers:
             self.destroy_timer(timer)
-        self._timers = []
+        self._board_timers = []
         try:
             self.gate.on_vent(VentReason.SHUTDOWN, now)
             self._vent_wall = time.time()
