@@ -89,6 +89,7 @@ class ValveDriver(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(ValveCommand, "valve_command", self.on_command, COMMAND_SUB)
         self.create_service(Trigger, "vent", self.on_vent_service)
+        self._start_tip_measurements()
         self._autostart = autostart
         self._configure_error = None
         if autostart:
@@ -319,6 +320,55 @@ class ValveDriver(LifecycleNode):
         msg.fault_codes = wire_codes(faults)
         self.last_faults = faults
         self.state_pub.publish(msg)
+
+    # ------------------------------------------------------------------ simulated tip measurements
+    def _start_tip_measurements(self) -> None:
+        """A board that simulates the actuator (board:=sim) has a motion-capture system on its tips:
+        its measurements go out on tip_pose_measured[/<chain>] (sensor data QoS), from a timer of
+        their own at twice the measurement rate (the latency is kept to within half a period)."""
+        self._tip_publishers = {}
+        capture = getattr(self.board, "motion_capture", None)
+        if capture is None:
+            return
+        from geometry_msgs.msg import PoseStamped
+        from jam_model.motion_capture import tip_topic
+        from jam_model.qos import TOPIC_PROFILES
+
+        chains = [c.name for c in self.scene.chains]
+        profile = TOPIC_PROFILES["tip_pose_measured"][0]
+        self._tip_publishers = {chain: self.create_publisher(PoseStamped, tip_topic(chains, chain), profile)
+                                for chain in chains}
+        self._tip_timer = self.create_timer(0.5 / capture.rate, self.on_tip_timer)
+        differences = self.board.plant.constants.differences(self.scene)
+        self.get_logger().info(
+            f"simulated actuator: {'; '.join(differences) if differences else 'the scene model (no override)'}; tip "
+            f"measured at {capture.rate:g} Hz, noise {capture.noise_std * 1e3:g} mm, latency {capture.latency:g} s")
+
+    def on_tip_timer(self) -> None:
+        if not self.configured:
+            return
+        from jam_model.errors import ModelError
+
+        capture = self.board.motion_capture
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if capture.sample_due(now):
+            try:
+                capture.add(now, self.board.true_tips())
+            except ModelError as exc:       # the plant has no shape at these pressures: no measurement
+                self.get_logger().warning(f"simulated actuator: no tip measurement: {exc}", throttle_duration_sec=2.0)
+        for measurement in capture.release(now):
+            self._tip_publishers[measurement.chain].publish(self._tip_message(measurement))
+
+    def _tip_message(self, measurement):
+        from geometry_msgs.msg import PoseStamped
+
+        msg = PoseStamped()
+        msg.header.stamp = Time(nanoseconds=round(measurement.stamp * 1e9)).to_msg()
+        msg.header.frame_id = self.scene.frame_id
+        p, q = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z = measurement.position
+        q.x, q.y, q.z, q.w = measurement.orientation
+        return msg
 
     # ------------------------------------------------------------------ diagnostics
     def on_diagnostics(self) -> None:

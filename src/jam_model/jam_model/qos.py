@@ -8,6 +8,7 @@
 | ``STATE`` | valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state (publishers) | reliable, volatile, keep last 100: each measured sample carries the ack of the last command (``last_sequence``) and each model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little, and a late joiner only wants the next sample. The writer's history is what a reliable reader can still get after a stall: 100 samples are 1 s at 100 Hz (with 10, a recorder in a loaded process lost a quarter of the valve states) |
 | ``STATE_SUB`` | the same topics (subscribers) | best effort, volatile, keep last 10: compatible with a ``STATE`` publisher and with a sensor-data (best-effort) one, e.g. a hardware driver or a bag player that offers best effort |
 | ``DISPLAY`` | markers, actuator_path, membrane_surface | reliable, volatile, keep last 1: for people and RViz, at ``display_rate``; only the newest picture matters |
+| ``SENSOR`` | tip_pose_measured[/<chain>] (publisher and subscribers), model_error[/<chain>] (publisher) | best effort, volatile, keep last 10 (rclpy's sensor data profile, depth 10): a motion-capture pose is a stream at 100 Hz or more where only new samples matter; a lab's mocap driver (vrpn_mocap, mocap4ros2) publishes best effort, and a reliable reader would not match it |
 
 A best-effort subscriber is compatible with a reliable publisher (it simply gets no
 retransmissions); a reliable subscriber is *not* compatible with a best-effort publisher.
@@ -22,7 +23,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "STATE", "STATE_SUB", "TOPIC_PROFILES"]
+__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "SENSOR", "STATE", "STATE_SUB",
+           "TOPIC_PROFILES"]
 
 COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
@@ -36,8 +38,11 @@ STATE_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Re
                        durability=DurabilityPolicy.VOLATILE)
 DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
 
-PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB, "DISPLAY": DISPLAY}
+PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB,
+            "DISPLAY": DISPLAY, "SENSOR": SENSOR}
 
 #: topic (relative to the namespace) -> (publisher profile, subscriber profile)
 TOPIC_PROFILES = {
@@ -57,4 +62,7 @@ TOPIC_PROFILES = {
     "actuator_path": (DISPLAY, DISPLAY),
     "markers": (DISPLAY, DISPLAY),
     "membrane_surface": (DISPLAY, DISPLAY),
+    # Per chain in scenes with several: tip_pose_measured/<chain>, model_error/<chain>, same profiles.
+    "tip_pose_measured": (SENSOR, SENSOR),
+    "model_error": (SENSOR, SENSOR),
 }

@@ -4,7 +4,9 @@ Only the channels the scene has are simulated: one chamber per segment (plus the
 one vacuum line per fiber. Chamber volumes come from the scene: a segment's chamber is
 pi R^2 s, with the arc length s of the pattern its fibers' valves make and the free stretch of
 the scene's Ogden law (Note S3, eq 28); the membrane's cavity follows the area of its faces
-(``jam_model.pneumatics.volumes``, ``docs/pneumatics.md``).
+(``jam_model.pneumatics.volumes``, ``docs/pneumatics.md``). For a scene with an actuator the
+board also simulates the actuator with constants of its own (:mod:`.sim_plant`, ``sim.plant.*``)
+and a motion-capture system on its tips, which the driver publishes on ``tip_pose_measured``.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
+from jam_model.motion_capture import SimulatedMotionCapture
+from jam_model.plant import Plant, PlantConstants
 from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim
 from jam_model.pneumatics.volumes import LinearStretch, MembraneVolume
 from jam_model.scene import MEMBRANE_CHAMBER, Scene
@@ -94,6 +98,9 @@ def declare_sim_parameters(node, live=None) -> dict:
             check, apply = switch(key)
             faults[key] = live.declare(name, default, text, apply, **limits)
     p.update(faults)
+    from .sim_plant import declare_plant_parameters
+
+    p.update(declare_plant_parameters(node, node.scene, live))
     if p["method"] not in ("auto", "implicit", "Radau", "BDF", "LSODA"):
         raise ConfigurationError(f"parameter 'sim.method' = {p['method']!r}: use auto, implicit, Radau, BDF or LSODA "
                                  f"(explicit methods are unstable at the publish step)")
@@ -113,7 +120,9 @@ class SimulatedBoard(ValveBoard):
     def __init__(self, scene: Scene, *, seed: int = 0, noise_std: float = 20.0, valve_delay: float = 4e-3,
                  supply_pressure: float = 50e3, reservoir_volume: float = 2e-4, pump_speed: float = 2e-4,
                  method: str = "auto", leak_channel: str = "",
-                 leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent"):
+                 leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent",
+                 plant: PlantConstants | None = None, tip_rate: float = 100.0, tip_noise_std: float = 2e-4,
+                 tip_latency: float = 0.01):
         from jam_model.errors import ModelError
 
         chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length,
@@ -143,6 +152,30 @@ class SimulatedBoard(ValveBoard):
             from jam_model.node_tools import ConfigurationError
 
             raise ConfigurationError(f"fault injection: {exc}") from exc
+        # The actuator itself and a motion-capture system on its tips (scenes with an actuator).
+        self.scene = scene
+        self.plant: Plant | None = None
+        self.motion_capture: SimulatedMotionCapture | None = None
+        if scene.has("actuator"):
+            try:
+                self.plant = Plant(scene, plant)
+                self.motion_capture = SimulatedMotionCapture(tip_rate, tip_noise_std, tip_latency, seed=(seed, 1))
+            except ModelError as exc:
+                from jam_model.node_tools import ConfigurationError
+
+                raise ConfigurationError(f"sim.plant: {exc}") from exc
+
+    def set_plant(self, constants: PlantConstants) -> None:
+        """Replace the plant's constants (refused with ModelError, changing nothing, if it cannot take them)."""
+        self.plant = Plant(self.scene, constants)
+
+    def true_tips(self) -> dict:
+        """Chain name -> the plant's true tip (4, 4), m, from the noiseless pressures now (ModelError
+        when the plant has no shape there); {} for a scene without an actuator."""
+        if self.plant is None:
+            return {}
+        state = self.sim.true_state()
+        return self.plant.tips(state.fiber_pressure, state.chamber_pressure)
 
     def set_faults(self, *, leak_channel: str = "", leak_conductance: float = 0.0, stuck_channel: str = "",
                    stuck_mode: str = "vent") -> None:
