@@ -117,6 +117,56 @@ def pose(rng: random.Random, k: int):
     return m, cat
 
 
+# ----------------------------------------------------------------- measured tips (model node, planner)
+TIP_CATEGORIES = ["nan-position", "inf-position", "nan-orientation", "wrong-frame", "empty-frame", "oversized-frame",
+                  "future-stamp", "huge-future-stamp", "far-past-stamp", "huge-past-stamp", "stamp-before-any-state",
+                  "nan-everything-valid-frame"]
+
+
+def tip(rng: random.Random, k: int, now: float):
+    """A measured tip (geometry_msgs/PoseStamped) that must be refused at ``now`` (s, the receiver's
+    clock): near the arm's workspace, so that only what is wrong with it makes it wrong. The
+    ``stamp-before-any-state`` one is recent, and older than any state the receiver has had only if
+    its first state is stamped within 0.1 s before ``now``."""
+    from geometry_msgs.msg import PoseStamped
+
+    cat = TIP_CATEGORIES[k % len(TIP_CATEGORIES)]
+    m = PoseStamped()
+    m.header.frame_id = "jam_base"
+    t = now - rng.uniform(0.0, 0.02)
+    p = [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.05, 0.24)]
+    q = [0.0, 0.0, 0.0, 1.0]
+    if cat == "nan-position":
+        p[rng.randrange(3)] = NAN
+    elif cat == "inf-position":
+        p[rng.randrange(3)] = rng.choice([INF, -INF])
+    elif cat == "nan-orientation":
+        q[rng.randrange(4)] = NAN
+    elif cat == "wrong-frame":
+        m.header.frame_id = rng.choice(["world", "JAM_BASE", "jam_base ", "map", "\x00", "jam_base/../jam_base"])
+    elif cat == "empty-frame":
+        m.header.frame_id = ""
+    elif cat == "oversized-frame":
+        m.header.frame_id = "x" * rng.choice([10_000, 100_000])
+    elif cat == "future-stamp":
+        t = now + rng.uniform(0.2, 100.0)
+    elif cat == "far-past-stamp":
+        t = now - rng.uniform(2.0, 1e5)
+    elif cat == "stamp-before-any-state":
+        t = now - rng.uniform(0.25, 0.45)
+    elif cat == "nan-everything-valid-frame":
+        p, q = [NAN] * 3, [NAN] * 4
+    m.header.stamp.sec = int(math.floor(t))
+    m.header.stamp.nanosec = min(int((t - math.floor(t)) * 1e9), 999_999_999)
+    if cat == "huge-future-stamp":
+        _stamp(m, rng, "future")
+    elif cat == "huge-past-stamp":
+        _stamp(m, rng, "past")
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = (float(x) for x in q)
+    return m, cat
+
+
 # ----------------------------------------------------------------- solve / reach_target
 SOLVE_CATEGORIES = ["unknown-target-type", "nan-direction", "zero-direction", "inf-pose", "huge-pose",
                     "nan-orientation-weight", "negative-orientation-weight", "huge-orientation-weight-nan-quat",

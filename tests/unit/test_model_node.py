@@ -134,18 +134,23 @@ def test_fiber_stiffness_carries_each_chain_fiber_s_tension_and_slip_usage(model
 @pytest.mark.parametrize("scene_name", ["omni", "arm", "trunk", "gripper", "membrane", "fiber"])
 def test_sample_topics_are_the_state_topics_the_node_publishes_for_each_scene(scene_name):
     """What a recorder waits for before a demo run (sample_topics) is what the node publishes with
-    the STATE profile; the rest of its topics are the display ones."""
+    the STATE profile; the rest of its topics are the display ones and, for an actuator, the model's
+    error against measured tips (SENSOR: it flows only while tips are measured)."""
     from harness import SCENES, in_process_node
     from jam_model.model_node import ModelNode, sample_topics
-    from jam_model.qos import DISPLAY, STATE
+    from jam_model.motion_capture import model_error_topic
+    from jam_model.qos import DISPLAY, SENSOR, STATE
 
     nodes = in_process_node(ModelNode, ["--ros-args", "--params-file", str(SCENES / f"{scene_name}.yaml")])
     node = next(nodes)
     try:
-        published = {p.topic_name.rsplit("/", 1)[-1]: p.qos_profile for p in node.publishers
+        published = {p.topic_name[len("/jam/"):]: p.qos_profile for p in node.publishers
                      if p.topic_name.startswith("/jam/")}
         state = sorted(t for t, qos in published.items() if qos == STATE)
         assert sorted(sample_topics(node.scene)) == state
-        assert all(published[t] == DISPLAY for t in set(published) - set(state))
+        chains = [c.name for c in node.scene.chains] if node.scene.has("actuator") else []
+        errors = {model_error_topic(chains, c) for c in chains}
+        assert {t for t, qos in published.items() if qos == SENSOR} == errors
+        assert all(published[t] == DISPLAY for t in set(published) - set(state) - errors)
     finally:
         nodes.close()

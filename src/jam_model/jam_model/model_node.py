@@ -7,7 +7,11 @@ Subscribes ``valve_state``; on every new valid state publishes, for what the sce
   the ``actuator`` component;
 - ``membrane_state`` (MembraneState) for ``membrane``;
 
-and, at ``display_rate`` (Hz of state time), the display topics: ``actuator_path`` (nav_msgs/Path,
+and, for every measured tip on ``tip_pose_measured`` (``tip_pose_measured/<chain>`` with several
+chains; the simulated board's motion capture or a lab's, remapped), ``model_error``
+(``model_error/<chain>``, geometry_msgs/Vector3Stamped, m): the measured minus the predicted tip,
+the prediction from the valve_state at the measurement's stamp (``jam_model.model_error``); and,
+at ``display_rate`` (Hz of state time), the display topics: ``actuator_path`` (nav_msgs/Path,
 the first chain's centreline), ``markers`` (MarkerArray for RViz) and ``membrane_surface``
 (PointCloud2). QoS profiles: ``jam_model.qos``.
 
@@ -26,9 +30,10 @@ import numpy as np
 from rclpy.node import Node
 
 from .errors import ModelError
+from .model_error import PredictionHistory, TipLimits, TipRejection, TipRejections, check_tip
 from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
 from .node_tools import LiveParameters, declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
-from .qos import DISPLAY, STATE, STATE_SUB
+from .qos import DISPLAY, SENSOR, STATE, STATE_SUB
 from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS
 from .stream import DisplayThrottle, StampGate, Verdict
 
@@ -65,6 +70,15 @@ class ModelNode(Node):
             "stream (restarted driver, replayed bag) instead of being ignored as stale",
             self._set_restart_threshold, low=0.0, high=1e9))
         self._warned: dict[str, float] = {}
+        self.tip_limits = TipLimits(scene.frame_id, max_age=live.declare(
+            "tip_max_age", 0.5, "s; a measured tip stamped longer ago than this (node clock) is ignored and counted",
+            lambda v: self._set_tip_limits(max_age=v), low=0.0, high=1.5), max_lead=live.declare(
+            "tip_max_lead", 0.05, "s; a measured tip stamped later than this after the node clock is ignored and "
+            "counted (clock offset between the motion capture and this host)",
+            lambda v: self._set_tip_limits(max_lead=v), low=0.0, high=1.0))
+        self.history = PredictionHistory(span=2.0)      # s of state time, beyond tip_max_age + MAX_STATE_GAP
+        self.tip_rejections = TipRejections()
+        self._predicted: dict[str, np.ndarray] = {}
         from jam_interfaces.msg import FiberStiffnessArray
 
         self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", STATE)
@@ -81,6 +95,7 @@ class ModelNode(Node):
             self.marker_pub = self.create_publisher(MarkerArray, "markers", DISPLAY)
             topics += ["actuator_state", "actuator_poses", "actuator_path", "markers"]
             self.chains = [(c, scene.chain_segments(c), c.base) for c in scene.chains]
+            topics += self._subscribe_tips()
         if scene.has("membrane"):
             from jam_interfaces.msg import MembraneState
             from sensor_msgs.msg import PointCloud2
@@ -95,6 +110,28 @@ class ModelNode(Node):
         self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
         self.get_logger().info(f"scene '{scene.name}' components {sorted(scene.components)}: "
                                f"publishing {', '.join(topics)} in frame '{scene.frame_id}'")
+
+    def _subscribe_tips(self) -> list[str]:
+        """A measured-tip subscription and a model_error publisher per chain (SENSOR QoS: best effort,
+        as motion-capture drivers publish)."""
+        from geometry_msgs.msg import PoseStamped, Vector3Stamped
+
+        from .motion_capture import model_error_topic, tip_topic
+
+        names = [c.name for c, _, _ in self.chains]
+        self.error_pubs = {}
+        topics = []
+        for chain in names:
+            self.error_pubs[chain] = self.create_publisher(Vector3Stamped, model_error_topic(names, chain), SENSOR)
+            self.create_subscription(PoseStamped, tip_topic(names, chain),
+                                     lambda msg, chain=chain: self.on_tip(msg, chain), SENSOR)
+            topics.append(model_error_topic(names, chain))
+        return topics
+
+    def _set_tip_limits(self, **changes) -> None:
+        from dataclasses import replace
+
+        self.tip_limits = replace(self.tip_limits, **changes)
 
     def _set_display_rate(self, rate: float) -> None:
         self.display.rate = float(rate)
@@ -134,10 +171,45 @@ class ModelNode(Node):
         if verdict is Verdict.RESTART:
             self.get_logger().info(f"valve_state stream restarted: {stamp:.6f} s after {self.gate.last:.6f} s")
         self.gate.accept(stamp)
+        if self._predicted:
+            self.history.add(stamp, self._predicted)
         if show:
             self.display.shown(stamp)
         for publisher, message in outputs:
             publisher.publish(message)
+
+    def on_tip(self, msg, chain: str) -> None:
+        """A measured tip: model_error = measured - predicted (from the state at its stamp), or ignored and counted."""
+        try:
+            stamp = stamp_to_seconds(msg.header.stamp)
+            p, q = msg.pose.position, msg.pose.orientation
+            position = (float(p.x), float(p.y), float(p.z))
+            now = self.get_clock().now().nanoseconds * 1e-9
+            reason = check_tip(stamp, msg.header.frame_id, position, (q.x, q.y, q.z, q.w), now, self.tip_limits)
+            found = self.history.at(stamp) if reason is None else None
+            if reason is None and (found is None or chain not in found[1]):
+                reason = TipRejection.NO_STATE
+            if reason is not None:
+                self._refuse_tip(chain, reason, msg.header.frame_id, stamp, now)
+                return
+            error = np.asarray(position) - found[1][chain]
+            from geometry_msgs.msg import Vector3Stamped
+
+            out = Vector3Stamped(header=self.header_of(msg))
+            out.vector.x, out.vector.y, out.vector.z = (float(v) for v in error)
+        except Exception as exc:  # never die on a message
+            self.warn("tip-error", f"ignoring a tip_pose_measured: {type(exc).__name__}: {exc}")
+            return
+        self.error_pubs[chain].publish(out)
+
+    def _refuse_tip(self, chain: str, reason: TipRejection, frame_id: str, stamp: float, now: float) -> None:
+        total = self.tip_rejections.add(reason)
+        detail = {TipRejection.WRONG_FRAME: f" (frame {frame_id[:40]!r}, expected {self.scene.frame_id!r})",
+                  TipRejection.FUTURE: f" ({stamp - now:.3g} s ahead of this node's clock)",
+                  TipRejection.TOO_OLD: f" ({now - stamp:.3g} s old, tip_max_age {self.tip_limits.max_age:g} s)",
+                  }.get(reason, "")
+        self.warn(f"tip:{reason.name}", f"ignoring a measured tip of chain {chain!r}: {reason.value}{detail}; "
+                                        f"{total} ignored so far ({self.tip_rejections.summary()})")
 
     # ------------------------------------------------------------------ prediction
     def header_of(self, msg):
@@ -152,6 +224,8 @@ class ModelNode(Node):
         """Every message to publish for this state (display topics only if ``display``);
         nothing is published if any part fails."""
         models = self.chain_models(fibers, chambers, display) if self.scene.has("actuator") else []
+        self._predicted = {chain.name: np.array(m.pose.tips[-1][:3, 3]) for (chain, _, _), m in zip(
+            getattr(self, "chains", []), models)}
         loads = {name: load for m in models for name, load in m.loads.items()}
         out = [(self.fiber_pub, self.fiber_message(msg, fibers, loads))]
         if self.scene.has("actuator"):
