@@ -14,6 +14,13 @@ Phases (docs/planner.md, "Execution"):
   not reached). The heartbeat stops, so the driver's watchdog vents.
 - STOPPED: the user stopped (the node sends a vent command); nothing is held.
 
+With ``tip_feedback`` MEASURED (:mod:`jam_controller.tip_feedback`) settling and holding judge the
+filtered measured tip instead of the model's pose; trims move the setpoints by the model's
+Jacobian applied to the measured error; when trims cannot remove it the node is asked to re-plan
+(``TrackerUpdate.replan``) before the target is reported approximate; without a fresh tip the
+hold goes on the model (the pressures where the measured tip was last on the plan), never on a
+stale pose.
+
 The heartbeat resends the current command with its *own* sequence number: one sequence is one
 setpoint change, a board acknowledges it once, and a driver can tell a heartbeat (same sequence,
 same content: only its watchdog is fed) from a new command. The same resend covers a command
@@ -30,11 +37,15 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from .faults import VENT_CODES, Fault, FaultCode
+from .tip_feedback import TipFeedback, TipObservation, TipStatus, jacobian, tip_step
 
 __all__ = ["ExecutionConfig", "ExecutionTracker", "Outcome", "Phase", "TrackerUpdate", "heartbeat_problem"]
 
 _SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
 _NOISE_ALPHA = 0.02        # 1: smoothing of the noise-variance estimate (about 50 samples)
+# 1: a measured-tip trim that leaves more than this fraction of the error (beyond the noise) has
+# stalled: the pattern cannot remove it (an approximate Jacobian removes ~80 % per trim when it can).
+_STALL_RATIO = 0.7
 
 
 class Phase(enum.Enum):
@@ -54,6 +65,7 @@ class Outcome(enum.Enum):
     REACHED = "reached"            # the measured pose (or the applied command) matches the plan: held
     ACHIEVABLE = "achievable"      # held, but a setpoint is at pressure_max and the pose is off the plan
     OPEN_LOOP = "open loop"        # held with closed_loop off, the pose off the plan by more than the tolerance
+    ON_MODEL = "on the model"      # held on the model's pose: tip_feedback measured, and no fresh tip came
     FAILED = "failed"              # not followed any more
     STOPPED = "stopped"            # vented on request
     RELEASED = "released"          # let go on request
@@ -73,6 +85,9 @@ class ExecutionConfig:
     hold_band: float = 0.5                 # 1: while holding, trim when the error exceeds this x tolerance
     filter_time: float = 0.05              # s: time constant of the measured-pressure filter while settling
     hold_filter_time: float = 0.2          # s: the same while holding (drift is slow; noise must not trim)
+    tip_feedback: TipFeedback = TipFeedback.MODEL   # what settling and holding judge
+    tip_timeout: float = 0.2               # s: a measured tip older than this is stale (the node's TipFilter)
+    max_tip_change: float = 3000.0         # Pa: largest setpoint change of one measured-tip trim
 
 
 # The automatic heartbeat is this many times faster than the driver's watchdog. The driver reads
@@ -124,6 +139,8 @@ class TrackerUpdate:
     pose_error: float | None = None                 # m, predicted-from-filtered-measured vs plan
     pose_error_std: float | None = None             # m, its standard deviation from the sensor noise
     outcome: Outcome | None = None                  # set once, when following the plan ends or it is held
+    measured_error: float | None = None             # m, filtered measured tip vs plan (None: no fresh tip)
+    replan: bool = False                            # tip_feedback measured: trims cannot remove the error
 
 
 @dataclass
@@ -176,6 +193,12 @@ class ExecutionTracker:
     limited: bool = False                      # a setpoint is at pressure_max and cannot be trimmed further
     last_error: float | None = None            # m, the latest judged pose error (filtered)
     last_error_std: float | None = None        # m, its std when last reported
+    last_measured_error: float | None = None   # m, the latest filtered measured tip vs the plan (None: no fresh tip)
+    tip_status: TipStatus = TipStatus.NONE     # of the latest state's tip observation
+    replans: int = 0                           # re-plans made for the current target
+    replans_left: int = 0                      # re-plans the current plan may still ask for
+    model_reference: np.ndarray | None = None  # (k, 3) m: the model's tips where the measured tip was on the plan
+    reference_pressures: dict[str, float] | None = None   # Pa: the filtered pressures there
     _filters: dict[str, _Filter] = field(default_factory=dict)
     _changed: float = 0.0
     _sent: float = 0.0
@@ -184,15 +207,20 @@ class ExecutionTracker:
     _blind_reported: bool = False
     _vent_pending: tuple | None = None    # (vent command sequence, s sent): resent until a state shows it
     _fibers_reported: bool = False
+    _on_model_reported: bool = False
+    _previous_measured: float | None = None
+    _measured_reported: bool = False      # tip_feedback model: the measured tip of the hold was told once
 
     # ------------------------------------------------------------------ commands from the node
     def configure(self, **changes) -> None:
         self.config = replace(self.config, **changes)
 
-    def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float) -> None:
+    def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float, *,
+              replans_done: int = 0, replans_left: int = 0) -> None:
         """A new plan was sent with ``sequence``. planned_tips: one (4, 4) tip or a sequence of them
         (one per chain planned); None or empty for plans with no pose to check (fiber, membrane),
-        which are held once the board acknowledges them."""
+        which are held once the board acknowledges them. ``replans_done``: re-plans already made for
+        this target (this plan is one of them when > 0); ``replans_left``: how many more it may ask for."""
         self.phase = Phase.SETTLING
         self.sequence = sequence
         self.planned_pressures = dict(pressures)
@@ -203,6 +231,12 @@ class ExecutionTracker:
         self.held_since = None
         self.limited = False
         self.last_error = None
+        self.last_measured_error = None
+        self.replans, self.replans_left = replans_done, replans_left
+        self.model_reference = self.reference_pressures = None
+        self._on_model_reported = False
+        self._previous_measured = None
+        self._measured_reported = False
         self._filters = {}
         self._changed = self._sent = now
         self._last_state = None
@@ -254,6 +288,9 @@ class ExecutionTracker:
             return "ERROR", "the plan failed (see execution_status); nothing is held"
         if self.phase in ACTIVE and silent > self.config.timeout:
             return "WARN", f"blind: no valve_state for {silent:.1f} s while command {self.sequence} is held"
+        if self.phase == Phase.HOLDING and self.config.tip_feedback is TipFeedback.MEASURED and \
+                self.tip_status is not TipStatus.FRESH:
+            return "WARN", f"holding on the model: no fresh tip measurement ({self.tip_status.value})"
         if self.phase == Phase.HOLDING and self.limited:
             return "WARN", "held within the achievable: a setpoint is at pressure_max"
         return "OK", f"{self.phase.value}" + (f", command {self.sequence}" if self.phase in ACTIVE else "")
@@ -287,24 +324,29 @@ class ExecutionTracker:
         return TrackerUpdate(self.phase, report, heartbeat=heartbeat, blind=blind)
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
-               measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
+               measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = (),
+               tip: TipObservation | None = None, tip_status: TipStatus = TipStatus.NONE) -> TrackerUpdate:
         """One measured state (see :meth:`_judge_state`); after a blind spell, the first state that
         acknowledges the held command also says that the states are back (the latched
         execution_status would otherwise keep saying "holding blind")."""
         was_blind = self._blind_reported and self._last_state is not None and self.phase == Phase.HOLDING
         silent = now - self._last_state if self._last_state is not None else 0.0
+        self.tip_status = tip_status if tip is not None or tip_status is not TipStatus.FRESH else TipStatus.NONE
         result = self._judge_state(now=now, last_sequence=last_sequence, vented=vented, faults=faults,
-                                   measured=measured, predict=predict, fibers_off_plan=fibers_off_plan)
+                                   measured=measured, predict=predict, fibers_off_plan=fibers_off_plan,
+                                   tip=tip if self.tip_status is TipStatus.FRESH else None)
         if was_blind and result.report is None and result.phase == Phase.HOLDING and last_sequence == self.sequence:
             result.report = f"holding: valve_state back after {silent:.1f} s; command {self.sequence} acknowledged"
         return result
 
     def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
-                     measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = ()) -> TrackerUpdate:
+                     measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = (),
+                     tip: TipObservation | None = None) -> TrackerUpdate:
         """One measured state. ``predict(chamber_pressures)`` gives the model's tip(s) for the
         measured fiber state and the given chamber pressures (Pa gauge), in the order of the
         planned tips; it is called only when needed. ``fibers_off_plan``: the fibers whose measured
-        state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none."""
+        state (jammed or not) is not the plan's; no pose is judged (nor trimmed) until there are none.
+        ``tip``: the filtered measured tips of the planned chains when fresh (None otherwise)."""
         if self.phase not in ACTIVE:
             self.vent_seen(last_sequence, vented)
             return TrackerUpdate(self.phase)
@@ -353,19 +395,33 @@ class ExecutionTracker:
         filtered = {n: f.value for n, f in self._filters.items()}
         error = self._error(predict, filtered)
         self.last_error = error
+        self.last_measured_error = None if tip is None else \
+            float(np.max(np.linalg.norm(tip.points - self.planned_points, axis=-1)))
+        if self.config.tip_feedback is TipFeedback.MEASURED:
+            if tip is None:
+                return self._judge_on_model(now, predict, filtered, alpha)
+            return self._judge_measured(now, error, tip, predict, filtered, alpha)
         if self.phase == Phase.SETTLING:
             return self._judge_settling(now, error, predict, filtered, alpha)
-        return self._judge_holding(now, error, predict, filtered, alpha)
+        result = self._judge_holding(now, error, predict, filtered, alpha)
+        if self.last_measured_error is not None and not self._measured_reported and result.report is None:
+            # The model judges (tip_feedback model), and what the tip measures is not hidden: told once a hold.
+            self._measured_reported = True
+            result.report = (f"holding on the model's pose (tip_feedback model): predicted {error * 1e3:.3f} mm, "
+                             f"measured tip {self.last_measured_error * 1e3:.3f} mm off the plan")
+        result.measured_error = self.last_measured_error
+        return result
 
     # ------------------------------------------------------------------ judgement
     def _judge_settling(self, now, error, predict, filtered, alpha) -> TrackerUpdate:
         cfg = self.config
         if error <= cfg.position_tolerance:
             return self._hold(now, "reached: predicted pose within " + self._error_text(error, predict, filtered, alpha)
-                              + " of the plan", error, predict, filtered, alpha, outcome=Outcome.REACHED)
+                              + " of the plan" + self._measured_text(), error, predict, filtered, alpha,
+                              outcome=Outcome.REACHED)
         if not cfg.closed_loop:
             return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha)
-                              + " from the plan (closed_loop is off)",
+                              + " from the plan (closed_loop is off)" + self._measured_text(),
                               error, predict, filtered, alpha, outcome=Outcome.OPEN_LOOP)
         if now - self.started > cfg.timeout:
             return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the plan "
@@ -376,13 +432,15 @@ class ExecutionTracker:
         trimmed = self._trimmed(filtered)
         if trimmed is None:
             return self._hold(now, "reached within the achievable: predicted pose " + self._error_text(
-                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", error, predict, filtered, alpha,
-                outcome=Outcome.ACHIEVABLE)
+                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}" + self._measured_text(),
+                error, predict, filtered, alpha, outcome=Outcome.ACHIEVABLE)
         self.trims += 1
-        return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan",
-                             new_setpoints=trimmed, pose_error=error)
+        return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan"
+                             + self._measured_text(), new_setpoints=trimmed, pose_error=error,
+                             measured_error=self.last_measured_error)
 
-    def _judge_holding(self, now, error, predict, filtered, alpha) -> TrackerUpdate:
+    def _judge_holding(self, now, error, predict, filtered, alpha, targets=None) -> TrackerUpdate:
+        """``targets``: the pressures (Pa) a trim restores (default: the plan's)."""
         cfg = self.config
         if not cfg.closed_loop or error <= cfg.hold_band * cfg.position_tolerance:
             self._out_of_band_since = None
@@ -393,7 +451,7 @@ class ExecutionTracker:
         if now - self._out_of_band_since < cfg.settle_time:
             return TrackerUpdate(self.phase, pose_error=error)
         reported = self.limited     # (_trimmed sets limited: whether it was so before tells if it was reported)
-        trimmed = self._trimmed(filtered)
+        trimmed = self._trimmed(filtered, targets)
         if trimmed is None:
             self._out_of_band_since = None
             if reported:
@@ -403,7 +461,7 @@ class ExecutionTracker:
                 error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", pose_error=error)
         self.hold_trims += 1
         held = max(now - (self.held_since or now), 1e-9)
-        offsets = ", ".join(f"{n} {trimmed[n] - p:+.0f} Pa" for n, p in self.planned_pressures.items())
+        offsets = ", ".join(f"{n} {trimmed[n] - p:+.0f} Pa" for n, p in (targets or self.planned_pressures).items())
         return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold "
                                          f"({60.0 * self.hold_trims / held:.1f}/min), predicted pose "
                                          f"{error * 1e3:.3f} mm off the plan; setpoint offsets {offsets} "
@@ -445,11 +503,12 @@ class ExecutionTracker:
         std = self.error_std(predict, filtered, alpha)
         return f"{error * 1e3:.3f} +- {std * 1e3:.3f} mm"
 
-    def _trimmed(self, filtered: Mapping[str, float]) -> dict[str, float] | None:
-        """Setpoints moved by the remaining pressure error, capped to [0, pressure_max]; None when
-        the cap leaves nothing to change (the plan is limited by the pressure)."""
+    def _trimmed(self, filtered: Mapping[str, float], targets: Mapping[str, float] | None = None
+                 ) -> dict[str, float] | None:
+        """Setpoints moved by the remaining pressure error to ``targets`` (Pa; default the plan's),
+        capped to [0, pressure_max]; None when the cap leaves nothing to change (limited by the pressure)."""
         trimmed = {}
-        for name, target in self.planned_pressures.items():
+        for name, target in (targets or self.planned_pressures).items():
             offset = target - filtered.get(name, target)
             trimmed[name] = float(np.clip(self.setpoints[name] + offset, 0.0, self.config.pressure_max))
         if all(abs(trimmed[n] - self.setpoints[n]) < 1e-6 for n in trimmed):
@@ -463,13 +522,147 @@ class ExecutionTracker:
         return (f"setpoint of {', '.join(at)} at pressure_max {self.config.pressure_max:.0f} Pa" if at
                 else "setpoints cannot be trimmed further")
 
-    def _hold(self, now, text, error=None, predict=None, filtered=None, alpha=None, *, outcome: Outcome) -> TrackerUpdate:
+    def _hold(self, now, text, error=None, predict=None, filtered=None, alpha=None, *, outcome: Outcome,
+              measured: float | None = None) -> TrackerUpdate:
         self.phase = Phase.HOLDING
         self.held_since = now
         self._out_of_band_since = None
         std = self.error_std(predict, filtered, alpha) if predict is not None else None
         self.last_error_std = std
-        return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std, outcome=outcome)
+        return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std, outcome=outcome,
+                             measured_error=measured)
+
+    def _measured_text(self) -> str:
+        """What the measured tip says, for texts judged on the model (empty without a fresh tip)."""
+        if self.last_measured_error is None:
+            return ""
+        return f"; measured tip {self.last_measured_error * 1e3:.3f} mm off the plan"
+
+    # ------------------------------------------------------------------ judgement on the measured tip
+    def _tip_text(self, measured: float, predicted: float, tip: TipObservation) -> str:
+        return (f"{measured * 1e3:.3f} +- {math.sqrt(3.0) * tip.std * 1e3:.3f} mm (model's prediction "
+                f"{predicted * 1e3:.3f} mm)")
+
+    def _remember_reference(self, predict: Predict, filtered: Mapping[str, float]) -> None:
+        """Where the measured tip is on the plan: the model's tips and the pressures, for holding on the
+        model if the tip measurements stop."""
+        self.model_reference = _points(predict(filtered))
+        self.reference_pressures = dict(filtered)
+
+    def _judge_measured(self, now, predicted, tip: TipObservation, predict, filtered, alpha) -> TrackerUpdate:
+        measured = self.last_measured_error
+        back = None
+        if self._on_model_reported:
+            self._on_model_reported = False
+            back = (f"{self.phase.value}: tip measurements back; judging the measured tip again, "
+                    f"{measured * 1e3:.3f} mm off the plan")
+        if self.phase == Phase.SETTLING:
+            result = self._settle_on_tip(now, predicted, measured, tip, predict, filtered, alpha)
+        else:
+            result = self._hold_on_tip(now, predicted, measured, tip, predict, filtered)
+        if back is not None:
+            result.report = back if result.report is None else f"{back}; {result.report}"
+        return result
+
+    def _step(self, predict, filtered, tip: TipObservation):
+        names = list(self.planned_pressures)
+        jac = jacobian(predict, {n: filtered.get(n, self.setpoints[n]) for n in names}, names)
+        return tip_step(jac, self.planned_points - tip.points, self.setpoints, names, self.config.pressure_max,
+                        self.config.max_tip_change)
+
+    def _settle_on_tip(self, now, predicted, measured, tip, predict, filtered, alpha) -> TrackerUpdate:
+        cfg = self.config
+        text = self._tip_text(measured, predicted, tip)
+        if measured <= cfg.position_tolerance:
+            self._remember_reference(predict, filtered)
+            return self._hold(now, f"reached: measured tip within {text} of the plan", predicted, predict, filtered,
+                              alpha, outcome=Outcome.REACHED, measured=measured)
+        if not cfg.closed_loop:
+            return self._hold(now, f"held open loop: measured tip {text} from the plan (closed_loop is off)",
+                              predicted, predict, filtered, alpha, outcome=Outcome.OPEN_LOOP, measured=measured)
+        if now - self.started > cfg.timeout:
+            return self._fail(f"measured tip still {text} off the plan after {cfg.timeout:g} s", predicted)
+        noise = 3.0 * math.sqrt(3.0) * tip.std
+        stalled = self._previous_measured is not None and measured > _STALL_RATIO * self._previous_measured and \
+            measured - noise > cfg.position_tolerance
+        step = None if stalled or self.trims >= cfg.max_trims else self._step(predict, filtered, tip)
+        if step is None:
+            why = (f"the last trim left {measured / self._previous_measured:.0%} of the error" if stalled else
+                   f"{self.trims} trims made" if self.trims >= cfg.max_trims else "the setpoints are at their bounds")
+            if self.replans_left > 0:
+                return TrackerUpdate(self.phase, f"re-planning: measured tip {text} off the plan and {why}",
+                                     pose_error=predicted, measured_error=measured, replan=True)
+            self.limited = True
+            return self._hold(now, f"reached within the achievable: measured tip {text} from the plan; {why}, "
+                                   f"after {self.replans} re-plan(s)", predicted, predict, filtered, alpha,
+                              outcome=Outcome.ACHIEVABLE, measured=measured)
+        self._previous_measured = measured
+        self.trims += 1
+        self.setpoints = step.setpoints
+        return TrackerUpdate(self.phase, f"trim {self.trims}: measured tip {text} off the plan; setpoints moved by "
+                                         f"up to {step.change:.0f} Pa (model Jacobian)",
+                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
+
+    def _hold_on_tip(self, now, predicted, measured, tip, predict, filtered) -> TrackerUpdate:
+        cfg = self.config
+        # The band is widened by the filtered tip's noise: noise alone must not trim (2 sigma of the norm).
+        band = cfg.hold_band * cfg.position_tolerance + 2.0 * math.sqrt(3.0) * tip.std
+        if not cfg.closed_loop or measured <= band:
+            self._out_of_band_since = None
+            self._remember_reference(predict, filtered)
+            return TrackerUpdate(self.phase, pose_error=predicted, measured_error=measured)
+        if self._out_of_band_since is None:
+            self._out_of_band_since = now
+        if now - self._out_of_band_since < cfg.settle_time:
+            return TrackerUpdate(self.phase, pose_error=predicted, measured_error=measured)
+        self._out_of_band_since = None
+        step = self._step(predict, filtered, tip)
+        text = self._tip_text(measured, predicted, tip)
+        if step is None:
+            if self.limited:
+                return TrackerUpdate(self.phase, pose_error=predicted, measured_error=measured)
+            self.limited = True
+            return TrackerUpdate(self.phase, f"holding within the achievable: measured tip {text} from the plan, "
+                                             f"setpoints cannot be trimmed further", pose_error=predicted,
+                                 measured_error=measured)
+        self.hold_trims += 1
+        self.setpoints = step.setpoints
+        held = max(now - (self.held_since or now), 1e-9)
+        return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold, measured tip "
+                                         f"{text} off the plan; setpoints moved by up to {step.change:.0f} Pa",
+                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
+
+    def _judge_on_model(self, now, predict, filtered, alpha) -> TrackerUpdate:
+        """tip_feedback measured without a fresh tip: never chase a stale pose. Settling waits for one (and
+        holds on the model after ``timeout``); holding keeps the pressures where the measured tip was on
+        the plan (the plan's, if no tip ever judged it), trimmed on the model's pose there."""
+        cfg = self.config
+        known = self.model_reference is not None
+        reference = self.model_reference if known else self.planned_points
+        error = float(np.max(np.linalg.norm(_points(predict(filtered)) - reference, axis=-1)))
+        # Right after a command change no sample stamped after its settling has arrived yet (the latency):
+        # that is waiting for the tip, not missing it; nothing is judged (nor trimmed) meanwhile.
+        if self.tip_status is TipStatus.NONE and now - self._changed - cfg.settle_time <= cfg.tip_timeout:
+            return TrackerUpdate(self.phase, pose_error=error)
+        report = None
+        if not self._on_model_reported:
+            self._on_model_reported = True
+            why = "no tip measurement yet" if self.tip_status is TipStatus.NONE else \
+                f"tip measurements stale (none for over tip_timeout {cfg.tip_timeout:g} s)"
+            where = "the pressures where the measured tip was on the plan" if known else "the plan's pressures"
+            report = f"{self.phase.value} on the model: {why}; keeping {where}, not chasing a stale pose"
+        if self.phase == Phase.SETTLING:
+            if now - self.started > cfg.timeout:
+                return self._hold(now, "held on the model: no fresh tip measurement within execution_timeout "
+                                       f"{cfg.timeout:g} s (tip_feedback measured); predicted pose "
+                                       + self._error_text(error, predict, filtered, alpha) + " from the plan",
+                                  error, predict, filtered, alpha, outcome=Outcome.ON_MODEL)
+            return TrackerUpdate(self.phase, report, pose_error=error)
+        result = self._judge_holding(now, error, predict, filtered, alpha,
+                                     targets=self.reference_pressures if known else None)
+        if report is not None:
+            result.report = report if result.report is None else f"{report}; {result.report}"
+        return result
 
     def _fail(self, message: str, error: float | None = None) -> TrackerUpdate:
         self.phase = Phase.FAILED
