@@ -175,3 +175,100 @@ def test_stop_resends_its_vent_until_a_state_shows_it_then_sends_nothing(planner
         clock[0] += 0.1 + 1e-6
         planner.on_tick()
     assert len(sent) == 6
+
+
+@pytest.fixture
+def arm_planner():
+    from harness import SCENES, in_process_node
+    from jam_controller.planner_node import PlannerNode
+
+    yield from in_process_node(PlannerNode, ["--ros-args", "--params-file", str(SCENES / "arm.yaml")])
+
+
+def tip_message(position, stamp, frame_id="jam_base"):
+    from geometry_msgs.msg import PoseStamped
+
+    msg = PoseStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int(round((stamp - int(stamp)) * 1e9))
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def test_tip_feedback_is_live_and_a_bad_value_is_refused(arm_planner):
+    from jam_controller.tip_feedback import TipFeedback
+
+    assert arm_planner.tracker.config.tip_feedback is TipFeedback.MODEL          # the default: as before
+    assert set_param(arm_planner, "tip_feedback", "measured").successful
+    assert arm_planner.tracker.config.tip_feedback is TipFeedback.MEASURED
+    refused = set_param(arm_planner, "tip_feedback", "both")
+    assert not refused.successful and "model or measured" in refused.reason
+    assert arm_planner.tracker.config.tip_feedback is TipFeedback.MEASURED
+    assert set_param(arm_planner, "tip_timeout", 0.5).successful
+    assert arm_planner.tracker.config.tip_timeout == 0.5 and arm_planner.tip_filters[0].timeout == 0.5
+    assert not set_param(arm_planner, "tip_timeout", 0.0).successful
+
+
+def test_measured_tips_feed_the_filter_and_bad_ones_are_counted(arm_planner):
+    import math
+    import time
+
+    from jam_controller.tip_feedback import TipStatus
+
+    now = time.time()
+    for msg in (tip_message((math.nan, 0.0, 0.2), now), tip_message((0.0, 0.0, 0.2), now, "world"),
+                tip_message((0.0, 0.0, 0.2), now + 100.0)):
+        arm_planner.on_tip(msg, 0)
+    assert arm_planner.tip_rejections.total == 3 and arm_planner.tip_filters[0].newest is None
+    for k in range(10):
+        arm_planner.on_tip(tip_message((0.01, 0.0, 0.2), now - 0.1 + 0.01 * k), 0)
+    assert arm_planner.tip_filters[0].status(now) is TipStatus.FRESH
+    assert arm_planner.tip_filters[0].value == pytest.approx([0.01, 0.0, 0.2])
+
+
+def test_a_re_plan_fits_the_plant_to_the_measured_tips_and_follows_the_plants_pattern(arm_planner):
+    """The plant has the Ogden unit +15 % and 13.5 mm fibers. Its tip with seg0/f0 and seg1/f1 jammed at 8 and
+    6 kPa is a target the model plans with other fibers (APPROXIMATE); three measured tips of that plan are
+    enough for the fit to find the plant's constants, and the re-plan jams the plant's fibers."""
+    import dataclasses
+
+    from geometry_msgs.msg import Pose
+    from jam_model.kinematics import forward_kinematics
+    from jam_model.measurement import measured_inputs
+
+    from jam_controller.plan_status import Status
+
+    scene = arm_planner.scene
+    status, sent = [], []
+    arm_planner.status_pub = type("P", (), {"publish": lambda self, m: status.append(m.data)})()
+    arm_planner.command_pub = type("P", (), {"publish": lambda self, m: sent.append(m)})()
+    plant_segments = [dataclasses.replace(s, fiber_radius=13.5e-3) for s in scene.segments]
+    plant_ogden = dataclasses.replace(scene.ogden, unit=1.15 * scene.ogden.unit)
+    pattern = [np.array([True, False, False, False]), np.array([False, True, False, False])]
+    target = forward_kinematics(plant_segments, pattern, np.array([8e3, 6e3]), plant_ogden).tip[:3, 3]
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in target)
+    plan = arm_planner.plan_pose("", pose)
+    assert plan.status == Status.APPROXIMATE
+    assert set_param(arm_planner, "tip_feedback", "measured").successful
+    arm_planner.execute(plan)
+    planned = [[plan.fibers[f"seg{i}/f{j}"] for j in range(4)] for i in range(2)]
+    fibers = measured_inputs(scene, list(plan.fibers), [-10e3 if v else 0.0 for v in plan.fibers.values()],
+                             scene.jam_threshold)
+    for scale in (0.9, 1.0, 1.1):       # the plan's pressures and two trims around them
+        pressures = {name: p * scale for name, p in plan.chambers.items()}
+        tip = forward_kinematics(plant_segments, [np.array(p) for p in planned],
+                                 np.array([pressures["seg0"], pressures["seg1"]]), plant_ogden).tip[:3, 3]
+        arm_planner.tip_samples.append((fibers, pressures, tip[None], [0]))
+    arm_planner.replan()
+    fit = arm_planner.unit_fit
+    assert fit.unit == pytest.approx(1.15 * scene.ogden.unit, rel=1e-3)
+    assert fit.radius_scale == pytest.approx(1.08, rel=1e-3)
+    new = arm_planner.current
+    assert new is not plan and new.status == Status.OK
+    assert [n for n, v in new.fibers.items() if v] == ["seg0/f0", "seg1/f1"]
+    assert new.chambers == pytest.approx({"seg0": 8e3, "seg1": 6e3}, rel=1e-3)    # the plant's own pressures
+    assert sent[-1].sequence == arm_planner.tracker.sequence and arm_planner.tracker.replans == 1
+    assert status[-1].startswith("re-planned (1 of 1): effective Ogden unit")
+    np.testing.assert_allclose(arm_planner.tracker.target_points, [target])

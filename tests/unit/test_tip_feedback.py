@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase
-from jam_controller.tip_feedback import (TipFeedback, TipFilter, TipObservation, TipStatus, fit_ogden_unit, jacobian,
+from jam_controller.tip_feedback import (TipFeedback, TipFilter, TipObservation, TipStatus, fit_mismatch, jacobian,
                                          tip_step)
 from jam_model.kinematics import forward_kinematics
 from jam_model.scene import load_scene
@@ -35,6 +35,16 @@ def test_the_filter_smooths_the_noise_by_the_factor_of_an_exponential_filter():
     expected = 1e-3 * math.sqrt(alpha / (2.0 - alpha))
     assert f.std == pytest.approx(expected, rel=0.15)
     assert np.std(np.array(values[500:]), axis=0) == pytest.approx([expected] * 3, rel=0.15)
+
+
+def test_a_moving_tip_before_the_settled_instant_is_not_taken_for_noise():
+    f = TipFilter(filter_time=0.1, timeout=0.2, min_samples=5)
+    f.reset(since=1.0)
+    for k in range(100):                     # 1 m/s of motion before the settled instant
+        f.add(0.01 * k, (0.01 * k, 0.0, 0.1))
+    for k in range(50):                      # then still, noiseless
+        f.add(1.0 + 0.01 * k, (0.0, 0.0, 0.1))
+    assert f.std == 0.0
 
 
 def test_only_samples_stamped_after_the_change_count_and_stale_means_stopped():
@@ -91,20 +101,28 @@ def test_a_step_is_bounded_per_trim_and_by_the_pressure_range():
     assert tip_step(J, big, {"a": 15e3, "b": 15e3}, ["a", "b"], 15e3, 3e3) is None   # nothing left to change
 
 
-def test_the_fitted_ogden_unit_is_the_plants_when_only_the_unit_differs():
-    """Eq 28 is linear in the moduli: the model with the plant's unit reproduces it exactly."""
-    plant_unit = 1.15 * ARM.ogden.unit
-    samples = [np.array(p) for p in ([8e3, 6e3], [12e3, 3e3], [4e3, 10e3])]
+def test_the_fit_finds_the_plants_ogden_unit_and_fiber_radius_from_the_tips_of_one_pattern():
+    """The plant has the Ogden unit x 1.15 and 13.5 mm fibers (the arm's are 12.5 mm): from three tips of
+    one pattern at nearby pressures (as a settling run gives them) both come back."""
+    samples = [np.array(p) for p in ([6.5e3, 5e3], [7.5e3, 5.6e3], [7.9e3, 5.9e3])]
 
-    def tips(unit, p):
-        return forward_kinematics(ARM.segments, PATTERN, p, dataclasses.replace(ARM.ogden, unit=unit)).tip[:3, 3]
+    def tips(unit, radius, p):
+        segments = [dataclasses.replace(s, fiber_radius=radius) for s in ARM.segments]
+        return forward_kinematics(segments, PATTERN, p, dataclasses.replace(ARM.ogden, unit=unit)).tip[:3, 3]
 
-    measured = [tips(plant_unit, p) for p in samples]
-    fit = fit_ogden_unit(lambda u: np.concatenate([tips(u, p) - m for p, m in zip(samples, measured)]),
-                         ARM.ogden.unit, ARM.ogden.unit, len(samples))
-    assert fit.unit == pytest.approx(plant_unit, rel=1e-3)
-    assert fit.rms_after < 1e-4 < 1e-2 < fit.rms_before
-    assert "+15.0 %" in fit.text()
+    measured = [tips(1.15 * ARM.ogden.unit, 13.5e-3, p) for p in samples]
+    fit = fit_mismatch(lambda u, k: np.concatenate([tips(u, k * 12.5e-3, p) - m for p, m in zip(samples, measured)]),
+                       ARM.ogden.unit, (ARM.ogden.unit, 1.0), len(samples))
+    assert fit.unit == pytest.approx(1.15 * ARM.ogden.unit, rel=1e-3)
+    assert fit.radius_scale == pytest.approx(13.5 / 12.5, rel=1e-3)
+    assert fit.rms_after < 1e-5 < 1e-2 < fit.rms_before
+    assert "+15.0 %" in fit.text() and "x 1.0800" in fit.text()
+
+
+def test_a_fit_that_cannot_improve_keeps_the_model():
+    fit = fit_mismatch(lambda u, k: np.zeros(6), ARM.ogden.unit, (1.1 * ARM.ogden.unit, 0.9), 2)
+    assert (fit.unit, fit.radius_scale) == (pytest.approx(1.1 * ARM.ogden.unit), pytest.approx(0.9))
+    assert fit.rms_before == fit.rms_after == 0.0
 
 
 # ----------------------------------------------------------------------------- the loop on the tip

@@ -186,6 +186,7 @@ class ExecutionTracker:
     planned_pressures: dict[str, float] = field(default_factory=dict)
     setpoints: dict[str, float] = field(default_factory=dict)
     planned_points: np.ndarray | None = None   # (k, 3) m: every planned chain tip
+    target_points: np.ndarray | None = None    # (k, 3) m: the pose target (the measured tip's goal), if given
     started: float = 0.0
     trims: int = 0                             # while settling
     hold_trims: int = 0                        # while holding
@@ -216,16 +217,20 @@ class ExecutionTracker:
         self.config = replace(self.config, **changes)
 
     def start(self, sequence: int, pressures: Mapping[str, float], planned_tips, now: float, *,
-              replans_done: int = 0, replans_left: int = 0) -> None:
+              replans_done: int = 0, replans_left: int = 0, target_points=None) -> None:
         """A new plan was sent with ``sequence``. planned_tips: one (4, 4) tip or a sequence of them
         (one per chain planned); None or empty for plans with no pose to check (fiber, membrane),
         which are held once the board acknowledges them. ``replans_done``: re-plans already made for
-        this target (this plan is one of them when > 0); ``replans_left``: how many more it may ask for."""
+        this target (this plan is one of them when > 0); ``replans_left``: how many more it may ask for.
+        ``target_points`` ((k, 3) m, pose targets): what the measured tip is judged against (default: the
+        planned tips; an approximate plan's tips are off the target, a measured tip need not be)."""
         self.phase = Phase.SETTLING
         self.sequence = sequence
         self.planned_pressures = dict(pressures)
         self.setpoints = dict(pressures)
         self.planned_points = _points(planned_tips) if planned_tips is not None and len(planned_tips) else None
+        self.target_points = None if target_points is None or self.planned_points is None else \
+            np.asarray(target_points, dtype=float).reshape(self.planned_points.shape)
         self.started = now
         self.trims = self.hold_trims = 0
         self.held_since = None
@@ -241,6 +246,10 @@ class ExecutionTracker:
         self._changed = self._sent = now
         self._last_state = None
         self._out_of_band_since = None
+
+    def filtered_pressures(self) -> dict[str, float]:
+        """Pa gauge: the filtered measured pressures of the planned chambers."""
+        return {n: f.value for n, f in self._filters.items()}
 
     def retarget(self, sequence: int, now: float) -> None:
         """A trimmed command with this sequence was sent."""
@@ -396,7 +405,7 @@ class ExecutionTracker:
         error = self._error(predict, filtered)
         self.last_error = error
         self.last_measured_error = None if tip is None else \
-            float(np.max(np.linalg.norm(tip.points - self.planned_points, axis=-1)))
+            float(np.max(np.linalg.norm(tip.points - self._tip_goal_points, axis=-1)))
         if self.config.tip_feedback is TipFeedback.MEASURED:
             if tip is None:
                 return self._judge_on_model(now, predict, filtered, alpha)
@@ -408,7 +417,7 @@ class ExecutionTracker:
             # The model judges (tip_feedback model), and what the tip measures is not hidden: told once a hold.
             self._measured_reported = True
             result.report = (f"holding on the model's pose (tip_feedback model): predicted {error * 1e3:.3f} mm, "
-                             f"measured tip {self.last_measured_error * 1e3:.3f} mm off the plan")
+                             f"measured tip {self.last_measured_error * 1e3:.3f} mm off the {self.tip_goal}")
         result.measured_error = self.last_measured_error
         return result
 
@@ -420,8 +429,8 @@ class ExecutionTracker:
                               + " of the plan" + self._measured_text(), error, predict, filtered, alpha,
                               outcome=Outcome.REACHED)
         if not cfg.closed_loop:
-            return self._hold(now, "held open loop: predicted error " + self._error_text(error, predict, filtered, alpha)
-                              + " from the plan (closed_loop is off)" + self._measured_text(),
+            return self._hold(now, "held open loop: predicted error " + self._error_text(
+                error, predict, filtered, alpha) + " from the plan (closed_loop is off)" + self._measured_text(),
                               error, predict, filtered, alpha, outcome=Outcome.OPEN_LOOP)
         if now - self.started > cfg.timeout:
             return self._fail(f"pressure not reached: predicted pose still {error * 1e3:.2f} mm off the plan "
@@ -532,11 +541,20 @@ class ExecutionTracker:
         return TrackerUpdate(Phase.HOLDING, text, pose_error=error, pose_error_std=std, outcome=outcome,
                              measured_error=measured)
 
+    @property
+    def _tip_goal_points(self) -> np.ndarray:
+        return self.target_points if self.target_points is not None else self.planned_points
+
+    @property
+    def tip_goal(self) -> str:
+        """What the measured tip is judged against, for texts: the target (pose targets) or the plan."""
+        return "target" if self.target_points is not None else "plan"
+
     def _measured_text(self) -> str:
         """What the measured tip says, for texts judged on the model (empty without a fresh tip)."""
         if self.last_measured_error is None:
             return ""
-        return f"; measured tip {self.last_measured_error * 1e3:.3f} mm off the plan"
+        return f"; measured tip {self.last_measured_error * 1e3:.3f} mm off the {self.tip_goal}"
 
     # ------------------------------------------------------------------ judgement on the measured tip
     def _tip_text(self, measured: float, predicted: float, tip: TipObservation) -> str:
@@ -555,7 +573,7 @@ class ExecutionTracker:
         if self._on_model_reported:
             self._on_model_reported = False
             back = (f"{self.phase.value}: tip measurements back; judging the measured tip again, "
-                    f"{measured * 1e3:.3f} mm off the plan")
+                    f"{measured * 1e3:.3f} mm off the {self.tip_goal}")
         if self.phase == Phase.SETTLING:
             result = self._settle_on_tip(now, predicted, measured, tip, predict, filtered, alpha)
         else:
@@ -567,21 +585,21 @@ class ExecutionTracker:
     def _step(self, predict, filtered, tip: TipObservation):
         names = list(self.planned_pressures)
         jac = jacobian(predict, {n: filtered.get(n, self.setpoints[n]) for n in names}, names)
-        return tip_step(jac, self.planned_points - tip.points, self.setpoints, names, self.config.pressure_max,
+        return tip_step(jac, self._tip_goal_points - tip.points, self.setpoints, names, self.config.pressure_max,
                         self.config.max_tip_change)
 
     def _settle_on_tip(self, now, predicted, measured, tip, predict, filtered, alpha) -> TrackerUpdate:
         cfg = self.config
-        text = self._tip_text(measured, predicted, tip)
+        text, goal = self._tip_text(measured, predicted, tip), self.tip_goal
         if measured <= cfg.position_tolerance:
             self._remember_reference(predict, filtered)
-            return self._hold(now, f"reached: measured tip within {text} of the plan", predicted, predict, filtered,
-                              alpha, outcome=Outcome.REACHED, measured=measured)
+            return self._hold(now, f"reached: measured tip within {text} of the {goal}", predicted, predict,
+                              filtered, alpha, outcome=Outcome.REACHED, measured=measured)
         if not cfg.closed_loop:
-            return self._hold(now, f"held open loop: measured tip {text} from the plan (closed_loop is off)",
+            return self._hold(now, f"held open loop: measured tip {text} from the {goal} (closed_loop is off)",
                               predicted, predict, filtered, alpha, outcome=Outcome.OPEN_LOOP, measured=measured)
         if now - self.started > cfg.timeout:
-            return self._fail(f"measured tip still {text} off the plan after {cfg.timeout:g} s", predicted)
+            return self._fail(f"measured tip still {text} off the {goal} after {cfg.timeout:g} s", predicted)
         noise = 3.0 * math.sqrt(3.0) * tip.std
         stalled = self._previous_measured is not None and measured > _STALL_RATIO * self._previous_measured and \
             measured - noise > cfg.position_tolerance
@@ -590,17 +608,17 @@ class ExecutionTracker:
             why = (f"the last trim left {measured / self._previous_measured:.0%} of the error" if stalled else
                    f"{self.trims} trims made" if self.trims >= cfg.max_trims else "the setpoints are at their bounds")
             if self.replans_left > 0:
-                return TrackerUpdate(self.phase, f"re-planning: measured tip {text} off the plan and {why}",
+                return TrackerUpdate(self.phase, f"re-planning: measured tip {text} off the {goal} and {why}",
                                      pose_error=predicted, measured_error=measured, replan=True)
             self.limited = True
-            return self._hold(now, f"reached within the achievable: measured tip {text} from the plan; {why}, "
+            return self._hold(now, f"reached within the achievable: measured tip {text} from the {goal}; {why}, "
                                    f"after {self.replans} re-plan(s)", predicted, predict, filtered, alpha,
                               outcome=Outcome.ACHIEVABLE, measured=measured)
         self._previous_measured = measured
         self.trims += 1
         self.setpoints = step.setpoints
-        return TrackerUpdate(self.phase, f"trim {self.trims}: measured tip {text} off the plan; setpoints moved by "
-                                         f"up to {step.change:.0f} Pa (model Jacobian)",
+        return TrackerUpdate(self.phase, f"trim {self.trims}: measured tip {text} off the {goal}; setpoints moved "
+                                         f"by up to {step.change:.0f} Pa (model Jacobian)",
                              new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
 
     def _hold_on_tip(self, now, predicted, measured, tip, predict, filtered) -> TrackerUpdate:
@@ -622,14 +640,15 @@ class ExecutionTracker:
             if self.limited:
                 return TrackerUpdate(self.phase, pose_error=predicted, measured_error=measured)
             self.limited = True
-            return TrackerUpdate(self.phase, f"holding within the achievable: measured tip {text} from the plan, "
-                                             f"setpoints cannot be trimmed further", pose_error=predicted,
-                                 measured_error=measured)
+            return TrackerUpdate(self.phase, f"holding within the achievable: measured tip {text} from the "
+                                             f"{self.tip_goal}, setpoints cannot be trimmed further",
+                                 pose_error=predicted, measured_error=measured)
         self.hold_trims += 1
         self.setpoints = step.setpoints
         held = max(now - (self.held_since or now), 1e-9)
         return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold, measured tip "
-                                         f"{text} off the plan; setpoints moved by up to {step.change:.0f} Pa",
+                                         f"{text} off the {self.tip_goal}; setpoints moved by up to "
+                                         f"{step.change:.0f} Pa",
                              new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
 
     def _judge_on_model(self, now, predict, filtered, alpha) -> TrackerUpdate:

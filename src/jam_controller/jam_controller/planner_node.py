@@ -17,6 +17,11 @@ the driver's watchdog fed and the closed loop keeps trimming, until the next tar
 or ``stop`` (std_srvs/Trigger). The policy is :mod:`jam_controller.execution`; this node
 publishes what it decides, and reports on ``execution_status`` (std_msgs/String). A bad target
 gets an INVALID plan with the reason, sends nothing and changes nothing.
+
+``tip_feedback``: ``model`` (default) judges the model's pose from the measured pressures;
+``measured`` judges the tip measured on ``tip_pose_measured[/<chain>]`` (:mod:`.tip_feedback`),
+and re-plans pose targets with the model's Ogden unit fitted to the measured tips when the trims
+cannot remove the measured error.
 """
 
 from __future__ import annotations
@@ -31,14 +36,16 @@ from rclpy.node import Node
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
-from jam_model.qos import COMMAND, LATCHED, STATE_SUB
+from jam_model.qos import COMMAND, LATCHED, SENSOR, STATE_SUB
 
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
 from .execution import (ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, auto_heartbeat_period,
                         heartbeat_problem)
+from .tip_feedback import TipFeedback, TipFilter, TipObservation, TipStatus
 
 _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5 periods apart)
+_TIP_SAMPLES = 20     # judged states the Ogden unit is fitted to (the newest ones)
 
 
 class PlannerNode(Node):
@@ -111,9 +118,22 @@ class PlannerNode(Node):
             "command_timeout the driver reports in valve_state (0.1 s until one is known); a period longer "
             "than half the driver's timeout is refused", self._set_heartbeat,
             check=lambda v: heartbeat_problem(v, self.driver_timeout) if v > 0 else None, low=0.0, high=60.0)
+        feedback = live.declare(
+            "tip_feedback", "model", "model | measured: what settling and holding judge, the model's pose from the "
+            "measured pressures (model) or the tip measured on tip_pose_measured (measured; pose re-plans with the "
+            "model's Ogden unit fitted to the measured tips)", self._set_tip_feedback,
+            check=lambda v: None if v in [f.value for f in TipFeedback] else "use model or measured")
+        tip_timeout = live.declare(
+            "tip_timeout", 0.2, "s; a measured tip whose newest sample is older than this is stale: the hold goes "
+            "on the model and says so", self._set_tip_timeout, low=0.01, high=10.0)
+        self.max_replans = live.declare(
+            "max_replans", 1, "1; re-plans of a pose target with the model corrected by the measured tips before "
+            "it is reported approximate (tip_feedback measured)", lambda v: setattr(self, "max_replans", v),
+            low=0, high=10, integer=True)
         self.tracker = ExecutionTracker(replace(config, position_tolerance=self.position_tolerance, timeout=timeout,
                                                 settle_time=settle, closed_loop=closed_loop,
-                                                heartbeat_period=self._heartbeat_period()))
+                                                heartbeat_period=self._heartbeat_period(),
+                                                tip_feedback=TipFeedback(feedback), tip_timeout=tip_timeout))
         chain_names = [c.name for c in scene.chains]
         target_chain = declare(self, "target_chain", chain_names[0] if chain_names else "",
                                "chain that direction and pose targets move (default: the first)")
@@ -169,6 +189,7 @@ class PlannerNode(Node):
             self.target_subscription(ShapeTarget, "target_shape", lambda m: self.plan_shape(m.shape_class, m.curvature))
             targets.append("target_shape")
         self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
+        self._subscribe_tips()
         self.cancel_action = declare(
             self, "cancel_action", "release",
             "what canceling a reach_target goal does to the plan: release (end the heartbeat; the driver vents "
@@ -192,6 +213,83 @@ class PlannerNode(Node):
             f"scene '{scene.name}': targets on {', '.join(targets)}; plans in [0, "
             f"{scene.pressure_max - self.trim_headroom:.0f}] Pa (trims up to {scene.pressure_max:.0f} Pa); "
             f"dry_run={self.dry_run}; a reached plan is held until the next target, release or stop")
+
+    # ------------------------------------------------------------------ measured tips
+    def _subscribe_tips(self) -> None:
+        """One filter and one tip_pose_measured[/<chain>] subscription per chain (SENSOR QoS)."""
+        from geometry_msgs.msg import PoseStamped
+        from jam_model.model_error import TipLimits, TipRejections
+        from jam_model.motion_capture import tip_topic
+
+        self.model_scene = self.scene        # the scene, or with the Ogden unit fitted to measured tips
+        self.unit_fit = None                 # the last fit (tip_feedback measured), for people
+        self.corrected_solvers = None        # ChainSolvers on model_scene, once it differs from the scene
+        self.tip_samples: list = []          # judged states: (fibers, filtered pressures, measured tips, chains)
+        self.tip_filters: dict[int, TipFilter] = {}
+        self.tip_rejections = TipRejections()
+        self.tip_limits = TipLimits(self.scene.frame_id, max_age=1.0, max_lead=0.05)
+        if not self.scene.has("actuator"):
+            return
+        names = [c.name for c in self.scene.chains]
+        for index, chain in enumerate(names):
+            self.tip_filters[index] = TipFilter(timeout=self.tracker.config.tip_timeout)
+            self.create_subscription(PoseStamped, tip_topic(names, chain),
+                                     lambda msg, index=index: self.on_tip(msg, index), SENSOR)
+
+    def on_tip(self, msg, index: int) -> None:
+        """A measured tip: into the chain's filter, or ignored (counted, throttled warning) when it cannot be used."""
+        from jam_model.model_error import check_tip
+        from jam_model.node_tools import stamp_to_seconds
+
+        try:
+            stamp = stamp_to_seconds(msg.header.stamp)
+            p, q = msg.pose.position, msg.pose.orientation
+            position = (float(p.x), float(p.y), float(p.z))
+            orientation = (q.x, q.y, q.z, q.w)
+            reason = check_tip(stamp, msg.header.frame_id, position, orientation, time.time(), self.tip_limits)
+        except Exception as exc:   # never die on a message
+            self.get_logger().warning(f"ignoring a measured tip: {type(exc).__name__}: {exc}",
+                                      throttle_duration_sec=2.0)
+            return
+        if reason is not None:
+            total = self.tip_rejections.add(reason)
+            self.get_logger().warning(f"ignoring a measured tip of chain {self.scene.chains[index].name!r}: "
+                                      f"{reason.value}; {total} ignored so far ({self.tip_rejections.summary()})",
+                                      throttle_duration_sec=2.0)
+            return
+        self.tip_filters[index].add(stamp, position)
+
+    def _reset_tip_filters(self) -> None:
+        """A command changed the pose: measured tips count from settle_time after now (their stamps)."""
+        since = time.time() + self.tracker.config.settle_time
+        for f in self.tip_filters.values():
+            f.reset(since)
+
+    def tip_observation(self, now: float) -> tuple[TipObservation | None, TipStatus]:
+        """The filtered measured tips of the current plan's chains, and their status (the worst chain's) at
+        ``now`` (s, the stamp clock: the valve_state being judged, so that a planner that stalled and catches
+        up on its queue does not take the tips for stale)."""
+        chains = self.current.chain_indices if self.current is not None else []
+        filters = [self.tip_filters[i] for i in chains if i in self.tip_filters]
+        if not filters or len(filters) != len(chains):
+            return None, TipStatus.NONE
+        statuses = [f.status(now) for f in filters]
+        if TipStatus.STALE in statuses:
+            return None, TipStatus.STALE
+        if TipStatus.NONE in statuses:
+            return None, TipStatus.NONE
+        return TipObservation(np.array([f.value for f in filters]), max(f.std for f in filters),
+                              min(f.samples for f in filters)), TipStatus.FRESH
+
+    def _set_tip_feedback(self, value: str) -> None:
+        self.tracker.configure(tip_feedback=TipFeedback(value))
+        if TipFeedback(value) is TipFeedback.MODEL:      # the fitted model is measured feedback's alone
+            self.model_scene, self.corrected_solvers, self.unit_fit, self.tip_samples = self.scene, None, None, []
+
+    def _set_tip_timeout(self, value: float) -> None:
+        self.tracker.configure(tip_timeout=value)
+        for f in self.tip_filters.values():
+            f.timeout = value
 
     # ------------------------------------------------------------------ live parameters
     def _set_position_tolerance(self, value: float) -> None:
@@ -235,7 +333,7 @@ class PlannerNode(Node):
             return f"target frame '{frame_id}' is not the base frame '{self.scene.frame_id}' (no tf lookup here)"
         return None
 
-    def _from_chain(self, index: int, result, refine=None):
+    def _from_chain(self, index: int, result, refine=None, scene=None):
         """A ChainSolver result -> ScenePlan (only that chain's channels are commanded). ``refine``:
         for an equilibrium scene, result -> ChainPlan re-solved (and slip-checked) in that model."""
         if refine is not None and result.status not in (self.Status.INVALID, self.Status.UNREACHABLE):
@@ -243,7 +341,8 @@ class PlannerNode(Node):
 
             started = time.perf_counter()
             chain = self.scene.chains[index]
-            refined = check_slip(self.scene, self.scene.chain_segments(chain), refine(chain, result),
+            scene = scene or self.scene
+            refined = check_slip(scene, scene.chain_segments(chain), refine(chain, result),
                                  self.slip_policy, self.slip_margin)
             plan = self.ScenePlan(refined.status, message=refined.message,
                                   position_error=refined.position_error, orientation_error=refined.orientation_error,
@@ -303,17 +402,28 @@ class PlannerNode(Node):
             return self._invalid(f"orientation_weight must be finite and >= 0 m/rad, got {orientation_weight}")
         p, q = pose.position, pose.orientation
         orientation = [q.x, q.y, q.z, q.w] if orientation_weight > 0 else None
-        result = self.solvers[self.chain_index].solve_pose([p.x, p.y, p.z], orientation,
-                                                           orientation_weight=orientation_weight,
-                                                           max_time=self.max_solve_time)
+        return self._solve_pose((float(p.x), float(p.y), float(p.z)), orientation, orientation_weight)
+
+    def _solve_pose(self, position, orientation, orientation_weight: float):
+        """A pose plan for the target chain with the model that plans now: the scene's, or with tip_feedback
+        measured and a fitted Ogden unit, the corrected one (model_scene)."""
+        scene = self.model_scene if self.corrected_solvers is not None else self.scene
+        solvers = self.corrected_solvers if self.corrected_solvers is not None else self.solvers
+        result = solvers[self.chain_index].solve_pose(list(position), orientation,
+                                                      orientation_weight=orientation_weight,
+                                                      max_time=self.max_solve_time)
         refine = None
         if self._equilibrium():
             from .equilibrium_plans import equilibrium_pose
 
             def refine(chain, r):
-                return equilibrium_pose(self.scene, chain, r, [p.x, p.y, p.z], self.position_tolerance,
+                return equilibrium_pose(scene, chain, r, list(position), self.position_tolerance,
                                         self.per_fiber_vacuum)
-        return self._from_chain(self.chain_index, result, refine)
+        plan = self._from_chain(self.chain_index, result, refine, scene)
+        plan.pose_target = (tuple(position), orientation, orientation_weight)
+        if self.corrected_solvers is not None and plan.message:
+            plan.message += f" (model corrected by measured tips: {self.unit_fit.text()})"
+        return plan
 
     def plan_mode(self, mode: str):
         if len(self.solvers) < 2:
@@ -449,6 +559,7 @@ class PlannerNode(Node):
             approximate = self.current is not None and self.current.status == self.Status.APPROXIMATE
             return R.HELD_APPROXIMATE if approximate else R.REACHED
         return {Outcome.ACHIEVABLE: R.HELD_APPROXIMATE, Outcome.OPEN_LOOP: R.HELD_APPROXIMATE,
+                Outcome.ON_MODEL: R.HELD_APPROXIMATE,
                 Outcome.FAILED: R.FAILED, Outcome.STOPPED: R.CANCELED, Outcome.RELEASED: R.CANCELED}[outcome]
 
     def publish_feedback(self, msg, force: bool = False) -> None:
@@ -464,6 +575,11 @@ class PlannerNode(Node):
         error, std = self.tracker.last_error, self.tracker.last_error_std
         feedback.predicted_error = float(error) if error is not None else math.nan
         feedback.predicted_error_std = float(std) if std is not None else math.nan
+        measured = self.tracker.last_measured_error
+        feedback.measured_error = float(measured) if measured is not None else math.nan
+        F = self.ReachTarget.Feedback
+        feedback.tip_status = {TipStatus.NONE: F.TIP_NONE, TipStatus.FRESH: F.TIP_FRESH,
+                               TipStatus.STALE: F.TIP_STALE}[self.tracker.tip_status]
         feedback.measured_tip.orientation.w = 1.0
         if self.current.chain_indices:
             try:
@@ -538,14 +654,18 @@ class PlannerNode(Node):
         self.last_command = command
         # Chain plans are followed until the model's measured pose matches; fiber and membrane
         # plans until the board acknowledges them. Then both are held (heartbeat, re-trims).
-        self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic())
+        self.tracker.start(self.sequence, plan.chambers, plan.chain_tips, time.monotonic(),
+                           replans_left=self.max_replans if plan.pose_target is not None else 0,
+                           target_points=self._target_points(plan))
+        self._reset_tip_filters()
 
     # ------------------------------------------------------------------ holding, stop, release
     def on_tick(self) -> None:
         update = self.tracker.tick(time.monotonic())
         if update.blind and self.goal is not None:
             feedback = self.ReachTarget.Feedback(phase="holding blind", trims=self.tracker.trims + self.tracker.hold_trims,
-                                                 predicted_error=math.nan, predicted_error_std=math.nan)
+                                                 predicted_error=math.nan, predicted_error_std=math.nan,
+                                                 measured_error=math.nan)
             feedback.measured_tip.orientation.w = 1.0
             self.goal.handle.publish_feedback(feedback)
         self.carry_out(update)
@@ -573,10 +693,21 @@ class PlannerNode(Node):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("phase", t.phase.value), ("sequence", t.sequence), ("trims", t.trims), ("hold_trims", t.hold_trims),
             ("targets_dropped", self.targets_dropped), ("heartbeat_period_s", f"{t.config.heartbeat_period:.3g}"),
-            ("driver_command_timeout_s", self.driver_timeout))]
+            ("driver_command_timeout_s", self.driver_timeout), ("tip_feedback", t.config.tip_feedback.value),
+            ("tip_status", t.tip_status.value), ("tip_age_s", self._tip_age_text()),
+            ("tips_ignored", self.tip_rejections.total))]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)
+
+    @staticmethod
+    def _target_points(plan):
+        """(1, 3) m: a pose plan's target position, what the measured tip is judged against; None otherwise."""
+        return None if plan.pose_target is None else np.array([plan.pose_target[0]], dtype=float)
+
+    def _tip_age_text(self) -> str:
+        ages = [f.age(time.time()) for f in self.tip_filters.values()]
+        return f"{max(ages):.3g}" if ages and math.isfinite(max(ages)) else "none"
 
     def on_stop(self, request, response):
         update = self.tracker.stop(self.send_vent(), time.monotonic())
@@ -609,11 +740,19 @@ class PlannerNode(Node):
                                      self.scene.jam_threshold)
             off_plan = [name for name, jammed in self.current.fibers.items()
                         if name in fibers and fibers[name][0] != bool(jammed)]
+            from jam_model.node_tools import stamp_to_seconds
+
+            tip, tip_status = self.tip_observation(stamp_to_seconds(msg.header.stamp))
             update = self.tracker.update(
                 now=time.monotonic(), last_sequence=msg.last_sequence, vented=msg.vented,
                 faults=faults_from_state(list(msg.faults), list(msg.fault_codes)),
                 measured=dict(zip(msg.chamber_names, msg.chamber_pressure)),
-                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan)
+                predict=self.predictor(msg, fibers), fibers_off_plan=off_plan, tip=tip, tip_status=tip_status)
+            if tip is not None and update.measured_error is not None and \
+                    (update.new_setpoints is not None or update.replan or update.outcome is not None):
+                # A judged, settled state: what the mismatch estimate of a re-plan is fitted to.
+                self.tip_samples = (self.tip_samples + [(fibers, self.tracker.filtered_pressures(), tip.points,
+                                                         list(self.current.chain_indices))])[-_TIP_SAMPLES:]
         except Exception as exc:  # a malformed state must not stop the planner
             self.get_logger().warning(f"closed loop: ignoring a valve_state: {type(exc).__name__}: {exc}",
                                       throttle_duration_sec=2.0)
@@ -628,6 +767,7 @@ class PlannerNode(Node):
             self.last_command = self.command_for(self.current, self.sequence, update.new_setpoints)
             self.command_pub.publish(self.last_command)
             self.tracker.retarget(self.sequence, time.monotonic())
+            self._reset_tip_filters()
         elif update.heartbeat and self.last_command is not None:
             # The same command (sequence and content), stamped when it is sent again.
             self.last_command.header.stamp = self.get_clock().now().to_msg()
@@ -639,6 +779,8 @@ class PlannerNode(Node):
             else:
                 self.get_logger().info(update.report)
             self.status_pub.publish(self.String(data=update.report))
+        if update.replan:
+            self.replan()
         if end_goal and update.outcome is not None and self.goal is not None:
             self.end_goal(self.goal_outcome(update.outcome), update.report)
 
@@ -663,19 +805,90 @@ class PlannerNode(Node):
         from jam_model.chain_model import chain_model, chain_vacuums
         from jam_model.measurement import chain_inputs
 
+        return self.chain_tips(self.model_scene, fibers, chambers, self.current.chain_indices)
+
+    def chain_tips(self, scene, fibers, chambers, chain_indices) -> np.ndarray:
+        """(k, 4, 4): the tips of the given chains with ``scene``'s constants and segment model."""
+        from jam_model.chain_model import chain_model, chain_vacuums
+        from jam_model.measurement import chain_inputs
+
         tips = []
-        for index in self.current.chain_indices:
-            chain = self.scene.chains[index]
-            segments = self.scene.chain_segments(chain)
+        for index in chain_indices:
+            chain = scene.chains[index]
+            segments = scene.chain_segments(chain)
             patterns, pressures = chain_inputs(segments, fibers, chambers)
             vacuums = chain_vacuums(segments, fibers) if self._equilibrium() else None
             if vacuums is None:
                 from jam_model.kinematics import forward_kinematics
 
-                tips.append(forward_kinematics(segments, patterns, pressures, self.scene.ogden, base=chain.base).tip)
+                tips.append(forward_kinematics(segments, patterns, pressures, scene.ogden, base=chain.base).tip)
             else:
-                tips.append(chain_model(self.scene, segments, patterns, pressures, vacuums, base=chain.base).pose.tips[-1])
+                tips.append(chain_model(scene, segments, patterns, pressures, vacuums, base=chain.base).pose.tips[-1])
         return np.array(tips)
+
+    # ------------------------------------------------------------------ re-planning on measured tips
+    def corrected_scene(self, unit: float, radius_scale: float):
+        """The scene with Ogden unit ``unit`` (Pa) and every fiber radius times ``radius_scale``."""
+        segments = tuple(replace(s, fiber_radius=s.fiber_radius * radius_scale) for s in self.scene.segments)
+        return replace(self.scene, ogden=replace(self.scene.ogden, unit=unit), segments=segments)
+
+    def replan(self) -> None:
+        """The trims cannot remove the measured error: fit the model's Ogden unit and fiber radii to the
+        measured tips so far, plan the same pose target with the corrected model, and follow that plan
+        (the goal goes on)."""
+        from .solver import ChainSolver
+        from .tip_feedback import fit_mismatch
+
+        plan, tracker = self.current, self.tracker
+        if plan is None or plan.pose_target is None or not self.tip_samples:
+            tracker.replans_left = 0          # the next judgement reports the target approximate
+            return
+        samples = list(self.tip_samples)
+
+        def residuals(unit: float, radius_scale: float) -> np.ndarray:
+            scene = self.corrected_scene(unit, radius_scale)
+            out = []
+            for fibers, pressures, measured, chains in samples:
+                chambers = {name: max(p, 0.0) for name, p in pressures.items()}   # as chamber_inputs reads them
+                out.append((self.chain_tips(scene, fibers, chambers, chains)[:, :3, 3] - measured).ravel())
+            return np.concatenate(out)
+
+        try:
+            start = (self.unit_fit.unit, self.unit_fit.radius_scale) if self.unit_fit else (self.scene.ogden.unit, 1.0)
+            fit = fit_mismatch(residuals, self.scene.ogden.unit, start, len(samples))
+            model_scene = self.corrected_scene(fit.unit, fit.radius_scale)
+            planning_max = self.scene.pressure_max - self.trim_headroom
+            solvers = [ChainSolver(model_scene.chain_segments(c), model_scene.ogden, planning_max, base=c.base,
+                                   position_tolerance=self.position_tolerance,
+                                   orientation_tolerance=self.orientation_tolerance,
+                                   nominal_pressure=min(model_scene.nominal_pressure, planning_max))
+                       for c in model_scene.chains]
+        except Exception as exc:       # a fit or solver that fails: report the target approximate instead
+            self.get_logger().warning(f"re-plan failed: {type(exc).__name__}: {exc}")
+            tracker.replans_left = 0
+            return
+        self.model_scene, self.corrected_solvers, self.unit_fit = model_scene, solvers, fit
+        position, orientation, weight = plan.pose_target
+        new = self.safely(lambda: self._solve_pose(position, orientation, weight))
+        if new.status in (self.Status.INVALID, self.Status.UNREACHABLE):
+            self.status_pub.publish(self.String(data=f"re-plan refused ({new.message}); {fit.text()}"))
+            tracker.replans_left = 0
+            return
+        done, left = tracker.replans + 1, tracker.replans_left - 1
+        self.sequence += 1
+        command = self.command_for(new, self.sequence)
+        self.command_pub.publish(command)
+        self.last_plan_msg = self.to_message(new, command)
+        self.plan_pub.publish(self.last_plan_msg)
+        if self.goal is not None:
+            self.goal.plan_msg = self.last_plan_msg
+        self.current, self.last_command = new, command
+        tracker.start(self.sequence, new.chambers, new.chain_tips, time.monotonic(), replans_done=done,
+                      replans_left=left, target_points=self._target_points(new))
+        self._reset_tip_filters()
+        report = f"re-planned ({done} of {done + left}): {fit.text()}; {new.message or new.status.name}"
+        self.get_logger().info(report)
+        self.status_pub.publish(self.String(data=report))
 
 
 @dataclass

@@ -39,6 +39,7 @@ class ScenePlan:
     message: str = ""
     fiber_vacuum: dict[str, float] = field(default_factory=dict)  # channel -> Pa gauge (per-fiber boards only)
     slip_usage: float = 0.0                                      # 1, largest tension / slip tension (0: not checked)
+    pose_target: tuple | None = None        # pose plans: (position (3,) m, quaternion or None, weight m/rad)
 
 
 def invalid(reason: str, started: float | None = None) -> ScenePlan:

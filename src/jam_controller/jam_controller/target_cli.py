@@ -131,7 +131,10 @@ def plan_text(plan) -> str:
 def feedback_text(fb) -> str:
     error = "n/a" if math.isnan(fb.predicted_error) else f"{fb.predicted_error * 1e3:.3f} mm"
     spread = "" if math.isnan(fb.predicted_error_std) else f" +- {fb.predicted_error_std * 1e3:.3f}"
-    return f"feedback: {fb.phase}, {fb.trims} trims, predicted error {error}{spread}, tip {_mm(fb.measured_tip.position)}"
+    measured = "" if math.isnan(fb.measured_error) else f", measured tip error {fb.measured_error * 1e3:.3f} mm"
+    stale = ", tip measurements stale" if fb.tip_status == fb.TIP_STALE else ""
+    return (f"feedback: {fb.phase}, {fb.trims} trims, predicted error {error}{spread}{measured}{stale}, "
+            f"tip {_mm(fb.measured_tip.position)}")
 
 
 # ------------------------------------------------------------------ ROS

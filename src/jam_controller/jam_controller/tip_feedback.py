@@ -15,12 +15,15 @@ besides the execution policy (:mod:`jam_controller.execution`):
   Jacobian off by about as much: each trim still removes most of the error (Gauss-Newton with an
   approximate Jacobian; 70-75 % per trim on the arm with the Ogden unit 20 % off), so the
   measured tip converges.
-- :func:`fit_ogden_unit`: the online estimate of the mismatch used to re-plan when the trims
+- :func:`fit_mismatch`: the online estimate of the mismatch used to re-plan when the trims
   cannot remove the measured error (the pattern the model chose is wrong for this actuator): the
-  Ogden unit that makes the model's tips at the measured pressures closest to the measured tips
-  (least squares over the samples so far). Eq 28 is linear in the moduli, so a wall stiffer by
-  a factor is exactly a unit larger by it; a fiber radius or rest length off is absorbed only in
-  part (the trims take the rest).
+  Ogden unit and a scale of every fiber radius that make the model's tips at the measured
+  pressures closest to the measured tips (least squares over the samples so far). These are the
+  two constants the paper leaves open (the unit matched to the FEA's modulus, r against R). They
+  are told apart by one tip of a bent chain: eq 28 is linear in the moduli, so the unit moves
+  the stretch and with it both curvature and arc length, while r moves the curvature alone
+  (kappa r, hence s, does not depend on r, eq 29). A rest length or free-fiber stiffness that
+  is off is absorbed only in part (the trims take the rest).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["TipFeedback", "TipFilter", "TipObservation", "TipStatus", "TipStep", "UnitFit", "fit_ogden_unit",
+__all__ = ["MismatchFit", "TipFeedback", "TipFilter", "TipObservation", "TipStatus", "TipStep", "fit_mismatch",
            "jacobian", "tip_step"]
 
 _JACOBIAN_STEP = 50.0     # Pa: finite-difference step of the tips' sensitivity to one chamber pressure
@@ -90,15 +93,14 @@ class TipFilter:
         if self.newest is not None and stamp <= self.newest:
             return
         self.newest = stamp
-        if self._last_raw is not None:
-            half_square = 0.5 * float(np.mean((x - self._last_raw) ** 2))
-            if math.isnan(self._variance):
-                self._variance = half_square
-            elif self._value is not None:     # not across a pose change (a step is not noise)
-                self._variance += _NOISE_ALPHA * (half_square - self._variance)
-        self._last_raw = x
         if stamp < self._since:
             return
+        # The noise from consecutive samples of a settled pose only: a moving tip is not noise.
+        if self._value is not None:
+            half_square = 0.5 * float(np.mean((x - self._last_raw) ** 2))
+            self._variance = half_square if math.isnan(self._variance) else \
+                self._variance + _NOISE_ALPHA * (half_square - self._variance)
+        self._last_raw = x
         dt = 0.01 if self._last_stamp is None else max(stamp - self._last_stamp, 1e-4)
         self._last_stamp = stamp
         self.samples += 1
@@ -185,34 +187,40 @@ def tip_step(jac: np.ndarray, error: np.ndarray, setpoints: Mapping[str, float],
 
 
 @dataclass(frozen=True)
-class UnitFit:
+class MismatchFit:
+    """The model's constants fitted to measured tips: the online estimate of the mismatch."""
+
     unit: float                    # Pa, the Ogden unit that fits the measured tips best
-    scene_unit: float              # Pa, the scene's
-    rms_before: float              # m, rms tip error of the samples with the model's unit
-    rms_after: float               # m, with the fitted one
+    radius_scale: float            # 1, every segment's fiber radius times this fits them best
+    scene_unit: float              # Pa, the scene's Ogden unit
+    rms_before: float              # m, rms tip error of the samples with the model's constants before the fit
+    rms_after: float               # m, with the fitted ones
     samples: int
 
     def text(self) -> str:
         return (f"effective Ogden unit {self.unit:.5g} Pa ({100.0 * (self.unit / self.scene_unit - 1.0):+.1f} % of "
-                f"the scene's), fitted to {self.samples} measured tips: rms error {self.rms_before * 1e3:.2f} -> "
-                f"{self.rms_after * 1e3:.2f} mm")
+                f"the scene's) and fiber radii x {self.radius_scale:.4f}, fitted to {self.samples} measured tips: "
+                f"rms error {self.rms_before * 1e3:.2f} -> {self.rms_after * 1e3:.2f} mm")
 
 
-def fit_ogden_unit(residuals: Callable[[float], np.ndarray], scene_unit: float, start_unit: float,
-                   samples: int, bounds: tuple[float, float] = (0.5, 2.0)) -> UnitFit:
-    """The unit (Pa) in ``bounds`` x ``scene_unit`` minimizing the rms of ``residuals(unit)`` ((m,) m: the
-    model's tips at the measured pressures minus the measured tips, every sample); ``start_unit`` is
-    the model's unit now (the residual before)."""
-    from scipy.optimize import minimize_scalar
+def fit_mismatch(residuals: Callable[[float, float], np.ndarray], scene_unit: float, start: tuple[float, float],
+                 samples: int, bounds: tuple[float, float] = (0.5, 2.0)) -> MismatchFit:
+    """The Ogden unit (Pa) and fiber-radius scale (1) in ``bounds`` x the scene's that minimize
+    ``residuals(unit, radius_scale)`` ((m,) m: the model's tips at the measured pressures minus the
+    measured tips, every sample), by least squares from ``start`` (the model's constants now)."""
+    from scipy.optimize import least_squares
 
-    def rms(unit: float) -> float:
-        r = np.asarray(residuals(unit), dtype=float)
-        return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
+    def relative(x) -> np.ndarray:
+        return np.asarray(residuals(x[0] * scene_unit, x[1]), dtype=float)
 
-    before = rms(start_unit)
-    result = minimize_scalar(rms, bounds=(bounds[0] * scene_unit, bounds[1] * scene_unit), method="bounded",
-                             options=dict(xatol=1e-4 * scene_unit))
-    unit, after = float(result.x), float(result.fun)
+    x0 = np.clip([start[0] / scene_unit, start[1]], bounds[0], bounds[1])
+    r0 = relative(x0)
+    before = float(np.sqrt(np.mean(r0 * r0))) if r0.size else 0.0
+    result = least_squares(relative, x0, bounds=([bounds[0]] * 2, [bounds[1]] * 2), x_scale=[0.1, 0.1],
+                           diff_step=1e-4)
+    after = float(np.sqrt(np.mean(result.fun ** 2))) if result.fun.size else 0.0
+    x = result.x
     if not after < before:           # no better than the model already is: keep it
-        unit, after = start_unit, before
-    return UnitFit(unit=unit, scene_unit=scene_unit, rms_before=before, rms_after=after, samples=samples)
+        x, after = x0, before
+    return MismatchFit(unit=float(x[0] * scene_unit), radius_scale=float(x[1]), scene_unit=scene_unit,
+                       rms_before=before, rms_after=after, samples=samples)
