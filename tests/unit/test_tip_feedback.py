@@ -166,8 +166,8 @@ class Loop:
     def step(self):
         self.t += 0.01
         if self.tips_on:
-            self.in_flight.append((self.t + self.latency, self.t, self.measured_tip() + self.rng.normal(0, self.noise, 3)
-                                   if self.noise else self.measured_tip()))
+            noise = self.rng.normal(0, self.noise, 3) if self.noise else 0.0
+            self.in_flight.append((self.t + self.latency, self.t, self.measured_tip() + noise))
         for item in [i for i in self.in_flight if i[0] <= self.t + 1e-12]:
             self.filter.add(item[1], item[2])
             self.in_flight.remove(item)
@@ -263,8 +263,8 @@ def test_tips_that_stop_mid_hold_are_reported_the_hold_stays_on_the_model_and_re
 def test_an_error_the_trims_cannot_remove_asks_for_a_re_plan_then_is_reported_approximate():
     """The plant's seg1 bends the other way (its fibers are listed from 90 deg on): no pressure of this
     pattern puts the tip on the target, the trims stall."""
-    turned = [ARM.segments[0], dataclasses.replace(ARM.segments[1],
-                                                   fiber_angles=tuple(a + math.pi / 2 for a in ARM.segments[1].fiber_angles))]
+    angles = tuple(a + math.pi / 2 for a in ARM.segments[1].fiber_angles)
+    turned = [ARM.segments[0], dataclasses.replace(ARM.segments[1], fiber_angles=angles)]
     loop = Loop(TipFeedback.MEASURED, (8e3, 6e3), plant_segments=ARM.segments, replans_left=1)
     loop.target = arm_tip(PLANT_OGDEN, turned, (8e3, 6e3))          # a target of another pattern
     loop.tracker.planned_points = loop.target[None, :3, 3]
