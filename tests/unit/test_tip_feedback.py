@@ -208,8 +208,8 @@ def test_with_the_model_judging_the_plan_is_reached_while_the_tip_is_far_off_and
     assert loop.true_error() > 5e-3                            # the plant is not the model
     assert reached.report.startswith("reached: predicted pose within 0.000")
     told = [r for r in loop.reports() if "measured tip" in r]     # once the first tip after settling is in
-    assert told == [f"holding on the model's pose (tip_feedback model): predicted 0.000 mm, measured tip "
-                    f"{loop.true_error() * 1e3:.3f} mm off the plan"]
+    assert told == [f"measured tip {loop.true_error() * 1e3:.3f} mm off the plan while the model's pose is held "
+                    f"(tip_feedback model; predicted 0.000 mm)"]
     assert loop.updates[-1].measured_error == pytest.approx(loop.true_error(), rel=1e-9)
 
 

@@ -416,8 +416,8 @@ class ExecutionTracker:
         if self.last_measured_error is not None and not self._measured_reported and result.report is None:
             # The model judges (tip_feedback model), and what the tip measures is not hidden: told once a hold.
             self._measured_reported = True
-            result.report = (f"holding on the model's pose (tip_feedback model): predicted {error * 1e3:.3f} mm, "
-                             f"measured tip {self.last_measured_error * 1e3:.3f} mm off the {self.tip_goal}")
+            result.report = (f"measured tip {self.last_measured_error * 1e3:.3f} mm off the {self.tip_goal} while "
+                             f"the model's pose is held (tip_feedback model; predicted {error * 1e3:.3f} mm)")
         result.measured_error = self.last_measured_error
         return result
 
