@@ -272,3 +272,24 @@ def test_a_re_plan_fits_the_plant_to_the_measured_tips_and_follows_the_plants_pa
     assert sent[-1].sequence == arm_planner.tracker.sequence and arm_planner.tracker.replans == 1
     assert status[-1].startswith("re-planned (1 of 1): effective Ogden unit")
     np.testing.assert_allclose(arm_planner.tracker.target_points, [target])
+
+
+def test_a_thousand_hostile_tips_leave_the_planners_filters_untouched(arm_planner):
+    """The fuzz of every interface (tests/reliability/fuzz.py): the planner checks no state history, so
+    a recent well-formed tip stamped before the model's first state is a good tip to it, not fuzz."""
+    import random
+    import time
+
+    from reliability.fuzz import tip
+
+    rng = random.Random(29)
+    sent = 0
+    for k in range(1100):
+        msg, category = tip(rng, k, time.time())
+        if category == "stamp-before-any-state":
+            continue
+        arm_planner.on_tip(msg, 0)
+        sent += 1
+    assert sent >= 1000
+    assert arm_planner.tip_rejections.total == sent
+    assert arm_planner.tip_filters[0].newest is None
