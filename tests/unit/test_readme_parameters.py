@@ -83,4 +83,6 @@ def test_every_declared_parameter_has_its_readme_row_and_every_row_is_declared(s
             assert str(value).lower() in cell.lower(), (name, value, cell)
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", cell)]
-            assert any(abs(x - value) <= 1e-9 * max(1.0, abs(value)) for x in numbers), (name, value, cell)
+            # "the scene's": a default taken from the scene file (e.g. the plant's constants)
+            assert "the scene's" in cell or any(abs(x - value) <= 1e-9 * max(1.0, abs(value)) for x in numbers), \
+                (name, value, cell)

@@ -22,6 +22,10 @@ Each profile, the topics that use it, and why:
   effort.
 - ``DISPLAY`` (markers, actuator_path, membrane_surface): reliable, volatile, keep last 1: for people and RViz, at
   ``display_rate``; only the newest picture matters.
+- ``SENSOR`` (tip_pose_measured[/<chain>], publisher and subscribers; model_error[/<chain>], publisher): best
+  effort, volatile, keep last 10 (rclpy's sensor data profile, depth 10): a motion-capture pose is a stream at
+  100 Hz or more where only new samples matter; a lab's mocap driver (vrpn_mocap, mocap4ros2) publishes best
+  effort, and a reliable reader would not match it.
 
 A best-effort subscriber is compatible with a reliable publisher (it simply gets no
 retransmissions); a reliable subscriber is *not* compatible with a best-effort publisher.
@@ -36,7 +40,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "STATE", "STATE_SUB", "TOPIC_PROFILES"]
+__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "SENSOR", "STATE", "STATE_SUB",
+           "TOPIC_PROFILES"]
 
 COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
@@ -50,9 +55,11 @@ STATE_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Re
                        durability=DurabilityPolicy.VOLATILE)
 DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
 
 PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB,
-            "DISPLAY": DISPLAY}
+            "DISPLAY": DISPLAY, "SENSOR": SENSOR}
 
 #: topic (relative to the namespace) -> (publisher profile, subscriber profile)
 TOPIC_PROFILES = {
@@ -72,4 +79,7 @@ TOPIC_PROFILES = {
     "actuator_path": (DISPLAY, DISPLAY),
     "markers": (DISPLAY, DISPLAY),
     "membrane_surface": (DISPLAY, DISPLAY),
+    # Per chain in scenes with several: tip_pose_measured/<chain>, model_error/<chain>, same profiles.
+    "tip_pose_measured": (SENSOR, SENSOR),
+    "model_error": (SENSOR, SENSOR),
 }
