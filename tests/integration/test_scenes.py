@@ -83,11 +83,12 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
         assert all(len(r["data"]["curve_force"]) > 10 for r in rows)
 
 
-MODEL_TOPICS = {
-    "omni": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
-    "arm": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
-    "trunk": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
-    "gripper": {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"},
+_ACTUATOR = {"fiber_stiffness", "actuator_state", "actuator_poses", "actuator_path", "markers"}
+MODEL_TOPICS = {    # names under /jam; model_error: measured minus predicted tip, per chain when there are several
+    "omni": _ACTUATOR | {"model_error"},
+    "arm": _ACTUATOR | {"model_error"},
+    "trunk": _ACTUATOR | {"model_error"},
+    "gripper": _ACTUATOR | {"model_error/finger0", "model_error/finger1", "model_error/finger2"},
     "fiber": {"fiber_stiffness"},
     "membrane": {"fiber_stiffness", "membrane_state", "membrane_surface"},
 }
@@ -102,7 +103,7 @@ def test_model_publishes_only_what_the_scene_needs(scene, launch, client):
             found = client.node.get_publisher_names_and_types_by_node("model", "/jam")
         except Exception:  # the node is not discovered yet
             return None
-        names = {name.rsplit("/", 1)[-1] for name, _ in found if name.startswith("/jam/")}
+        names = {name[len("/jam/"):] for name, _ in found if name.startswith("/jam/")}
         return names if names >= MODEL_TOPICS[scene] else None
 
     # Discovery reports a node's publishers one by one: wait for all expected, then let the graph
