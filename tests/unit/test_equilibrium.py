@@ -291,3 +291,37 @@ def test_tension_at_10_kpa_is_below_the_slip_tension_at_the_scenes_vacuum():
     loads = fiber_loads(FIBER, mask, 10e3, st_.fiber_tension)
     assert 0.0 < loads.usage[0] < 0.5
     assert st_.bend_angle > BEND_TOLERANCE
+
+
+# --------------------------------------------------------------------------- fiber length
+@pytest.mark.parametrize("length", [0.03, 0.06, 0.24, 0.6])
+def test_fiber_stiffness_follows_the_segment_length_linear_closed_form(length):
+    # A fiber of length l is l / L_ref of Note S2's 120 mm samples in series: k(l) = k_ref L_ref / l, so its
+    # rigidity k l is that of the sample and the small-strain closed form
+    # beta = P / (K (3 + 2 pi R K / (k_ref L_ref))) holds for every segment length.
+    from jam_model.fiber import fiber_stiffness
+
+    seg = SegmentParams(fiber_radius=SEG.inner_radius, length=length)
+    P, dp = 1.0, 10e3
+    K = 3.0 * OGDEN.shear_modulus * seg.wall_thickness
+    rigidity = fiber_stiffness(FIBER, vacuum_pa=dp).jammed * FIBER.L          # N per unit stretch
+    mask = np.zeros(8, bool)
+    mask[0] = True
+    st_ = segment_equilibrium(seg, OGDEN, FIBER, mask, dp, P)
+    expected = P / (K * (3.0 + 2.0 * math.pi * seg.inner_radius * K / rigidity))
+    assert st_.curvature == pytest.approx(expected, rel=1e-4)
+    assert st_.fiber_stiffness[0] == pytest.approx(rigidity / length, rel=1e-14)
+
+
+@settings(max_examples=25, deadline=None)
+@given(length=st.floats(0.01, 1.0), vacuum=st.floats(1e3, 70e3), fiber=st.integers(0, 7))
+def test_equilibrium_curvature_does_not_depend_on_the_segment_length(length, vacuum, fiber):
+    # Per unit length the potential is int w R dtheta + sum k_j l (lam_j - 1)_+^2 / 2 - P pi R^2 a: with
+    # k_j l fixed it does not contain l, so the curvature at 10 kPa is that of the 120 mm segment (as in the
+    # kinematic model, whose curvature has no l either).
+    mask = np.zeros(8, bool)
+    mask[fiber] = True
+    ref = segment_equilibrium(SEG, OGDEN, FIBER, mask, vacuum, 10e3)
+    got = segment_equilibrium(SegmentParams(length=length), OGDEN, FIBER, mask, vacuum, 10e3)
+    assert got.curvature == pytest.approx(ref.curvature, rel=1e-9)
+    assert got.fiber_tension[fiber] == pytest.approx(ref.fiber_tension[fiber], rel=1e-8)

@@ -51,7 +51,8 @@ from .errors import ModelError
 from .fiber import jammed_stiffness
 from .kinematics import (ChainPose, Mode, _check_base, _curvature_core, _pattern_array, arc_transform,
                          pattern_geometry)
-from .params import FiberParams, OgdenParams, SegmentParams, _as_float_array, _check_int, _check_real, _fmt
+from .params import (FiberParams, OgdenParams, SegmentParams, _as_float_array, _check_int, _check_positive, _check_real,
+                     _fmt)
 
 __all__ = ["QUADRATURE_NODES", "BEND_TOLERANCE", "SegmentEquilibrium", "Residuals", "wall_line_force",
            "solve_segment", "equilibrium_residuals", "taut_fiber_stiffness", "segment_equilibrium",
@@ -418,11 +419,17 @@ def equilibrium_residuals(segment: SegmentParams, ogden: OgdenParams | None, sti
 
 
 # --------------------------------------------------------------------------- fibers from vacuum
-def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa) -> np.ndarray:
+def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa, length_m: float | None = None) -> np.ndarray:
     """Per-fiber spring stiffness (N/m): the pre-slip jammed stiffness of Note S2 (eq 10 for
     N = 2, eq 12 otherwise, + k_m) at each jammed fiber's vacuum magnitude ``vacuum_pa``
     (Pa, one value for all or one per fiber, 0 <= dp < E); 0 for a free fiber (the paper's
-    kinematics: an unjammed fiber does not restrain the wall)."""
+    kinematics: an unjammed fiber does not restrain the wall).
+
+    ``length_m`` is the fiber's own length (m; default: Table S2's sample length
+    ``fiber.L``).  Note S2's stiffness is that of its 120 mm sample; a fiber of the same
+    make and length l is l / L of those samples in series, so its stiffness is
+    ``k(L) L / l`` and its rigidity k l (N per unit stretch) does not depend on l.
+    """
     mask = np.asarray(jammed)
     if mask.dtype != np.bool_:
         mask = _pattern_array("jammed", mask, mask.shape[-1] if mask.ndim else 1)
@@ -436,6 +443,9 @@ def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa) -> np.nda
     k = np.zeros(mask.shape)
     if mask.any():
         k[mask] = np.atleast_1d(jammed_stiffness(fiber, dp[mask]))
+    if length_m is not None:
+        ref = (fiber if fiber is not None else FiberParams()).L
+        k *= ref / _check_positive("fiber length_m", length_m, "m")
     return k
 
 
@@ -445,7 +455,8 @@ def segment_equilibrium(segment: SegmentParams, ogden: OgdenParams | None, fiber
     per fiber) and a chamber pressure (Pa gauge)."""
     seg = _check_segment(segment)
     mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
-    return solve_segment(seg, ogden, taut_fiber_stiffness(fiber, mask, vacuum_pa), pressure)
+    # The fibers run along the segment: their stiffness is that of a fiber of the segment's length.
+    return solve_segment(seg, ogden, taut_fiber_stiffness(fiber, mask, vacuum_pa, seg.length), pressure)
 
 
 def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, vacuums, ogden: OgdenParams | None = None,
