@@ -325,3 +325,30 @@ def test_equilibrium_curvature_does_not_depend_on_the_segment_length(length, vac
     got = segment_equilibrium(SegmentParams(length=length), OGDEN, FIBER, mask, vacuum, 10e3)
     assert got.curvature == pytest.approx(ref.curvature, rel=1e-9)
     assert got.fiber_tension[fiber] == pytest.approx(ref.fiber_tension[fiber], rel=1e-8)
+
+
+# --------------------------------------------------------------------------- convex interval
+def _bisect(f, lo, hi):
+    """Plain bisection to adjacent floats (f(lo) > 0 >= f(hi) or the reverse)."""
+    flo = f(lo) > 0.0
+    while True:
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            return mid
+        if (f(mid) > 0.0) == flo:
+            lo = mid
+        else:
+            hi = mid
+
+
+def test_convex_interval_ends_are_the_zeros_of_the_line_force_slope_to_full_precision():
+    from jam_model.equilibrium import lam_bounds
+
+    def slope(lam):        # d/dlam of sum mu_p (lam^(a-1) - lam^(-a/2-1)), written here from eq 28
+        return sum(m * ((a - 1) * lam ** (a - 2) + (a / 2 + 1) * lam ** (-a / 2 - 2))
+                   for m, a in zip(OGDEN.mu, OGDEN.alphas))
+
+    lam_lo, lam_hi = lam_bounds(OGDEN)
+    assert lam_hi == pytest.approx(_bisect(slope, 2.0, 10.0), rel=1e-13)
+    assert lam_lo == pytest.approx(_bisect(slope, 1e-3, 0.9), rel=1e-12)
+    assert lam_hi == pytest.approx(limit_point(OGDEN)[0], rel=1e-13)

@@ -174,18 +174,30 @@ def _section(angles: tuple, R: float, T: float, r: float, ogden: OgdenParams):
 @functools.lru_cache(maxsize=64)
 def lam_bounds(ogden: OgdenParams) -> tuple[float, float]:
     """(lam_lo, lam_hi): the stretch interval around 1 where dn/dlam > 0 (the potential is
-    convex there); lam_hi is eq 28's limit point lam* (capped at 1e3 without one)."""
+    convex there); lam_hi is eq 28's limit point lam* (capped at 1e3 without one).
+
+    A geometric grid brackets the first sign change of dn/dlam on each side of 1 and brentq
+    then finds the root to rounding level: the grid point alone is up to 0.16 % inside it.
+    """
+    from scipy.optimize import brentq
+
     terms = _ogden_terms(ogden)
 
     def dn(lam):
         return _line_force(np.asarray(lam, dtype=float) - 1.0, terms, 1.0)[1]
 
-    grid_lo = np.geomspace(1.0, 1e-6, 2001)
-    bad = np.nonzero(dn(grid_lo) <= 0.0)[0]
-    lam_lo = float(grid_lo[bad[0] - 1]) if bad.size else 1e-6
-    grid_hi = np.geomspace(1.0, 1e3, 4001)
-    bad = np.nonzero(dn(grid_hi) <= 0.0)[0]
-    lam_hi = float(grid_hi[bad[0] - 1]) if bad.size else 1e3
+    def edge(grid, cap):
+        bad = np.nonzero(dn(grid) <= 0.0)[0]
+        if not bad.size:
+            return cap
+        inside, outside = float(grid[bad[0] - 1]), float(grid[bad[0]])
+        if float(dn(outside)) == 0.0:
+            return outside
+        return float(brentq(lambda x: float(dn(x)), min(inside, outside), max(inside, outside),
+                            xtol=1e-300, rtol=4.0 * _EPS, maxiter=200))
+
+    lam_lo = edge(np.geomspace(1.0, 1e-6, 2001), 1e-6)
+    lam_hi = edge(np.geomspace(1.0, 1e3, 4001), 1e3)
     return lam_lo, lam_hi
 
 
