@@ -667,14 +667,29 @@ def test_settled_leak_pressure_differs_from_the_unregularized_law_by_a_bounded_a
 
 # ============================================================================ configuration
 
-def test_chamber_volume_callable_replaces_the_linear_law():
+class _Law:
+    """A pattern-blind volume law written here: V = V0 lam(p) with the closed-form derivatives."""
+
+    fibers = ()
+
+    def __init__(self, v0, stretch):
+        self.v0, self.stretch = v0, stretch
+
+    def __call__(self, p, jammed=()):
+        lam, d1, d2 = self.stretch(p)
+        return self.v0 * lam, self.v0 * d1, self.v0 * d2
+
+
+def test_volume_law_replaces_the_linear_law():
     ch = ChamberSpec("seg0")
     V0, K = ch.rest_volume, ch.stretch_modulus
-    same = ChamberSpec("seg0", chamber_volume=lambda p: V0 * (1 + p / K) if p >= 0 else V0 * math.exp(p / K))
+    lin = _Law(V0, lambda p: (1 + p / K, 1 / K, 0.0) if p >= 0 else
+               (math.exp(p / K), math.exp(p / K) / K, math.exp(p / K) / K**2))
+    same = ChamberSpec("seg0", volume_law=lin)
     a = _normal_sequence(PneumaticSim(board(chambers=(ch,))), duration=1.0)
     b = _normal_sequence(PneumaticSim(board(chambers=(same,))), duration=1.0)
     np.testing.assert_allclose(a, b, atol=1.0)  # same law; paths differ within the tolerance
-    stiff = ChamberSpec("seg0", chamber_volume=lambda p: V0)  # rigid: fills faster
+    stiff = ChamberSpec("seg0", volume_law=_Law(V0, lambda p: (1.0, 0.0, 0.0)))  # rigid: fills faster
     sim = PneumaticSim(board(chambers=(stiff,)))
     sim.command(chamber_setpoints=[10e3])
     sim.advance(0.03)
@@ -684,23 +699,28 @@ def test_chamber_volume_callable_replaces_the_linear_law():
     assert sim.true_state().chamber_pressure["seg0"] > ref.true_state().chamber_pressure["seg0"] + 1e3
 
 
-def test_ogden_volume_law_plugs_in():
+def test_a_plain_volume_callable_is_not_accepted_and_the_board_uses_analytic_slopes_at_0_pa():
+    # A V(p) callable had to be differenced; across the kink of V(max(p, 0)) at 0 Pa a central difference
+    # halves dV/dp. Only laws with their own derivatives are accepted, and the board uses them as given.
     from jam_model import actuator
     from jam_model.params import OgdenParams
 
     og = OgdenParams()
     R, T, L = 11.3e-3, 1.2e-3, 0.12
-
-    def volume(p):
-        lam = float(actuator.stretch_from_pressure(max(p, 0.0), og, R, T))
-        return math.pi * R * R * L * lam
-
-    sim = PneumaticSim(board(chambers=(ChamberSpec("seg0", chamber_volume=volume),)))
-    sim.command(chamber_setpoints=[10e3])
-    run_until(sim, 0.5)
-    assert sim.true_state().chamber_pressure["seg0"] == pytest.approx(10e3, abs=2.0)
-    with pytest.raises(ModelError, match="chamber_volume"):
-        PneumaticSim(board(chambers=(ChamberSpec("seg0", chamber_volume=lambda p: -1.0),)))
+    with pytest.raises(TypeError):
+        ChamberSpec("seg0", chamber_volume=lambda p: math.pi * R * R * L)
+    ch = ChamberSpec("seg0", ogden=og, inner_radius=R, wall_thickness=T, length=L)
+    sim = PneumaticSim(board(chambers=(ch,)))
+    V, dV, _ = sim._chamber_volume(0, 0.0)
+    # dlam/dp at 0 Pa = 1 / P'(1), P'(1) = (2T/R) sum mu_p (3/2) a_p (closed form of eq 28's slope at lam = 1)
+    slope = 1.0 / ((2 * T / R) * sum(m * 1.5 * a for m, a in zip(og.mu, og.alphas)))
+    assert V == pytest.approx(math.pi * R * R * L + ch.tubing_volume, rel=1e-15)
+    assert dV == pytest.approx(math.pi * R * R * L * slope, rel=1e-12)
+    lam = float(actuator.stretch_from_pressure(10e3, og, R, T))
+    assert sim._chamber_volume(0, 10e3)[0] == pytest.approx(math.pi * R * R * L * lam + ch.tubing_volume, rel=1e-12)
+    bad = PneumaticSim(board(chambers=(ChamberSpec("seg0", volume_law=_Law(-1.0, lambda p: (1.0, 0.0, 0.0))),)))
+    with pytest.raises(ModelError, match="volume law"):
+        bad._chamber_volume(0, 0.0)
 
 
 def test_board_without_chambers_and_with_standalone_fibers():

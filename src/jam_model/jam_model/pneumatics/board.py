@@ -231,21 +231,13 @@ class PneumaticSim:
 
     def _chamber_volume(self, i, pg):
         """V(pg) + tubing (m^3), dV/dp, d2V/dp2 of chamber i at gauge pressure pg, for its
-        current fiber pattern: the law's analytic derivatives, or central differences of a plain
-        ``chamber_volume`` callable."""
+        current fiber pattern, from the law's analytic derivatives (a difference quotient
+        across the stretch laws' kink at 0 Pa would halve dV/dp there)."""
         c = self._chambers[i]
-        law = c.law
-        if law is not None:
-            V, dV, d2V = law(pg, self._patterns[i])
-        else:
-            fn = c.chamber_volume
-            h = 10.0  # Pa
-            vm, vc, vp = float(fn(pg - h)), float(fn(pg)), float(fn(pg + h))
-            if not (math.isfinite(vm) and math.isfinite(vc) and math.isfinite(vp)) or min(vm, vc, vp) <= 0.0:
-                raise ModelError(
-                    f"chamber {c.name} chamber_volume near {pg:g} Pa returned {(vm, vc, vp)!r}: "
-                    f"must be finite and > 0 m^3")
-            V, dV, d2V = vc, (vp - vm) / (2.0 * h), (vp - 2.0 * vc + vm) / (h * h)
+        V, dV, d2V = c.law(pg, self._patterns[i])
+        if not (math.isfinite(V) and math.isfinite(dV) and math.isfinite(d2V)) or V <= 0.0:
+            raise ModelError(f"chamber {c.name} volume law at {pg:g} Pa returned {(V, dV, d2V)!r}: V must be "
+                             f"finite and > 0 m^3 and its derivatives finite")
         return V + c.tubing_volume, dV, d2V
 
     def _opening_scalar(self, i, pg, inv_band, fixed):

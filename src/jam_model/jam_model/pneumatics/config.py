@@ -26,8 +26,6 @@ class ChamberSpec:
 
     * ``volume_law(p_gauge, jammed) -> (V, dV/dp, d2V/dp2)``, a law with a ``fibers`` attribute
       (e.g. ``volumes.MembraneVolume``);
-    * ``chamber_volume(p_gauge) -> m^3``, a plain callable (kept for compatibility: its
-      derivatives are central differences with a 10 Pa step, and it ignores the fibers);
     * otherwise ``volumes.SegmentVolume``: pi R^2 s, the arc length s of the pattern of
       ``fibers`` (at ``fiber_angles``, rad) and the free stretch of the Ogden law of Note S3 if
       ``ogden`` is given (with ``wall_thickness``), else lam = 1 + p/stretch_modulus (p >= 0),
@@ -42,7 +40,6 @@ class ChamberSpec:
     inner_radius: float = DEFAULT_INNER_RADIUS  # m, R
     length: float = DEFAULT_LENGTH  # m, L
     stretch_modulus: float = 30e3  # Pa: lam = 1 + p/K (secant of the Ogden law at 10 kPa)
-    chamber_volume: Callable[[float], float] | None = None  # V(p_gauge) m^3, replaces the linear law
     volume_law: Callable | None = None  # (p_gauge, jammed) -> (m^3, m^3/Pa, m^3/Pa^2), with .fibers
     fibers: tuple[str, ...] = ()  # the segment's fiber channels: their pattern sets the arc length
     fiber_angles: tuple[float, ...] = ()  # rad, one per fiber (default: evenly spaced from 0)
@@ -69,8 +66,6 @@ class ChamberSpec:
         _check_real(f"{n} inner_radius", self.inner_radius, 0.0, 1.0, True, False, "m")
         _check_real(f"{n} length", self.length, 0.0, 10.0, True, False, "m")
         _check_real(f"{n} stretch_modulus", self.stretch_modulus, 0.0, 1e9, True, False, "Pa")
-        if self.chamber_volume is not None and not callable(self.chamber_volume):
-            raise ModelError(f"{n} chamber_volume = {self.chamber_volume!r} must be callable or None")
         _check_real(f"{n} tubing_volume", self.tubing_volume, 0.0, 1.0, False, False, "m^3")
         _check_real(f"{n} regulator_conductance", self.regulator_conductance, 0.0, 1e-5, True, False,
                     "m^3/(s Pa)")
@@ -79,14 +74,9 @@ class ChamberSpec:
         _check_choice(f"{n} stuck", self.stuck, REGULATOR_STUCK_MODES)
         _check_real(f"{n} initial_setpoint", self.initial_setpoint, 0.0, math.inf, False, False, "Pa")
         _check_real(f"{n} initial_pressure", self.initial_pressure, -ATMOSPHERE, math.inf, True, False, "Pa")
-        if self.chamber_volume is not None:
-            v0 = self.chamber_volume(float(self.initial_pressure))
-            _check_real(f"{n} chamber_volume({self.initial_pressure:g})", v0, 0.0, 1.0, True, False, "m^3")
         if self.volume_law is not None and not (callable(self.volume_law) and hasattr(self.volume_law, "fibers")):
             raise ModelError(f"{n} volume_law = {self.volume_law!r} must be callable (p, jammed) with a "
                              f"'fibers' attribute")
-        if self.volume_law is not None and self.chamber_volume is not None:
-            raise ModelError(f"{n}: give volume_law or chamber_volume, not both")
         fibers = (self.fibers,) if isinstance(self.fibers, str) else self.fibers
         object.__setattr__(self, "fibers", tuple(fibers))
         angles = tuple(self.fiber_angles) or tuple(2.0 * math.pi * j / len(self.fibers)
@@ -99,7 +89,7 @@ class ChamberSpec:
             raise ModelError(f"{n} ogden = {self.ogden!r} must be an OgdenParams or None")
         _check_real(f"{n} wall_thickness", self.wall_thickness, 0.0, self.inner_radius, True, True, "m")
         law = self.volume_law
-        if law is None and self.chamber_volume is None:
+        if law is None:
             stretch = (LinearStretch(self.stretch_modulus) if self.ogden is None else
                        OgdenStretch(self.ogden, self.inner_radius, self.wall_thickness))
             law = SegmentVolume(stretch, self.inner_radius, self.length, self.fiber_angles, self.fibers)
@@ -107,7 +97,7 @@ class ChamberSpec:
 
     @property
     def law(self):
-        """The volume law in use (None for a plain ``chamber_volume`` callable)."""
+        """The volume law in use."""
         return self._law
 
 
