@@ -254,9 +254,36 @@ def test_pattern_curvatures_are_eq_33_of_the_per_direction_stretch_ratio(bits, l
         ratio = top / bottom
         if s.case == "saddle":     # eq 36 magnitude, sign from which face grows along this axis
             expect = 3 * (lam ** 2 - 1) / (2 * h * (1 + lam ** 2)) * (1 if ratio < 1 else -1)
+        elif ratio < 1:            # the bottom grows: the mirror image of the top growing, k = -k0(lam)
+            expect = -closed_forms(lam, h)[1]
         else:
             expect = closed_forms(ratio, h)[1]
         assert k == pytest.approx(expect, rel=1e-12, abs=1e-12 / h)
+
+
+MIRROR = {"top/f0": "bottom/f0", "top/f1": "bottom/f1", "bottom/f0": "top/f0", "bottom/f1": "top/f1"}
+
+
+@settings(max_examples=100, deadline=None)
+@given(bits=st.integers(0, 15), lam=st.floats(0.5, 2.0), h=st.floats(5e-4, 1e-2))
+def test_mirror_patterns_give_mirror_shapes(bits, lam, h):
+    # Equal layers (m = n = 1): swapping which face is jammed is the reflection z -> -z, so every
+    # curvature changes sign and keeps its magnitude, the closed form of eq 33 at longer/shorter face.
+    from jam_model.membrane import membrane_shape_for_pattern
+
+    jammed = ALL_PATTERNS[bits]
+    mirror = {MIRROR[k]: v for k, v in jammed.items()}
+    a = membrane_shape_for_pattern(jammed, lam, h, n=7)
+    b = membrane_shape_for_pattern(mirror, lam, h, n=7)
+    assert a.case == b.case
+    assert b.principal_curvatures == (-a.principal_curvatures[0] + 0.0, -a.principal_curvatures[1] + 0.0)
+    np.testing.assert_array_equal(b.points[:, :2], a.points[:, :2])
+    np.testing.assert_allclose(b.points[:, 2], -a.points[:, 2], rtol=0, atol=1e-15)
+    if a.case != "saddle":
+        for axis, k in enumerate(a.principal_curvatures):
+            grows = (not jammed[f"top/f{axis}"]) != (not jammed[f"bottom/f{axis}"])
+            expect = abs(closed_forms(max(lam, 1 / lam), h)[1]) if grows else 0.0
+            assert abs(k) == pytest.approx(expect, rel=1e-12, abs=1e-12 / h)
 
 
 def test_thin_shell_gain_from_the_note_s5_silicone():

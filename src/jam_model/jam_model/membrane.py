@@ -173,6 +173,16 @@ def membrane_shape(case: str, stretch: float, thickness: float, radius: float = 
                          mean=0.5 * (k1 + k2), points=pts, natural_stretch=Lambda0, natural_curvature=k0)
 
 
+def _held_face_beam(top_length: float, bottom_length: float, h: float) -> tuple[float, float]:
+    """(Lambda0, k0) of eqs 32-33 for one direction whose faces have grown to these lengths
+    (1 or the free stretch), relative to the shorter face: eq 33 at longer/shorter >= 1 when the
+    top is longer, its exact negative when the bottom is (the mirror image); (1, 0) if equal."""
+    if top_length == bottom_length:
+        return bilayer_beam(1.0, h)
+    Lambda0, k0 = bilayer_beam(max(top_length, bottom_length) / min(top_length, bottom_length), h)
+    return Lambda0, (k0 if top_length > bottom_length else -k0)
+
+
 def membrane_shape_for_pattern(jammed, free_stretch: float, thickness: float, radius: float = 0.05, n: int = 21,
                                shape_factor: float | None = None) -> MembraneShape:
     """Natural shape of the membrane for a jammed pattern of its four fiber sets.
@@ -187,7 +197,7 @@ def membrane_shape_for_pattern(jammed, free_stretch: float, thickness: float, ra
     keeps eq 36's magnitude 3 |lam^2 - 1| / (2 h (1 + lam^2)) (eq 37 with diagonal a and b) and
     takes each direction's sign from its lam_tb,i. ``stretch`` in the result is the free stretch.
     """
-    from .membrane_patterns import layer_stretch_ratios, shape_class
+    from .membrane_patterns import free_directions, layer_stretch_ratios, shape_class
 
     lam = _check_positive("free_stretch", free_stretch)
     h, rad, npts = _check_sampling(thickness, radius, n)
@@ -195,13 +205,17 @@ def membrane_shape_for_pattern(jammed, free_stretch: float, thickness: float, ra
         g = _check_positive("shape_factor", shape_factor)
     case = shape_class(jammed)
     ratios = layer_stretch_ratios(jammed, lam)
+    # Eq 33 measures lengths in the bottom layer's frame, so k0(1/lam) = lam |k0(lam)|: the dome and its
+    # mirror (the other face jammed) would differ by the factor lam although the equal layers (m = n = 1)
+    # make them mirror images. Each direction is evaluated with the held (shorter) face as the reference,
+    # at the ratio longer/shorter >= 1, and the sign says which face is longer: mirrors are exact negatives.
+    faces = free_directions(jammed)
+    beams = [_held_face_beam(lam if faces[0][i] else 1.0, lam if faces[1][i] else 1.0, h) for i in (0, 1)]
     if case == "saddle":
         a_ii = 0.5 * (1.0 + lam * lam)                                  # eq 36, a = a_ii I
         b_mag = 3.0 * abs(lam * lam - 1.0) / (4.0 * h)                  # eq 36, |b_ii|
         curv = [0.0 if r == 1.0 else -math.copysign(b_mag, r - 1.0) / a_ii for r in ratios]   # eq 37
-        beams = [bilayer_beam(r, h) for r in ratios]
     else:
-        beams = [bilayer_beam(r, h) for r in ratios]
         curv = [k0 + 0.0 for _, k0 in beams]                             # + 0.0: no -0.0
         if case == "cap" and shape_factor is not None:
             curv = [k * g ** 4 / (1.0 + g ** 4) for k in curv]          # eq 35
