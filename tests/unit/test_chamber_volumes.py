@@ -223,3 +223,56 @@ def test_a_pattern_switch_keeps_the_gas_and_moves_the_pressure_the_right_way():
     assert p_one < p_locked
     lam = ogden_lam(p_one - P_ATM)
     assert p_one * (V0 * (1 + lam) / 2 + TUBE) == pytest.approx(m_rt, rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- equilibrium scenes
+def _equilibrium_scene():
+    from dataclasses import replace
+
+    from jam_model.scene import default_scene
+
+    return replace(default_scene(), segment_model="equilibrium")
+
+
+def _state_stretch(seg, scene, mask, p):
+    from jam_model.equilibrium import segment_equilibrium
+
+    return segment_equilibrium(seg, scene.ogden, scene.fiber, mask, abs(scene.vacuum_pressure), p).stretch
+
+
+@pytest.mark.parametrize("fibers", [[0], [0, 1], [0, 1, 2], [0, 3], []])
+def test_equilibrium_scene_chambers_hold_the_equilibrium_arc_length(fibers):
+    # V = pi R^2 a L with the scene's own segment model: one fiber at 10 kPa has a = 1.2527, where the
+    # kinematic (lam + 1)/2 = 1.1646 (eq 29 with lam of eq 28, written here) would be 7.6 % short.
+    from jam_controller.sim_board import SimulatedBoard
+
+    scene = _equilibrium_scene()
+    seg = scene.segments[0]
+    board = SimulatedBoard(scene, noise_std=0.0)
+    law = board.sim.config.chambers[0].law
+    mask = tuple(j in fibers for j in range(8))
+    V, dV, _ = law(10e3, mask)
+    v0 = math.pi * seg.inner_radius ** 2 * seg.length
+    a = _state_stretch(seg, scene, list(mask), 10e3)
+    assert V / v0 == pytest.approx(a, rel=1e-8)            # cubic Hermite between solved nodes
+    if fibers == [0]:
+        assert a / ((ogden_lam(10e3) + 1) / 2) == pytest.approx(1.0757, abs=1e-3)
+    h = 5.0                                                 # Pa: central difference of the solves, here
+    slope = (_state_stretch(seg, scene, list(mask), 10e3 + h) - _state_stretch(seg, scene, list(mask), 10e3 - h)) / (2 * h)
+    assert dV / v0 == pytest.approx(slope, rel=1e-6)
+
+
+@settings(max_examples=20, deadline=None)
+@given(mask=st.lists(st.booleans(), min_size=8, max_size=8), p=st.floats(0.0, 15e3))
+def test_equilibrium_volume_law_interpolates_the_solves_and_is_c1(mask, p):
+    from jam_model.pneumatics.volumes import EquilibriumSegmentVolume
+
+    scene = _equilibrium_scene()
+    seg = scene.segments[0]
+    law = EquilibriumSegmentVolume(seg, scene.ogden, scene.fiber, abs(scene.vacuum_pressure), scene.pressure_max,
+                                   NAMES)
+    v0 = law.rest_volume
+    assert law(p, tuple(mask))[0] / v0 == pytest.approx(_state_stretch(seg, scene, mask, p), rel=1e-7)
+    lo, hi = law(-1e-9, tuple(mask)), law(1e-9, tuple(mask))
+    assert lo[0] == pytest.approx(hi[0], rel=1e-12) and lo[1] == pytest.approx(hi[1], rel=1e-6)
+    assert law(-1e6, tuple(mask))[0] > 0.0

@@ -103,6 +103,18 @@ def declare_sim_parameters(node, live=None) -> dict:
     return p
 
 
+def segment_volume_law(scene: Scene, seg):
+    """The chamber volume law of a segment: None (the board's default, the kinematic arc length of
+    the pattern) for the paper's model, the equilibrium model's arc length at the scene's vacuum
+    for ``segment_model: equilibrium`` (the scene's own segment model fills its own chamber)."""
+    if scene.segment_model != "equilibrium":
+        return None
+    from jam_model.pneumatics.volumes import EquilibriumSegmentVolume
+
+    return EquilibriumSegmentVolume(seg, scene.ogden, scene.fiber, abs(scene.vacuum_pressure), scene.pressure_max,
+                                    tuple(f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))))
+
+
 class SimulatedBoard(ValveBoard):
     hardware_id = "simulated valve board"
 
@@ -119,7 +131,8 @@ class SimulatedBoard(ValveBoard):
         chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length,
                                 fibers=tuple(f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))),
                                 fiber_angles=tuple(seg.fiber_angles), ogden=scene.ogden,
-                                wall_thickness=seg.wall_thickness)
+                                wall_thickness=seg.wall_thickness,
+                                volume_law=segment_volume_law(scene, seg))
                     for seg in scene.segments]
         if scene.membrane is not None:
             m = scene.membrane

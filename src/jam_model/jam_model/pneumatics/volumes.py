@@ -24,6 +24,14 @@ Volume laws (the chamber's own volume; ``ChamberSpec`` adds its tubing):
   taut fiber (eq 29), 1 in the LOCKED limit delta -> pi/2; EXTEND (nothing jammed) gives lam.
   So ``V = V0 (a + b lam(p))`` with (a, b) = (0, 1), (1, cos d)/(1 + cos d), (1, 0).
   The cross-section is pi R^2 along the whole arc (Pappus; the radial reinforcement holds R).
+* :class:`EquilibriumSegmentVolume` (scenes with ``segment_model: equilibrium``): ``V = pi R^2 a L``
+  with the centreline stretch a(p) of ``jam_model.equilibrium`` (finite fiber stiffness at the
+  scene's vacuum), not the kinematic s: for one fiber at 10 kPa a = 1.253 where the kinematic
+  (lam + 1)/2 = 1.165. da/dp comes from the implicit function theorem at each solved node
+  (H dy/dp = (pi R^2, 0, 0), H the Hessian of the potential), so the law is a C1 cubic Hermite
+  interpolant of exact values and slopes on a pressure grid; above the last node it is continued
+  linearly, below 0 Pa as ``1 + c (exp(p/K) - 1)``, c = min(D K, 1) (D = da/dp at 0, K = 1/dlam/dp of
+  eq 28 at 0): C1 at 0 and V > 0 for every p.
 * :class:`MembraneVolume` (Note S4 membrane chamber): the cavity between the faces, of rest
   volume V0, follows the mean area of its two faces; a face grows by the free stretch lam along
   each of its directions that no jammed fiber set holds (``membrane_patterns.free_directions``):
@@ -37,10 +45,13 @@ import math
 from dataclasses import dataclass, field
 
 from ..actuator import _branch, _dg, _stretch_scalar
+import numpy as np
+
 from ..params import OgdenParams
 from ._checks import ModelError
 
-__all__ = ["LinearStretch", "OgdenStretch", "SegmentVolume", "MembraneVolume", "arc_length_coefficients"]
+__all__ = ["LinearStretch", "OgdenStretch", "SegmentVolume", "EquilibriumSegmentVolume", "MembraneVolume",
+           "arc_length_coefficients"]
 
 
 # ----------------------------------------------------------------------------- stretch laws
@@ -160,6 +171,109 @@ class SegmentVolume:
         lam, d1, d2 = self.stretch(p)
         v0 = self.rest_volume
         return v0 * (a + b * lam), v0 * b * d1, v0 * b * d2
+
+
+#: Pressure nodes of an equilibrium volume table (per pattern, between 0 and the highest solvable pressure).
+EQUILIBRIUM_VOLUME_NODES = 33
+
+
+@dataclass(frozen=True)
+class EquilibriumSegmentVolume:
+    """V = pi R^2 a(p) L with the equilibrium model's centreline stretch (module docstring).
+
+    ``segment``: the scene's SegmentParams; ``vacuum_pa``: the vacuum magnitude (Pa) of a jammed
+    fiber; ``pressure_max``: Pa, the top of the tabulated range (the scene's pressure_max or
+    above); ``fibers``: the channel names in the order of the segment's fibers.
+    """
+
+    segment: object
+    ogden: object
+    fiber: object
+    vacuum_pa: float
+    pressure_max: float
+    fibers: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        from ..params import SegmentParams
+
+        if not isinstance(self.segment, SegmentParams):
+            raise ModelError(f"EquilibriumSegmentVolume segment must be a SegmentParams, got {self.segment!r}")
+        if len(self.fibers) != self.segment.n_fibers:
+            raise ModelError(f"EquilibriumSegmentVolume: {len(self.fibers)} fiber names for "
+                             f"{self.segment.n_fibers} fibers of segment {self.segment.name!r}")
+        if not (math.isfinite(self.vacuum_pa) and self.vacuum_pa >= 0.0):
+            raise ModelError(f"EquilibriumSegmentVolume vacuum_pa = {self.vacuum_pa!r} must be a finite "
+                             f"magnitude >= 0 Pa")
+        if not (math.isfinite(self.pressure_max) and self.pressure_max > 0.0):
+            raise ModelError(f"EquilibriumSegmentVolume pressure_max = {self.pressure_max!r} must be > 0 Pa")
+        object.__setattr__(self, "fibers", tuple(self.fibers))
+        object.__setattr__(self, "_tables", {})
+        og = self.ogden if self.ogden is not None else OgdenParams()
+        k0 = OgdenStretch(og, self.segment.inner_radius, self.segment.wall_thickness)(0.0)[1]
+        object.__setattr__(self, "_K", 1.0 / k0)       # Pa, 1 / dlam/dp of eq 28 at 0 Pa
+
+    @property
+    def rest_volume(self) -> float:
+        return math.pi * self.segment.inner_radius ** 2 * self.segment.length
+
+    def stretch_and_slope(self, p: float, jammed: tuple[bool, ...]) -> tuple[float, float]:
+        """(a, da/dp) of the equilibrium at pressure p (Pa, 0 <= p) for a jammed pattern: a solve."""
+        from .. import equilibrium as eq
+
+        seg = self.segment
+        mask = list(jammed) if jammed else [False] * seg.n_fibers
+        st = eq.segment_equilibrium(seg, self.ogden, self.fiber, mask, self.vacuum_pa, p)
+        og = self.ogden if self.ogden is not None else OgdenParams()
+        geo = eq._section(tuple(seg.fiber_angles), seg.inner_radius, seg.wall_thickness, seg.fiber_radius, og)
+        beta_R = seg.inner_radius * st.curvature * st.stretch
+        y = [st.strain, beta_R * math.cos(st.direction), beta_R * math.sin(st.direction)]
+        parts = eq._evaluate(np.asarray(y), st.fiber_stiffness, st.pressure, geo, seg.wall_thickness, seg.length)
+        if parts is None:    # pragma: no cover - a solved state lies in the convex domain
+            raise ModelError(f"segment {seg.name!r}: equilibrium at {p:g} Pa left the convex domain")
+        dy = np.linalg.solve(parts[1], np.array([math.pi * seg.inner_radius ** 2, 0.0, 0.0]))
+        return st.stretch, float(dy[0])
+
+    def _table(self, jammed: tuple[bool, ...]):
+        tab = self._tables.get(jammed)
+        if tab is not None:
+            return tab
+        from scipy.interpolate import CubicHermiteSpline
+
+        # The solvable range of a bent pattern ends below eq 28's P_max (its outer generators reach lam*
+        # first): the grid stops at the last pressure that solves, and the law continues linearly from it.
+        top = 1.25 * self.pressure_max
+        ps, a, da = [], [], []
+        for p in np.linspace(0.0, top, EQUILIBRIUM_VOLUME_NODES):
+            try:
+                ai, di = self.stretch_and_slope(float(p), jammed)
+                if p == 0.0:
+                    # At rest no fiber is taut yet, so the Hessian there gives the free (left) slope; the
+                    # fibers tighten at any p > 0: take the right-hand slope just above 0.
+                    di = self.stretch_and_slope(1e-6, jammed)[1]
+            except ModelError:
+                break
+            ps.append(float(p))
+            a.append(ai)
+            da.append(di)
+        if len(ps) < 2:
+            raise ModelError(f"segment {self.segment.name!r}: no equilibrium above 0 Pa for pattern {jammed!r}")
+        spline = CubicHermiteSpline(ps, a, da)
+        tab = self._tables[jammed] = (spline, spline.derivative(), spline.derivative(2), ps[-1], a[-1], da[-1],
+                                      da[0])
+        return tab
+
+    def __call__(self, p: float, jammed: tuple[bool, ...] = ()) -> tuple[float, float, float]:
+        spline, d1, d2, p_top, a_top, s_top, s0 = self._table(tuple(bool(j) for j in jammed))
+        v0 = self.rest_volume
+        if p < 0.0:
+            # c <= 1 keeps V >= V0 exp(p/K) > 0; c = 1 (free extension) is the kinematic law's exp(p/K).
+            K = self._K
+            c = min(s0 * K, 1.0)
+            e = math.exp(p / K)
+            return v0 * (1.0 + c * (e - 1.0)), v0 * c * e / K, v0 * c * e / (K * K)
+        if p > p_top:
+            return v0 * (a_top + s_top * (p - p_top)), v0 * s_top, 0.0
+        return v0 * float(spline(p)), v0 * float(d1(p)), v0 * float(d2(p))
 
 
 @dataclass(frozen=True)
