@@ -195,7 +195,7 @@ def test_direction_between_classes_picks_nearest(omni, phi_deg):
     assert angle(tip[:3, 2], v) == pytest.approx(r.orientation_error, abs=1e-9)
 
 
-def test_direction_ties_fewest_fibers_then_lowest_pressure(omni):
+def test_direction_ties_fewest_fibers_then_tightest_pair_then_lowest_pressure(omni):
     theta = 1.0
     seg = OMNI[0]
     # phi = 0: {0} (one fiber, delta 0) and {1, 7} (two fibers, delta 45 deg) both reach it
@@ -206,16 +206,46 @@ def test_direction_ties_fewest_fibers_then_lowest_pressure(omni):
     phi = PI / 16
     r = omni.solve_direction([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
     assert tuple(np.flatnonzero(r.patterns[0])) == (0,)
-    # phi = 22.5 deg: {0, 1} (delta 22.5) and {2, 7} (delta 67.5) both have two fibers -> lowest pressure
+    # phi = 22.5 deg: {0, 1} (delta 22.5) and {2, 7} (delta 67.5) both have two fibers and reach it exactly.
+    # The tighter pair wins although {2, 7} needs less pressure: the paper's rule is least credible for
+    # wide pairs (docs/planner.md). This used to expect the lowest pressure, i.e. {2, 7}.
     phi = PI / 8
     v = [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
-    r = omni.solve_direction(v)
     p01 = bend_pressure(seg, pat(8, 0, 1), theta)
     p27 = bend_pressure(seg, pat(8, 2, 7), theta)
-    want = (2, 7) if p27 < p01 else (0, 1)
-    assert tuple(np.flatnonzero(r.patterns[0])) == want
-    assert r.pressures[0] == pytest.approx(min(p01, p27), rel=1e-6)
-    assert r.orientation_error < 1e-9
+    assert p27 < p01                                   # the old rule's choice would have been {2, 7}
+    for th in (theta, math.radians(30), math.radians(60), math.radians(90)):
+        v = [math.sin(th) * math.cos(phi), math.sin(th) * math.sin(phi), math.cos(th)]
+        r = omni.solve_direction(v)
+        assert tuple(np.flatnonzero(r.patterns[0])) == (0, 1)
+        assert r.pressures[0] == pytest.approx(bend_pressure(seg, pat(8, 0, 1), th), rel=1e-6)
+        assert r.orientation_error < 1e-9
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(phi=st.sampled_from([j * PI / 8 for j in range(16)]) | st.floats(0.0, 2 * PI), theta=st.floats(0.05, 1.5))
+def test_direction_equally_exact_plans_use_the_tightest_covering_arc(omni, phi, theta):
+    # Among the patterns with the fewest fibers that point exactly along the vector's azimuth and reach its
+    # bend angle below pressure_max, the plan's covering arc (brute force over arc starts) is the smallest.
+    v = [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
+    r = omni.solve_direction(v)
+    if r.orientation_error > 1e-9 or not r.patterns[0].any():
+        return                                         # not an exact plan: rule 1 (smallest error) decides
+    got = _covering_half_arc(EIGHT, r.patterns[0])
+    n = int(r.patterns[0].sum())
+    g_r = pattern_geometry(EIGHT, r.patterns[0])
+    for bits in itertools.combinations(range(8), n):
+        m = pat(8, *bits)
+        g = pattern_geometry(EIGHT, m)
+        if g.mode != Mode.BEND or circ(g.direction, g_r.direction) > 1e-9:
+            continue
+        if float(forward_kinematics([OMNI[0]], [m], [PMAX], OG).bend_angle[-1]) >= theta:     # reachable
+            assert got <= _covering_half_arc(EIGHT, m) + 1e-9
+
+
+def _covering_half_arc(angles, mask):
+    sel = [a % (2 * PI) for a, on in zip(angles, mask) if on]
+    return min(max((a - s0) % (2 * PI) for a in sel) for s0 in sel) / 2.0
 
 
 def test_direction_straight_up_is_empty_zero(omni):

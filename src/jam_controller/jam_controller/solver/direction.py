@@ -172,6 +172,13 @@ def direction_segment(m: SegmentTable, v: np.ndarray, nominal: bool):
         nj = m.b_nj[tie]
         tie = tie[nj == nj.min()]
         if tie.size > 1:
+            # the tightest taut pair (smallest covering half-arc), as in nominal mode: the paper's rule
+            # is least credible for wide pairs (it bends them most per kPa, while the equilibrium model
+            # bends them least and not at all as delta -> 90 deg), so equally exact plans use the pair
+            # whose prediction the fuller model bears out best (docs/planner.md, "Direction targets")
+            half = m.half_angle[b[tie]]
+            tie = tie[half <= half.min() + CLASS_TOLERANCE]
+        if tie.size > 1:
             # lowest pressure = lowest stretch (same chamber); exact ties keep the candidate
             # order, which is the lexicographic order of the representatives
             lams = np.array([m.lam_for_theta(int(b[j]), float(th[j])) for j in tie])
