@@ -114,7 +114,11 @@ def test_node_sections_are_kept_apart(tmp_path):
     {"nominal_pressure": 0.0},
     {"nominal_pressure": 0.5},
     {"nominal_pressure": 15e3},
-    {"vacuum_pressure": math.nextafter(-82e3, 0.0)},
+    {"vacuum_pressure": math.nextafter(-82e3, 0.0), "vacuum_fit_max": math.nextafter(82e3, 0.0)},
+    {"vacuum_pressure": -40e3},                      # the top of eq 6's fitted range (Fig 2A), the default limit
+    {"strain_limit": 0.2},
+    {"strain_limit": math.nextafter(1.0, 0.0)},
+    {"vacuum_fit_max": math.nextafter(10e3, 11e3)},
     # the weakest vacuum, with a pressure_max low enough that its fibers do not slip (issue 16's check)
     {"vacuum_pressure": -1.0, "jam_threshold": 0.5, "pressure_max": 1.0, "nominal_pressure": 0.0},
     {"jam_threshold": 0.5},
@@ -142,6 +146,12 @@ def test_values_on_and_just_inside_the_limits_are_accepted(changes):
     ({"slip_margin": 1.0}, ["slip_margin must be in [0, 1), got 1.0"]),
     ({"slip_margin": 1.5}, ["slip_margin must be in [0, 1), got 1.5"]),
     ({"slip_margin": -0.1}, ["slip_margin must be in [0, 1), got -0.1"]),
+    ({"strain_limit": 0.0}, ["strain_limit must be in (0, 1)", "got 0.0"]),
+    ({"strain_limit": 1.0}, ["strain_limit must be in (0, 1)", "got 1.0"]),
+    ({"vacuum_fit_max": 0.0}, ["vacuum_fit_max must be in (0, E) = (0, 82000) Pa", "got 0 Pa"]),
+    ({"vacuum_fit_max": 82e3}, ["vacuum_fit_max must be in (0, E)"]),
+    ({"vacuum_pressure": -41e3}, ["beyond the fitted range of eq 6", "vacuum_fit_max = 40000 Pa", "by 1000 Pa"]),
+    ({"vacuum_fit_max": 9e3}, ["vacuum_pressure = -10000 Pa is beyond the fitted range", "by 1000 Pa"]),
 ])
 def test_values_on_and_just_outside_the_limits_are_refused_with_the_limit(changes, words):
     with pytest.raises(ModelError) as info:
@@ -174,7 +184,7 @@ def test_the_limit_point_is_the_segments_own(changes):
     assert own > 1.2 * default
     pressure = 0.95 * 0.9 * own                               # allowed for this segment, not for the default one
     # (with a vacuum strong enough that no fiber slips at that pressure: the loader checks that too)
-    assert scene_from_parameters(omni_params(pressure_max=pressure, vacuum_pressure=-60e3,
+    assert scene_from_parameters(omni_params(pressure_max=pressure, vacuum_pressure=-60e3, vacuum_fit_max=60e3,
                                              **changes)).pressure_max == pressure
     with pytest.raises(ModelError, match="limit-point"):
         scene_from_parameters(omni_params(pressure_max=pressure))

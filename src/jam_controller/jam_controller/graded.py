@@ -15,7 +15,11 @@ pure functions plan with it:
 
 Every plan is checked against slip (eq 17) with the scene's ``slip_margin``: a fiber
 above (1 - margin) of its slip tension gets its vacuum raised to the smallest safe level
-(within the range); a plan that still slips is INVALID with the reason.  Nothing here
+(within the range); a plan that still slips is INVALID with the reason.  A plan whose jammed
+fiber would stretch past the scene's ``strain_limit`` (Note S1) stops at the limit: that
+segment's pressure is lowered to the highest one within it, APPROXIMATE with the reason.
+Vacuums stay within eq 6's fitted range (``vacuum_fit_max``); a capability beyond it is
+refused.  Nothing here
 sends anything: the planner node sends what these functions return.  SI units: Pa
 (vacuums as magnitudes), m, rad, N.
 """
@@ -31,7 +35,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from jam_model.equilibrium import SegmentEquilibrium, equilibrium_chain
+from jam_model.equilibrium import SegmentEquilibrium, equilibrium_chain, strain_limited_pressure, strain_reason
 from jam_model.errors import ModelError
 from jam_model.params import SegmentParams
 from jam_model.scene import Scene
@@ -60,12 +64,39 @@ class VacuumCapability:
 
 def capability_for(scene: Scene, per_fiber: bool, vacuum_max: float | None = None) -> VacuumCapability:
     """The default range: from 1.2 x jam_threshold (the model node must still count the
-    fiber as jammed) to ``vacuum_max`` (default 0.9 E = 73.8 kPa with Table S2; Note S1's
-    bending test ran at 80 kPa), the scene's own level always inside it."""
+    fiber as jammed) to ``vacuum_max`` (default: the scene's ``vacuum_fit_max``, 40 kPa, the
+    range eq 6 was fitted on; beyond it eq 6 extrapolates, 8x the 10 kPa stiffness at 73.8 kPa),
+    the scene's own level always inside it.  A ``vacuum_max`` beyond ``vacuum_fit_max`` is
+    refused (ModelError with how far beyond)."""
     level = -scene.vacuum_pressure
     lo = min(1.2 * scene.jam_threshold, level)
-    hi = 0.9 * scene.fiber.E if vacuum_max is None else float(vacuum_max)
+    hi = scene.vacuum_fit_max if vacuum_max is None else float(vacuum_max)
+    if not math.isfinite(hi) or hi > scene.vacuum_fit_max:
+        raise ModelError(f"vacuum_max = {hi:.6g} Pa is beyond the fitted range of eq 6 (vacuum_fit_max = "
+                         f"{scene.vacuum_fit_max:.6g} Pa) by {hi - scene.vacuum_fit_max:.6g} Pa")
     return VacuumCapability(per_fiber, lo, max(hi, level))
+
+
+def _vacuum_range_reason(scene: Scene, cap: VacuumCapability) -> str | None:
+    if cap.vacuum_max > scene.vacuum_fit_max:
+        return (f"the vacuum range reaches {cap.vacuum_max:.6g} Pa, beyond the fitted range of eq 6 "
+                f"(vacuum_fit_max = {scene.vacuum_fit_max:.6g} Pa) by {cap.vacuum_max - scene.vacuum_fit_max:.6g} Pa")
+    return None
+
+
+def _strain_limit(scene: Scene, segs, patterns, pressures, vacuums, count: _Counter):
+    """Pressures lowered where a jammed fiber would be stretched past the scene's strain_limit
+    (each offending segment to the highest pressure within it), and the reason, or (pressures, None)."""
+    P = np.asarray(pressures, dtype=float).copy()
+    _, states = _chain(scene, segs, patterns, P, vacuums, count)
+    reasons = []
+    for i, (seg, st) in enumerate(zip(segs, states)):
+        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)])
+        if why:
+            P[i] = strain_limited_pressure(seg, scene.ogden, scene.fiber, np.asarray(patterns[i], bool),
+                                           vacuums[i], scene.strain_limit, float(P[i]))
+            reasons.append(f"{why}; chamber {seg.name} stopped at {P[i]:.6g} Pa")
+    return P, ("; ".join(reasons) if reasons else None)
 
 
 @dataclass
@@ -143,7 +174,16 @@ def _make_safe(scene: Scene, segs, patterns, pressures, vacuums, cap: VacuumCapa
 
 
 def _finish(scene, segs, patterns, pressures, vacuums, cap, margin, count, error_of, tol, t0, what):
+    reach = _vacuum_range_reason(scene, cap)
+    if reach:
+        return GradedPlan(Status.INVALID, [np.zeros_like(np.asarray(p, bool)) for p in patterns],
+                          np.zeros(len(segs)), [np.zeros(np.asarray(p).size) for p in patterns], np.eye(4), math.inf,
+                          time.perf_counter() - t0, count.n, f"INVALID: refused, {reach}")
     pose, states, loads, vac, why = _make_safe(scene, segs, patterns, pressures, vacuums, cap, margin, count)
+    pressures, stopped = _strain_limit(scene, segs, patterns, pressures, vac, count)
+    if stopped:
+        # lower pressure, lower tension: the slip check above still holds; re-solve the pose at the new pressures
+        pose, states, loads, vac, why = _make_safe(scene, segs, patterns, pressures, vac, cap, margin, count)
     tip = np.asarray(pose.tips)[-1]
     err = float(error_of(tip, states))
     if why:
@@ -151,10 +191,12 @@ def _finish(scene, segs, patterns, pressures, vacuums, cap, margin, count, error
                           np.zeros(len(segs)), tip, err, time.perf_counter() - t0, count.n,
                           f"INVALID: the {what} plan's fibers would slip even at vacuum_max = "
                           f"{cap.vacuum_max:.6g} Pa: {why}", states, loads)
-    status = Status.OK if err <= tol else Status.APPROXIMATE
+    status = Status.OK if err <= tol and not stopped else Status.APPROXIMATE
+    message = f"{status.name}: {what} error {err:.3g}"
+    if stopped:
+        message += f" (stopped at the fiber strain limit: {stopped})"
     return GradedPlan(status, [np.asarray(p, bool).copy() for p in patterns], np.asarray(pressures, float).copy(),
-                      vac, tip, err, time.perf_counter() - t0, count.n, f"{status.name}: {what} error {err:.3g}",
-                      states, loads)
+                      vac, tip, err, time.perf_counter() - t0, count.n, message, states, loads)
 
 
 # --------------------------------------------------------------------------- directions
@@ -227,6 +269,11 @@ def graded_direction_plan(scene: Scene, azimuth: float, capability: VacuumCapabi
     vacuums (in the capability's range) least-squares fit the azimuth.  A board without
     per-fiber vacuum gets the binary plan.  ``tolerance`` (rad): OK within it."""
     t0 = time.perf_counter()
+    reach = _vacuum_range_reason(scene, capability)
+    if reach:
+        q = scene.segments[seg_index].n_fibers
+        return GradedPlan(Status.INVALID, [np.zeros(q, bool)], np.zeros(1), [np.zeros(q)], np.eye(4), math.inf,
+                          time.perf_counter() - t0, 0, f"INVALID: refused, {reach}")
     best = binary_direction_plan(scene, azimuth, pressure, margin, seg_index)
     if not capability.per_fiber or best.error <= tolerance:
         return best

@@ -247,9 +247,13 @@ class PlannerNode(Node):
             return f"target frame '{frame_id}' is not the base frame '{self.scene.frame_id}' (no tf lookup here)"
         return None
 
-    def _from_chain(self, index: int, result, refine=None):
+    def _from_chain(self, index: int, result, refine=None, errors_of=None):
         """A ChainSolver result -> ScenePlan (only that chain's channels are commanded). ``refine``:
-        for an equilibrium scene, result -> ChainPlan re-solved (and slip-checked) in that model."""
+        for an equilibrium scene, result -> ChainPlan re-solved (and slip-checked) in that model.
+        Every plan is then held to the fiber limits (``fiber_limits``): a vacuum beyond eq 6's fitted
+        range is refused, a segment whose jammed fiber would pass the strain limit stops at it
+        (APPROXIMATE); ``errors_of(tip) -> (position error m, orientation error rad)`` re-measures
+        the stopped plan against its target."""
         if refine is not None and result.status not in (self.Status.INVALID, self.Status.UNREACHABLE):
             from .equilibrium_plans import check_slip
 
@@ -273,6 +277,27 @@ class PlannerNode(Node):
                 return plan
             patterns, pressures, tip, vacuums = result.patterns, result.pressures, result.tip, None
         chain = self.scene.chains[index]
+        from .fiber_limits import stop_at_strain_limit, vacuum_reason
+
+        segments = self.scene.chain_segments(chain)
+        why = vacuum_reason(self.scene, segments, patterns, vacuums)
+        if why:
+            return self._invalid(f"refused: {why}")
+        pressures, stopped = stop_at_strain_limit(self.scene, segments, patterns, pressures, vacuums)
+        if stopped:
+            from jam_model.chain_model import chain_model
+
+            vac = vacuums if vacuums is not None else [np.where(np.asarray(p, bool), -self.scene.vacuum_pressure, 0.0)
+                                                       for p in patterns]
+            tip = np.asarray(chain_model(self.scene, segments, patterns, pressures, vac, base=chain.base).pose.tips[-1])
+            if errors_of is not None:
+                pos, ori = errors_of(tip)
+                plan.position_error = plan.position_error if pos is None else float(pos)
+                plan.orientation_error = plan.orientation_error if ori is None else float(ori)
+            plan.status = max(plan.status, self.Status.APPROXIMATE)
+            head, _, rest = plan.message.partition(": ")
+            plan.message = (f"{plan.status.name}: {rest if rest else head}; stopped at the fiber strain limit: "
+                            f"{stopped}")
         for i, (seg, pattern, pressure) in enumerate(zip(self.scene.chain_segments(chain), patterns, pressures)):
             for j, jam in enumerate(pattern):
                 plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
@@ -303,7 +328,17 @@ class PlannerNode(Node):
             def refine(chain, r):
                 return equilibrium_direction(self.scene, chain, r, target, self.direction_mode == "azimuth",
                                              self.orientation_tolerance, self.per_fiber_vacuum)
-        return self._from_chain(self.chain_index, result, refine)
+        chain = self.scene.chains[self.chain_index]
+
+        def errors_of(tip):
+            z, t = np.asarray(tip)[:3, 2], np.asarray(target, dtype=float)
+            if self.direction_mode == "azimuth":       # only the azimuth about the chain's axis counts
+                zl, tl = chain.base[:3, :3].T @ z, chain.base[:3, :3].T @ t
+                d = math.atan2(zl[1], zl[0]) - math.atan2(tl[1], tl[0])
+                return None, abs((d + math.pi) % (2.0 * math.pi) - math.pi)
+            return None, math.acos(max(-1.0, min(1.0, float(z @ t) / float(np.linalg.norm(t)))))
+
+        return self._from_chain(self.chain_index, result, refine, errors_of)
 
     def plan_pose(self, frame_id: str, pose, orientation_weight: float = 0.0):
         if not self.solvers:
@@ -331,7 +366,11 @@ class PlannerNode(Node):
             def refine(chain, r):
                 return equilibrium_pose(self.scene, chain, r, [p.x, p.y, p.z], self.position_tolerance,
                                         self.per_fiber_vacuum)
-        return self._from_chain(self.chain_index, result, refine)
+
+        def errors_of(tip):
+            return float(np.linalg.norm(np.asarray(tip)[:3, 3] - np.array([p.x, p.y, p.z]))), None
+
+        return self._from_chain(self.chain_index, result, refine, errors_of)
 
     def plan_mode(self, mode: str):
         if len(self.solvers) < 2:

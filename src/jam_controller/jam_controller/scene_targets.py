@@ -16,6 +16,7 @@ import numpy as np
 from jam_model.errors import ModelError
 from jam_model.scene import MEMBRANE_CHAMBER, Scene
 
+from .fiber_limits import stop_at_strain_limit
 from .plan_status import Status
 
 __all__ = ["GRASP_MODES", "ScenePlan", "grasp_directions", "plan_grasp", "plan_shape", "plan_stiffness"]
@@ -120,22 +121,35 @@ def plan_grasp(scene: Scene, solvers, mode: str) -> ScenePlan:
         return invalid(str(exc), started)
     plan = ScenePlan(Status.OK, vacuum_pressure=scene.vacuum_pressure)
     worst = Status.OK
+    limited = []
     for chain, solver, direction in zip(scene.chains, solvers, directions):
         result = solver.solve_direction(direction, use_nominal_pressure=True)
         if result.status == Status.INVALID:
             return invalid(f"finger {chain.name}: {result.message}", started)
         worst = max(worst, result.status)
-        for seg, pattern, pressure in zip(scene.chain_segments(chain), result.patterns, result.pressures):
+        segments = scene.chain_segments(chain)
+        pressures, stopped = stop_at_strain_limit(scene, segments, result.patterns, result.pressures)
+        tip = np.asarray(result.tip, dtype=float)                     # solver tips are in the scene frame
+        if stopped:
+            from jam_model.chain_model import chain_model
+
+            vac = [np.where(np.asarray(p, bool), -scene.vacuum_pressure, 0.0) for p in result.patterns]
+            tip = np.asarray(chain_model(scene, segments, result.patterns, pressures, vac, base=chain.base).pose.tips[-1])
+            worst = max(worst, Status.APPROXIMATE)
+            limited.append(f"finger {chain.name}: {stopped}")
+        for seg, pattern, pressure in zip(segments, result.patterns, pressures):
             for j, jam in enumerate(pattern):
                 plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
             plan.chambers[seg.name] = float(pressure)
-        plan.chain_tips.append(np.asarray(result.tip, dtype=float))   # solver tips are in the scene frame
+        plan.chain_tips.append(tip)
         plan.chain_indices.append(len(plan.chain_indices))
         plan.orientation_error = max(plan.orientation_error, float(result.orientation_error))
         plan.candidates += int(result.candidates)
     plan.status = worst
     plan.solve_time = time.perf_counter() - started
     plan.message = f"{mode}: {len(scene.chains)} fingers, worst direction error {math.degrees(plan.orientation_error):.2f} deg"
+    if limited:
+        plan.message += "; stopped at the fiber strain limit: " + "; ".join(limited)
     return plan
 
 

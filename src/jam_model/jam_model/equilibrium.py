@@ -56,7 +56,7 @@ from .params import (FiberParams, OgdenParams, SegmentParams, _as_float_array, _
 
 __all__ = ["QUADRATURE_NODES", "BEND_TOLERANCE", "SegmentEquilibrium", "Residuals", "wall_line_force",
            "solve_segment", "equilibrium_residuals", "taut_fiber_stiffness", "segment_equilibrium",
-           "equilibrium_chain"]
+           "equilibrium_chain", "jammed_fiber_strain", "strain_limited_pressure", "strain_reason"]
 
 #: Circumferential quadrature nodes (trapezoidal rule) of the wall integrals.
 QUADRATURE_NODES = 64
@@ -94,6 +94,7 @@ class SegmentEquilibrium:
     fiber_stiffness: np.ndarray  # (q,) N/m, 0 = free fiber
     fiber_stretch: np.ndarray    # (q,) lam_j (plane sections at the fiber radius)
     fiber_extension: np.ndarray  # (q,) m, L (lam_j - 1); < 0: the fiber is shorter than at rest (slack)
+    fiber_strain: np.ndarray     # (q,) 1, lam_j - 1 (Note S1's limit applies to the jammed fibers' strain)
     fiber_tension: np.ndarray    # (q,) N, >= 0
     taut: np.ndarray             # (q,) bool, fiber in tension
     residual: float              # relative residual of force and moments at the solution
@@ -404,6 +405,7 @@ def _state(seg, P, lam_free, k, y, parts, res, iterations, method) -> SegmentEqu
         name=seg.name, mode=mode, stretch=a, strain=float(y[0]), free_stretch=lam_free,
         curvature=beta / a, direction=direction, bend_angle=bend, arc_length=a * seg.length, pressure=P,
         fiber_stiffness=ro(k), fiber_stretch=ro(1.0 + e_fib), fiber_extension=ro(seg.length * e_fib),
+        fiber_strain=ro(e_fib),
         fiber_tension=ro(tension), taut=np.array(taut, dtype=bool), residual=float(res),
         iterations=int(iterations), method=method)
 
@@ -509,3 +511,56 @@ def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, va
                      direction=col("direction"), bend_angle=col("bend_angle"), arc_length=col("arc_length"),
                      mode=np.array([int(st.mode) for st in states], dtype=np.int8), half_angle=np.zeros(n))
     return pose, states
+
+
+# --------------------------------------------------------------------------- fiber strain limit
+def jammed_fiber_strain(state: SegmentEquilibrium) -> float:
+    """Largest strain (lam_j - 1) of a jammed fiber (k_j > 0) of a solved segment; 0 if none is stretched."""
+    k = np.asarray(state.fiber_stiffness)
+    e = np.asarray(state.fiber_strain)
+    return float(max(0.0, e[k > 0.0].max())) if (k > 0.0).any() else 0.0
+
+
+def strain_reason(state: SegmentEquilibrium, limit: float, names=None) -> str | None:
+    """Why a segment's jammed fibers are past ``limit`` (a strain, 0 < limit < 1), or None."""
+    lim = _check_real("strain limit", limit)
+    if not 0.0 < lim < 1.0:
+        raise ModelError(f"strain limit must be in (0, 1), got {_fmt(lim)}")
+    k = np.asarray(state.fiber_stiffness)
+    e = np.asarray(state.fiber_strain)
+    bad = np.flatnonzero((k > 0.0) & (e > lim))
+    if bad.size == 0:
+        return None
+    j = int(bad[np.argmax(e[bad])])
+    name = names[j] if names is not None else f"fiber {j}"
+    return (f"{name} of segment {state.name!r} would stretch {100.0 * e[j]:.4g} % ({1e3 * state.fiber_extension[j]:.4g} "
+            f"mm) at {_fmt(state.pressure)} Pa, {100.0 * (e[j] - lim):.3g} points above the strain limit "
+            f"{100.0 * lim:.4g} % (Note S1); {bad.size} fiber(s) over it")
+
+
+def strain_limited_pressure(segment: SegmentParams, ogden: OgdenParams | None, fiber: FiberParams | None, jammed,
+                            vacuum_pa, limit: float, pressure_hi: float) -> float:
+    """Highest chamber pressure (Pa) in [0, pressure_hi] at which no jammed fiber of the pattern
+    (every jammed fiber at ``vacuum_pa``, Pa magnitude, scalar or per fiber) is stretched past
+    ``limit``: ``pressure_hi`` itself when it is within the limit, else brentq on the largest
+    jammed-fiber strain (which grows with the pressure) minus the limit, from below."""
+    from scipy.optimize import brentq
+
+    seg = _check_segment(segment)
+    lim = _check_real("strain limit", limit)
+    if not 0.0 < lim < 1.0:
+        raise ModelError(f"strain limit must be in (0, 1), got {_fmt(lim)}")
+    hi = _check_real("pressure_hi", pressure_hi)
+    if not hi >= 0.0:
+        raise ModelError(f"pressure_hi must be >= 0 Pa, got {_fmt(hi)} Pa")
+
+    def excess(p):
+        return jammed_fiber_strain(segment_equilibrium(seg, ogden, fiber, jammed, vacuum_pa, p)) - lim
+
+    if excess(hi) <= 0.0:
+        return hi
+    p = float(brentq(excess, 0.0, hi, xtol=1e-6, rtol=1e-12, maxiter=200))
+    # brentq may stop a hair past the root: step down until the strain is within the limit
+    while p > 0.0 and excess(p) > 0.0:
+        p = max(0.0, p - 1e-6 - 1e-12 * p)
+    return p

@@ -66,6 +66,8 @@ _SCENE_DESCRIPTIONS = {
     "vacuum_pressure": "Pa gauge; vacuum level for jammed fibers, in (-E, 0)",
     "jam_threshold": "Pa; a fiber counts as jammed when its |sleeve pressure| exceeds this",
     "frame_id": "base frame of every pose the stack publishes",
+    "strain_limit": "1; largest strain of a jammed fiber a plan may ask for (Note S1: 0.1), in (0, 1)",
+    "vacuum_fit_max": "Pa; largest vacuum magnitude a plan may use, the top of eq 6's fitted range (40 kPa)",
 }
 _SUFFIX_UNITS = {
     "fiber_angles": "rad, fiber angles in the segment base xy-plane from x, CCW about z",

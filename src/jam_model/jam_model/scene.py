@@ -24,7 +24,7 @@ from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 
 __all__ = [
-    "COMPONENTS", "SEGMENT_MODELS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
+    "COMPONENTS", "DEFAULT_STRAIN_LIMIT", "DEFAULT_VACUUM_FIT_MAX", "SEGMENT_MODELS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
     "read_parameter_file", "scene_from_parameters", "flatten",
 ]
 
@@ -46,7 +46,14 @@ _TOP_KEYS = {
     "scene": str, "components": list, "frame_id": str, "segments": list, "chains": list,
     "fibers": list, "pressure_max": float, "limit_margin": float, "nominal_pressure": float,
     "vacuum_pressure": float, "jam_threshold": float, "segment_model": str, "slip_margin": float,
+    "strain_limit": float, "vacuum_fit_max": float,
 }
+#: Note S1: fibers were pulled to 12 mm of 120 mm, "10% strain represents a factor of safety from
+#: performance degradation" (markedly degraded beyond 20 %): the default limit of a jammed fiber's strain.
+DEFAULT_STRAIN_LIMIT = 0.10
+#: Pa: eq 6's parameters were fitted on the tensile tests at 0, 10, 20 and 40 kPa of vacuum (Fig 2A);
+#: beyond 40 kPa the stiffness is an extrapolation (at 73.8 kPa eq 12 gives 8x its 10 kPa value).
+DEFAULT_VACUUM_FIT_MAX = 40e3
 #: Segment models a scene can select: the paper's kinematic rule (inextensible jammed fibers,
 #: the default) or the equilibrium model (finite fiber stiffness, jam_model.equilibrium).
 SEGMENT_MODELS = ("kinematic", "equilibrium")
@@ -167,6 +174,8 @@ class Scene:
     membrane: MembraneSpec | None = None
     segment_model: str = "kinematic"      # SEGMENT_MODELS: kinematic (paper) or equilibrium
     slip_margin: float = 0.1              # 1; a taut fiber must stay below (1 - margin) of its slip tension
+    strain_limit: float = DEFAULT_STRAIN_LIMIT      # 1; largest strain a jammed fiber may take (Note S1)
+    vacuum_fit_max: float = DEFAULT_VACUUM_FIT_MAX  # Pa; largest vacuum magnitude a plan may use (eq 6's fit)
 
     # ---------------------------------------------------------------- derived names
     def has(self, component: str) -> bool:
@@ -206,6 +215,7 @@ class Scene:
             "limit_margin": self.limit_margin, "nominal_pressure": self.nominal_pressure,
             "vacuum_pressure": self.vacuum_pressure, "jam_threshold": self.jam_threshold,
             "segment_model": self.segment_model, "slip_margin": self.slip_margin,
+            "strain_limit": self.strain_limit, "vacuum_fit_max": self.vacuum_fit_max,
         }
         for s in self.segments:
             p.update({f"{s.name}.fiber_count": len(s.fiber_angles),
@@ -357,7 +367,7 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
     kwargs["ogden"] = OgdenParams(**{k: v for k, v in ogden_kw.items() if v is not None})
 
     for key in ("pressure_max", "limit_margin", "nominal_pressure", "vacuum_pressure", "jam_threshold",
-                "slip_margin"):
+                "slip_margin", "strain_limit", "vacuum_fit_max"):
         value = take(key, float)
         if value is not None:
             kwargs[key] = value
@@ -411,6 +421,17 @@ def _check_limits(scene: Scene, source: str) -> None:
                          f"{-scene.vacuum_pressure:.6g}) Pa, got {scene.jam_threshold:.6g} Pa")
     if not 0.0 <= scene.slip_margin < 1.0:
         raise ModelError(f"{source}: slip_margin must be in [0, 1), got {scene.slip_margin}")
+    if not 0.0 < scene.strain_limit < 1.0:
+        raise ModelError(f"{source}: strain_limit must be in (0, 1) (a jammed fiber's largest strain; Note S1: "
+                         f"0.1 normal, degraded beyond 0.2), got {scene.strain_limit}")
+    if not 0.0 < scene.vacuum_fit_max < E:
+        raise ModelError(f"{source}: vacuum_fit_max must be in (0, E) = (0, {E:.6g}) Pa (the largest vacuum "
+                         f"magnitude eq 6 is trusted at), got {scene.vacuum_fit_max:.6g} Pa")
+    if -scene.vacuum_pressure > scene.vacuum_fit_max:
+        raise ModelError(f"{source}: vacuum_pressure = {scene.vacuum_pressure:.6g} Pa is beyond the fitted range of "
+                         f"eq 6 (0 to vacuum_fit_max = {scene.vacuum_fit_max:.6g} Pa of vacuum) by "
+                         f"{-scene.vacuum_pressure - scene.vacuum_fit_max:.6g} Pa; raise vacuum_fit_max only with "
+                         f"a fit that covers it")
     if scene.segments:
         from .actuator import limit_point
 
