@@ -352,3 +352,32 @@ def test_convex_interval_ends_are_the_zeros_of_the_line_force_slope_to_full_prec
     assert lam_hi == pytest.approx(_bisect(slope, 2.0, 10.0), rel=1e-13)
     assert lam_lo == pytest.approx(_bisect(slope, 1e-3, 0.9), rel=1e-12)
     assert lam_hi == pytest.approx(limit_point(OGDEN)[0], rel=1e-13)
+
+
+# --------------------------------------------------------------------------- unjammed fibers (scene choice)
+def test_unjammed_fibers_at_eq_9_match_the_linear_beam_with_every_fiber_a_spring():
+    # fiber_model.unjammed: eq9 gives every unjammed fiber eq 9's N k_s + k_m. Linear wall n = K e, fibers at
+    # r = R, all taut: 2 pi R K e + sum k_j L (e - b c_j) = P pi R^2 and pi R K b = sum k_j L c_j (e - b c_j),
+    # b = R beta, c_j = cos(theta_j): a 2 x 2 linear system solved here.
+    from jam_model.fiber import fiber_stiffness
+
+    seg = SegmentParams(fiber_radius=SEG.inner_radius)
+    fiber = FiberParams(unjammed="eq9")
+    R, L, P = seg.inner_radius, seg.length, 1.0
+    K = 3.0 * OGDEN.shear_modulus * seg.wall_thickness
+    mask = np.zeros(8, bool)
+    mask[0] = True
+    k = np.full(8, fiber_stiffness(fiber, vacuum_pa=0.0).unjammed)
+    k[0] = fiber_stiffness(fiber, vacuum_pa=10e3).jammed
+    c = np.cos(np.asarray(seg.fiber_angles))
+    A = np.array([[2 * math.pi * R * K + (k * L).sum(), -(k * L * c).sum()],
+                  [-(k * L * c).sum(), math.pi * R * K + (k * L * c * c).sum()]])
+    e, b = np.linalg.solve(A, [P * math.pi * R * R, 0.0])
+    assert e > b > 0.0                                     # every fiber is taut, as assumed
+    st_ = segment_equilibrium(seg, OGDEN, fiber, mask, 10e3, P)
+    assert st_.curvature == pytest.approx(b / R, rel=2e-4)
+    assert np.all(st_.fiber_stiffness[1:] == pytest.approx(k[1], rel=1e-14))
+    free = segment_equilibrium(seg, OGDEN, FIBER, mask, 10e3, P)
+    assert free.curvature > 5 * st_.curvature           # the unjammed springs hold the wall back
+    with pytest.raises(ModelError, match="FiberParams.unjammed"):
+        FiberParams(unjammed="stiff")

@@ -206,3 +206,10 @@ def test_a_limit_error_starts_with_the_scene_file_it_comes_from(tmp_path, edits,
     with pytest.raises(ModelError) as info:
         load_scene(path)
     assert str(info.value).startswith(f"edited.yaml: {words}")
+
+
+def test_the_unjammed_fiber_model_is_a_scene_key_defaulting_to_free():
+    assert scene_from_parameters(omni_params()).fiber.unjammed == "free"
+    assert scene_from_parameters(omni_params(**{"fiber_model.unjammed": "eq9"})).fiber.unjammed == "eq9"
+    with pytest.raises(ModelError, match=r"FiberParams.unjammed must be one of \['free', 'eq9'\], got 'stiff'"):
+        scene_from_parameters(omni_params(**{"fiber_model.unjammed": "stiff"}))

@@ -55,7 +55,8 @@ def stop_at_strain_limit(scene: Scene, segments: Sequence, patterns, pressures, 
             continue
         dp = _vacuum(scene, vacuums, i, mask)
         st = segment_equilibrium(seg, scene.ogden, scene.fiber, mask, dp, float(P[i]))
-        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)])
+        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)],
+                            np.asarray(patterns[i], bool))
         if why:
             P[i] = strain_limited_pressure(seg, scene.ogden, scene.fiber, mask, dp, scene.strain_limit, float(P[i]))
             reasons.append(f"{why}; chamber {seg.name} stopped at {P[i]:.6g} Pa")

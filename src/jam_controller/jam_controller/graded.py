@@ -91,7 +91,8 @@ def _strain_limit(scene: Scene, segs, patterns, pressures, vacuums, count: _Coun
     _, states = _chain(scene, segs, patterns, P, vacuums, count)
     reasons = []
     for i, (seg, st) in enumerate(zip(segs, states)):
-        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)])
+        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)],
+                            np.asarray(patterns[i], bool))
         if why:
             P[i] = strain_limited_pressure(seg, scene.ogden, scene.fiber, np.asarray(patterns[i], bool),
                                            vacuums[i], scene.strain_limit, float(P[i]))

@@ -436,8 +436,9 @@ def equilibrium_residuals(segment: SegmentParams, ogden: OgdenParams | None, sti
 def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa, length_m: float | None = None) -> np.ndarray:
     """Per-fiber spring stiffness (N/m): the pre-slip jammed stiffness of Note S2 (eq 10 for
     N = 2, eq 12 otherwise, + k_m) at each jammed fiber's vacuum magnitude ``vacuum_pa``
-    (Pa, one value for all or one per fiber, 0 <= dp < E); 0 for a free fiber (the paper's
-    kinematics: an unjammed fiber does not restrain the wall).
+    (Pa, one value for all or one per fiber, 0 <= dp < E); an unjammed fiber gets 0 (the
+    paper's kinematics: it does not restrain the wall) or, with ``fiber.unjammed == "eq9"``,
+    eq 9's unjammed stiffness N k_s + k_m.
 
     ``length_m`` is the fiber's own length (m; default: Table S2's sample length
     ``fiber.L``).  Note S2's stiffness is that of its 120 mm sample; a fiber of the same
@@ -457,6 +458,11 @@ def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa, length_m:
     k = np.zeros(mask.shape)
     if mask.any():
         k[mask] = np.atleast_1d(jammed_stiffness(fiber, dp[mask]))
+    fp = fiber if fiber is not None else FiberParams()
+    if fp.unjammed == "eq9" and not mask.all():
+        from .fiber import fiber_stiffness
+
+        k[~mask] = fiber_stiffness(fp, vacuum_pa=0.0).unjammed      # eq 9, N k_s + k_m: no vacuum dependence
     if length_m is not None:
         ref = (fiber if fiber is not None else FiberParams()).L
         k *= ref / _check_positive("fiber length_m", length_m, "m")
@@ -514,21 +520,31 @@ def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, va
 
 
 # --------------------------------------------------------------------------- fiber strain limit
-def jammed_fiber_strain(state: SegmentEquilibrium) -> float:
-    """Largest strain (lam_j - 1) of a jammed fiber (k_j > 0) of a solved segment; 0 if none is stretched."""
-    k = np.asarray(state.fiber_stiffness)
+def _jammed_mask(state: SegmentEquilibrium, jammed) -> np.ndarray:
+    if jammed is None:
+        return np.asarray(state.fiber_stiffness) > 0.0       # free unjammed fibers: the stiff ones are jammed
+    mask = np.asarray(jammed, dtype=bool)
+    if mask.shape != state.fiber_strain.shape:
+        raise ModelError(f"jammed must have one entry per fiber {state.fiber_strain.shape}, got {mask.shape}")
+    return mask
+
+
+def jammed_fiber_strain(state: SegmentEquilibrium, jammed=None) -> float:
+    """Largest strain (lam_j - 1) of a jammed fiber of a solved segment (``jammed``: the pattern;
+    default: the fibers with k_j > 0); 0 if none is stretched."""
+    mask = _jammed_mask(state, jammed)
     e = np.asarray(state.fiber_strain)
-    return float(max(0.0, e[k > 0.0].max())) if (k > 0.0).any() else 0.0
+    return float(max(0.0, e[mask].max())) if mask.any() else 0.0
 
 
-def strain_reason(state: SegmentEquilibrium, limit: float, names=None) -> str | None:
-    """Why a segment's jammed fibers are past ``limit`` (a strain, 0 < limit < 1), or None."""
+def strain_reason(state: SegmentEquilibrium, limit: float, names=None, jammed=None) -> str | None:
+    """Why a segment's jammed fibers (``jammed``: the pattern; default: k_j > 0) are past
+    ``limit`` (a strain, 0 < limit < 1), or None."""
     lim = _check_real("strain limit", limit)
     if not 0.0 < lim < 1.0:
         raise ModelError(f"strain limit must be in (0, 1), got {_fmt(lim)}")
-    k = np.asarray(state.fiber_stiffness)
     e = np.asarray(state.fiber_strain)
-    bad = np.flatnonzero((k > 0.0) & (e > lim))
+    bad = np.flatnonzero(_jammed_mask(state, jammed) & (e > lim))
     if bad.size == 0:
         return None
     j = int(bad[np.argmax(e[bad])])
@@ -554,8 +570,10 @@ def strain_limited_pressure(segment: SegmentParams, ogden: OgdenParams | None, f
     if not hi >= 0.0:
         raise ModelError(f"pressure_hi must be >= 0 Pa, got {_fmt(hi)} Pa")
 
+    mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
+
     def excess(p):
-        return jammed_fiber_strain(segment_equilibrium(seg, ogden, fiber, jammed, vacuum_pa, p)) - lim
+        return jammed_fiber_strain(segment_equilibrium(seg, ogden, fiber, mask, vacuum_pa, p), mask) - lim
 
     if excess(hi) <= 0.0:
         return hi

@@ -120,6 +120,11 @@ def _as_float_array(name: str, value) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- params
+#: An unjammed fiber in the equilibrium model: ``free`` (k = 0, the paper's kinematics; Note S1 calls
+#: its effect negligible) or ``eq9`` (eq 9's N k_s + k_m, 35.3 N/m with Table S2, restraining the wall).
+UNJAMMED_MODELS = ("free", "eq9")
+
+
 @dataclass(frozen=True)
 class FiberParams:
     """Minimal jamming-fiber model parameters (Note S2, Table S2), SI units."""
@@ -138,9 +143,12 @@ class FiberParams:
     mu: float = 1.52          # static friction coefficient (fitted)
     n_fibrils: int = 8        # N
     gamma: float = 0.7        # polyester length fraction, [0, 1)
+    unjammed: str = "free"    # UNJAMMED_MODELS: what an unjammed fiber does in the equilibrium model
 
     def __post_init__(self):
         s = object.__setattr__
+        if self.unjammed not in UNJAMMED_MODELS:
+            raise ModelError(f"FiberParams.unjammed must be one of {list(UNJAMMED_MODELS)}, got {self.unjammed!r}")
         s(self, "E", _check_positive("FiberParams.E", self.E, "Pa"))
         s(self, "nu", _check_range("FiberParams.nu", self.nu, -1.0, 0.5, lo_closed=False))
         s(self, "L", _check_positive("FiberParams.L", self.L, "m"))

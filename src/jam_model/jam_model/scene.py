@@ -36,9 +36,9 @@ _SEGMENT_KEYS = {
     "wall_thickness": float, "fiber_radius": float,
 }
 _CHAIN_KEYS = {"segments": list, "base_xyz": list, "base_rpy": list}
-_FIBER_MODEL_KEYS = {name: (int if name == "n_fibrils" else float) for name in (
+_FIBER_MODEL_KEYS = {name: (int if name == "n_fibrils" else str if name == "unjammed" else float) for name in (
     "E", "nu", "L", "t0", "A_c", "A_m", "A_pp", "A_ps", "A_pm", "alpha", "e", "mu",
-    "n_fibrils", "gamma")}
+    "n_fibrils", "gamma", "unjammed")}
 _OGDEN_KEYS = {"alphas": list, "coefficients": list, "unit": float}
 _MEMBRANE_KEYS = {"radius": float, "thickness": float, "stretch_per_pressure": float,
                   "shear_modulus": float, "samples": int}
