@@ -17,9 +17,9 @@ Cases (each changes one thing from the defaults; SI units throughout):
 The single fiber: one segment (Note S5 geometry), fiber 0 jammed at 10 kPa of vacuum, 10 kPa in the
 chamber; bend = L (lam - 1) / (2 r) (eq 29) in the kinematic model, kappa s in the equilibrium model.
 The arm: the arm scene (two segments, 4 fibers each), fiber 0 of both jammed, 10 kPa in both; its tip
-(x, z) in mm. The constrained wall law is evaluated by swapping the exponent of the wall law's
-second term in ``jam_model.equilibrium`` and the inversion of eq 28 (this script only; no scene key
-selects it yet).
+(x, z) in mm. The constrained wall law is ``OgdenParams(wall_law="constrained")`` (scene key ``ogden.wall_law``) in
+the equilibrium model; its kinematic bend is inverted here from the closed form, independently of
+``jam_model.actuator``.
 """
 
 from __future__ import annotations
@@ -99,24 +99,6 @@ def _equilibrium_arm_tip(og, segs, fiber, unjammed, factor=1.0):
     return T[:3, 3]
 
 
-class _ConstrainedWall:
-    """Swap eq 28's uniaxial wall law for the constrained one inside jam_model.equilibrium."""
-
-    def __enter__(self):
-        self._terms = eq._ogden_terms
-        eq._ogden_terms = lambda og: tuple((float(m), float(a) - 1.0, -float(a) - 1.0)
-                                           for m, a in zip(og.mu, og.alphas))
-        eq._section.cache_clear()
-        eq.lam_bounds.cache_clear()
-        return self
-
-    def __exit__(self, *exc):
-        eq._ogden_terms = self._terms
-        eq._section.cache_clear()
-        eq.lam_bounds.cache_clear()
-        return False
-
-
 def cases():
     og0, fib = ARM.ogden, ARM.fiber
     seg0 = SegmentParams()
@@ -134,7 +116,8 @@ def cases():
     R = seg0.inner_radius
     out.append(("fibers at r = R = 11.3 mm (Note S3)", og0, replace(seg0, fiber_radius=R),
                 [replace(s, fiber_radius=R) for s in arm], "uniaxial", False))
-    out.append(("constrained wall law (radius held: lam_3 = 1/lam)", og0, seg0, arm, "constrained", False))
+    out.append(("constrained wall law (radius held: lam_3 = 1/lam)", replace(og0, wall_law="constrained"), seg0, arm,
+                "constrained", False))
     out.append(("unjammed fibers at eq 9's 35.3 N/m", og0, seg0, arm, "uniaxial", True))
     return out
 
@@ -147,13 +130,8 @@ def evaluate():
         lam_of = _lam_uniaxial if wall == "uniaxial" else _lam_constrained
         kin = None if unjammed else _kinematic_single(og, seg, lam_of)
         kin_tip = None if unjammed else _kinematic_arm_tip(og, arm, lam_of)
-        if wall == "constrained":
-            with _ConstrainedWall():
-                e1 = _equilibrium_single(og, seg, fib, unjammed, factor)
-                e_tip = _equilibrium_arm_tip(og, arm, fib, unjammed, factor)
-        else:
-            e1 = _equilibrium_single(og, seg, fib, unjammed, factor)
-            e_tip = _equilibrium_arm_tip(og, arm, fib, unjammed, factor)
+        e1 = _equilibrium_single(og, seg, fib, unjammed, factor)
+        e_tip = _equilibrium_arm_tip(og, arm, fib, unjammed, factor)
         if name.startswith("jammed fiber stiffness"):
             kin, kin_tip = None, None          # the kinematic rule has no fiber stiffness
         rows.append({"case": name, "kinematic_bend_deg": kin,

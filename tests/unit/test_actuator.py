@@ -206,3 +206,49 @@ def test_extreme_geometry(Ri, Ti):
     lam = stretch_from_pressure(p, OG, Ri, Ti)
     assert np.all(np.isfinite(lam)) and np.all(lam >= 1.0) and np.all(lam <= lam_star)
     np.testing.assert_allclose(eq28(lam, Ri, Ti), p, rtol=5e-15, atol=1e-15 * p_max)
+
+
+# --------------------------------------------------------------------------- the constrained wall law
+def _constrained_p(lam, og, R=11.3e-3, T=1.2e-3):
+    """The radius held (lam_2 = 1, lam_3 = 1/lam): sigma_1 = sum mu_p (lam^a - lam^-a) on the thickness T/lam,
+    so P = (2T/R) sum mu_p (lam^(a-1) - lam^(-a-1)) -- written here, not taken from the library."""
+    return 2 * T / R * sum(m * (lam ** (a - 1) - lam ** (-a - 1)) for m, a in zip(og.mu, og.alphas))
+
+
+def _constrained_slope(lam, og, R=11.3e-3, T=1.2e-3):
+    return 2 * T / R * sum(m * ((a - 1) * lam ** (a - 2) + (a + 1) * lam ** (-a - 2)) for m, a in zip(og.mu, og.alphas))
+
+
+def test_the_constrained_wall_law_is_its_closed_form_with_its_own_limit_point():
+    from jam_model import OgdenParams, limit_point, pressure_from_stretch, stretch_from_pressure
+    from jam_model.equilibrium import wall_line_force
+
+    og = OgdenParams(wall_law="constrained")
+    for lam in (0.7, 1.0, 1.2, 2.0, 3.5):
+        assert pressure_from_stretch(lam, og) == pytest.approx(_constrained_p(lam, og), rel=1e-13, abs=1e-9)
+        assert wall_line_force(lam, og) == pytest.approx(0.5 * 11.3e-3 * _constrained_p(lam, og), rel=1e-13, abs=1e-12)
+    lo, hi = 2.0, 8.0                                       # plain bisection on the closed-form slope
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _constrained_slope(mid, og) > 0 else (lo, mid)
+    lam_star, p_max = limit_point(og)
+    assert lam_star == pytest.approx(lo, rel=1e-12)
+    assert p_max == pytest.approx(_constrained_p(lo, og), rel=1e-13)
+    for p in (1.0, 5e3, 10e3, 0.99 * p_max):
+        lam = float(stretch_from_pressure(p, og))
+        assert _constrained_p(lam, og) == pytest.approx(p, abs=5e-15 * p_max)     # backward error, as for eq 28
+    assert OgdenParams().wall_law == "uniaxial"
+    with pytest.raises(ModelError, match="OgdenParams.wall_law must be one of"):
+        OgdenParams(wall_law="biaxial")
+
+
+def test_the_chamber_stretch_law_follows_the_constrained_wall():
+    from jam_model import OgdenParams
+    from jam_model.pneumatics.volumes import OgdenStretch
+
+    og = OgdenParams(wall_law="constrained")
+    law = OgdenStretch(og)
+    lam, d1, _ = law(10e3)
+    assert _constrained_p(lam, og) == pytest.approx(10e3, rel=1e-12)
+    assert d1 == pytest.approx(1.0 / _constrained_slope(lam, og), rel=1e-12)
+    assert law(-1e-9)[1] == pytest.approx(1.0 / _constrained_slope(1.0, og), rel=1e-6)   # C1 at 0 Pa

@@ -50,18 +50,19 @@ def _geometry_factor(inner_radius, wall_thickness) -> float:
     return 2.0 * T / R
 
 
-def _g(lam, mu, alphas):
-    """g(lam) = sum mu_p (lam^(a_p-1) - lam^(-a_p/2-1)); lam array or float."""
+def _g(lam, mu, alphas, c=0.5):
+    """g(lam) = sum mu_p (lam^(a_p-1) - lam^(-c a_p-1)); lam array or float.  c = 1/2: the uniaxial
+    wall of eq 28 (lateral stretches lam^-1/2); c = 1: the constrained wall (hoop held, lam_3 = 1/lam)."""
     out = 0.0
     for m, a in zip(mu, alphas):
-        out = out + m * (lam ** (a - 1.0) - lam ** (-0.5 * a - 1.0))
+        out = out + m * (lam ** (a - 1.0) - lam ** (-c * a - 1.0))
     return out
 
 
-def _dg(lam, mu, alphas):
+def _dg(lam, mu, alphas, c=0.5):
     out = 0.0
     for m, a in zip(mu, alphas):
-        out = out + m * ((a - 1.0) * lam ** (a - 2.0) + (0.5 * a + 1.0) * lam ** (-0.5 * a - 2.0))
+        out = out + m * ((a - 1.0) * lam ** (a - 2.0) + (c * a + 1.0) * lam ** (-c * a - 2.0))
     return out
 
 
@@ -70,20 +71,21 @@ def _branch(ogden: OgdenParams):
     """Stable branch of g for one material: (lam_hi, g_hi, has_limit, table_w, table_lam)."""
     mu = tuple(float(m) for m in ogden.mu)
     alphas = tuple(float(a) for a in ogden.alphas)
+    c = ogden.lateral_exponent
     grid = np.geomspace(1.0, STRETCH_CAP, 4001)
-    d = _dg(grid, mu, alphas)
+    d = _dg(grid, mu, alphas, c)
     neg = np.nonzero(d <= 0.0)[0]
     if neg.size:
         i = int(neg[0])
         if i == 0:  # pragma: no cover - excluded by OgdenParams validation (g'(1) = 3 mu0 > 0)
             raise ModelError("OgdenParams: dP/dlam <= 0 at lam = 1; no stable inflation branch")
-        lam_hi = brentq(lambda x: _dg(x, mu, alphas), grid[i - 1], grid[i], xtol=1e-15, rtol=8.9e-16,
+        lam_hi = brentq(lambda x: _dg(x, mu, alphas, c), grid[i - 1], grid[i], xtol=1e-15, rtol=8.9e-16,
                         maxiter=200)
         has_limit = True
     else:
         lam_hi = STRETCH_CAP
         has_limit = False
-    g_hi = float(_g(lam_hi, mu, alphas))
+    g_hi = float(_g(lam_hi, mu, alphas, c))
     if not g_hi > 0.0:  # pragma: no cover - g(1) = 0 and g' > 0 below lam_hi
         raise ModelError("OgdenParams: no positive pressure on the stable branch")
     # Table lam(w) at w_j = j/(M-1), w = sqrt(1 - g/g_hi) (lam ~ linear in w near lam*,
@@ -94,23 +96,23 @@ def _branch(ogden: OgdenParams):
     hi = np.full(_TABLE_NODES, float(lam_hi))
     for _ in range(64):
         mid = 0.5 * (lo + hi)
-        up = _g(mid, mu, alphas) < g_nodes
+        up = _g(mid, mu, alphas, c) < g_nodes
         lo = np.where(up, mid, lo)
         hi = np.where(up, hi, mid)
     lam_nodes = 0.5 * (lo + hi)
     lam_nodes[0] = lam_hi
     lam_nodes[-1] = 1.0
     # dlam/dw = -2 g_hi w / g'(lam); at w = 0 (lam*) the limit -sqrt(2 g_hi / |g''(lam*)|)
-    dg_nodes = _dg(lam_nodes, mu, alphas)
+    dg_nodes = _dg(lam_nodes, mu, alphas, c)
     slope = np.empty_like(lam_nodes)
     slope[1:] = -2.0 * g_hi * w_nodes[1:] / dg_nodes[1:]
-    d2 = sum(m * ((a - 1.0) * (a - 2.0) * lam_hi ** (a - 3.0) - (0.5 * a + 1.0) * (0.5 * a + 2.0)
-                  * lam_hi ** (-0.5 * a - 3.0)) for m, a in zip(mu, alphas))
+    d2 = sum(m * ((a - 1.0) * (a - 2.0) * lam_hi ** (a - 3.0) - (c * a + 1.0) * (c * a + 2.0)
+                  * lam_hi ** (-c * a - 3.0)) for m, a in zip(mu, alphas))
     slope[0] = -math.sqrt(2.0 * g_hi / abs(d2)) if has_limit and d2 < 0 else slope[1]
     slope *= w_nodes[1] - w_nodes[0]          # per table step (Hermite form)
-    terms = tuple((m, a - 1.0, -0.5 * a - 1.0) for m, a in zip(mu, alphas))
+    terms = tuple((m, a - 1.0, -c * a - 1.0) for m, a in zip(mu, alphas))
     return (float(lam_hi), g_hi, has_limit, w_nodes, lam_nodes, mu, alphas,
-            w_nodes.tolist(), lam_nodes.tolist(), terms, slope, slope.tolist())
+            w_nodes.tolist(), lam_nodes.tolist(), terms, slope, slope.tolist(), c)
 
 
 def _hermite(t, y0, y1, m0, m1):
@@ -144,8 +146,8 @@ def pressure_from_stretch(stretch, ogden: OgdenParams | None = None, inner_radiu
     ogden = _check_ogden(ogden)
     k = _geometry_factor(inner_radius, wall_thickness)
     lam = _check_stretch(stretch)
-    mu, alphas = _branch(ogden)[5:7]
-    out = np.asarray(k * _g(lam, mu, alphas), dtype=float)   # g(1) = 0 exactly
+    br = _branch(ogden)
+    out = np.asarray(k * _g(lam, br[5], br[6], br[12]), dtype=float)   # g(1) = 0 exactly
     return _wrap(out, lam.ndim == 0)
 
 
@@ -155,8 +157,8 @@ def pressure_derivative(stretch, ogden: OgdenParams | None = None, inner_radius:
     ogden = _check_ogden(ogden)
     k = _geometry_factor(inner_radius, wall_thickness)
     lam = _check_stretch(stretch)
-    mu, alphas = _branch(ogden)[5:7]
-    return _wrap(np.asarray(k * _dg(lam, mu, alphas), dtype=float), lam.ndim == 0)
+    br = _branch(ogden)
+    return _wrap(np.asarray(k * _dg(lam, br[5], br[6], br[12]), dtype=float), lam.ndim == 0)
 
 
 def limit_point(ogden: OgdenParams | None = None, inner_radius: float = 11.3e-3,

@@ -123,7 +123,8 @@ class Residuals:
 # --------------------------------------------------------------------------- the wall
 def _ogden_terms(ogden: OgdenParams):
     """(mu_p, exponent a_p - 1, exponent -a_p/2 - 1) per Ogden term (Pa, 1, 1)."""
-    return tuple((float(m), float(a) - 1.0, -0.5 * float(a) - 1.0) for m, a in zip(ogden.mu, ogden.alphas))
+    c = ogden.lateral_exponent          # 1/2: eq 28's uniaxial wall; 1: the constrained one
+    return tuple((float(m), float(a) - 1.0, -c * float(a) - 1.0) for m, a in zip(ogden.mu, ogden.alphas))
 
 
 def _line_force(e, terms, T):

@@ -170,6 +170,12 @@ class FiberParams:
         return self.E / (2.0 * (1.0 + self.nu))
 
 
+#: The chamber wall's generators: ``uniaxial`` (eq 28 as printed: lam, lam^-1/2, lam^-1/2) or
+#: ``constrained`` (the radius held by the radial fibers, lam_2 = 1, lam_3 = 1/lam: the wall in planar
+#: tension, P = (2T/R) sum mu_p (lam^(a_p-1) - lam^(-a_p-1))).
+WALL_LAWS = ("uniaxial", "constrained")
+
+
 @dataclass(frozen=True)
 class OgdenParams:
     """N-term incompressible Ogden law (Table S3); mu_p = coefficients_p * unit (Pa)."""
@@ -177,9 +183,12 @@ class OgdenParams:
     alphas: tuple[float, ...] = _DEFAULT_OGDEN_ALPHAS
     coefficients: tuple[float, ...] = _DEFAULT_OGDEN_COEFFICIENTS
     unit: float = DEFAULT_OGDEN_UNIT   # Pa, ~20.22 kPa
+    wall_law: str = "uniaxial"         # WALL_LAWS: the state of stress of the chamber wall's generators
 
     def __post_init__(self):
         s = object.__setattr__
+        if self.wall_law not in WALL_LAWS:
+            raise ModelError(f"OgdenParams.wall_law must be one of {list(WALL_LAWS)}, got {self.wall_law!r}")
         try:
             alphas = tuple(_check_real(f"OgdenParams.alphas[{i}]", a) for i, a in enumerate(self.alphas))
             coeffs = tuple(_check_real(f"OgdenParams.coefficients[{i}]", c)
@@ -199,6 +208,12 @@ class OgdenParams:
         if not mu0 > 0.0:
             raise ModelError(f"OgdenParams: initial shear modulus 0.5*sum(mu_p*alpha_p) must be > 0 Pa "
                              f"(stable at small strain), got {_fmt(mu0)} Pa")
+
+    @property
+    def lateral_exponent(self) -> float:
+        """c with the generator's thickness stretch lam^-c: 1/2 for the uniaxial wall of eq 28
+        (lam, lam^-1/2, lam^-1/2), 1 for the constrained one (hoop held: lam, 1, 1/lam)."""
+        return 0.5 if self.wall_law == "uniaxial" else 1.0
 
     @property
     def mu(self) -> np.ndarray:

@@ -39,7 +39,7 @@ _CHAIN_KEYS = {"segments": list, "base_xyz": list, "base_rpy": list}
 _FIBER_MODEL_KEYS = {name: (int if name == "n_fibrils" else str if name == "unjammed" else float) for name in (
     "E", "nu", "L", "t0", "A_c", "A_m", "A_pp", "A_ps", "A_pm", "alpha", "e", "mu",
     "n_fibrils", "gamma", "unjammed")}
-_OGDEN_KEYS = {"alphas": list, "coefficients": list, "unit": float}
+_OGDEN_KEYS = {"alphas": list, "coefficients": list, "unit": float, "wall_law": str}
 _MEMBRANE_KEYS = {"radius": float, "thickness": float, "stretch_per_pressure": float,
                   "shear_modulus": float, "samples": int}
 _TOP_KEYS = {
@@ -231,6 +231,7 @@ class Scene:
         p["ogden.alphas"] = list(self.ogden.alphas)
         p["ogden.coefficients"] = list(self.ogden.coefficients)
         p["ogden.unit"] = self.ogden.unit
+        p["ogden.wall_law"] = self.ogden.wall_law
         if self.membrane is not None:
             for key in _MEMBRANE_KEYS:
                 if getattr(self.membrane, key) is not None:      # ROS parameters have no None

@@ -71,12 +71,13 @@ class LinearStretch:
         return e, e / K, e / (K * K)
 
 
-def _d2g(lam, mu, alphas):
-    """g''(lam) of eq 28's material function g (Pa per unit stretch^2 before the factor 2T/R)."""
+def _d2g(lam, mu, alphas, c=0.5):
+    """g''(lam) of eq 28's material function g (Pa per unit stretch^2 before the factor 2T/R);
+    c: the wall law's lateral exponent (``OgdenParams.lateral_exponent``)."""
     out = 0.0
     for m, a in zip(mu, alphas):
         out += m * ((a - 1.0) * (a - 2.0) * lam ** (a - 3.0)
-                    - (0.5 * a + 1.0) * (0.5 * a + 2.0) * lam ** (-0.5 * a - 3.0))
+                    - (c * a + 1.0) * (c * a + 2.0) * lam ** (-c * a - 3.0))
     return out
 
 
@@ -100,14 +101,15 @@ class OgdenStretch:
         object.__setattr__(self, "_k", k)
         object.__setattr__(self, "_mu", mu)
         object.__setattr__(self, "_alphas", alphas)
-        object.__setattr__(self, "_slope0", 1.0 / (k * _dg(1.0, mu, alphas)))   # dlam/dp at p = 0, 1/Pa
+        object.__setattr__(self, "_c", self.ogden.lateral_exponent)
+        object.__setattr__(self, "_slope0", 1.0 / (k * _dg(1.0, mu, alphas, self._c)))   # dlam/dp at p = 0, 1/Pa
         if has_limit:
             object.__setattr__(self, "_knee", (p_knee,) + self._on_branch(p_knee)[:2])
 
     def _on_branch(self, p):
         lam = _stretch_scalar(p, self.ogden, self.inner_radius, self.wall_thickness)
-        d1 = self._k * _dg(lam, self._mu, self._alphas)        # dP/dlam, Pa
-        d2 = self._k * _d2g(lam, self._mu, self._alphas)       # d2P/dlam2, Pa
+        d1 = self._k * _dg(lam, self._mu, self._alphas, self._c)        # dP/dlam, Pa
+        d2 = self._k * _d2g(lam, self._mu, self._alphas, self._c)       # d2P/dlam2, Pa
         return lam, 1.0 / d1, -d2 / d1 ** 3
 
     def __call__(self, p: float) -> tuple[float, float, float]:
