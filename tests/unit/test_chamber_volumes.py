@@ -258,7 +258,8 @@ def test_equilibrium_scene_chambers_hold_the_equilibrium_arc_length(fibers):
     if fibers == [0]:
         assert a / ((ogden_lam(10e3) + 1) / 2) == pytest.approx(1.0757, abs=1e-3)
     h = 5.0                                                 # Pa: central difference of the solves, here
-    slope = (_state_stretch(seg, scene, list(mask), 10e3 + h) - _state_stretch(seg, scene, list(mask), 10e3 - h)) / (2 * h)
+    up, down = _state_stretch(seg, scene, list(mask), 10e3 + h), _state_stretch(seg, scene, list(mask), 10e3 - h)
+    slope = (up - down) / (2 * h)
     assert dV / v0 == pytest.approx(slope, rel=1e-6)
 
 

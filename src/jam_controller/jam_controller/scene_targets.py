@@ -134,7 +134,8 @@ def plan_grasp(scene: Scene, solvers, mode: str) -> ScenePlan:
             from jam_model.chain_model import chain_model
 
             vac = [np.where(np.asarray(p, bool), -scene.vacuum_pressure, 0.0) for p in result.patterns]
-            tip = np.asarray(chain_model(scene, segments, result.patterns, pressures, vac, base=chain.base).pose.tips[-1])
+            model = chain_model(scene, segments, result.patterns, pressures, vac, base=chain.base)
+            tip = np.asarray(model.pose.tips[-1])
             worst = max(worst, Status.APPROXIMATE)
             limited.append(f"finger {chain.name}: {stopped}")
         for seg, pattern, pressure in zip(segments, result.patterns, pressures):

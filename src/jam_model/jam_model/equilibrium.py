@@ -550,8 +550,8 @@ def strain_reason(state: SegmentEquilibrium, limit: float, names=None, jammed=No
         return None
     j = int(bad[np.argmax(e[bad])])
     name = names[j] if names is not None else f"fiber {j}"
-    return (f"{name} of segment {state.name!r} would stretch {100.0 * e[j]:.4g} % ({1e3 * state.fiber_extension[j]:.4g} "
-            f"mm) at {_fmt(state.pressure)} Pa, {100.0 * (e[j] - lim):.3g} points above the strain limit "
+    return (f"{name} of segment {state.name!r} would stretch {100.0 * e[j]:.4g} % "
+            f"({1e3 * state.fiber_extension[j]:.4g} mm) at {_fmt(state.pressure)} Pa, {100.0 * (e[j] - lim):.3g} points above the strain limit "
             f"{100.0 * lim:.4g} % (Note S1); {bad.size} fiber(s) over it")
 
 

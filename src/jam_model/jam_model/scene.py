@@ -24,8 +24,8 @@ from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 
 __all__ = [
-    "COMPONENTS", "DEFAULT_STRAIN_LIMIT", "DEFAULT_VACUUM_FIT_MAX", "SEGMENT_MODELS", "ChainSpec", "MembraneSpec", "Scene", "default_scene", "load_scene",
-    "read_parameter_file", "scene_from_parameters", "flatten",
+    "COMPONENTS", "DEFAULT_STRAIN_LIMIT", "DEFAULT_VACUUM_FIT_MAX", "SEGMENT_MODELS", "ChainSpec",
+    "MembraneSpec", "Scene", "default_scene", "load_scene", "read_parameter_file", "scene_from_parameters", "flatten",
 ]
 
 #: What a scene can name. Nodes build only the named ones.
