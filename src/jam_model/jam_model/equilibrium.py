@@ -551,7 +551,8 @@ def strain_reason(state: SegmentEquilibrium, limit: float, names=None, jammed=No
     j = int(bad[np.argmax(e[bad])])
     name = names[j] if names is not None else f"fiber {j}"
     return (f"{name} of segment {state.name!r} would stretch {100.0 * e[j]:.4g} % "
-            f"({1e3 * state.fiber_extension[j]:.4g} mm) at {_fmt(state.pressure)} Pa, {100.0 * (e[j] - lim):.3g} points above the strain limit "
+            f"({1e3 * state.fiber_extension[j]:.4g} mm) at {_fmt(state.pressure)} Pa, "
+            f"{100.0 * (e[j] - lim):.3g} points above the strain limit "
             f"{100.0 * lim:.4g} % (Note S1); {bad.size} fiber(s) over it")
 
 
