@@ -159,11 +159,12 @@ def table(rows) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="write the numbers as JSON here")
+    ap.add_argument("--quick", action="store_true", help="accepted for make bench; every case is cheap (~1 s)")
     args = ap.parse_args(argv)
     rows = evaluate()
     print(table(rows))
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        Path(args.json).write_text(json.dumps({"pressure_pa": P, "vacuum_pa": DP, "rows": rows}, indent=1))
     return 0
 
 

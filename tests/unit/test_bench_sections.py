@@ -67,3 +67,21 @@ def test_the_heartbeat_table_has_a_row_per_scene_and_hog_count_and_names_vents()
     clause = ros_heartbeat_load.headline_clause(_heartbeat_data(0))
     assert clause == "; a held plan beside 4 CPU hogs: heartbeat gap max 1,350 ms (watchdog 1 s), 0 vented states"
     assert ros_heartbeat_load.headline_clause({"rows": []}) == ""
+
+
+def test_the_sensitivity_section_tabulates_every_choice_and_names_the_largest_change():
+    from bench.report.markdown import Report
+    from bench.report.sections import sensitivity
+
+    rows = [{"case": "default", "kinematic_bend_deg": 90.5, "equilibrium_bend_deg": 112.9,
+             "kinematic_arm_tip_mm": [176.9, -1.6], "equilibrium_arm_tip_mm": [129.4, -54.7]},
+            {"case": "r = R", "kinematic_bend_deg": 100.1, "equilibrium_bend_deg": 114.2,
+             "kinematic_arm_tip_mm": [155.0, -27.7], "equilibrium_arm_tip_mm": [124.3, -56.0]},
+            {"case": "unjammed eq 9", "kinematic_bend_deg": None, "equilibrium_bend_deg": 14.8,
+             "kinematic_arm_tip_mm": None, "equilibrium_arm_tip_mm": [123.6, 221.5]}]
+    rep = Report(None)
+    sensitivity.render(rep, {"pressure_pa": 10e3, "vacuum_pa": 10e3, "rows": rows}, {})
+    text = "\n".join(rep.lines)
+    assert "| r = R | 100 | 114 | (155.0, -27.7) | (124.3, -56.0) |" in text
+    assert "| unjammed eq 9 | n/a | 14.8 | n/a | (123.6, 221.5) |" in text
+    assert sensitivity.headline({"rows": rows}).endswith("the largest change: unjammed eq 9, 14.8 deg")
