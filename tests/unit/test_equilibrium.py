@@ -291,3 +291,93 @@ def test_tension_at_10_kpa_is_below_the_slip_tension_at_the_scenes_vacuum():
     loads = fiber_loads(FIBER, mask, 10e3, st_.fiber_tension)
     assert 0.0 < loads.usage[0] < 0.5
     assert st_.bend_angle > BEND_TOLERANCE
+
+
+# --------------------------------------------------------------------------- fiber length
+@pytest.mark.parametrize("length", [0.03, 0.06, 0.24, 0.6])
+def test_fiber_stiffness_follows_the_segment_length_linear_closed_form(length):
+    # A fiber of length l is l / L_ref of Note S2's 120 mm samples in series: k(l) = k_ref L_ref / l, so its
+    # rigidity k l is that of the sample and the small-strain closed form
+    # beta = P / (K (3 + 2 pi R K / (k_ref L_ref))) holds for every segment length.
+    from jam_model.fiber import fiber_stiffness
+
+    seg = SegmentParams(fiber_radius=SEG.inner_radius, length=length)
+    P, dp = 1.0, 10e3
+    K = 3.0 * OGDEN.shear_modulus * seg.wall_thickness
+    rigidity = fiber_stiffness(FIBER, vacuum_pa=dp).jammed * FIBER.L          # N per unit stretch
+    mask = np.zeros(8, bool)
+    mask[0] = True
+    st_ = segment_equilibrium(seg, OGDEN, FIBER, mask, dp, P)
+    expected = P / (K * (3.0 + 2.0 * math.pi * seg.inner_radius * K / rigidity))
+    assert st_.curvature == pytest.approx(expected, rel=1e-4)
+    assert st_.fiber_stiffness[0] == pytest.approx(rigidity / length, rel=1e-14)
+
+
+@settings(max_examples=25, deadline=None)
+@given(length=st.floats(0.01, 1.0), vacuum=st.floats(1e3, 70e3), fiber=st.integers(0, 7))
+def test_equilibrium_curvature_does_not_depend_on_the_segment_length(length, vacuum, fiber):
+    # Per unit length the potential is int w R dtheta + sum k_j l (lam_j - 1)_+^2 / 2 - P pi R^2 a: with
+    # k_j l fixed it does not contain l, so the curvature at 10 kPa is that of the 120 mm segment (as in the
+    # kinematic model, whose curvature has no l either).
+    mask = np.zeros(8, bool)
+    mask[fiber] = True
+    ref = segment_equilibrium(SEG, OGDEN, FIBER, mask, vacuum, 10e3)
+    got = segment_equilibrium(SegmentParams(length=length), OGDEN, FIBER, mask, vacuum, 10e3)
+    assert got.curvature == pytest.approx(ref.curvature, rel=1e-9)
+    assert got.fiber_tension[fiber] == pytest.approx(ref.fiber_tension[fiber], rel=1e-8)
+
+
+# --------------------------------------------------------------------------- convex interval
+def _bisect(f, lo, hi):
+    """Plain bisection to adjacent floats (f(lo) > 0 >= f(hi) or the reverse)."""
+    flo = f(lo) > 0.0
+    while True:
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            return mid
+        if (f(mid) > 0.0) == flo:
+            lo = mid
+        else:
+            hi = mid
+
+
+def test_convex_interval_ends_are_the_zeros_of_the_line_force_slope_to_full_precision():
+    from jam_model.equilibrium import lam_bounds
+
+    def slope(lam):        # d/dlam of sum mu_p (lam^(a-1) - lam^(-a/2-1)), written here from eq 28
+        return sum(m * ((a - 1) * lam ** (a - 2) + (a / 2 + 1) * lam ** (-a / 2 - 2))
+                   for m, a in zip(OGDEN.mu, OGDEN.alphas))
+
+    lam_lo, lam_hi = lam_bounds(OGDEN)
+    assert lam_hi == pytest.approx(_bisect(slope, 2.0, 10.0), rel=1e-13)
+    assert lam_lo == pytest.approx(_bisect(slope, 1e-3, 0.9), rel=1e-12)
+    assert lam_hi == pytest.approx(limit_point(OGDEN)[0], rel=1e-13)
+
+
+# --------------------------------------------------------------------------- unjammed fibers (scene choice)
+def test_unjammed_fibers_at_eq_9_match_the_linear_beam_with_every_fiber_a_spring():
+    # fiber_model.unjammed: eq9 gives every unjammed fiber eq 9's N k_s + k_m. Linear wall n = K e, fibers at
+    # r = R, all taut: 2 pi R K e + sum k_j L (e - b c_j) = P pi R^2 and pi R K b = sum k_j L c_j (e - b c_j),
+    # b = R beta, c_j = cos(theta_j): a 2 x 2 linear system solved here.
+    from jam_model.fiber import fiber_stiffness
+
+    seg = SegmentParams(fiber_radius=SEG.inner_radius)
+    fiber = FiberParams(unjammed="eq9")
+    R, L, P = seg.inner_radius, seg.length, 1.0
+    K = 3.0 * OGDEN.shear_modulus * seg.wall_thickness
+    mask = np.zeros(8, bool)
+    mask[0] = True
+    k = np.full(8, fiber_stiffness(fiber, vacuum_pa=0.0).unjammed)
+    k[0] = fiber_stiffness(fiber, vacuum_pa=10e3).jammed
+    c = np.cos(np.asarray(seg.fiber_angles))
+    A = np.array([[2 * math.pi * R * K + (k * L).sum(), -(k * L * c).sum()],
+                  [-(k * L * c).sum(), math.pi * R * K + (k * L * c * c).sum()]])
+    e, b = np.linalg.solve(A, [P * math.pi * R * R, 0.0])
+    assert e > b > 0.0                                     # every fiber is taut, as assumed
+    st_ = segment_equilibrium(seg, OGDEN, fiber, mask, 10e3, P)
+    assert st_.curvature == pytest.approx(b / R, rel=2e-4)
+    assert np.all(st_.fiber_stiffness[1:] == pytest.approx(k[1], rel=1e-14))
+    free = segment_equilibrium(seg, OGDEN, FIBER, mask, 10e3, P)
+    assert free.curvature > 5 * st_.curvature           # the unjammed springs hold the wall back
+    with pytest.raises(ModelError, match="FiberParams.unjammed"):
+        FiberParams(unjammed="stiff")

@@ -51,11 +51,12 @@ from .errors import ModelError
 from .fiber import jammed_stiffness
 from .kinematics import (ChainPose, Mode, _check_base, _curvature_core, _pattern_array, arc_transform,
                          pattern_geometry)
-from .params import FiberParams, OgdenParams, SegmentParams, _as_float_array, _check_int, _check_real, _fmt
+from .params import (FiberParams, OgdenParams, SegmentParams, _as_float_array, _check_int, _check_positive, _check_real,
+                     _fmt)
 
 __all__ = ["QUADRATURE_NODES", "BEND_TOLERANCE", "SegmentEquilibrium", "Residuals", "wall_line_force",
            "solve_segment", "equilibrium_residuals", "taut_fiber_stiffness", "segment_equilibrium",
-           "equilibrium_chain"]
+           "equilibrium_chain", "jammed_fiber_strain", "strain_limited_pressure", "strain_reason"]
 
 #: Circumferential quadrature nodes (trapezoidal rule) of the wall integrals.
 QUADRATURE_NODES = 64
@@ -93,6 +94,7 @@ class SegmentEquilibrium:
     fiber_stiffness: np.ndarray  # (q,) N/m, 0 = free fiber
     fiber_stretch: np.ndarray    # (q,) lam_j (plane sections at the fiber radius)
     fiber_extension: np.ndarray  # (q,) m, L (lam_j - 1); < 0: the fiber is shorter than at rest (slack)
+    fiber_strain: np.ndarray     # (q,) 1, lam_j - 1 (Note S1's limit applies to the jammed fibers' strain)
     fiber_tension: np.ndarray    # (q,) N, >= 0
     taut: np.ndarray             # (q,) bool, fiber in tension
     residual: float              # relative residual of force and moments at the solution
@@ -121,7 +123,8 @@ class Residuals:
 # --------------------------------------------------------------------------- the wall
 def _ogden_terms(ogden: OgdenParams):
     """(mu_p, exponent a_p - 1, exponent -a_p/2 - 1) per Ogden term (Pa, 1, 1)."""
-    return tuple((float(m), float(a) - 1.0, -0.5 * float(a) - 1.0) for m, a in zip(ogden.mu, ogden.alphas))
+    c = ogden.lateral_exponent          # 1/2: eq 28's uniaxial wall; 1: the constrained one
+    return tuple((float(m), float(a) - 1.0, -c * float(a) - 1.0) for m, a in zip(ogden.mu, ogden.alphas))
 
 
 def _line_force(e, terms, T):
@@ -173,18 +176,30 @@ def _section(angles: tuple, R: float, T: float, r: float, ogden: OgdenParams):
 @functools.lru_cache(maxsize=64)
 def lam_bounds(ogden: OgdenParams) -> tuple[float, float]:
     """(lam_lo, lam_hi): the stretch interval around 1 where dn/dlam > 0 (the potential is
-    convex there); lam_hi is eq 28's limit point lam* (capped at 1e3 without one)."""
+    convex there); lam_hi is eq 28's limit point lam* (capped at 1e3 without one).
+
+    A geometric grid brackets the first sign change of dn/dlam on each side of 1 and brentq
+    then finds the root to rounding level: the grid point alone is up to 0.16 % inside it.
+    """
+    from scipy.optimize import brentq
+
     terms = _ogden_terms(ogden)
 
     def dn(lam):
         return _line_force(np.asarray(lam, dtype=float) - 1.0, terms, 1.0)[1]
 
-    grid_lo = np.geomspace(1.0, 1e-6, 2001)
-    bad = np.nonzero(dn(grid_lo) <= 0.0)[0]
-    lam_lo = float(grid_lo[bad[0] - 1]) if bad.size else 1e-6
-    grid_hi = np.geomspace(1.0, 1e3, 4001)
-    bad = np.nonzero(dn(grid_hi) <= 0.0)[0]
-    lam_hi = float(grid_hi[bad[0] - 1]) if bad.size else 1e3
+    def edge(grid, cap):
+        bad = np.nonzero(dn(grid) <= 0.0)[0]
+        if not bad.size:
+            return cap
+        inside, outside = float(grid[bad[0] - 1]), float(grid[bad[0]])
+        if float(dn(outside)) == 0.0:
+            return outside
+        return float(brentq(lambda x: float(dn(x)), min(inside, outside), max(inside, outside),
+                            xtol=1e-300, rtol=4.0 * _EPS, maxiter=200))
+
+    lam_lo = edge(np.geomspace(1.0, 1e-6, 2001), 1e-6)
+    lam_hi = edge(np.geomspace(1.0, 1e3, 4001), 1e3)
     return lam_lo, lam_hi
 
 
@@ -391,6 +406,7 @@ def _state(seg, P, lam_free, k, y, parts, res, iterations, method) -> SegmentEqu
         name=seg.name, mode=mode, stretch=a, strain=float(y[0]), free_stretch=lam_free,
         curvature=beta / a, direction=direction, bend_angle=bend, arc_length=a * seg.length, pressure=P,
         fiber_stiffness=ro(k), fiber_stretch=ro(1.0 + e_fib), fiber_extension=ro(seg.length * e_fib),
+        fiber_strain=ro(e_fib),
         fiber_tension=ro(tension), taut=np.array(taut, dtype=bool), residual=float(res),
         iterations=int(iterations), method=method)
 
@@ -418,11 +434,18 @@ def equilibrium_residuals(segment: SegmentParams, ogden: OgdenParams | None, sti
 
 
 # --------------------------------------------------------------------------- fibers from vacuum
-def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa) -> np.ndarray:
+def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa, length_m: float | None = None) -> np.ndarray:
     """Per-fiber spring stiffness (N/m): the pre-slip jammed stiffness of Note S2 (eq 10 for
     N = 2, eq 12 otherwise, + k_m) at each jammed fiber's vacuum magnitude ``vacuum_pa``
-    (Pa, one value for all or one per fiber, 0 <= dp < E); 0 for a free fiber (the paper's
-    kinematics: an unjammed fiber does not restrain the wall)."""
+    (Pa, one value for all or one per fiber, 0 <= dp < E); an unjammed fiber gets 0 (the
+    paper's kinematics: it does not restrain the wall) or, with ``fiber.unjammed == "eq9"``,
+    eq 9's unjammed stiffness N k_s + k_m.
+
+    ``length_m`` is the fiber's own length (m; default: Table S2's sample length
+    ``fiber.L``).  Note S2's stiffness is that of its 120 mm sample; a fiber of the same
+    make and length l is l / L of those samples in series, so its stiffness is
+    ``k(L) L / l`` and its rigidity k l (N per unit stretch) does not depend on l.
+    """
     mask = np.asarray(jammed)
     if mask.dtype != np.bool_:
         mask = _pattern_array("jammed", mask, mask.shape[-1] if mask.ndim else 1)
@@ -436,6 +459,14 @@ def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa) -> np.nda
     k = np.zeros(mask.shape)
     if mask.any():
         k[mask] = np.atleast_1d(jammed_stiffness(fiber, dp[mask]))
+    fp = fiber if fiber is not None else FiberParams()
+    if fp.unjammed == "eq9" and not mask.all():
+        from .fiber import fiber_stiffness
+
+        k[~mask] = fiber_stiffness(fp, vacuum_pa=0.0).unjammed      # eq 9, N k_s + k_m: no vacuum dependence
+    if length_m is not None:
+        ref = (fiber if fiber is not None else FiberParams()).L
+        k *= ref / _check_positive("fiber length_m", length_m, "m")
     return k
 
 
@@ -446,7 +477,8 @@ def segment_equilibrium(segment: SegmentParams, ogden: OgdenParams | None, fiber
     free fiber (0, the paper's kinematics; eq 9's unjammed stiffness is the physical one)."""
     seg = _check_segment(segment)
     mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
-    k = taut_fiber_stiffness(fiber, mask, vacuum_pa)
+    # The fibers run along the segment: their stiffness is that of a fiber of the segment's length.
+    k = taut_fiber_stiffness(fiber, mask, vacuum_pa, seg.length)
     free = _check_real("free_stiffness", free_stiffness)
     if free < 0.0:
         raise ModelError(f"free_stiffness must be >= 0 N/m, got {_fmt(free)} N/m")
@@ -495,3 +527,69 @@ def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, va
                      direction=col("direction"), bend_angle=col("bend_angle"), arc_length=col("arc_length"),
                      mode=np.array([int(st.mode) for st in states], dtype=np.int8), half_angle=np.zeros(n))
     return pose, states
+
+
+# --------------------------------------------------------------------------- fiber strain limit
+def _jammed_mask(state: SegmentEquilibrium, jammed) -> np.ndarray:
+    if jammed is None:
+        return np.asarray(state.fiber_stiffness) > 0.0       # free unjammed fibers: the stiff ones are jammed
+    mask = np.asarray(jammed, dtype=bool)
+    if mask.shape != state.fiber_strain.shape:
+        raise ModelError(f"jammed must have one entry per fiber {state.fiber_strain.shape}, got {mask.shape}")
+    return mask
+
+
+def jammed_fiber_strain(state: SegmentEquilibrium, jammed=None) -> float:
+    """Largest strain (lam_j - 1) of a jammed fiber of a solved segment (``jammed``: the pattern;
+    default: the fibers with k_j > 0); 0 if none is stretched."""
+    mask = _jammed_mask(state, jammed)
+    e = np.asarray(state.fiber_strain)
+    return float(max(0.0, e[mask].max())) if mask.any() else 0.0
+
+
+def strain_reason(state: SegmentEquilibrium, limit: float, names=None, jammed=None) -> str | None:
+    """Why a segment's jammed fibers (``jammed``: the pattern; default: k_j > 0) are past
+    ``limit`` (a strain, 0 < limit < 1), or None."""
+    lim = _check_real("strain limit", limit)
+    if not 0.0 < lim < 1.0:
+        raise ModelError(f"strain limit must be in (0, 1), got {_fmt(lim)}")
+    e = np.asarray(state.fiber_strain)
+    bad = np.flatnonzero(_jammed_mask(state, jammed) & (e > lim))
+    if bad.size == 0:
+        return None
+    j = int(bad[np.argmax(e[bad])])
+    name = names[j] if names is not None else f"fiber {j}"
+    return (f"{name} of segment {state.name!r} would stretch {100.0 * e[j]:.4g} % "
+            f"({1e3 * state.fiber_extension[j]:.4g} mm) at {_fmt(state.pressure)} Pa, "
+            f"{100.0 * (e[j] - lim):.3g} points above the strain limit "
+            f"{100.0 * lim:.4g} % (Note S1); {bad.size} fiber(s) over it")
+
+
+def strain_limited_pressure(segment: SegmentParams, ogden: OgdenParams | None, fiber: FiberParams | None, jammed,
+                            vacuum_pa, limit: float, pressure_hi: float) -> float:
+    """Highest chamber pressure (Pa) in [0, pressure_hi] at which no jammed fiber of the pattern
+    (every jammed fiber at ``vacuum_pa``, Pa magnitude, scalar or per fiber) is stretched past
+    ``limit``: ``pressure_hi`` itself when it is within the limit, else brentq on the largest
+    jammed-fiber strain (which grows with the pressure) minus the limit, from below."""
+    from scipy.optimize import brentq
+
+    seg = _check_segment(segment)
+    lim = _check_real("strain limit", limit)
+    if not 0.0 < lim < 1.0:
+        raise ModelError(f"strain limit must be in (0, 1), got {_fmt(lim)}")
+    hi = _check_real("pressure_hi", pressure_hi)
+    if not hi >= 0.0:
+        raise ModelError(f"pressure_hi must be >= 0 Pa, got {_fmt(hi)} Pa")
+
+    mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
+
+    def excess(p):
+        return jammed_fiber_strain(segment_equilibrium(seg, ogden, fiber, mask, vacuum_pa, p), mask) - lim
+
+    if excess(hi) <= 0.0:
+        return hi
+    p = float(brentq(excess, 0.0, hi, xtol=1e-6, rtol=1e-12, maxiter=200))
+    # brentq may stop a hair past the root: step down until the strain is within the limit
+    while p > 0.0 and excess(p) > 0.0:
+        p = max(0.0, p - 1e-6 - 1e-12 * p)
+    return p
