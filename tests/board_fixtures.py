@@ -37,16 +37,16 @@ class PtyBoard:
     """A board on a pty reachable at ``link`` (a symlink, as the virtual board makes), started at once."""
 
     def __init__(self, scene, link, *, pressure_max: float | None = None, max_state_rate: int = p.MAX_STATE_RATE,
-                 min_watchdog_ms: int = 10, step: float = 0.002):
+                 min_watchdog_ms: int = 10, step: float = 0.002, **core):
+        """``core``: more BoardCore arguments (versions, vacuum_min, vacuum_max, resolutions, quantize_pa)."""
         self.sim = SimulatedBoard(scene, noise_std=0.0)
+        core.setdefault("vacuum_min", -scene.fiber.E + 1.0)
         self.core = BoardCore(self.sim, pressure_max=scene.pressure_max if pressure_max is None else pressure_max,
-                              vacuum_min=-scene.fiber.E + 1.0, max_state_rate=max_state_rate,
-                              min_watchdog_ms=min_watchdog_ms)
+                              max_state_rate=max_state_rate, min_watchdog_ms=min_watchdog_ms, **core)
         self.link = str(link)
         self.step = step                       # s, longest wait of the board loop for host bytes
         self.lock = threading.Lock()           # the core, the simulation and the records
         self.received: list[Received] = []     # every frame from the host, in order
-        self.answers: list[p.Frame] = []       # CAPABILITIES and ERROR frames sent
         self.states: list[tuple[float, p.State]] = []   # (time.monotonic() s, frame) of every STATE sent
         self.deaf = False
         self.streaming = True
@@ -95,6 +95,11 @@ class PtyBoard:
         with self.lock:
             return len(self.received)
 
+    @property
+    def answers(self) -> list[p.Frame]:
+        """CAPABILITIES and ERROR frames sent, in order."""
+        return self.core.answers
+
     def last_state(self) -> tuple[float, p.State] | None:
         with self.lock:
             return self.states[-1] if self.states else None
@@ -118,12 +123,10 @@ class PtyBoard:
                 if data:
                     self.received.extend(Received(time.monotonic(), f) for f in self._recorder.feed(data))
                     if not self.deaf:
-                        for frame in self.core.decoder.feed(data):
-                            if isinstance(frame, p.Hello) and self._silent_until_hello:
-                                self._silent_until_hello, self.streaming = False, True
-                            answer = self.core.handle(frame, now)
-                            self.answers.extend(answer)
-                            out += b"".join(p.encode(a) for a in answer)
+                        hellos = self.core.hellos
+                        out += self.core.receive(data, now)
+                        if self.core.hellos > hellos and self._silent_until_hello:
+                            self._silent_until_hello, self.streaming = False, True
                 self.core.tick(now)
                 self.sim.advance(min(now - last_step, 0.05))
                 last_step = now
@@ -133,7 +136,7 @@ class PtyBoard:
                     if self.streaming:
                         state = self.core.state(now)
                         self.states.append((time.monotonic(), state))
-                        out += p.encode(state)
+                        out += p.encode(state, self.core.version)
                 if out and self.pty.is_open:
                     self.pty.write(out)
 

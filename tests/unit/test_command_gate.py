@@ -97,17 +97,21 @@ def test_silence_counts_from_the_last_valid_command_or_vent_command():
     assert gate.silence(8.5) == 1.5
 
 
-def test_a_lost_link_forgets_the_applied_command_as_a_gate_that_just_started():
+def test_a_lost_link_or_a_board_vent_sticks_like_the_drivers_own_vent():
     gate = CommandGate(command_timeout=1.0)
     applied(gate, cmd(4), 0.0)
     applied(gate, cmd(4), 0.2)                   # a heartbeat
-    gate.on_link_lost(0.3)
-    # the state of a driver that started at 0.2 and counted one heartbeat, vented for the link:
-    # nothing held, nothing acknowledged (an equal gate, field for field)
-    assert gate == CommandGate(command_timeout=1.0, last_valid=0.2, heartbeats=1, vent_reason=VentReason.LINK)
-    assert gate.vented and gate.last_sequence == 0
-    assert applied(gate, cmd(4), 0.4) == Action.APPLY          # the held plan's next heartbeat is applied again
+    gate.on_vent(VentReason.BOARD, 0.3)
+    # vented with the applied command kept (not forgotten as by a gate that just started)
+    assert gate.vented and gate.vent_reason == VentReason.BOARD and gate.last_sequence == 4
+    assert applied(gate, cmd(4), 0.4) == Action.IGNORED_VENTED   # the held plan's heartbeat does not re-apply it
+    assert gate.vented and not gate.expired(10.0)                # and nothing more to vent
+    gate.on_vent(VentReason.LINK, 0.5)
+    assert applied(gate, cmd(4), 0.6) == Action.IGNORED_VENTED
+    assert applied(gate, cmd(5), 0.7) == Action.APPLY            # a new command leaves it
     assert not gate.vented and gate.vent_reason is None
+    fresh = CommandGate(command_timeout=1.0)                     # a restarted driver: the heartbeat is new to it
+    assert applied(fresh, cmd(4), 0.8) == Action.APPLY
 
 
 def test_expired_says_whether_the_watchdog_would_vent_and_changes_nothing():

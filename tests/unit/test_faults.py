@@ -12,8 +12,8 @@ from jam_controller.boards.registry import available_boards, load_board_class
 from jam_controller.boards.sim import SimulatedBoard
 from jam_controller.command_gate import Action, CommandGate, VentReason
 from jam_controller.commands import BoardCommand
-from jam_controller.faults import (Fault, FaultCode, Level, SettleMonitor, diagnostic_level, diagnostic_message,
-                                   rejection_fault, vent_fault)
+from jam_controller.faults import (VENT_CODES, Fault, FaultCode, Level, SettleMonitor, diagnostic_level,
+                                   diagnostic_message, rejection_fault, vent_fault)
 from jam_model.scene import default_scene
 
 
@@ -51,6 +51,7 @@ def test_vent_faults_name_their_reason():
     assert "0.5 s" in vent_fault(VentReason.WATCHDOG, 0.5)
     assert vent_fault(VentReason.SERVICE, 1.0).code == FaultCode.VENTED_REQUEST
     assert vent_fault(VentReason.LINK, 1.0).code == FaultCode.VENTED_LINK
+    assert vent_fault(VentReason.BOARD, 1.0).code == FaultCode.VENTED_BOARD
 
 
 def test_a_chamber_is_slow_only_after_the_settle_timeout():
@@ -73,8 +74,10 @@ def test_the_diagnostic_message_lists_every_fault_or_says_ok():
 
 def test_vent_faults_say_why_in_full():
     assert vent_fault(VentReason.WATCHDOG, 0.25) == "vented: no valid command for more than 0.25 s"
-    assert vent_fault(VentReason.LINK, 1.0) == ("vented: the board link was lost or the board restarted (the next "
-                                                "command or heartbeat applies again)")
+    assert vent_fault(VentReason.LINK, 1.0) == ("vented: the board link was lost (until a new command; a heartbeat "
+                                                "of the last one does not apply it again)")
+    assert vent_fault(VentReason.BOARD, 1.0) == ("vented: the board vented by itself or started a new session (until "
+                                                 "a new command; a heartbeat of the last one does not apply it again)")
     for reason in (VentReason.COMMAND, VentReason.SERVICE, VentReason.SHUTDOWN, VentReason.DEACTIVATE):
         fault = vent_fault(reason, 1.0)
         assert fault.code == FaultCode.VENTED_REQUEST and fault == f"vented: by {reason.value} (until a new command)"
@@ -107,17 +110,19 @@ def cmd(sequence):
     return BoardCommand(sequence=sequence, fibers={"seg0/f0": True}, vacuum_pressure=-10e3, chambers={"seg0": 5e3})
 
 
-def test_after_a_lost_link_the_held_plans_heartbeat_is_applied_again():
-    gate = CommandGate(command_timeout=1.0)
-    assert gate.on_command(cmd(4), 0.1) == Action.APPLY
-    gate.applied(cmd(4), 0.1)
-    assert gate.on_command(cmd(4), 0.4) == Action.HEARTBEAT
-    gate.on_link_lost(0.5)
-    assert gate.vented and gate.vent_reason == VentReason.LINK and gate.last_sequence == 0
-    assert gate.on_command(cmd(4), 0.7) == Action.APPLY          # the same sequence re-applies
-    gate.applied(cmd(4), 0.7)
-    assert not gate.vented and gate.last_sequence == 4
-    assert gate.on_command(cmd(4), 0.9) == Action.HEARTBEAT
+def test_after_a_lost_link_or_a_board_vent_the_held_plans_heartbeat_stays_vented():
+    for reason in (VentReason.LINK, VentReason.BOARD):
+        gate = CommandGate(command_timeout=1.0)
+        assert gate.on_command(cmd(4), 0.1) == Action.APPLY
+        gate.applied(cmd(4), 0.1)
+        assert gate.on_command(cmd(4), 0.4) == Action.HEARTBEAT
+        gate.on_vent(reason, 0.5)
+        assert gate.vented and gate.vent_reason == reason and gate.last_sequence == 4
+        assert gate.on_command(cmd(4), 0.7) == Action.IGNORED_VENTED     # the same sequence does not re-apply
+        assert gate.vented and vent_fault(gate.vent_reason, 1.0).code in VENT_CODES
+        assert gate.on_command(cmd(5), 0.9) == Action.APPLY              # a new command leaves the vent
+        gate.applied(cmd(5), 0.9)
+        assert not gate.vented and gate.last_sequence == 5
 
 
 def test_a_sticky_vent_is_not_undone_by_a_heartbeat_but_a_lost_link_is():

@@ -41,7 +41,7 @@ def test_a_state_frame_has_the_documented_layout():
                     vacuum_setpoint_pa=-10000, supply_vacuum_pa=-9990, fibers=((1, -9000),),
                     chambers=((1, 8000, 7990),))
     payload = p.encode_payload(frame)
-    assert payload[:2] == bytes([1, 0x82])
+    assert payload[:2] == bytes([p.VERSION, 0x82]) == bytes([2, 0x82])
     body = payload[2:-2]
     assert struct.unpack("<HIIHHiiBB", body[:24]) == (7, 1000, 42, 1, 3, -10000, -9990, 1, 1)
     assert struct.unpack("<Bi", body[24:29]) == (1, -9000)
@@ -95,13 +95,13 @@ def test_bad_frames_are_refused_with_the_codec_error_and_a_reason():
     cases = {
         p.DropReason.SHORT: good[:3],
         p.DropReason.CRC: good[:-1] + bytes([good[-1] ^ 1]),
-        p.DropReason.VERSION: p.encode_payload(p.Vent(5), version=2),
+        p.DropReason.VERSION: p.encode_payload(p.Vent(5), version=3),
     }
-    body = bytes([1, 0x04]) + b"\x01\x02"          # VENT with 2 body bytes instead of 4
+    body = bytes([2, 0x04]) + b"\x01\x02"          # VENT with 2 body bytes instead of 4
     cases[p.DropReason.LENGTH] = body + struct.pack("<H", p.crc16(body))
-    body = bytes([1, 0x7F])
+    body = bytes([2, 0x7F])
     cases[p.DropReason.UNKNOWN_TYPE] = body + struct.pack("<H", p.crc16(body))
-    body = bytes([1, 0x01]) + struct.pack("<HH", 501, 100)   # HELLO at 501 Hz
+    body = bytes([2, 0x01]) + struct.pack("<HH", 501, 100)   # HELLO at 501 Hz
     cases[p.DropReason.VALUE] = body + struct.pack("<H", p.crc16(body))
     for reason, payload in cases.items():
         with pytest.raises(p.ProtocolError) as info:
@@ -126,7 +126,7 @@ def test_encoding_refuses_values_outside_their_fields():
 
 
 # ------------------------------------------------------------------ every frame type, byte for byte
-def payload_of(kind: int, body: bytes, version: int = 1) -> bytes:
+def payload_of(kind: int, body: bytes, version: int = 2) -> bytes:
     data = bytes([version, kind]) + body
     return data + struct.pack("<H", crc16_bitwise(data))
 
@@ -144,10 +144,10 @@ EXAMPLES = [   # (frame, type byte, body as docs/valve-board-protocol.md lays it
     (p.Vent(5), 0x04, struct.pack("<I", 5)),
     (p.Vent(0), 0x04, struct.pack("<I", 0)),
     (p.Heartbeat(), 0x05, b""),
-    (p.Capabilities("jam-v1", ("f0", "f1"), ("c0",), 20000, -80000, -1000, 500, 10), 0x81,
-     struct.pack("<BBiiiHH", 2, 1, 20000, -80000, -1000, 500, 10) + b"\x06jam-v1\x02f0\x02f1\x02c0"),
-    (p.Capabilities("B" * 31, (), ("~!",), 1, -2, -1, 1, 60000), 0x81,
-     struct.pack("<BBiiiHH", 0, 1, 1, -2, -1, 1, 60000) + b"\x1f" + b"B" * 31 + b"\x02~!"),
+    (p.Capabilities("jam-v2", ("f0", "f1"), ("c0",), 20000, -80000, -1000, 500, 10, 50, 0), 0x81,
+     struct.pack("<BBiiiHHHH", 2, 1, 20000, -80000, -1000, 500, 10, 50, 0) + b"\x06jam-v2\x02f0\x02f1\x02c0"),
+    (p.Capabilities("B" * 31, (), ("~!",), 1, -2, -1, 1, 60000, 65535, 65535), 0x81,
+     struct.pack("<BBiiiHHHH", 0, 1, 1, -2, -1, 1, 60000, 65535, 65535) + b"\x1f" + b"B" * 31 + b"\x02~!"),
     (p.State(65535, 2**32 - 1, 3, 0x03, 65535, -(2**31), 2**31 - 1, ((255, -5),), ()), 0x82,
      struct.pack("<HIIHHiiBB", 65535, 2**32 - 1, 3, 3, 65535, -(2**31), 2**31 - 1, 1, 0) + struct.pack("<Bi", 255, -5)),
     (p.Error(12, int(p.ErrorCode.OUT_OF_RANGE), 255), 0x83, struct.pack("<IBB", 12, 4, 255)),
@@ -178,7 +178,7 @@ def refused(payload: bytes):
 
 I32 = "(-2147483648, 2147483647)"
 U32 = "(0, 4294967295)"
-CAPS_HEAD = struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10)        # no channels, valid limits: then the names
+CAPS_HEAD = struct.pack("<BBiiiHHHH", 0, 0, 1, -2, -1, 1, 10, 0, 0)   # no channels, valid limits: then the names
 LIMITS_RULE = "limits: pressure_max_pa > 0, vacuum_min_pa < vacuum_max_pa <= 0"
 NAME_RULE = "1..31 printable ASCII bytes without spaces"
 
@@ -217,20 +217,20 @@ NAME_RULE = "1..31 printable ASCII bytes without spaces"
     (0x81, CAPS_HEAD + b"\x20" + b"a" * 32, p.DropReason.VALUE, "CAPABILITIES: a name of 32 bytes"),
     (0x81, CAPS_HEAD + b"\x02a b", p.DropReason.VALUE, "CAPABILITIES: a name that is not printable ASCII"),
     (0x81, CAPS_HEAD + b"\x01ax", p.DropReason.LENGTH, "CAPABILITIES: bytes after the last name"),
-    (0x81, struct.pack("<BBiiiHH", 40, 25, 1, -2, -1, 1, 10), p.DropReason.VALUE, "CAPABILITIES: 65 channels"),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 0, -2, -1, 1, 10) + b"\x01a", p.DropReason.VALUE,
+    (0x81, struct.pack("<BBiiiHHHH", 40, 25, 1, -2, -1, 1, 10, 0, 0), p.DropReason.VALUE, "CAPABILITIES: 65 channels"),
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 0, -2, -1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,
      "CAPABILITIES: pressure_max_pa = 0, vacuum_min_pa = -2, vacuum_max_pa = -1; " + LIMITS_RULE),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -1, -1, 1, 10) + b"\x01a", p.DropReason.VALUE,          # vmin == vmax
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -1, -1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,          # vmin == vmax
      "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -1, vacuum_max_pa = -1; " + LIMITS_RULE),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 1, 1, 10) + b"\x01a", p.DropReason.VALUE,           # vmax > 0
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -2, 1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,           # vmax > 0
      "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -2, vacuum_max_pa = 1; " + LIMITS_RULE),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 501, 10) + b"\x01a", p.DropReason.VALUE,
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -2, 0, 501, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,
      "CAPABILITIES: max_state_rate = 501 outside (1, 500)"),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 0, 10) + b"\x01a", p.DropReason.VALUE,
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -2, 0, 0, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,
      "CAPABILITIES: max_state_rate = 0 outside (1, 500)"),
-    (0x81, struct.pack("<BBiiiHH", 0, 0, 1, -2, 0, 1, 9) + b"\x01a", p.DropReason.VALUE,
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -2, 0, 1, 9, 0, 0) + b"\x01a", p.DropReason.VALUE,
      "CAPABILITIES: min_watchdog_ms = 9 outside (10, 60000)"),
-    (0x81, struct.pack("<BBiiiHH", 1, 1, 1, -2, 0, 1, 10) + b"\x01a\x01x\x01x", p.DropReason.VALUE,
+    (0x81, struct.pack("<BBiiiHHHH", 1, 1, 1, -2, 0, 1, 10, 0, 0) + b"\x01a\x01x\x01x", p.DropReason.VALUE,
      "CAPABILITIES: channel names must be unique"),
     (0x82, struct.pack("<HIIHHiiB", 0, 0, 0, 0, 0, 0, 0, 0), p.DropReason.LENGTH, "STATE: short body"),
     (0x82, struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 1, 0), p.DropReason.LENGTH,
@@ -257,7 +257,7 @@ def test_a_capabilities_frame_at_the_channel_limit_is_accepted():
         assert p.decode_payload(p.encode_payload(frame)) == frame
     many = struct.pack("<HIIHHiiBB", 0, 0, 0, 0, 0, 0, 0, 0, 65) + struct.pack("<Bii", 0, 0, 0) * 65
     assert refused(payload_of(0x82, many)) == p.DropReason.VALUE                  # 65 chambers
-    head = struct.pack("<BBiiiHH", 0, 0, 1, -2, -1, 1, 10)
+    head = struct.pack("<BBiiiHHHH", 0, 0, 1, -2, -1, 1, 10, 0, 0)
     assert refused(payload_of(0x81, head + b"\x02a\x7f")) == p.DropReason.VALUE   # DEL is not printable
     assert refused(payload_of(0x81, head + b"\x02a\x80")) == p.DropReason.VALUE
 
@@ -278,7 +278,8 @@ def test_payload_length_limits_and_the_checks_order():
             assert refused(flipped) == p.DropReason.CRC, (i, bit)
     assert refused(payload_of(0x04, struct.pack("<I", 5), version=0)) == p.DropReason.VERSION
     error = pytest.raises(p.ProtocolError, p.decode_payload, payload_of(0x04, b"", version=7)).value
-    assert str(error) == "protocol version 7, this end speaks 1" and isinstance(error, ValueError)
+    assert str(error) == "protocol version 7, this end speaks 1, 2" and isinstance(error, ValueError)
+    assert (error.version, error.kind) == (7, 0x04)           # a good CRC: the bytes that say what it was
 
 
 # Every refusal of the encoder: its whole message, which names the field (or the rule) and the value and range.

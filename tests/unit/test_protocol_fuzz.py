@@ -65,7 +65,7 @@ def corrupt(rng, frames) -> tuple[bytes, str]:
         garbage = rng.randbytes(rng.randrange(1, 40)).replace(b"\x00", b"\x01")
         return garbage + b"\x00" + raw + garbage, kind
     if kind == "version":
-        return p.cobs_encode(p.encode_payload(frame, version=rng.choice((0, 2, 255)))) + b"\x00", kind
+        return p.cobs_encode(p.encode_payload(frame, version=rng.choice((0, 3, 255)))) + b"\x00", kind
     if kind == "oversize":
         return rng.randbytes(p.MAX_PAYLOAD + rng.randrange(10, 200)).replace(b"\x00", b"\x01") + b"\x00", kind
     # length: a count that does not fit the body, with a correct CRC (a buggy sender)

@@ -269,16 +269,16 @@ def test_a_board_whose_hosts_io_thread_died_vents_on_its_own_watchdog(host, devi
     assert device.frames(p.Vent) == []
 
 
-@pytest.mark.xfail(strict=True, reason="a SerialBoard whose I/O thread died of an unexpected exception keeps "
-                                       "reporting its last reading as connected, without a fault: the board's "
-                                       "watchdog vent is never seen by the driver")
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 def test_a_host_whose_io_thread_died_reports_the_link_as_failed(host, device):
     pressurize(host, 2)
 
     kill_io_thread(host)
-    reading_where(host, lambda r: not r.connected or codes(r) & {FaultCode.LINK_DOWN, FaultCode.LINK_SILENT},
-                  "a link fault or the link down", timeout=FAST["link_timeout"] + 1.0)
+    r = reading_where(host, lambda r: not r.connected or codes(r) & {FaultCode.LINK_DOWN, FaultCode.LINK_SILENT},
+                      "a link fault or the link down", timeout=FAST["link_timeout"] + 1.0)
+    assert not r.connected and codes(r) == {FaultCode.LINK_DOWN}
+    assert "I/O thread" in r.faults[0] and "RuntimeError" in r.faults[0]
+    with pytest.raises(BoardUnavailable):                 # nothing is taken on a dead link
+        host.apply({"seg0/f0": True}, None, {}, sequence=3)
 
 
 # ---------------------------------------------------------------------------------------- link supervision

@@ -11,6 +11,8 @@ import types
 
 import pytest
 
+from jam_controller.faults import FaultCode
+
 
 class Clock:
     def __init__(self):
@@ -207,31 +209,37 @@ def _board_session(d, session: int, acked: int | None):
     d.node.board.read = lambda: dataclasses.replace(read(), session=session, acked_sequence=acked)
 
 
-def test_a_new_board_session_is_reported_as_holding_nothing_even_when_the_board_acknowledges(driver):
-    """Seen in CI with the serial board: a heartbeat applied on a new session just before the driver
-    saw the session change; the gate then forgot it, yet the state carried the board's ack of it with
-    vented set, and the planner took that for a fail-safe vent of its own plan and stopped holding."""
+def test_a_new_board_session_vents_and_the_held_plans_heartbeat_does_not_apply_it_again(driver):
+    """A new board session (a reboot, a re-handshake) left the board holding nothing: the driver vents as
+    for its own vent, the state shows the last command vented (the planner fails safe on it), and the
+    planner's heartbeat of that command changes nothing; a new command leaves the vent."""
     d = driver
     d.node.on_command(command(1))
     assert tick(d, 1000.05).last_sequence == 1
-    _board_session(d, session=1, acked=1)
+    vents = len(d.vents)
+    _board_session(d, session=1, acked=0)
     state = tick(d, 1000.06)
-    assert state.vented and state.last_sequence == 0
-    d.node.on_command(command(1))                 # the heartbeat applies it again
+    assert state.vented and state.last_sequence == 1
+    assert FaultCode.VENTED_BOARD in {f.code for f in d.node.last_faults}
+    assert len(d.vents) == vents + 1                       # the board is sent the vent too
+    d.node.on_command(command(1))                          # the held plan's heartbeat
     state = tick(d, 1000.07)
-    assert not state.vented and state.last_sequence == 1
+    assert state.vented and state.last_sequence == 1 and applied(d) == (False, 0.0)
+    d.node.on_command(command(2))                          # a new target
+    state = tick(d, 1000.08)
+    assert not state.vented and applied(d) == (True, 5e3)
 
 
-def test_a_heartbeat_that_comes_after_a_new_session_but_before_a_tick_is_applied_on_it(driver):
+def test_a_heartbeat_that_comes_after_a_new_session_but_before_a_tick_is_not_applied_on_it(driver):
     d = driver
     d.node.on_command(command(1))
     tick(d, 1000.05)
-    _board_session(d, session=1, acked=1)        # the board is back; the driver has not looked yet
+    _board_session(d, session=1, acked=0)        # the board is back; the driver has not looked yet
     d.clock.t = 1000.06
     d.node.on_command(command(1))
-    assert d.node.gate.heartbeats == 0           # not taken for a heartbeat of what the board held
+    assert d.node.gate.heartbeats == 0 and d.node.gate.vented      # seen before the heartbeat: the vent sticks
     state = tick(d, 1000.07)
-    assert not state.vented and state.last_sequence == 1
+    assert state.vented and state.last_sequence == 1 and applied(d) == (False, 0.0)
     assert [t for level, t in d.logged if "new board session" in t]
 
 

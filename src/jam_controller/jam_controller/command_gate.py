@@ -6,8 +6,11 @@
   only feeds the watchdog: nothing is re-applied, and it does not leave the vented state: a vent
   (watchdog, ``vent`` service, vent command) sticks until somebody sends a new command.
 - A *vent* command vents at once.
-- A lost link (or a board that restarted) forgets the applied command: the planner's next
-  heartbeat, whose sequence the board no longer holds, is applied again (:meth:`on_link_lost`).
+- A vent the board made itself (its watchdog, its own vent or over-pressure cut-out, a reboot or
+  a new session) and a lost link are vents like the driver's own: :meth:`on_vent` with
+  ``VentReason.BOARD`` or ``VentReason.LINK``. They stick until a new command; the held plan's
+  heartbeat does not apply it again. (A restarted driver starts idle, holding nothing: the held
+  plan's heartbeat is a new command to it.)
 - The watchdog vents when no valid command (new or heartbeat) came for ``command_timeout``.
   It arms with the first command: a driver starts vented (every channel to atmosphere, the
   board's rest state), which is idle, not a fault.
@@ -37,7 +40,8 @@ class VentReason(enum.Enum):
     SERVICE = "service"              # the driver's own vent service
     SHUTDOWN = "shutdown"
     DEACTIVATE = "deactivate"        # the lifecycle deactivated the driver (outputs disabled)
-    LINK = "link"                    # the link to the board was lost or the board restarted its session
+    LINK = "link"                    # the link to the board was lost
+    BOARD = "board"                  # the board vented by itself (watchdog, e-stop, over-pressure) or restarted
 
 
 @dataclass
@@ -84,22 +88,14 @@ class CommandGate:
         self.vent_reason = None
 
     def on_vent(self, reason: VentReason, now: float, sequence: int | None = None) -> Action:
-        """Vent now (a vent command with its sequence, the vent service, shutdown)."""
+        """Vent now (a vent command with its sequence, the vent service, shutdown; a board-side vent or a
+        lost link, with no sequence): the applied command is kept, so its heartbeat stays vented."""
         if sequence is not None:
             self.last_sequence = sequence
             self.last_valid = now
         self.vented = True
         self.vent_reason = reason
         return Action.VENT
-
-    def on_link_lost(self, now: float) -> None:
-        """The board lost what it held (link down, a new board session, the board's own watchdog):
-        forget it, so that the next command *or heartbeat* of the held plan is applied again.
-        ``last_sequence`` goes to 0 (nothing acknowledged), as for a board that just started."""
-        self.vented = True
-        self.vent_reason = VentReason.LINK
-        self.last_sequence = 0
-        self._last_content = None
 
     def expired(self, now: float) -> bool:
         """The watchdog would vent at ``now`` (changes nothing): the driver's cue to take the commands

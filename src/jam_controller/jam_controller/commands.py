@@ -44,14 +44,16 @@ def validate_command(*, sequence: int, fiber_names: Sequence[str], fiber_jammed:
                      chamber_pressure: Sequence[float], known_fibers: Sequence[str],
                      known_chambers: Sequence[str], vacuum_limit: float,
                      pressure_max: float, fiber_vacuum: Sequence[float] = (),
-                     per_fiber_vacuum: bool = False) -> BoardCommand:
+                     per_fiber_vacuum: bool = False,
+                     vacuum_range: tuple[float, float] | None = None) -> BoardCommand:
     """Check a command against the board; return it as a :class:`BoardCommand` or raise.
 
     - names known and unique, parallel arrays of equal length;
     - every value finite;
     - vacuum in (-vacuum_limit, 0) Pa gauge when any fiber is jammed (vacuum_limit is the
       silicone's modulus E: at -E the interface thickness reaches zero); 0 means "keep the
-      current level" and is accepted only when no fiber is jammed by this command;
+      current level" and is accepted only when no fiber is jammed by this command; with
+      ``vacuum_range`` (the board's declared (deepest, shallowest) level, Pa gauge) also inside it;
     - chamber setpoints in [0, pressure_max] Pa gauge.
     """
     if len(fiber_names) != len(fiber_jammed):
@@ -73,6 +75,10 @@ def validate_command(*, sequence: int, fiber_names: Sequence[str], fiber_jammed:
             f"vacuum_pressure must be in ({-vacuum_limit:.6g}, 0) Pa gauge (the silicone's modulus "
             f"E = {vacuum_limit:.6g} Pa bounds it), got {vacuum:.6g} Pa"
             + (f", {(-vacuum - vacuum_limit):.6g} Pa past -E" if vacuum <= -vacuum_limit else ""))
+    elif vacuum_range is not None and not vacuum_range[0] <= vacuum <= vacuum_range[1]:
+        raise CommandRejected(
+            f"vacuum_pressure must be in [{vacuum_range[0]:.6g}, {vacuum_range[1]:.6g}] Pa gauge (the vacuum range "
+            f"the board declares), got {vacuum:.6g} Pa")
     else:
         vacuum_level = vacuum
     chambers = {}
@@ -100,6 +106,9 @@ def validate_command(*, sequence: int, fiber_names: Sequence[str], fiber_jammed:
             if fibers[name] and not -vacuum_limit < value < 0.0:
                 raise CommandRejected(f"fiber_vacuum of jammed fiber {name!r} must be in ({-vacuum_limit:.6g}, 0) "
                                       f"Pa gauge, got {value:.6g} Pa")
+            if fibers[name] and vacuum_range is not None and not vacuum_range[0] <= value <= vacuum_range[1]:
+                raise CommandRejected(f"fiber_vacuum of jammed fiber {name!r} must be in [{vacuum_range[0]:.6g}, "
+                                      f"{vacuum_range[1]:.6g}] Pa gauge (the board's vacuum range), got {value:.6g} Pa")
             if not fibers[name] and value != 0.0:
                 raise CommandRejected(f"fiber_vacuum of free fiber {name!r} must be 0, got {value:.6g} Pa")
             if fibers[name]:

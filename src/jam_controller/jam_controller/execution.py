@@ -10,8 +10,9 @@ Phases (docs/planner.md, "Execution"):
 - HOLDING: reached (or, for plans without a pose to check, acknowledged). The command is kept
   alive by a heartbeat well inside the driver's watchdog, and the closed loop keeps judging:
   a pose that drifts out of a hysteresis band (a leak, a drifting regulator) is trimmed again.
-- FAILED: the plan cannot be followed (vented, a stuck valve, never acknowledged, pressure
-  not reached). The heartbeat stops, so the driver's watchdog vents.
+- FAILED: the plan cannot be followed (vented, by the driver or by the board itself, a stuck
+  valve, a sensor out of range, never acknowledged, pressure not reached). The heartbeat stops,
+  so the driver's watchdog vents.
 - STOPPED: the user stopped (the node sends a vent command); nothing is held.
 
 The heartbeat resends the current command with its *own* sequence number: one sequence is one
@@ -339,9 +340,10 @@ class ExecutionTracker:
         if vented:
             return self._fail("the board is vented (fail-safe): "
                               + ("; ".join(f for f in faults if f.code in VENT_CODES) or "vented"))
-        hard = [f for f in faults if f.code == FaultCode.STUCK]  # a leak can be trimmed against; a stuck valve cannot
+        # A leak can be trimmed against; a stuck valve cannot, nor can a pressure read by a sensor out of range.
+        hard = [f for f in faults if f.code in (FaultCode.STUCK, FaultCode.SENSOR)]
         if hard:
-            return self._fail(f"valve fault: {hard[0]}")
+            return self._fail(f"{'valve' if hard[0].code == FaultCode.STUCK else 'sensor'} fault: {hard[0]}")
         if fibers_off_plan:
             # A sleeve still evacuating (or venting) changes the pattern: a pressure trim cannot make
             # up for it, and a pose judged now would be judged on the wrong pattern.

@@ -27,6 +27,7 @@ class FaultCode(enum.Enum):
     OVERPRESSURE = "overpressure"        # the board's own limit tripped
     SUPPLY = "supply"                    # vacuum or air supply out of range
     BOARD_WATCHDOG = "board_watchdog"    # the board vented on its own watchdog (host silent)
+    BOARD_VENTED = "board_vented"        # the board vented on its own otherwise (an e-stop, a local vent)
     BOARD_REFUSED = "board_refused"      # the board refused a frame (ERROR frame)
     LINK_DOWN = "link_down"              # no connection to the board (device gone, handshake failed)
     LINK_SILENT = "link_silent"          # connected, but no state frame for longer than the link timeout
@@ -37,12 +38,14 @@ class FaultCode(enum.Enum):
     VENTED_REQUEST = "vented_request"    # vented by a vent command, the vent service or shutdown
     VENTED_LINK = "vented_link"          # vented because the link to the board was lost
     FOREIGN_SOURCE = "foreign_source"    # a command from a source other than the board's owner, refused
+    VENTED_BOARD = "vented_board"        # vented because the board vented by itself or started a new session
     UNKNOWN = "unknown"                  # a fault its sender did not type (a text without a code)
 
 
 # The codes that say the board is vented (by the driver or by itself): what a planner reports as the reason.
 VENT_CODES = frozenset({FaultCode.VENTED_WATCHDOG, FaultCode.VENTED_REQUEST, FaultCode.VENTED_LINK,
-                        FaultCode.BOARD_WATCHDOG, FaultCode.OVERPRESSURE})
+                        FaultCode.VENTED_BOARD, FaultCode.BOARD_WATCHDOG, FaultCode.OVERPRESSURE,
+                        FaultCode.BOARD_VENTED})
 
 
 class Level(enum.IntEnum):
@@ -52,8 +55,8 @@ class Level(enum.IntEnum):
 
 
 _ERROR = {FaultCode.STUCK, FaultCode.SENSOR, FaultCode.OVERPRESSURE, FaultCode.BOARD_WATCHDOG,
-          FaultCode.LINK_DOWN, FaultCode.LINK_SILENT, FaultCode.VENTED_WATCHDOG, FaultCode.VENTED_LINK,
-          FaultCode.FOREIGN_SOURCE}
+          FaultCode.BOARD_VENTED, FaultCode.LINK_DOWN, FaultCode.LINK_SILENT, FaultCode.VENTED_WATCHDOG,
+          FaultCode.VENTED_LINK, FaultCode.VENTED_BOARD, FaultCode.FOREIGN_SOURCE}
 _WARN = {FaultCode.SLOW, FaultCode.LEAK, FaultCode.LINK_DROPS, FaultCode.BOARD_REFUSED, FaultCode.SUPPLY}
 
 
@@ -128,8 +131,11 @@ def vent_fault(reason, command_timeout: float) -> Fault | None:
     if value == "watchdog":
         return Fault(FaultCode.VENTED_WATCHDOG, f"vented: no valid command for more than {command_timeout:g} s")
     if value == "link":
-        return Fault(FaultCode.VENTED_LINK, "vented: the board link was lost or the board restarted (the next "
-                                            "command or heartbeat applies again)")
+        return Fault(FaultCode.VENTED_LINK, "vented: the board link was lost (until a new command; a heartbeat "
+                                            "of the last one does not apply it again)")
+    if value == "board":
+        return Fault(FaultCode.VENTED_BOARD, "vented: the board vented by itself or started a new session (until a "
+                                             "new command; a heartbeat of the last one does not apply it again)")
     return Fault(FaultCode.VENTED_REQUEST, f"vented: by {value} (until a new command)")
 
 

@@ -31,6 +31,7 @@ from jam_model.node_tools import ConfigurationError, LiveParameters, declare, de
 
 from .boards.base import BoardUnavailable
 from .boards.registry import available_boards, load_board_class
+from .board_events import BoardEvent, LinkView, board_event
 from .command_gate import Action, CommandGate, VentReason
 from .command_owner import CommandOwner, Verdict
 from .commands import CommandRejected, validate_command
@@ -83,9 +84,7 @@ class ValveDriver(LifecycleNode):
         self.rejection_log = RejectionLog()
         self.last_faults: list = []
         self.configured = self.active = False
-        self.session = 0
-        self.connected = True
-        self._board_watchdog = False
+        self.link_view = LinkView()
         self._vent_wall = 0.0         # s since the epoch: when the driver last vented (0: at start-up)
         self._timers = []
 
@@ -121,7 +120,7 @@ class ValveDriver(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.board.vent()   # the rest state until the first command
         reading = self.board.read()
-        self.session, self.connected = reading.session, reading.connected
+        self.link_view = LinkView(reading.connected, reading.session)
         self.gate = CommandGate(command_timeout=self.command_timeout, last_valid=time.monotonic())
         self.last_step = time.monotonic()
         self.configured = True
@@ -201,6 +200,7 @@ class ValveDriver(LifecycleNode):
                 chamber_names=list(msg.chamber_names), chamber_pressure=list(msg.chamber_pressure),
                 known_fibers=self.board.fiber_names, known_chambers=self.board.chamber_names,
                 vacuum_limit=self.scene.fiber.E, pressure_max=self.scene.pressure_max,
+                vacuum_range=self.board.vacuum_range,
                 fiber_vacuum=list(msg.fiber_vacuum),
                 per_fiber_vacuum=bool(getattr(self.board, "per_fiber_vacuum", False)))
         except CommandRejected as exc:
@@ -307,23 +307,28 @@ class ValveDriver(LifecycleNode):
         return taken
 
     def _follow_link(self, reading, now: float) -> None:
-        """A lost link, a new board session or the board's own watchdog vent: the board no longer
-        holds the applied command; the gate forgets it (the next heartbeat re-applies it)."""
-        board_watchdog = any(getattr(f, "code", None) == FaultCode.BOARD_WATCHDOG for f in reading.faults)
-        lost = (self.connected and not reading.connected) or reading.session != self.session or \
-            (board_watchdog and not self._board_watchdog and not self.gate.vented)
-        if lost and self.gate.vent_reason != VentReason.STARTUP:
-            what = ("link lost" if not reading.connected else
-                    "new board session" if reading.session != self.session else "the board vented on its own watchdog")
-            if self.gate.vent_reason != VentReason.LINK or reading.connected:
-                self.get_logger().warning(f"{what}: the board holds no command now; the next command or heartbeat "
-                                       f"applies again")
-            self.gate.on_link_lost(now)
-            self._vent_wall = 0.0       # the board lost it already
-            self.settle.reset()
-        elif reading.connected and not self.connected:
-            self.get_logger().info(f"board link back (session {reading.session})")
-        self.connected, self.session, self._board_watchdog = reading.connected, reading.session, board_watchdog
+        """A lost link, a new board session or a vent the board made by itself: the board holds no
+        command now. The driver vents as for its own vent (the board too, when it can be reached), and
+        the vent sticks until a new command (the held plan's heartbeat does not apply it again)."""
+        event, why = board_event(self.link_view, reading, self.gate.last_sequence)
+        self.link_view = LinkView(reading.connected, reading.session)
+        if event == BoardEvent.NONE:
+            return
+        if event == BoardEvent.LINK_BACK:
+            self.get_logger().info(why)
+            return
+        if self.gate.vented:                # idle or vented already: that vent stays as it is
+            if event == BoardEvent.NEW_SESSION and self.gate.vent_reason != VentReason.STARTUP:
+                self.get_logger().info(f"{why}: staying vented")
+            return
+        self.gate.on_vent(VentReason.LINK if event == BoardEvent.LINK_LOST else VentReason.BOARD, now)
+        self.owner.release()
+        self._vent_wall = 0.0               # the board lost the command already: the vent shows at once
+        self.settle.reset()
+        if reading.connected:
+            self.board.vent(self.gate.last_sequence)
+        self.get_logger().warning(f"{why}: the board holds no command; vented until a new command (a heartbeat "
+                                  f"of command {self.gate.last_sequence} does not apply it again)")
 
     def publish_state(self, now: float) -> None:
         reading = self.board.read()
@@ -334,10 +339,11 @@ class ValveDriver(LifecycleNode):
         else:
             msg.header.stamp = Time(nanoseconds=int(reading.stamp * 1e9)).to_msg()
         msg.header.frame_id = self.scene.frame_id
-        # The board may already acknowledge a command the gate has forgotten (a new session): until
-        # the gate applies one again the board holds nothing for the host, and the state says so.
-        msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None or \
-            self.gate.vent_reason == VentReason.LINK else (reading.acked_sequence if reading.connected else 0)
+        # Vented by the board or the link: the last command, now vented (as for the driver's own vent),
+        # whatever the board acknowledges on a new session.
+        board_side = self.gate.vented and self.gate.vent_reason in (VentReason.LINK, VentReason.BOARD)
+        msg.last_sequence = self.gate.last_sequence if reading.acked_sequence is None or board_side else \
+            (reading.acked_sequence if reading.connected else 0)
         msg.owner = self.owner.owner or ""
         msg.driver = self.driver_id
         msg.fiber_names = list(self.board.fiber_names)

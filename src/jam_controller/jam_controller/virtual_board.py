@@ -191,7 +191,7 @@ class VirtualBoard(Node):
                         last_step = now
                     frame = None
                     if self.core.session and now >= next_state:
-                        frame = p.encode(self.core.state(now))
+                        frame = self.core.encode_state(now)
                         next_state += period
                         if next_state < now:            # late: keep the cadence, do not burst
                             next_state = now + period

@@ -36,4 +36,6 @@ uint8 FAULT_VENTED_WATCHDOG=13  # the driver's watchdog vented (no valid command
 uint8 FAULT_VENTED_REQUEST=14   # vented by a vent command, the vent service, a lifecycle transition or shutdown
 uint8 FAULT_VENTED_LINK=15      # vented because the link to the board was lost
 uint8 FAULT_FOREIGN_SOURCE=16   # a command from a source other than the owner was refused (names both)
+uint8 FAULT_BOARD_VENTED=17     # the board vented on its own, not on its watchdog (an e-stop, a local vent)
+uint8 FAULT_VENTED_BOARD=18     # vented because the board vented by itself or started a new session (reboot)
 uint8 FAULT_UNKNOWN=255         # a fault without a type

@@ -16,7 +16,7 @@ import abc
 from dataclasses import dataclass
 from typing import Mapping
 
-from ..faults import Fault
+from ..faults import Fault, FaultCode
 
 __all__ = ["BoardReading", "BoardUnavailable", "ValveBoard", "WholeCommandBoard"]
 
@@ -40,6 +40,9 @@ class BoardReading:
     acked_sequence: int | None = None         # last sequence the board acknowledged (None: not tracked)
     connected: bool = True                    # False: the link is down (the values are the last known)
     session: int = 0                          # +1 per successful handshake (a new board session)
+    # The board vented by itself while it held acked_sequence (its watchdog, its over-pressure cut-out,
+    # an e-stop: FaultCode BOARD_WATCHDOG, OVERPRESSURE, BOARD_VENTED); None: it did not, or cannot say.
+    board_vent: FaultCode | None = None
 
 
 class ValveBoard(abc.ABC):
@@ -56,6 +59,11 @@ class ValveBoard(abc.ABC):
 
     def open(self) -> None:
         """Connect and check the board against the scene; raise ConfigurationError on a mismatch."""
+
+    @property
+    def vacuum_range(self) -> tuple[float, float] | None:
+        """(deepest, shallowest) vacuum level the board takes, Pa gauge, once open (None: it declares none)."""
+        return None
 
     @abc.abstractmethod
     def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:

@@ -1,5 +1,7 @@
 """What the host side of any framed board link shares (pure): the board-clock -> host-clock map,
-the capability check against the scene, and State frame -> BoardReading."""
+the capability check against the scene, the resolution the host compares within, whole-command
+acknowledgement (every field sent against the state), the board's own vents, and State frame ->
+BoardReading."""
 
 from __future__ import annotations
 
@@ -11,7 +13,12 @@ from . import protocol as p
 from .base import BoardReading
 from .channels import SUPPLY_SENSOR, Calibration, ChannelMap
 
-__all__ = ["BoardClock", "ChannelLayout", "check_capabilities", "reading_from_state"]
+__all__ = ["BoardClock", "ChannelLayout", "SentCommand", "V1_RESOLUTION_FRACTION", "board_vent", "check_capabilities",
+           "command_differences", "reading_from_state", "resolution_of"]
+
+# 1: a version 1 board declares no resolution; the host then accepts a setpoint within this fraction of
+# pressure_max_pa and a vacuum level within this fraction of |vacuum_min_pa| (150 Pa at 15 kPa).
+V1_RESOLUTION_FRACTION = 0.01
 
 
 class BoardClock:
@@ -75,6 +82,55 @@ def check_capabilities(caps: p.Capabilities, *, fibers: Sequence[str], chambers:
     return ChannelLayout(tuple(caps.fibers.index(n) for n in want_f), tuple(caps.chambers.index(n) for n in want_c))
 
 
+def resolution_of(caps: p.Capabilities) -> tuple[float, float]:
+    """(setpoint, vacuum level) resolution in Pa the host compares within: the board's own (version 2),
+    or the stated fallback of a version 1 board (V1_RESOLUTION_FRACTION of its range)."""
+    if caps.pressure_resolution_pa is None or caps.vacuum_resolution_pa is None:
+        return (V1_RESOLUTION_FRACTION * caps.pressure_max_pa, V1_RESOLUTION_FRACTION * abs(caps.vacuum_min_pa))
+    return float(caps.pressure_resolution_pa), float(caps.vacuum_resolution_pa)
+
+
+@dataclass(frozen=True)
+class SentCommand:
+    """Every field of one command as the host sent it, in the board's channel indices."""
+
+    sequence: int
+    fibers: tuple[tuple[int, bool], ...]        # (board fiber index, True: to vacuum)
+    vacuum_pa: int                              # Pa gauge, < 0: the level asked; 0: keep the level
+    setpoints: tuple[tuple[int, int], ...]      # (board chamber index, setpoint Pa gauge)
+
+
+def command_differences(sent: SentCommand, state: p.State, resolution: tuple[float, float]) -> list[str]:
+    """What a state that acknowledges ``sent.sequence`` does not hold of it (empty: held whole): each
+    fiber valve exactly, the vacuum level and each setpoint within the resolution (Pa)."""
+    out = []
+    for index, on in sent.fibers:
+        if bool(state.fibers[index][0] & p.ChannelFlag.OPEN) != on:
+            out.append(f"fiber {index} {'vented' if on else 'to vacuum'}, sent {'to vacuum' if on else 'vented'}")
+    if sent.vacuum_pa < 0 and abs(state.vacuum_setpoint_pa - sent.vacuum_pa) > resolution[1]:
+        out.append(f"vacuum level {state.vacuum_setpoint_pa} Pa, sent {sent.vacuum_pa} Pa (resolution "
+                   f"{resolution[1]:g} Pa)")
+    for index, setpoint in sent.setpoints:
+        if abs(state.chambers[index][1] - setpoint) > resolution[0]:
+            out.append(f"chamber {index} setpoint {state.chambers[index][1]} Pa, sent {setpoint} Pa (resolution "
+                       f"{resolution[0]:g} Pa)")
+    return out
+
+
+def board_vent(state: p.State, last_set: int | None) -> FaultCode | None:
+    """The board vented by itself while holding the host's command: its state says VENTED and
+    acknowledges ``last_set``, the sequence of the last frame the host sent on this session when that
+    was a SET (None: a VENT, or nothing yet). The code says why: its watchdog, its over-pressure
+    cut-out, or BOARD_VENTED (an e-stop, a local vent: VENTED alone)."""
+    if last_set is None or not state.flags & p.BoardFlag.VENTED or state.acked_sequence != last_set:
+        return None
+    if state.flags & p.BoardFlag.WATCHDOG:
+        return FaultCode.BOARD_WATCHDOG
+    if state.flags & p.BoardFlag.OVERPRESSURE:
+        return FaultCode.OVERPRESSURE
+    return FaultCode.BOARD_VENTED
+
+
 def _channel_faults(names: Sequence[str], flags: Sequence[int], kind: str) -> list[Fault]:
     out = []
     for name, f in zip(names, flags):
@@ -99,10 +155,16 @@ _BOARD_FLAG_FAULTS = [
 
 def reading_from_state(state: p.State, layout: ChannelLayout, *, fibers: Sequence[str], chambers: Sequence[str],
                        calibration: Calibration, stamp: float, session: int,
-                       extra_faults: Sequence[Fault] = ()) -> BoardReading:
+                       extra_faults: Sequence[Fault] = (), acked_sequence: int | None = None,
+                       vented_by_board: FaultCode | None = None) -> BoardReading:
+    """``acked_sequence``: what the host reports acknowledged (its whole-command check; None: the
+    state's); ``vented_by_board``: :func:`board_vent` of this state."""
     f_flags = [state.fibers[i][0] for i in layout.fiber_index]
     c_flags = [state.chambers[i][0] for i in layout.chamber_index]
     faults = [Fault(code, text) for bit, code, text in _BOARD_FLAG_FAULTS if state.flags & bit]
+    if vented_by_board == FaultCode.BOARD_VENTED:
+        faults.append(Fault(FaultCode.BOARD_VENTED, "board vented on its own: VENTED while it held the host's "
+                                                    "command, no VENT sent (an e-stop, a local vent)"))
     faults += _channel_faults(fibers, f_flags, "fiber") + _channel_faults(chambers, c_flags, "chamber")
     faults += list(extra_faults)
     return BoardReading(
@@ -112,7 +174,9 @@ def reading_from_state(state: p.State, layout: ChannelLayout, *, fibers: Sequenc
         chamber_setpoint=tuple(float(state.chambers[i][1]) for i in layout.chamber_index),
         chamber_pressure=tuple(calibration(n, float(state.chambers[i][2])) for n, i in zip(chambers, layout.chamber_index)),
         supply_vacuum=calibration(SUPPLY_SENSOR, float(state.supply_vacuum_pa)),
-        faults=tuple(faults), stamp=stamp, acked_sequence=state.acked_sequence, connected=True, session=session)
+        faults=tuple(faults), stamp=stamp,
+        acked_sequence=state.acked_sequence if acked_sequence is None else acked_sequence, connected=True,
+        session=session, board_vent=vented_by_board)
 
 
 def placeholder_reading(fibers: Sequence[str], chambers: Sequence[str], fault: Fault, session: int,

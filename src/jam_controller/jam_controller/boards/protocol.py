@@ -1,4 +1,4 @@
-"""The valve board wire protocol, version 1: frames <-> bytes, no I/O (docs/valve-board-protocol.md).
+"""The valve board wire protocol, versions 1 and 2: frames <-> bytes, no I/O (docs/valve-board-protocol.md).
 
 Shared by both ends: the host's serial board and the virtual board (and a firmware's tests).
 
@@ -6,6 +6,9 @@ Shared by both ends: the host's serial board and the virtual board (and a firmwa
 - CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) over version, type
   and body, appended little-endian. Check value: ``crc16(b"123456789") == 0x29B1``.
 - Every integer is little-endian; pressures are int32 Pa gauge; times are uint32 microseconds.
+- Version 2 differs from version 1 on the wire in one frame only: CAPABILITIES ends its fixed
+  head with the setpoint and vacuum resolutions (two uint16, Pa). Every other body is the same;
+  the version byte of each frame is the session's (the version of the HELLO that started it).
 
 :class:`Decoder` turns any byte stream into valid frames and counts what it drops, by reason; it
 never raises. :func:`decode_payload` raises :class:`ProtocolError` (and only that) on a bad payload.
@@ -22,12 +25,14 @@ from typing import Union
 
 __all__ = [
     "VERSION", "MAX_PAYLOAD", "MAX_CHANNELS", "MAX_NAME", "MAX_STATE_RATE", "FrameType", "ErrorCode",
-    "BoardFlag", "ChannelFlag", "DropReason", "ProtocolError", "Hello", "SetFibers", "SetChambers", "Vent",
-    "Heartbeat", "Capabilities", "State", "Error", "Frame", "crc16", "cobs_encode", "cobs_decode", "encode",
-    "encode_payload", "decode_payload", "Decoder",
+    "BoardFlag", "ChannelFlag", "DropReason", "HelloField", "ProtocolError", "Hello", "SetFibers", "SetChambers",
+    "Vent", "Heartbeat", "Capabilities", "State", "Error", "ForeignHello", "Frame", "VERSIONS", "crc16",
+    "cobs_encode", "cobs_decode", "encode", "encode_payload", "decode_payload", "Decoder",
 ]
 
-VERSION = 1
+VERSION = 2               # the newest version this codec speaks
+VERSIONS = (1, 2)         # every version it decodes and encodes
+DETAIL_NONE = 255         # ERROR.detail when no channel is concerned (the vacuum level, a v1 HELLO refusal)
 MAX_PAYLOAD = 1024        # bytes of one payload before COBS (version + type + body + crc)
 MAX_CHANNELS = 64         # fibers + chambers of one board
 MAX_NAME = 31             # bytes of one channel or board name (ASCII, printable)
@@ -48,12 +53,19 @@ class FrameType(enum.IntEnum):
 
 
 class ErrorCode(enum.IntEnum):
-    BAD_LENGTH = 1        # the body's length does not fit its type or its counts
-    UNKNOWN_TYPE = 2
-    BAD_CHANNEL = 3       # detail: the channel index (unknown, wrong kind or listed twice)
-    OUT_OF_RANGE = 4      # detail: the channel index (255: the vacuum level or a HELLO field)
-    NOT_READY = 5         # a command before HELLO
-    UNSUPPORTED_VERSION = 6   # detail: the board's version
+    BAD_LENGTH = 1        # v1 boards only: the body's length does not fit (v2 boards count it in rx_dropped)
+    UNKNOWN_TYPE = 2      # a board-to-host type sent to the board; detail: the type byte
+    BAD_CHANNEL = 3       # detail: the channel index the board does not have
+    OUT_OF_RANGE = 4      # detail: the chamber index, 255: the vacuum level; refusing a HELLO: HelloField
+    NOT_READY = 5         # a command or heartbeat before HELLO (after a reboot); detail: 0
+    UNSUPPORTED_VERSION = 6   # a HELLO of a version the board does not speak; detail: the board's newest version
+
+
+class HelloField(enum.IntEnum):
+    """ERROR.detail of an OUT_OF_RANGE that refuses a HELLO (version 2; a v1 board sends 255)."""
+
+    STATE_RATE = 0        # the board cannot stream STATE at the asked rate (above its max_state_rate)
+    WATCHDOG = 1          # the board cannot keep a watchdog that short (below its min_watchdog_ms)
 
 
 class BoardFlag(enum.IntFlag):
@@ -86,9 +98,11 @@ class DropReason(enum.Enum):
 class ProtocolError(ValueError):
     """A payload that is not a valid frame; ``reason`` says which check it failed."""
 
-    def __init__(self, reason: DropReason, message: str):
+    def __init__(self, reason: DropReason, message: str, version: int | None = None, kind: int | None = None):
         super().__init__(message)
         self.reason = reason
+        self.version = version    # the frame's version byte, when the CRC was good
+        self.kind = kind          # the frame's type byte, when the CRC was good
 
 
 # ---------------------------------------------------------------------------------------- frames
@@ -96,6 +110,7 @@ class ProtocolError(ValueError):
 class Hello:
     state_rate: int               # Hz, 1..500: rate of STATE frames
     watchdog_ms: int              # ms, 10..60000: the board vents when no valid frame came for this long
+    version: int = VERSION        # protocol version of this HELLO (its version byte): the session's version
 
 
 @dataclass(frozen=True)
@@ -131,6 +146,14 @@ class Capabilities:
     vacuum_max_pa: int            # Pa gauge, in (vacuum_min_pa, 0]: shallowest vacuum level it accepts
     max_state_rate: int           # Hz, 1..500
     min_watchdog_ms: int          # ms, 10..60000: the shortest watchdog it supports
+    # Version 2 only (None: a version 1 board, which does not declare them):
+    pressure_resolution_pa: int | None = None   # Pa, 0..65535: |setpoint held - setpoint asked| <= this
+    vacuum_resolution_pa: int | None = None     # Pa, 0..65535: |vacuum level held - level asked| <= this
+
+    @property
+    def version(self) -> int:
+        """The protocol version whose layout this frame has (1: without the resolutions)."""
+        return 1 if self.pressure_resolution_pa is None and self.vacuum_resolution_pa is None else 2
 
 
 @dataclass(frozen=True)
@@ -153,6 +176,14 @@ class Error:
     detail: int                   # uint8, see ErrorCode
 
 
+@dataclass(frozen=True)
+class ForeignHello:
+    """Not a frame: what a board's decoder (``Decoder(hello_versions=True)``) yields for a HELLO of a
+    version it does not speak, which the board answers with ERROR UNSUPPORTED_VERSION."""
+
+    version: int                  # the HELLO's version byte
+
+
 Frame = Union[Hello, SetFibers, SetChambers, Vent, Heartbeat, Capabilities, State, Error]
 
 _HELLO = struct.Struct("<HH")
@@ -162,6 +193,7 @@ _SET_CHAMBERS = struct.Struct("<IB")
 _CHAMBER_ITEM = struct.Struct("<Bi")
 _SEQ = struct.Struct("<I")
 _CAPS = struct.Struct("<BBiiiHH")
+_CAPS_RESOLUTION = struct.Struct("<HH")       # version 2: after _CAPS, before the names
 _STATE = struct.Struct("<HIIHHiiBB")
 _STATE_FIBER = struct.Struct("<Bi")
 _STATE_CHAMBER = struct.Struct("<Bii")
@@ -233,7 +265,7 @@ def _name(text: str, what: str) -> bytes:
     return bytes([len(raw)]) + raw
 
 
-def _body(frame: Frame) -> tuple[FrameType, bytes]:
+def _body(frame: Frame, version: int) -> tuple[FrameType, bytes]:
     if isinstance(frame, Hello):
         _in(frame.state_rate, (1, MAX_STATE_RATE), "state_rate")
         _in(frame.watchdog_ms, WATCHDOG_RANGE, "watchdog_ms")
@@ -266,6 +298,9 @@ def _body(frame: Frame) -> tuple[FrameType, bytes]:
                           _in(frame.vacuum_min_pa, _I32, "vacuum_min_pa"), _in(frame.vacuum_max_pa, _I32, "vacuum_max_pa"),
                           _in(frame.max_state_rate, (1, MAX_STATE_RATE), "max_state_rate"),
                           _in(frame.min_watchdog_ms, WATCHDOG_RANGE, "min_watchdog_ms"))
+        if version >= 2:
+            head += _CAPS_RESOLUTION.pack(_in(frame.pressure_resolution_pa or 0, (0, 0xFFFF), "pressure_resolution_pa"),
+                                          _in(frame.vacuum_resolution_pa or 0, (0, 0xFFFF), "vacuum_resolution_pa"))
         names = _name(frame.board, "board") + b"".join(_name(x, "channel") for x in (*frame.fibers, *frame.chambers))
         return FrameType.CAPABILITIES, head + names
     if isinstance(frame, State):
@@ -285,16 +320,22 @@ def _body(frame: Frame) -> tuple[FrameType, bytes]:
     raise ProtocolError(DropReason.UNKNOWN_TYPE, f"not a frame: {type(frame).__name__}")
 
 
-def encode_payload(frame: Frame, version: int = VERSION) -> bytes:
-    """version | type | body | crc16 (before COBS)."""
-    kind, body = _body(frame)
-    data = bytes([version, kind]) + body
+def encode_payload(frame: Frame, version: int | None = None) -> bytes:
+    """version | type | body | crc16 (before COBS). ``version``: the session's; None: a HELLO's own,
+    a CAPABILITIES' layout (1 without resolutions), else the newest. Any byte value is written (tests
+    of other versions); the body's layout is version 2's from 2 on."""
+    if version is None:
+        version = frame.version if isinstance(frame, (Hello, Capabilities)) else VERSION
+    if isinstance(frame, Hello):
+        _in(frame.version, (0, 255), "version")
+    kind, body = _body(frame, version)
+    data = bytes([version & 0xFF, kind]) + body
     return data + struct.pack("<H", crc16(data))
 
 
-def encode(frame: Frame) -> bytes:
-    """The bytes to write: COBS(payload) followed by the 0x00 delimiter."""
-    return cobs_encode(encode_payload(frame)) + b"\x00"
+def encode(frame: Frame, version: int | None = None) -> bytes:
+    """The bytes to write: COBS(payload) followed by the 0x00 delimiter (``version`` as for encode_payload)."""
+    return cobs_encode(encode_payload(frame, version)) + b"\x00"
 
 
 # ---------------------------------------------------------------------------------------- decode
@@ -320,12 +361,12 @@ def _decode_names(body: bytes, offset: int, count: int) -> tuple[list[str], int]
     return names, offset
 
 
-def _decode_body(kind: int, body: bytes) -> Frame:
+def _decode_body(kind: int, body: bytes, version: int = VERSION) -> Frame:
     if kind == FrameType.HELLO:
         _length(body, _HELLO.size, "HELLO")
         rate, watchdog = _HELLO.unpack(body)
         return Hello(_in(rate, (1, MAX_STATE_RATE), "HELLO: state_rate"),
-                     _in(watchdog, WATCHDOG_RANGE, "HELLO: watchdog_ms"))
+                     _in(watchdog, WATCHDOG_RANGE, "HELLO: watchdog_ms"), version)
     if kind == FrameType.SET_FIBERS:
         if len(body) < _SET_FIBERS.size:
             raise ProtocolError(DropReason.LENGTH, "SET_FIBERS: short body")
@@ -361,7 +402,13 @@ def _decode_body(kind: int, body: bytes) -> Frame:
         nf, nc, pmax, vmin, vmax, rate, watchdog = _CAPS.unpack_from(body)
         if nf + nc > MAX_CHANNELS:
             raise ProtocolError(DropReason.VALUE, f"CAPABILITIES: {nf + nc} channels")
-        names, end = _decode_names(body, _CAPS.size, 1 + nf + nc)
+        names_at, resolution = _CAPS.size, (None, None)
+        if version >= 2:
+            if len(body) < _CAPS.size + _CAPS_RESOLUTION.size:
+                raise ProtocolError(DropReason.LENGTH, "CAPABILITIES: short body")
+            resolution = _CAPS_RESOLUTION.unpack_from(body, _CAPS.size)
+            names_at += _CAPS_RESOLUTION.size
+        names, end = _decode_names(body, names_at, 1 + nf + nc)
         if end != len(body):
             raise ProtocolError(DropReason.LENGTH, "CAPABILITIES: bytes after the last name")
         _check(pmax > 0 and vmin < vmax <= 0,
@@ -370,7 +417,8 @@ def _decode_body(kind: int, body: bytes) -> Frame:
         _in(rate, (1, MAX_STATE_RATE), "CAPABILITIES: max_state_rate")
         _in(watchdog, WATCHDOG_RANGE, "CAPABILITIES: min_watchdog_ms")
         _check(len(set(names[1:])) == nf + nc, "CAPABILITIES: channel names must be unique")
-        return Capabilities(names[0], tuple(names[1:1 + nf]), tuple(names[1 + nf:]), pmax, vmin, vmax, rate, watchdog)
+        return Capabilities(names[0], tuple(names[1:1 + nf]), tuple(names[1 + nf:]), pmax, vmin, vmax, rate, watchdog,
+                            *resolution)
     if kind == FrameType.STATE:
         if len(body) < _STATE.size:
             raise ProtocolError(DropReason.LENGTH, "STATE: short body")
@@ -388,8 +436,9 @@ def _decode_body(kind: int, body: bytes) -> Frame:
     raise ProtocolError(DropReason.UNKNOWN_TYPE, f"unknown frame type 0x{kind:02x}")
 
 
-def decode_payload(payload: bytes) -> Frame:
-    """One payload (after COBS decoding) -> a frame; ProtocolError for anything else."""
+def decode_payload(payload: bytes, versions: tuple[int, ...] = VERSIONS) -> Frame:
+    """One payload (after COBS decoding) -> a frame; ProtocolError for anything else. A frame whose
+    CRC is good carries its version and type byte in the error (``version``, ``kind``)."""
     if len(payload) < 4:
         raise ProtocolError(DropReason.SHORT, f"{len(payload)} bytes, a frame has at least 4")
     if len(payload) > MAX_PAYLOAD:
@@ -397,9 +446,14 @@ def decode_payload(payload: bytes) -> Frame:
     data, crc = payload[:-2], payload[-2] | (payload[-1] << 8)
     if crc16(data) != crc:
         raise ProtocolError(DropReason.CRC, "CRC mismatch")
-    if data[0] != VERSION:
-        raise ProtocolError(DropReason.VERSION, f"protocol version {data[0]}, this end speaks {VERSION}")
-    return _decode_body(data[1], bytes(data[2:]))
+    if data[0] not in versions:
+        raise ProtocolError(DropReason.VERSION, f"protocol version {data[0]}, this end speaks "
+                                                f"{', '.join(map(str, versions))}", data[0], data[1])
+    try:
+        return _decode_body(data[1], bytes(data[2:]), data[0])
+    except ProtocolError as exc:
+        exc.version, exc.kind = data[0], data[1]
+        raise
 
 
 class Decoder:
@@ -410,7 +464,9 @@ class Decoder:
     the next delimiter (OVERSIZE), so the buffer stays bounded.
     """
 
-    def __init__(self):
+    def __init__(self, versions: tuple[int, ...] = VERSIONS, hello_versions: bool = False):
+        self.versions = tuple(versions)
+        self.hello_versions = hello_versions   # True (a board): a HELLO of another version -> ForeignHello
         self._buffer = bytearray()
         self._skipping = False
         self.dropped: Counter[DropReason] = Counter()
@@ -448,10 +504,13 @@ class Decoder:
                 self._drop(ProtocolError(DropReason.OVERSIZE, f"{len(encoded)} bytes between delimiters"))
                 continue
             try:
-                out.append(decode_payload(cobs_decode(encoded)))
+                out.append(decode_payload(cobs_decode(encoded), self.versions))
                 self.frames += 1
             except ProtocolError as exc:
-                self._drop(exc)
+                if self.hello_versions and exc.reason == DropReason.VERSION and exc.kind == FrameType.HELLO:
+                    out.append(ForeignHello(exc.version))      # answered (UNSUPPORTED_VERSION), not dropped
+                else:
+                    self._drop(exc)
         return out
 
     def _drop(self, exc: ProtocolError) -> None:
