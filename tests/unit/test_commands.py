@@ -147,3 +147,13 @@ def test_per_fiber_vacuum_only_where_the_board_has_it_and_within_its_range():
         with pytest.raises(CommandRejected, match=None) as info:
             _per_fiber(fiber_vacuum=bad, per_fiber_vacuum=True)
         assert words in str(info.value), (bad, str(info.value))
+
+
+def test_the_boards_declared_vacuum_range_bounds_the_vacuum_inside_minus_e():
+    board = (-20e3, -5e3)                                       # Pa gauge: deepest, shallowest the board takes
+    for vacuum in (-20e3, -12e3, -5e3):                         # its closed bounds are accepted
+        assert command(vacuum_pressure=vacuum, vacuum_range=board).vacuum_pressure == vacuum
+    for vacuum in (-20e3 - 1, -4999.0, -30e3):                  # inside (-E, 0), outside the board's range
+        with pytest.raises(CommandRejected, match=r"\[-20000, -5000\] Pa gauge \(the vacuum range the board"):
+            command(vacuum_pressure=vacuum, vacuum_range=board)
+    assert command(vacuum_pressure=0.0, fiber_jammed=[False], vacuum_range=board).vacuum_pressure is None

@@ -170,6 +170,26 @@ def test_valve_fault_is_reported():
     assert update.phase == Phase.FAILED and "stuck" in update.report
 
 
+def test_a_board_sensor_out_of_range_fails_the_plan_as_a_stuck_valve_does():
+    sensor = Fault(FaultCode.SENSOR, "sensor of seg0 out of range (board report)", "seg0")
+    update = ToyBoard(tracker_for(), faults=[sensor]).run(1.0, until=(Phase.FAILED, Phase.HOLDING))
+    assert update.phase == Phase.FAILED and "sensor fault: sensor of seg0" in update.report
+
+
+def test_a_held_plan_fails_safe_on_a_vent_the_board_made_itself():
+    """valve_state of a board-side vent: the held command's sequence, vented, with the board's codes."""
+    tracker = tracker_for()
+    held = ToyBoard(tracker).run(2.0, until=(Phase.HOLDING,))
+    assert held.phase == Phase.HOLDING
+    faults = [Fault(FaultCode.BOARD_VENTED, "board vented on its own"),
+              Fault(FaultCode.VENTED_BOARD, "vented: the board vented by itself")]
+    update = tracker.update(now=3.0, last_sequence=tracker.sequence, vented=True, faults=faults,
+                            measured={"seg0": 0.0}, predict=lambda pressures: tip_at(0.0))
+    assert update.phase == Phase.FAILED and update.outcome == Outcome.FAILED
+    assert "board vented on its own; vented: the board vented by itself" in update.report
+    assert not tracker.tick(3.2).heartbeat                  # no heartbeat: nothing for the driver to re-apply
+
+
 def test_a_fault_is_judged_by_its_code_not_its_words():
     """A leak whose text says 'stuck' is trimmed against, not failed; a stuck code fails whatever its words."""
     leak = Fault(FaultCode.LEAK, "leak on seg0 (a stuck-open bleed screw?)")

@@ -360,3 +360,193 @@ def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_comman
     host.vent(4)
     reading_where(host, lambda r: r.acked_sequence == 4 and vented(r), "vent 4 on the second session")
     assert commands(device.frames(p.Vent, since=since)) == [p.Vent(4)]
+
+
+# ---------------------------------------------------------------------------------------- what the board does itself
+def on_board(device, action) -> None:
+    """Run ``action(core)`` on the board's side, between two turns of its loop."""
+    with device.lock:
+        action(device.core)
+
+
+@pytest.mark.parametrize("switch, code, flags", [
+    (lambda core: core.own_vent(), FaultCode.BOARD_VENTED, p.BoardFlag.VENTED),
+    (lambda core: setattr(core, "report_vented", True), FaultCode.BOARD_VENTED, p.BoardFlag.VENTED),
+    (lambda core: core.trip_overpressure(), FaultCode.OVERPRESSURE, p.BoardFlag.VENTED | p.BoardFlag.OVERPRESSURE),
+], ids=["own vent (e-stop)", "VENTED reported by itself", "over-pressure cut-out"])
+def test_a_board_that_vents_by_itself_is_a_typed_board_vent_and_its_command_is_not_resent(host, device, switch, code,
+                                                                                          flags):
+    pressurize(host, 2)
+    on_board(device, switch)
+    r = reading_where(host, lambda r: r.board_vent is not None, "the board's own vent in the reading")
+    assert r.board_vent == code and r.acked_sequence == 2 and code in codes(r)
+    assert device.last_state()[1].flags & flags == flags
+    since = device.mark()
+    time.sleep(10 * FAST["resend_period"])
+    assert commands(device.frames(since=since)) == []        # nothing re-applied: the board stays as it vented
+
+
+def test_a_vent_the_host_sent_is_not_a_board_vent(host, device):
+    pressurize(host, 2)
+    host.vent(2)                                             # the driver vents with the held command's sequence
+    r = reading_where(host, lambda r: r.acked_sequence == 2 and vented(r), "vent 2 measured")
+    time.sleep(5 * FAST["resend_period"])
+    assert host.read().board_vent is None and FaultCode.BOARD_VENTED not in codes(r)
+
+
+def test_a_board_sensor_out_of_range_reaches_the_reading_as_sensor_faults(host, device):
+    pressurize(host, 2)
+    on_board(device, lambda core: core.sensor_fault("seg0"))
+    r = reading_where(host, lambda r: FaultCode.SENSOR in codes(r), "the sensor fault")
+    sensor = [f for f in r.faults if f.code == FaultCode.SENSOR]
+    assert {f.channel for f in sensor} == {"", "seg0"}       # the board's flag and the channel's
+
+
+def test_a_set_fibers_lost_after_its_set_chambers_was_applied_is_noticed_and_resent(host, device):
+    """The board applies SET_CHAMBERS 5 (it acknowledges 5) and never sees SET_FIBERS 5: the host must not
+    report 5 before the fibers are held, and resends until they are."""
+    pressurize(host, 2)
+    on_board(device, lambda core: core.drop(p.FrameType.SET_FIBERS, 1))
+    since = device.mark()
+    host.apply({n: n == "seg0/f1" for n in FIBERS}, -10e3, {"seg0": 6e3}, sequence=5)
+    seen = []
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        r = host.read()
+        seen.append(r)
+        if r.acked_sequence == 5:
+            break
+        time.sleep(0.002)
+    assert seen[-1].acked_sequence == 5, "command 5 never reported held"
+    assert all(r.fiber_open == tuple(j == 1 for j in range(8)) for r in seen if r.acked_sequence == 5)
+    assert device.last_state()[1].acked_sequence == 5
+    assert len(device.frames(p.SetFibers, since=since)) >= 2             # sent, lost, sent again
+    assert device.core.applied[-1] == p.SetFibers(5, -10000, tuple((j, j == 1) for j in range(8)))
+    assert [f for f in device.core.applied if isinstance(f, p.SetFibers) and f.sequence == 5]
+
+
+def quantizing(tmp_path, name, **core) -> PtyBoard:
+    return PtyBoard(OMNI, tmp_path / name, **core)
+
+
+def test_a_board_that_quantizes_within_its_declared_resolution_is_acknowledged_and_not_resent(tmp_path):
+    device = quantizing(tmp_path, "q.link", quantize_pa=100, pressure_resolution_pa=50, vacuum_resolution_pa=50)
+    host = serial_board(device)
+    try:
+        host.open()
+        assert host.capabilities.pressure_resolution_pa == 50 and host.version == 2
+        since = device.mark()
+        host.apply({"seg0/f0": True}, -10_020, {"seg0": 12345}, sequence=6)
+        r = reading_where(host, lambda r: r.acked_sequence == 6, "command 6 acknowledged")
+        assert r.chamber_setpoint == (12300.0,) and device.last_state()[1].vacuum_setpoint_pa == -10000
+        time.sleep(0.2)                                       # a resend already on the line may still arrive
+        copies = len(device.frames(p.SetChambers, since=since))
+        time.sleep(10 * FAST["resend_period"])
+        assert len(device.frames(p.SetChambers, since=since)) == copies <= 2
+    finally:
+        host.close()
+        device.stop()
+
+
+def test_a_board_that_quantizes_beyond_its_resolution_is_resent_a_bounded_number_of_times_then_a_fault(tmp_path):
+    from jam_controller.boards.serial import ACKED_RESENDS
+
+    device = quantizing(tmp_path, "q.link", quantize_pa=1000)        # declares 0 Pa: exact
+    host = serial_board(device)
+    try:
+        host.open()
+        pressurize(host, 2)
+        since = device.mark()
+        host.apply({}, None, {"seg0": 12345}, sequence=7)
+        r = reading_where(host, lambda r: FaultCode.BOARD_REFUSED in codes(r), "the fault: not held")
+        text = next(f for f in r.faults if f.code == FaultCode.BOARD_REFUSED)
+        assert "command 7" in text and "12000 Pa, sent 12345 Pa" in text
+        assert r.acked_sequence == 2                          # 7 is never reported applied
+        time.sleep(10 * FAST["resend_period"])
+        assert len(device.frames(p.SetChambers, since=since)) == 1 + ACKED_RESENDS
+        assert host.read().acked_sequence == 2
+    finally:
+        host.close()
+        device.stop()
+
+
+@pytest.mark.parametrize("answers", [False, True], ids=["drops a v2 HELLO", "answers UNSUPPORTED_VERSION"])
+def test_a_version_1_board_is_served_in_version_1_with_the_stated_resolution_fallback(tmp_path, answers):
+    from jam_controller.boards.link import V1_RESOLUTION_FRACTION
+
+    device = quantizing(tmp_path, "v1.link", versions=(1,), quantize_pa=100, answers_other_versions=answers)
+    host = serial_board(device)
+    try:
+        host.open()
+        assert host.version == 1 and host.capabilities.pressure_resolution_pa is None
+        hellos = device.frames(p.Hello)
+        assert hellos[-1] == p.Hello(FAST["state_rate"], int(FAST["board_watchdog"] * 1000), version=1)
+        assert hellos[0].version == 2                         # the newest first
+        if answers:
+            assert p.Error(0, p.ErrorCode.UNSUPPORTED_VERSION, 1) in device.answers
+        else:
+            assert device.core.decoder.dropped[p.DropReason.VERSION] >= 1 and not device.answers[:-1]
+        since = device.mark()
+        host.apply({"seg0/f2": True}, -10e3, {"seg0": 12345}, sequence=8)     # held as 12300: within 150 Pa
+        r = reading_where(host, lambda r: r.acked_sequence == 8, "command 8 acknowledged on a v1 board")
+        assert r.chamber_setpoint == (12300.0,) and r.fiber_open[2]
+        assert 12345 - 12300 <= V1_RESOLUTION_FRACTION * OMNI.pressure_max
+        time.sleep(0.2)
+        copies = len(device.frames(p.SetChambers, since=since))
+        time.sleep(10 * FAST["resend_period"])
+        assert len(device.frames(p.SetChambers, since=since)) == copies <= 2
+        assert device.core.version == 1                       # the board frames its session in version 1
+    finally:
+        host.close()
+        device.stop()
+
+
+@pytest.mark.parametrize("core, rate, expected", [
+    (dict(), 200, "refused the handshake (HELLO: OUT_OF_RANGE): it cannot stream STATE at 200 Hz: lower "
+                  "serial.state_rate"),
+    (dict(min_watchdog_ms=1000), 200, "it cannot keep a watchdog of 400 ms: raise serial.board_watchdog"),
+    (dict(versions=(1,), max_state_rate=100), 200, "it cannot do the state rate 200 Hz (serial.state_rate), "
+                                                   "watchdog 400 ms (serial.board_watchdog) (a version 1 board"),
+], ids=["refuses every HELLO", "watchdog too short", "v1 board, rate too high"])
+def test_a_board_that_answers_hello_with_error_stops_the_handshake_saying_what_it_cannot_do(tmp_path, core, rate,
+                                                                                             expected):
+    device = quantizing(tmp_path, "e.link", **core)
+    device.core.refuse_hello = not core
+    host = serial_board(device, state_rate=rate)
+    try:
+        started = time.monotonic()
+        with pytest.raises(ConfigurationError) as info:
+            host.open()
+        assert expected in str(info.value), str(info.value)
+        assert "no board answered" not in str(info.value)
+        assert time.monotonic() - started < FAST["connect_timeout"]       # it did not wait the whole timeout
+        assert not device.core.session and device.core.hellos == 0
+    finally:
+        device.stop()
+
+
+def test_a_board_that_rebooted_answers_not_ready_and_gets_a_new_hello_at_once(host, device):
+    """After the reboot the board streams nothing and refuses the host's heartbeats (NOT_READY): the first
+    refusal, not a second of silence, brings the new HELLO (at most two heartbeats before it)."""
+    pressurize(host, 2)
+    since = device.mark()
+    on_board(device, lambda core: core.reboot())
+    hello = wait_for(lambda: device.records(p.Hello, since=since), WAIT, "a new HELLO")[0]
+    before = [rec.frame for rec in device.records(since=since) if rec.time <= hello.time]
+    assert before.count(p.Heartbeat()) <= 2, before
+    assert p.Error(0, p.ErrorCode.NOT_READY, 0) in device.answers
+    r = reading_where(host, lambda r: r.session == 2 and r.connected, "session 2")
+    assert r.acked_sequence == 0
+    reading_where(host, vented, "the board at atmosphere on the new session")
+
+
+def test_the_board_declares_its_vacuum_range_and_the_host_exposes_it(tmp_path):
+    device = quantizing(tmp_path, "v.link", vacuum_min=-20_000, vacuum_max=-5_000)
+    host = serial_board(device)
+    try:
+        assert host.vacuum_range is None                      # not open: nothing declared yet
+        host.open()
+        assert host.vacuum_range == (-20_000.0, -5_000.0)
+    finally:
+        host.close()
+        device.stop()

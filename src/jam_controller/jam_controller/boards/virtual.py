@@ -26,14 +26,17 @@ class BoardCore:
     def __init__(self, board, *, pressure_max: float, vacuum_min: float, vacuum_max: float = -1.0,
                  name: str = "jam-virtual-board", max_state_rate: int = p.MAX_STATE_RATE, min_watchdog_ms: int = 10,
                  versions: tuple[int, ...] = p.VERSIONS, pressure_resolution_pa: int = 0,
-                 vacuum_resolution_pa: int = 0, quantize_pa: int = 0):
+                 vacuum_resolution_pa: int = 0, quantize_pa: int = 0, answers_other_versions: bool | None = None):
+        """``answers_other_versions``: answer a HELLO of a version it does not speak with ERROR
+        UNSUPPORTED_VERSION (None: as its newest version says: version 2 does, a version 1 board drops it)."""
         self.board = board
         self.versions = tuple(sorted(versions))
         self.capabilities = p.Capabilities(
             name, tuple(board.fiber_names), tuple(board.chamber_names), int(pressure_max), int(vacuum_min),
             int(vacuum_max), max_state_rate, min_watchdog_ms,
             *((int(pressure_resolution_pa), int(vacuum_resolution_pa)) if self.versions[-1] >= 2 else (None, None)))
-        self.decoder = p.Decoder(self.versions, hello_versions=True)
+        answers = self.versions[-1] >= 2 if answers_other_versions is None else answers_other_versions
+        self.decoder = p.Decoder(self.versions, hello_versions=answers)
         self.version = self.versions[-1]    # of the session (its HELLO's); the newest before any
         self.session = False
         self.hellos = 0                      # HELLOs accepted (sessions started)
