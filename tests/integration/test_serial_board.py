@@ -1,5 +1,5 @@
 """board:=serial over a pty, against the virtual board: the topic tests unchanged, the handshake,
-pulling the device mid-run and getting the held plan back, lifecycle by its services."""
+pulling the device mid-run (the vent sticks until a new target), lifecycle by its services."""
 
 from __future__ import annotations
 
@@ -54,9 +54,11 @@ def set_parameter(client, node: str, name: str, value) -> None:
     assert future.result().results[0].successful, future.result().results[0].reason
 
 
-def test_pulling_the_device_mid_run_vents_the_board_and_the_held_plan_comes_back(launch, client, tmp_path):
+def test_pulling_the_device_mid_run_vents_the_board_and_the_vent_sticks_until_a_new_target(launch, client, tmp_path):
+    """The held plan fails safe when the link goes (the planner reports it failed); after the device is back
+    the held plan's heartbeat does not re-pressurize the board; a new target is applied and reached."""
     from geometry_msgs.msg import Vector3Stamped
-    from jam_interfaces.msg import ValveCommand, ValveState
+    from jam_interfaces.msg import ValveState
     from std_msgs.msg import String
 
     link = tmp_path / "board"
@@ -66,7 +68,7 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_held_plan_comes_back
     launch("jam_model", "model", *OMNI)
     launch("jam_controller", "planner", *OMNI)
     states = client.collect(ValveState, "valve_state", qos=2000)
-    commands = client.collect(ValveCommand, "valve_command")
+    measured = client.collect(ValveState, "virtual_board/measured_state", qos=2000)
     status = client.collect(String, "execution_status")
     pub = client.publisher(Vector3Stamped, "target_direction")
     client.wait_for_subscribers(pub)
@@ -79,6 +81,7 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_held_plan_comes_back
     sequence, setpoint = held.last_sequence, held.chamber_setpoint[0]
     assert sequence > 0 and setpoint > 1e3 and not held.vented
 
+    status.clear()
     set_parameter(client, "virtual_board", "fault.disappear", True)        # unplug
     wait_for(lambda: not os.path.lexists(link), 5, "the link to vanish")
     gone_at = len(states)
@@ -87,21 +90,32 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_held_plan_comes_back
     # Within one state period: at most the state in flight when the pty closed comes first.
     first = list(states).index(down[0])
     assert first - gone_at <= 2, [s.faults for s in list(states)[gone_at:first + 1]]
-    assert down[0].last_sequence == 0 and down[0].vented
+    assert down[0].vented and down[0].last_sequence == sequence     # the held command, vented
+    failed = wait_for(lambda: [m for m in status if m.data.startswith(("failed", "reached"))], 10,
+                      "the planner's report of the vent")
+    assert failed[0].data.startswith("failed") and "vented" in failed[0].data, failed[0].data
     board.wait_for_log("board watchdog: no frame from the host", 5)          # it vents by itself
     set_parameter(client, "virtual_board", "fault.disappear", False)       # plug back in
-    status.clear()
-    # The planner's heartbeat resends the held command (same sequence): the driver applies it again
-    # on the new board session (its gate forgot it when the link went), then the loop judges it.
-    back = wait_for(lambda: [s for s in list(states)[first:] if s.last_sequence == sequence and not s.vented
-                             and not any(f.startswith(("link", "vented")) for f in s.faults)], 15,
-                    "the held command applied again after the reconnect")
-    assert back and "new board session" in driver.log()
-    wait_for(lambda: [m for m in status if m.data.startswith(("reached", "failed"))], 20, "reached again")
-    assert [m.data for m in status if m.data.startswith(("reached", "failed"))][0].startswith("reached"), \
-        [m.data for m in status]
+    back = wait_for(lambda: [s for s in list(states)[first:] if not any(f.startswith("link") for f in s.faults)],
+                    15, "the link back")
+    k = list(states).index(back[0])
+    m0 = len(measured)
+    time.sleep(2.0)                              # twice the driver's watchdog: a held heartbeat would be back
+    after = list(states)[k:]
+    assert after and all(s.vented and s.last_sequence == sequence for s in after), \
+        next(s for s in after if not s.vented or s.last_sequence != sequence)
+    board_side = list(measured)[m0:]
+    assert board_side and all(abs(s.chamber_pressure[0]) < 300 and not any(s.fiber_valve_open) for s in board_side), \
+        "the board was pressurized again without a new command"
+    assert "new board session" in driver.log()
+    s0 = len(status)
+    msg.vector.x, msg.vector.y = 0.0, 0.5                 # a new target leaves the vent
+    pub.publish(msg)
+    reached = wait_for(lambda: [m for m in list(status)[s0:] if m.data.startswith(("reached", "failed"))], 20,
+                       "the new target's outcome")
+    assert reached[0].data.startswith("reached"), [m.data for m in status]
     reached_state = list(states)[-1]
-    assert not reached_state.vented and abs(reached_state.chamber_pressure[0] - setpoint) < 1e3
+    assert not reached_state.vented and reached_state.last_sequence > sequence
     assert "Traceback" not in driver.log() + board.log()
 
 

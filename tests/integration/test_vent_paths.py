@@ -232,7 +232,7 @@ def test_a_lost_serial_link_leaves_the_board_to_vent_on_its_own_watchdog(board_l
     assert call(client, SetParameters, "virtual_board/set_parameters", "/jam/virtual_board",
                 request).results[0].successful
     probe.assert_vented_after(t, BOARD_WATCHDOG + VENT_TIME, "the link lost (the board's own watchdog)")
-    down = wait_for(lambda: [s for s in list(states) if s.vented and s.last_sequence == 0 and stamp(s) > t], 10,
-                    "the driver reporting the lost link as vented")
+    down = wait_for(lambda: [s for s in list(states) if s.vented and s.last_sequence == 1 and stamp(s) > t], 10,
+                    "the driver reporting the lost link as a vent of the last command")
     assert any(f.startswith("link down") for f in down[-1].faults), list(down[-1].faults)
     heartbeat.stop()
