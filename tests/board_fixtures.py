@@ -112,8 +112,9 @@ class PtyBoard:
         last_step = 0.0
         next_state = 0.0
         while not self._stop.is_set():
-            if self.pty.is_open:
-                data = self.pty.read(self.step)
+            if self.pty.is_open:      # wait for the host no longer than the next STATE is due
+                data = self.pty.read(max(0.0, min(self.step, next_state - self._now())) if self.core.session
+                                     else self.step)
             else:                                  # unplugged: the board runs on and its watchdog vents
                 time.sleep(self.step)
                 data = b""
@@ -132,7 +133,9 @@ class PtyBoard:
                 last_step = now
                 if self.core.session and now >= next_state:
                     period = 1.0 / self.core.state_rate
-                    next_state = max(next_state + period, now)       # late: keep the cadence, no burst
+                    next_state += period
+                    if next_state < now - period:                     # far behind: start the cadence again
+                        next_state = now + period
                     if self.streaming:
                         state = self.core.state(now)
                         self.states.append((time.monotonic(), state))

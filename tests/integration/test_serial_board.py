@@ -196,3 +196,29 @@ def test_a_managed_serial_driver_follows_its_lifecycle_services(serial_launch, c
     wait_for(lambda: [s for s in list(states)[again:] if s.last_sequence == 3 and s.fiber_valve_open[1] and
                       s.chamber_pressure[0] > 4e3], 10, "a command applied after cleanup and configure")
     heartbeat.stop()
+
+
+def test_the_conformance_kit_passes_the_virtual_board_and_fails_one_that_quantizes(launch, tmp_path):
+    """board_conformance as a lab runs it, against the virtual_board executable: exit 0 and every check passed;
+    against one started with fault.quantize:=100 (setpoints held at 100 Pa steps, declaring 0 Pa): exit 1,
+    with SET_CHAMBERS failed for the reason."""
+    import subprocess
+
+    from harness import resolve_executable
+
+    kit = str(resolve_executable("jam_controller", "board_conformance"))
+    for name, extra, code in (("good", [], 0), ("quantizing", ["-p", "fault.quantize:=100"], 1)):
+        link = tmp_path / f"{name}.link"
+        board = launch("jam_controller", "virtual_board", *OMNI, "-p", f"link:={link}", *extra)
+        wait_for(link.exists, 30, f"the {name} virtual board's link")
+        out = subprocess.run([kit, "--port", str(link), "--out", str(tmp_path / f"{name}.md")], capture_output=True,
+                             text=True, timeout=120)
+        assert out.returncode == code, out.stdout + out.stderr
+        rows = [line for line in out.stdout.splitlines() if line.startswith("| ")]
+        fails = [line for line in rows if "| FAIL |" in line]
+        if code == 0:
+            assert len(rows) > 20 and not fails and "the board conforms" in out.stdout, out.stdout
+        else:
+            assert any(line.startswith("| SET_CHAMBERS applied | FAIL |") and "9000 Pa for 9037 Pa asked" in line
+                       for line in fails), out.stdout
+        board.stop()

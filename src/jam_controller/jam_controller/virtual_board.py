@@ -6,7 +6,9 @@ puts a symlink to its pty at ``link``; point the driver at it (``board:=serial s
 The pneumatics are the same as ``board:=sim`` (``sim.*`` parameters, fault injection included).
 Link faults, applied at run time: ``fault.drop_rate`` and ``fault.flip_rate`` (per byte, both
 directions), ``fault.silent`` (stop transmitting), ``fault.disappear`` (close the pty and remove
-the link, as an unplugged USB device; false brings a new pty back at the same link).
+the link, as an unplugged USB device; false brings a new pty back at the same link). Board faults:
+``fault.quantize``, ``fault.drop_frame``, ``fault.refuse_hello``, ``fault.report_vented``,
+``fault.sensor_channel``, and the one-shot ``fault.own_vent``, ``fault.overpressure``, ``fault.reboot``.
 
 It also publishes what its pneumatics measure, read from the board itself and not through the
 link, on ``virtual_board/measured_state`` (jam_interfaces/ValveState) at ``measured_rate``: the
@@ -121,9 +123,18 @@ class VirtualBoard(Node):
         seed = declare(self, "fault.seed", 0, "1; seed of the link fault switches", low=0, high=2**31 - 1, integer=True)
         self.max_rate = declare(self, "max_state_rate", p.MAX_STATE_RATE, "Hz; fastest state stream offered",
                                 low=1, high=p.MAX_STATE_RATE, integer=True)
+        version = declare(self, "protocol_version", p.VERSION, "1; newest protocol version spoken (2: versions 1 "
+                                                                "and 2; 1: a version 1 board)", low=1,
+                          high=p.VERSION, integer=True)
+        resolution = declare(self, "pressure_resolution", 0, "Pa; setpoint resolution declared in CAPABILITIES "
+                                                            "(version 2)", low=0, high=65535, integer=True)
+        vacuum_resolution = declare(self, "vacuum_resolution", 0, "Pa; vacuum level resolution declared in "
+                                                                 "CAPABILITIES (version 2)", low=0, high=65535,
+                                    integer=True)
         self.board = _Locked(SimulatedBoard(self.scene, **declare_sim_parameters(self, live)), self.lock)
         self.core = BoardCore(self.board, pressure_max=self.scene.pressure_max, vacuum_min=-self.scene.fiber.E + 1.0,
-                              max_state_rate=self.max_rate)
+                              max_state_rate=self.max_rate, versions=tuple(range(1, version + 1)),
+                              pressure_resolution_pa=resolution, vacuum_resolution_pa=vacuum_resolution)
         try:
             self.pty = PtyLink(os.path.abspath(os.path.expanduser(link)), seed)
         except OSError as exc:
@@ -137,6 +148,7 @@ class VirtualBoard(Node):
                                           setter("flip_rate"), low=0.0, high=1.0)
         self.pty.silent = live.declare("fault.silent", False, "true: the board stops transmitting (it still listens)",
                                        setter("silent"))
+        self._declare_board_faults(live)
         self.disappear = live.declare("fault.disappear", False,
                                       "true: close the pty and remove the link (device unplugged); false: back",
                                       lambda v: setattr(self, "disappear", v))
@@ -155,6 +167,52 @@ class VirtualBoard(Node):
         self.get_logger().info(f"virtual board on {self.pty.link} -> {os.readlink(self.pty.link)}: "
                                f"{len(self.board.fiber_names)} fibers, {len(self.board.chamber_names)} chambers, "
                                f"up to {self.max_rate} Hz")
+
+    def _declare_board_faults(self, live) -> None:
+        """The board's own misbehaviour, at run time (a one-shot switch acts when set true)."""
+        core = self.core
+
+        def locked(action):
+            def apply(value):
+                with self.lock:
+                    action(value)
+            return apply
+
+        def frame_type(value: str) -> str | None:
+            return None if value == "" or value.upper() in p.FrameType.__members__ else \
+                f"a frame type name ({', '.join(p.FrameType.__members__)}) or '' for none"
+
+        def drop(value: str) -> None:
+            for kind in p.FrameType:
+                core.drop(kind, 0)
+            if value:
+                core.drop(p.FrameType[value.upper()])
+
+        def one_shot(action):
+            return locked(lambda value: action() if value else None)
+
+        core.quantize_pa = live.declare("fault.quantize", 0, "Pa; hold setpoints and the vacuum level at multiples of "
+                                                            "this (0: as asked)", locked(lambda v: setattr(
+                                                                core, "quantize_pa", int(v))), low=0, high=100000,
+                                        integer=True)
+        drop(live.declare("fault.drop_frame", "", "lose every frame of this type from the host ('' none)",
+                          locked(drop), check=frame_type))
+        core.refuse_hello = live.declare("fault.refuse_hello", False, "true: answer every HELLO with ERROR only",
+                                         locked(lambda v: setattr(core, "refuse_hello", bool(v))))
+        core.report_vented = live.declare("fault.report_vented", False, "true: STATE says VENTED whatever the outputs",
+                                          locked(lambda v: setattr(core, "report_vented", bool(v))))
+        core.sensor_channel = live.declare("fault.sensor_channel", "", "channel whose sensor reads out of range "
+                                                                      "('' none)", locked(core.sensor_fault),
+                                          check=lambda v: None if v in ("", *self.board.fiber_names,
+                                                                        *self.board.chamber_names)
+                                          else f"unknown channel; the board has {list(self.board.fiber_names)} "
+                                               f"{list(self.board.chamber_names)}")
+        live.declare("fault.own_vent", False, "true: vent every output now, by itself (an e-stop)",
+                     one_shot(core.own_vent))
+        live.declare("fault.overpressure", False, "true: trip the over-pressure cut-out now (it vents)",
+                     one_shot(core.trip_overpressure))
+        live.declare("fault.reboot", False, "true: reboot now (no session, NOT_READY until a HELLO)",
+                     one_shot(core.reboot))
 
     def run_board(self) -> None:
         t0 = time.monotonic()
@@ -193,7 +251,7 @@ class VirtualBoard(Node):
                     if self.core.session and now >= next_state:
                         frame = self.core.encode_state(now)
                         next_state += period
-                        if next_state < now:            # late: keep the cadence, do not burst
+                        if next_state < now - period:   # far behind: start the cadence again, no burst
                             next_state = now + period
                 if frame is not None and self.pty.is_open:
                     self.pty.write(frame)
