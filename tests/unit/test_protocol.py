@@ -220,7 +220,7 @@ NAME_RULE = "1..31 printable ASCII bytes without spaces"
     (0x81, struct.pack("<BBiiiHHHH", 40, 25, 1, -2, -1, 1, 10, 0, 0), p.DropReason.VALUE, "CAPABILITIES: 65 channels"),
     (0x81, struct.pack("<BBiiiHHHH", 0, 0, 0, -2, -1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,
      "CAPABILITIES: pressure_max_pa = 0, vacuum_min_pa = -2, vacuum_max_pa = -1; " + LIMITS_RULE),
-    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -1, -1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,          # vmin == vmax
+    (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -1, -1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,  # vmin == vmax
      "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -1, vacuum_max_pa = -1; " + LIMITS_RULE),
     (0x81, struct.pack("<BBiiiHHHH", 0, 0, 1, -2, 1, 1, 10, 0, 0) + b"\x01a", p.DropReason.VALUE,           # vmax > 0
      "CAPABILITIES: pressure_max_pa = 1, vacuum_min_pa = -2, vacuum_max_pa = 1; " + LIMITS_RULE),
@@ -391,3 +391,61 @@ def test_the_decoder_drops_runs_longer_than_the_largest_frame_exactly_there():
     assert decoder.feed(b"\x55\x00" + p.encode(p.Vent(4)) + p.encode(p.Vent(5))) == [p.Vent(4), p.Vent(5)]
     assert decoder.dropped_total == 1 and decoder.frames == 2
     assert str(decoder.last_error) == f"no delimiter within {longest} bytes"
+
+
+# ------------------------------------------------------------------ the sizes docs/valve-board-protocol.md states
+def wire(frame, version: int = p.VERSION) -> tuple[int, int]:
+    """(body bytes, bytes on the wire) of a frame as the encoder gives them."""
+    return len(p.encode_payload(frame, version)) - 4, len(p.encode(frame, version))
+
+
+def test_every_frames_size_is_the_documented_one_and_the_omni_state_is_79_bytes_on_the_wire():
+    from jam_model.scene import default_scene
+
+    omni = default_scene()
+    nf, nc = len(omni.fiber_names), len(omni.chamber_names)
+    assert (nf, nc) == (8, 1)
+    for n in (0, 1, 8, 25):
+        assert wire(p.SetFibers(1, -1, tuple((i, True) for i in range(n)))) == (9 + 2 * n, 15 + 2 * n)
+        assert wire(p.SetChambers(1, tuple((i, 1) for i in range(n)))) == (5 + 5 * n, 11 + 5 * n)
+    assert wire(p.Hello(100, 500)) == (4, 10) and wire(p.Vent(3)) == (4, 10)
+    assert wire(p.Heartbeat()) == (0, 6) and wire(p.Error(1, 4, 255)) == (6, 12)
+    state = p.State(1, 2, 3, 1, 0, -10000, -9000, ((1, -9000),) * nf, ((1, 8000, 7990),) * nc)
+    assert wire(state) == (24 + 5 * nf + 9 * nc, 24 + 5 * nf + 9 * nc + 6) == (73, 79)
+    assert wire(state, 1) == (73, 79)                      # the same in version 1
+    names = ("jam-virtual-board", tuple(omni.fiber_names), tuple(omni.chamber_names))
+    text = sum(1 + len(n) for n in (*names[1], *names[2]))
+    caps = p.Capabilities(*names, 15000, -81999, -1, 500, 10, 0, 0)
+    assert wire(caps) == (23 + len(names[0]) + text, 29 + len(names[0]) + text) == (109, 115)
+    assert wire(caps, 1) == (19 + len(names[0]) + text, 25 + len(names[0]) + text) == (105, 111)
+    # 25 chambers: the largest STATE below 254 payload bytes, body + 6 on the wire; above, one more COBS byte per
+    # run of 254 bytes without a zero, at most
+    big = p.State(0, 0, 0, 0, 0, 0, 0, (), ((1, 1, 1),) * 25)
+    assert wire(big) == (249, 255)
+    bigger = p.State(0, 0, 0, 0, 0, 0, 0, ((1, 1),) * 1, ((1, 1, 1),) * 25)
+    assert wire(bigger) == (254, 260)                      # its zeros end every COBS block before 254 bytes
+    no_zero = bytes(range(1, 255)) * 4                     # the worst case: 1016 bytes without a zero
+    assert len(p.cobs_encode(no_zero)) == len(no_zero) + 1 + len(no_zero) // 254
+    assert 500 * 79 == 39_500                              # B/s of the omni stream at 500 Hz
+
+
+def test_version_2_capabilities_carry_the_resolutions_and_version_1_decodes_without_them():
+    caps = p.Capabilities("b", ("f0",), ("c0",), 15000, -80000, -1000, 500, 10, 50, 25)
+    body = struct.pack("<BBiiiHHHH", 1, 1, 15000, -80000, -1000, 500, 10, 50, 25) + b"\x01b\x02f0\x02c0"
+    assert p.encode_payload(caps) == payload_of(0x81, body, version=2)
+    v1 = p.decode_payload(payload_of(0x81, struct.pack("<BBiiiHH", 1, 1, 15000, -80000, -1000, 500, 10)
+                                     + b"\x01b\x02f0\x02c0", version=1))
+    assert v1 == p.Capabilities("b", ("f0",), ("c0",), 15000, -80000, -1000, 500, 10) and v1.version == 1
+    assert p.encode_payload(v1) == payload_of(0x81, struct.pack("<BBiiiHH", 1, 1, 15000, -80000, -1000, 500, 10)
+                                              + b"\x01b\x02f0\x02c0", version=1)
+    hello = p.decode_payload(payload_of(0x01, struct.pack("<HH", 100, 500), version=1))
+    assert hello == p.Hello(100, 500, version=1) and p.encode_payload(hello)[0] == 1
+
+
+def test_a_board_decoder_turns_a_hello_of_another_version_into_an_answerable_marker_not_a_drop():
+    board = p.Decoder(hello_versions=True)
+    assert board.feed(p.encode(p.Hello(100, 500, version=9))) == [p.ForeignHello(9)]
+    assert board.dropped_total == 0
+    assert board.feed(p.encode(p.Vent(1), 9)) == [] and board.dropped[p.DropReason.VERSION] == 1
+    host = p.Decoder()
+    assert host.feed(p.encode(p.Hello(100, 500, version=9))) == [] and host.dropped_total == 1

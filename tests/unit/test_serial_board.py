@@ -148,7 +148,8 @@ def test_fiber_indices_on_the_wire_are_the_boards_through_the_channel_map(device
         assert_sent_as(device.frames(since=since), [p.SetFibers(3, 0, ((7, True), (2, False)))])
         # The reading is in the scene's order again: scene fiber 0 is the board's fiber 7.
         assert r.fiber_open == (True,) + (False,) * 7
-        assert device.sim.read().fiber_open == (False,) * 7 + (True,)
+        # The board's valve 7 (STATE reports the command at once; the valve follows after its delay).
+        wait_for(lambda: device.sim.read().fiber_open == (False,) * 7 + (True,), WAIT, "the board's valve 7 open")
     finally:
         host.close()
 

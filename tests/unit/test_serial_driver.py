@@ -6,6 +6,7 @@ tick callbacks; the board runs in real time on its own thread. Every wait is bou
 
 from __future__ import annotations
 
+import time
 import types
 
 import pytest
@@ -107,8 +108,6 @@ def assert_vent_sticks(d, device, cause: str, code: FaultCode | None) -> None:
         assert code in codes(vented), list(vented.faults)
     applied_at = len(device.core.applied)
     wait_for(lambda: device.core.session, WAIT, "the board in a session")
-    import time
-
     end = time.monotonic() + 0.5
     while time.monotonic() < end:                        # the held plan's heartbeat, every tick
         d.node.on_command(command(1))

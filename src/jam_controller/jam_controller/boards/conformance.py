@@ -152,10 +152,14 @@ class _Run:
     sequence: int = 100
     held: p.State | None = None                 # the state after the last command the kit had applied
     unexpected: list[str] = field(default_factory=list)   # ERRORs nobody asked for (NOT_READY mid-session, ...)
+    session_mark: int | None = None             # the log's index when the kit's first session began
 
     # ---------------------------------------------------------------- helpers
     def add(self, name: str, ok: bool | None, detail: str = "") -> bool:
         outcome = "n/a" if ok is None else ("pass" if ok else "fail")
+        if ok is False and self.session_mark is not None:
+            self.line.listen(0.05)                  # an ERROR on its way still counts
+            self._note_errors(self.session_mark)
         if ok is False and self.unexpected:
             detail += f" (meanwhile the board answered {'; '.join(sorted(set(self.unexpected)))})"
         self.results.append(Result(name, outcome, detail))
@@ -180,7 +184,8 @@ class _Run:
         return None if r is None else r.frame
 
     def _note_errors(self, mark: int) -> None:
-        for r in self.line.since(mark, p.Error):
+        start = mark if self.session_mark is None else max(mark, self.session_mark)
+        for r in self.line.since(start, p.Error):
             if r.frame.code == p.ErrorCode.NOT_READY:
                 self.unexpected.append("NOT_READY: it lost its session (a reboot?)")
 
@@ -188,7 +193,8 @@ class _Run:
         states = self.line.since(mark, p.State)
         return states[-1].frame if states else None
 
-    def hello(self, rate: int, watchdog_ms: int, version: int | None = None) -> tuple[p.Capabilities | None, p.Error | None, int]:
+    def hello(self, rate: int, watchdog_ms: int,
+              version: int | None = None) -> tuple[p.Capabilities | None, p.Error | None, int]:
         """HELLO; (its CAPABILITIES, its ERROR, the mark before it)."""
         version = self.version if version is None else version
         mark = self.send(p.Hello(rate, watchdog_ms, version))
@@ -279,6 +285,7 @@ def _check_handshake(run: _Run) -> bool:
                                                            f"(version 2 or 1)")
         return False
     run.caps = caps
+    run.session_mark = mark
     answer = next(r for r in run.line.since(mark, p.Capabilities))
     if run.version == p.VERSION:
         ok = caps.version == p.VERSION and answer.version == p.VERSION
@@ -349,7 +356,8 @@ def _check_commands(run: _Run) -> bool:
         run.add("SET_CHAMBERS applied", False, f"no STATE acknowledged sequence {seq} within {ANSWER_TIME:g} s")
         return False
     problems = _state_problems(run, state, fibers, level, setpoints)
-    problems += [f"chamber {i} not OPEN (regulating)" for i in range(nc) if not state.chambers[i][0] & p.ChannelFlag.OPEN]
+    problems += [f"chamber {i} not OPEN (regulating)" for i in range(nc)
+                 if not state.chambers[i][0] & p.ChannelFlag.OPEN]
     run.add("SET_CHAMBERS applied", not problems, "; ".join(problems) or
             f"{nc} setpoints of {setpoint} Pa held as {[c[1] for c in state.chambers]} Pa, fibers kept")
     # SET_FIBERS with vacuum 0 and no fibers: keeps the level (what the host sends with a chamber-only command)
@@ -422,7 +430,8 @@ def _check_refusals(run: _Run) -> None:
                 p.Error(seq, p.ErrorCode.OUT_OF_RANGE, 0))
     if nf < p.MAX_CHANNELS:
         seq = run.next_sequence()
-        refused("refuse an unknown fiber", p.SetFibers(seq, 0, ((nf, True),)), p.Error(seq, p.ErrorCode.BAD_CHANNEL, nf))
+        refused("refuse an unknown fiber", p.SetFibers(seq, 0, ((nf, True),)),
+                p.Error(seq, p.ErrorCode.BAD_CHANNEL, nf))
     if nc < p.MAX_CHANNELS:
         seq = run.next_sequence()
         refused("refuse an unknown chamber", p.SetChambers(seq, ((nc, 0),)), p.Error(seq, p.ErrorCode.BAD_CHANNEL, nc))

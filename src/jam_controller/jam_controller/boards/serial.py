@@ -142,6 +142,10 @@ class SerialBoard(WholeCommandBoard):
             self._outbox.clear()
         start_and_wait(self, self._run, f"serial board {self.port}", lambda: (
             f"no board answered the handshake on {self.port} within {self.connect_timeout:g} s ({self._problem})"))
+        # The first state of the session, so that the driver's first reading is of this session.
+        deadline = time.monotonic() + self.connect_timeout
+        while time.monotonic() < deadline and not (self._reading.connected and self._reading.session == self._session):
+            time.sleep(0.002)
 
     @property
     def capabilities(self) -> p.Capabilities | None:
@@ -498,7 +502,7 @@ class SerialBoard(WholeCommandBoard):
             with self._lock:
                 self._refusal = (now, text)
                 if frame.code == p.ErrorCode.NOT_READY:
-                    self._rehandshake = f"the board answered NOT_READY (it restarted): handshake again"
+                    self._rehandshake = "the board answered NOT_READY (it restarted): handshake again"
                 elif self._sent is not None and self._sent.command.sequence == frame.sequence and \
                         self._sent.status == "pending":
                     self._sent.status = "refused"
