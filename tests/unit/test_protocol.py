@@ -449,3 +449,9 @@ def test_a_board_decoder_turns_a_hello_of_another_version_into_an_answerable_mar
     assert board.feed(p.encode(p.Vent(1), 9)) == [] and board.dropped[p.DropReason.VERSION] == 1
     host = p.Decoder()
     assert host.feed(p.encode(p.Hello(100, 500, version=9))) == [] and host.dropped_total == 1
+    # the answer, framed in the HELLO's version 9: a host reads an ERROR of any version, nothing else of it
+    answer = p.encode(p.Error(0, p.ErrorCode.UNSUPPORTED_VERSION, 2), 9)
+    host = p.Decoder(errors_of_any_version=True)
+    assert host.feed(answer + p.encode(p.Vent(1), 9)) == [p.Error(0, p.ErrorCode.UNSUPPORTED_VERSION, 2)]
+    assert host.dropped == {p.DropReason.VERSION: 1}
+    assert p.Decoder().feed(answer) == []

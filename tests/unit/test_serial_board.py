@@ -508,7 +508,8 @@ def test_a_version_1_board_is_served_in_version_1_with_the_stated_resolution_fal
     (dict(min_watchdog_ms=1000), 200, "it cannot keep a watchdog of 400 ms: raise serial.board_watchdog"),
     (dict(versions=(1,), max_state_rate=100), 200, "it cannot do the state rate 200 Hz (serial.state_rate), "
                                                    "watchdog 400 ms (serial.board_watchdog) (a version 1 board"),
-], ids=["refuses every HELLO", "watchdog too short", "v1 board, rate too high"])
+    (dict(versions=(3,)), 200, "the board on"),
+], ids=["refuses every HELLO", "watchdog too short", "v1 board, rate too high", "a version 3 board"])
 def test_a_board_that_answers_hello_with_error_stops_the_handshake_saying_what_it_cannot_do(tmp_path, core, rate,
                                                                                              expected):
     device = quantizing(tmp_path, "e.link", **core)
@@ -519,6 +520,8 @@ def test_a_board_that_answers_hello_with_error_stops_the_handshake_saying_what_i
         with pytest.raises(ConfigurationError) as info:
             host.open()
         assert expected in str(info.value), str(info.value)
+        if core.get("versions") == (3,):
+            assert str(info.value).endswith("speaks protocol version 3; this driver speaks 1, 2"), str(info.value)
         assert "no board answered" not in str(info.value)
         assert time.monotonic() - started < FAST["connect_timeout"]       # it did not wait the whole timeout
         assert not device.core.session and device.core.hellos == 0

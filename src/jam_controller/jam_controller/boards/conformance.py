@@ -73,7 +73,7 @@ class Line:
                 continue
             try:
                 payload = p.cobs_decode(encoded)
-                self.log.append(Received(now, payload[0], p.decode_payload(payload)))
+                self.log.append(Received(now, payload[0], p.decode_payload(payload, errors_of_any_version=True)))
             except (p.ProtocolError, IndexError):
                 self.dropped += 1
 
@@ -445,8 +445,8 @@ def _check_refusals(run: _Run) -> None:
             p.Error(0, p.ErrorCode.UNSUPPORTED_VERSION, newest), version=9)
     answer = [r for r in run.line.log if isinstance(r.frame, p.Error)
               and r.frame.code == p.ErrorCode.UNSUPPORTED_VERSION][-1:]
-    if answer and answer[0].version != newest:
-        run.add("UNSUPPORTED_VERSION framed in the board's version", False, f"framed in version {answer[0].version}")
+    if answer and answer[0].version != 9:
+        run.add("UNSUPPORTED_VERSION framed in the HELLO's version", False, f"framed in version {answer[0].version}")
     if caps.max_state_rate < p.MAX_STATE_RATE:
         refused("refuse a HELLO above max_state_rate", p.Hello(caps.max_state_rate + 1, run.watchdog_ms, run.version),
                 p.Error(0, p.ErrorCode.OUT_OF_RANGE, p.HelloField.STATE_RATE if run.version >= 2 else p.DETAIL_NONE))

@@ -436,9 +436,12 @@ def _decode_body(kind: int, body: bytes, version: int = VERSION) -> Frame:
     raise ProtocolError(DropReason.UNKNOWN_TYPE, f"unknown frame type 0x{kind:02x}")
 
 
-def decode_payload(payload: bytes, versions: tuple[int, ...] = VERSIONS) -> Frame:
+def decode_payload(payload: bytes, versions: tuple[int, ...] = VERSIONS, errors_of_any_version: bool = False) -> Frame:
     """One payload (after COBS decoding) -> a frame; ProtocolError for anything else. A frame whose
-    CRC is good carries its version and type byte in the error (``version``, ``kind``)."""
+    CRC is good carries its version and type byte in the error (``version``, ``kind``).
+    ``errors_of_any_version``: an ERROR frame of a version not in ``versions`` is decoded too (its
+    layout is the same in every version: a board answers a HELLO of a version it does not speak with
+    UNSUPPORTED_VERSION framed in that version)."""
     if len(payload) < 4:
         raise ProtocolError(DropReason.SHORT, f"{len(payload)} bytes, a frame has at least 4")
     if len(payload) > MAX_PAYLOAD:
@@ -446,7 +449,7 @@ def decode_payload(payload: bytes, versions: tuple[int, ...] = VERSIONS) -> Fram
     data, crc = payload[:-2], payload[-2] | (payload[-1] << 8)
     if crc16(data) != crc:
         raise ProtocolError(DropReason.CRC, "CRC mismatch")
-    if data[0] not in versions:
+    if data[0] not in versions and not (errors_of_any_version and data[1] == FrameType.ERROR):
         raise ProtocolError(DropReason.VERSION, f"protocol version {data[0]}, this end speaks "
                                                 f"{', '.join(map(str, versions))}", data[0], data[1])
     try:
@@ -464,9 +467,11 @@ class Decoder:
     the next delimiter (OVERSIZE), so the buffer stays bounded.
     """
 
-    def __init__(self, versions: tuple[int, ...] = VERSIONS, hello_versions: bool = False):
+    def __init__(self, versions: tuple[int, ...] = VERSIONS, hello_versions: bool = False,
+                 errors_of_any_version: bool = False):
         self.versions = tuple(versions)
         self.hello_versions = hello_versions   # True (a board): a HELLO of another version -> ForeignHello
+        self.errors_of_any_version = errors_of_any_version   # True (a host): ERROR frames of any version
         self._buffer = bytearray()
         self._skipping = False
         self.dropped: Counter[DropReason] = Counter()
@@ -504,7 +509,7 @@ class Decoder:
                 self._drop(ProtocolError(DropReason.OVERSIZE, f"{len(encoded)} bytes between delimiters"))
                 continue
             try:
-                out.append(decode_payload(cobs_decode(encoded), self.versions))
+                out.append(decode_payload(cobs_decode(encoded), self.versions, self.errors_of_any_version))
                 self.frames += 1
             except ProtocolError as exc:
                 if self.hello_versions and exc.reason == DropReason.VERSION and exc.kind == FrameType.HELLO:

@@ -122,7 +122,7 @@ class SerialBoard(WholeCommandBoard):
         self._reading = placeholder_reading(self.fiber_names, self.chamber_names, self._problem, 0, clock)
         self._last_state = 0.0
         self._last_counter: int | None = None
-        self.decoder = p.Decoder()
+        self.decoder = p.Decoder(errors_of_any_version=True)
         self.stats = {"frames": 0, "missing_frames": 0, "link_errors": 0, "reconnects": 0, "resends": 0,
                       "board_dropped": 0, "board_refused": 0}
         self._drop_times: deque[float] = deque()

@@ -103,7 +103,7 @@ class BoardCore:
 
     def _answer_version(self, frame, answer) -> int:
         if isinstance(frame, p.ForeignHello):
-            return self.versions[-1]
+            return frame.version            # the host that sent it reads an ERROR of its own version
         if isinstance(frame, p.Hello):
             return frame.version if frame.version in self.versions else self.versions[-1]
         return self.version
