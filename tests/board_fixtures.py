@@ -5,7 +5,9 @@
   wrote is decoded (the protocol's ``Decoder``) and kept in order with its receive time. Switches:
   ``deaf`` (frames from the host are recorded but not delivered, as a line that loses them),
   ``streaming`` (STATE frames on or off, the port kept), :meth:`silence_until_hello`,
-  :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link).
+  :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link);
+  the board's own misbehaviour through ``core`` (BoardCore's switches, under ``lock``) and its
+  constructor arguments (versions, resolutions, quantize_pa, vacuum range).
 - :class:`RecordingModbusDevice`: the simulated Modbus device, recording every write request it
   received (function code, address, values) in order, with ``hang`` (requests get no answer
   until it is cleared) and :meth:`restart` (the server gone and back, the outputs kept).

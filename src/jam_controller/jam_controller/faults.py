@@ -4,7 +4,8 @@ Every fault is typed (:class:`FaultCode`) and carries the sentence a person read
 diagnostic level comes from the codes, never from the words:
 
 - ERROR: a stuck valve, a rejected command (since the last diagnostic), a watchdog vent, the
-  board's link down or silent, an over-pressure or sensor fault the board reports;
+  board's link down or silent, an over-pressure or sensor fault the board reports, a vent the
+  board made itself (its watchdog, an e-stop, a reset) and the driver's vent that follows it;
 - WARN: a chamber slow to reach its setpoint, a leak, frames dropped on the link (CRC ...),
   a frame the board refused, a low supply;
 - OK: otherwise, including a vent somebody asked for (command, service) and the idle start.

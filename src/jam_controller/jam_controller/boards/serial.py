@@ -282,7 +282,8 @@ class SerialBoard(WholeCommandBoard):
             except Exception:
                 pass
             port = None
-            if self._fatal:
+            if self._fatal:              # (mid-run too: a board that now refuses the handshake is a link down)
+                self._set_down(self._fatal)
                 return
             if not self._stop.is_set():
                 self._stop.wait(self.reconnect_period)
