@@ -5,7 +5,9 @@
   wrote is decoded (the protocol's ``Decoder``) and kept in order with its receive time. Switches:
   ``deaf`` (frames from the host are recorded but not delivered, as a line that loses them),
   ``streaming`` (STATE frames on or off, the port kept), :meth:`silence_until_hello`,
-  :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link).
+  :meth:`unplug` / :meth:`plug` (the pty closed and its link removed, then a new pty at the link);
+  the board's own misbehaviour through ``core`` (BoardCore's switches, under ``lock``) and its
+  constructor arguments (versions, resolutions, quantize_pa, vacuum range).
 - :class:`RecordingModbusDevice`: the simulated Modbus device, recording every write request it
   received (function code, address, values) in order, with ``hang`` (requests get no answer
   until it is cleared), ``refuse_reads`` (every read answered with a Modbus exception) and
@@ -38,16 +40,16 @@ class PtyBoard:
     """A board on a pty reachable at ``link`` (a symlink, as the virtual board makes), started at once."""
 
     def __init__(self, scene, link, *, pressure_max: float | None = None, max_state_rate: int = p.MAX_STATE_RATE,
-                 min_watchdog_ms: int = 10, step: float = 0.002):
+                 min_watchdog_ms: int = 10, step: float = 0.002, **core):
+        """``core``: more BoardCore arguments (versions, vacuum_min, vacuum_max, resolutions, quantize_pa)."""
         self.sim = SimulatedBoard(scene, noise_std=0.0)
+        core.setdefault("vacuum_min", -scene.fiber.E + 1.0)
         self.core = BoardCore(self.sim, pressure_max=scene.pressure_max if pressure_max is None else pressure_max,
-                              vacuum_min=-scene.fiber.E + 1.0, max_state_rate=max_state_rate,
-                              min_watchdog_ms=min_watchdog_ms)
+                              max_state_rate=max_state_rate, min_watchdog_ms=min_watchdog_ms, **core)
         self.link = str(link)
         self.step = step                       # s, longest wait of the board loop for host bytes
         self.lock = threading.Lock()           # the core, the simulation and the records
         self.received: list[Received] = []     # every frame from the host, in order
-        self.answers: list[p.Frame] = []       # CAPABILITIES and ERROR frames sent
         self.states: list[tuple[float, p.State]] = []   # (time.monotonic() s, frame) of every STATE sent
         self.deaf = False
         self.streaming = True
@@ -99,6 +101,11 @@ class PtyBoard:
         with self.lock:
             return len(self.received)
 
+    @property
+    def answers(self) -> list[p.Frame]:
+        """CAPABILITIES and ERROR frames sent, in order."""
+        return self.core.answers
+
     def last_state(self) -> tuple[float, p.State] | None:
         with self.lock:
             return self.states[-1] if self.states else None
@@ -119,7 +126,9 @@ class PtyBoard:
         while not self._stop.is_set():
             with self.lock:                       # unplug() closes the pty under it, never mid-read
                 plugged = self.pty.is_open
-                data = self.pty.read(self.step) if plugged else b""
+                # wait for the host no longer than the next STATE is due
+                data = (self.pty.read(max(0.0, min(self.step, next_state - self._now())) if self.core.session
+                                      else self.step) if plugged else b"")
             if not plugged:                       # unplugged: the board runs on and its watchdog vents
                 time.sleep(self.step)
             out = b""
@@ -128,22 +137,22 @@ class PtyBoard:
                 if data:
                     self.received.extend(Received(time.monotonic(), f) for f in self._recorder.feed(data))
                     if not self.deaf:
-                        for frame in self.core.decoder.feed(data):
-                            if isinstance(frame, p.Hello) and self._silent_until_hello:
-                                self._silent_until_hello, self.streaming = False, True
-                            answer = self.core.handle(frame, now)
-                            self.answers.extend(answer)
-                            out += b"".join(p.encode(a) for a in answer)
+                        hellos = self.core.hellos
+                        out += self.core.receive(data, now)
+                        if self.core.hellos > hellos and self._silent_until_hello:
+                            self._silent_until_hello, self.streaming = False, True
                 self.core.tick(now)
                 self.sim.advance(min(now - last_step, 0.05))
                 last_step = now
                 if self.core.session and now >= next_state:
                     period = 1.0 / self.core.state_rate
-                    next_state = max(next_state + period, now)       # late: keep the cadence, no burst
+                    next_state += period
+                    if next_state < now - period:                     # far behind: start the cadence again
+                        next_state = now + period
                     if self.streaming:
                         state = self.core.state(now)
                         self.states.append((time.monotonic(), state))
-                        out += p.encode(state)
+                        out += p.encode(state, self.core.version)
                 if out and self.pty.is_open:
                     self.pty.write(out)
 
