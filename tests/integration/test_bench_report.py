@@ -65,7 +65,8 @@ def test_quick_bench_writes_the_report_and_then_compares_with_the_previous_run(r
     results = json.loads((tmp_path / "benchmarks.json").read_text())
     assert results["machine"]["name"] == machine and results["quick"] is True
     assert {name: part["status"] for name, part in results["parts"].items()} == {
-        "planner": "ok", "pneumatics": "ok", "model": "ok", "ros": "ok", "stability": "ok", "equilibrium": "ok"}
+        "planner": "ok", "pneumatics": "ok", "model": "ok", "ros": "ok", "stability": "ok", "equilibrium": "ok",
+        "sensitivity": "ok"}
     assert results["metrics"], "no figure was registered for the previous-run comparison"
     headline = (tmp_path / "benchmarks_headline.md").read_text()
     assert machine in headline and results["date_utc"] in headline

@@ -244,7 +244,7 @@ def _state_stretch(seg, scene, mask, p):
 def test_equilibrium_scene_chambers_hold_the_equilibrium_arc_length(fibers):
     # V = pi R^2 a L with the scene's own segment model: one fiber at 10 kPa has a = 1.2527, where the
     # kinematic (lam + 1)/2 = 1.1646 (eq 29 with lam of eq 28, written here) would be 7.6 % short.
-    from jam_controller.sim_board import SimulatedBoard
+    from jam_controller.boards.sim import SimulatedBoard
 
     scene = _equilibrium_scene()
     seg = scene.segments[0]

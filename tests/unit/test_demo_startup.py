@@ -32,6 +32,9 @@ def test_a_failed_start_up_stops_the_nodes_already_started(tmp_path, monkeypatch
             return 0
 
     monkeypatch.setattr(demo, "NodeProcess", FakeProcess)
+    import jam_controller.discovery
+
+    monkeypatch.setattr(jam_controller.discovery, "running_stack", lambda *a, **k: [])   # not what is tested here
     code = demo.main(["--scene", str(SCENES / "omni.yaml"), "--out", str(tmp_path / "out")])
     assert code == 2
     assert started == ["valve_driver", "model"] and sorted(stopped) == sorted(started)
@@ -40,15 +43,33 @@ def test_a_failed_start_up_stops_the_nodes_already_started(tmp_path, monkeypatch
 
 
 def test_the_demo_refuses_to_start_over_a_running_stack(tmp_path, capsys):
-    """A valve_driver already in /jam of this domain: one line naming it, exit 2, no node started."""
+    """A valve_driver already running (answering) in /jam of this domain: one line naming it, exit 2, no node
+    started."""
     import rclpy
+
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
 
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("valve_driver", namespace="/jam", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin():          # a running node answers (a dead one's graph entry would not)
+        while spinning.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
     try:
         code = demo.main(["--scene", str(SCENES / "omni.yaml"), "--out", str(tmp_path / "out"), "--no-record"])
     finally:
+        spinning.clear()
+        thread.join(2.0)
+        executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
     assert code == 2

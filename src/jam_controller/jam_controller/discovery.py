@@ -57,11 +57,17 @@ def seen_by(node, server: str, timeout: float, wait_done: Callable[[object, floa
 STACK_NODES = ("valve_driver", "planner", "model")
 
 
-def running_stack(namespace: str = "/jam", seconds: float = 2.0) -> list[str]:
-    """The stack's nodes already running in ``namespace`` in this process's ROS domain, as seen by a
-    probe node over ``seconds`` of discovery (it returns as soon as one is seen): a tool that starts a
-    stack of its own checks this first, so that two stacks never share one board's topics."""
+def running_stack(namespace: str = "/jam", seconds: float = 2.0, answer_within: float = 1.5) -> list[str]:
+    """The stack's nodes already running in ``namespace`` in this process's ROS domain: seen by a probe
+    node over ``seconds`` of discovery, and answering a probe (``seen_by``) within ``answer_within`` s. A
+    killed process's node stays in the graph until its lease runs out; only one that answers is running.
+    A tool that starts a stack of its own checks this first, so that two stacks never share one board."""
     from .processes import Client
+
+    def wait_done(future, wait):
+        end = time.monotonic() + wait
+        while (future is None or not future.done()) and time.monotonic() < end:
+            time.sleep(0.01)
 
     probe = Client("stack_probe", namespace=namespace)
     try:
@@ -70,7 +76,8 @@ def running_stack(namespace: str = "/jam", seconds: float = 2.0) -> list[str]:
             found = sorted(f"{ns.rstrip('/')}/{name}" for name, ns in probe.node.get_node_names_and_namespaces()
                            if ns == namespace and name in STACK_NODES)
             if found or time.monotonic() > deadline:
-                return found
+                break
             time.sleep(0.05)
+        return [name for name in found if seen_by(probe.node, name, answer_within, wait_done, attempt=0.5)]
     finally:
         probe.close()
