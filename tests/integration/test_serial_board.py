@@ -11,7 +11,6 @@ import pytest
 from harness import SCENES, wait_for
 
 import test_closed_loop as closed_loop
-import test_planner as planner_tests
 
 pytestmark = pytest.mark.integration
 

@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from jam_model.equilibrium import SegmentEquilibrium, equilibrium_chain, strain_limited_pressure, strain_reason
+from jam_model.equilibrium import equilibrium_chain, strain_limited_pressure, strain_reason
 from jam_model.errors import ModelError
 from jam_model.params import SegmentParams
 from jam_model.scene import Scene
