@@ -70,7 +70,7 @@ def test_quick_bench_writes_the_report_and_then_compares_with_the_previous_run(r
     assert results["metrics"], "no figure was registered for the previous-run comparison"
     headline = (tmp_path / "benchmarks_headline.md").read_text()
     assert machine in headline and results["date_utc"] in headline
-    assert "## Headline figures" in report and headline.count("\n- **") == 6
+    assert "## Headline figures" in report and headline.count("\n- **") == 7      # one per part
 
     # the second run (a cheap subset) reads the first run's JSON before replacing it
     second = run_all(tmp_path, ros_env, "--parts", "model,stability")
