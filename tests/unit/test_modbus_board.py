@@ -225,19 +225,20 @@ def test_a_device_back_with_its_outputs_on_is_put_in_the_safe_state_before_anyth
     reading_where(board, measured_vented, "the device at atmosphere on the new session")
 
 
-@pytest.mark.xfail(strict=True, reason="a device that answers every poll with a Modbus exception leaves the "
-                                       "reading as it was, connected and without a fault: _cycle returns on "
-                                       "DeviceRefused before _publish, so neither LINK_SILENT (no answered poll "
-                                       "for link_timeout) nor BOARD_REFUSED ever shows")
-def test_a_device_that_refuses_every_poll_is_a_fault_within_the_link_timeout(board, device):
+def test_a_device_that_refuses_every_poll_is_a_link_fault_at_once_then_a_new_session(board, device):
+    """An exception is no measurement: LINK_SILENT from the first refused poll (its text says so,
+    not the silence of link_timeout), then the link down and a new session once the device answers."""
+    pressurize(board, 2)
     device.refuse_reads.set()
-    reading_where(board, lambda r: codes(r) & {FaultCode.LINK_SILENT, FaultCode.BOARD_REFUSED},
-                  "LINK_SILENT or BOARD_REFUSED", timeout=LINK_TIMEOUT + 1.0)
+    r = reading_where(board, lambda r: FaultCode.LINK_SILENT in codes(r), "LINK_SILENT", timeout=LINK_TIMEOUT + 1.0)
+    assert r.connected and any("refused a poll" in f for f in r.faults if f.code == FaultCode.LINK_SILENT), r.faults
+    polls = board.link_values()["polls"]
+    r = reading_where(board, lambda r: not r.connected, "the link down", timeout=REHANDSHAKE_AFTER + 2.0)
+    assert board.link_values()["polls"] == polls          # no refused poll counted as an answer
+    device.refuse_reads.clear()
+    reading_where(board, lambda r: r.connected and r.session >= 2 and not r.faults, "a new session without faults")
 
 
-@pytest.mark.xfail(strict=True, reason="ModbusBoard.close() leaves its stop event set and _connected True: a "
-                                       "second open() on the same object (the driver's cleanup -> configure) "
-                                       "returns at once with an I/O thread that has already exited")
 def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_commands(board, device):
     pressurize(board, 1)
     board.close()

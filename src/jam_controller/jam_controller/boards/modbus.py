@@ -190,35 +190,60 @@ class ModbusBoard(WholeCommandBoard):
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._pending: tuple | None = None     # ("set", seq, coils, registers) or ("vent", seq): the newest wins
-        self._acked = 0
-        self._connected = False
         self._session = 0
-        self._fatal: str | None = None
-        self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {self.where} not connected yet")
-        self._reading = placeholder_reading(self.fiber_names, self.chamber_names, self._problem, 0, clock)
-        self._last_answer = 0.0
         self._refusals: deque[tuple[float, str]] = deque(maxlen=8)
         self.stats = {"polls": 0, "requests": 0, "failed_requests": 0, "link_errors": 0, "reconnects": 0,
-                      "writes": 0, "refused": 0}
+                      "writes": 0, "refused": 0, "vent_retries": 0}
         self._reads = {"coils": spans(self.map.coil_addresses(), MAX_READ_COILS),
                        "holding": spans(self.map.holding_addresses(), MAX_READ_REGISTERS),
                        "inputs": spans(self.map.input_addresses(), MAX_READ_REGISTERS)}
+        safe_coils, safe_registers = self.map.safe_state()
+        if self.map.vent_coil is not None:
+            safe_coils = {**safe_coils, self.map.vent_coil: True}
+        self._safe_image = (safe_coils, safe_registers)    # what a confirmed vent reads back
+        self._vented = threading.Event()                 # set when the last vent asked was read back
+        self._reset()
+
+    def _reset(self) -> None:
+        """The state of a board that is not open (also before a second open on the same object)."""
+        self._pending: tuple | None = None     # ("set", seq, coils, registers) or ("vent", seq): the newest wins
+        self._acked = 0
+        self._connected = False
+        self._fatal: str | None = None
+        self._problem = Fault(FaultCode.LINK_DOWN, f"link down: {self.where} not connected yet")
+        self._reading = placeholder_reading(self.fiber_names, self.chamber_names, self._problem, self._session,
+                                            self.clock)
+        self._last_answer = 0.0
+        self._want_vent = False                # a vent (or a session's safe state) not yet confirmed by a read-back
+        self._vent_written = False             # its safe state written since it was asked (a read-back means something)
+        self._vent_sequence = 0
+        self._expected: tuple[dict, dict] | None = None   # (coils, holding) the device should read back
+        self._last_tables: tuple[dict, dict, dict] | None = None
+        self._device_vent: str | None = None   # the device vented by itself: sticks until a new command
+        self._held_at_device_vent = 0          # the sequence the board held when the device vented by itself
+        self._refused_command: Fault | None = None   # the newest command, refused (undone): until the next one
+        self._stop.clear()
+        self._wake.clear()
 
     # ------------------------------------------------------------------ life cycle
     def open(self) -> None:
+        if self._thread is not None:
+            self.close()
+        self._reset()
         start_and_wait(self, self._run, f"modbus board {self.where}", lambda: (
             f"no answer from the Modbus device at {self.where} within {self.connect_timeout:g} s ({self._problem})"))
 
     def close(self) -> None:
         if self._thread is not None:
             deadline = time.monotonic() + 0.5            # let the last command (the vent) go out
-            while self._pending is not None and self._connected and time.monotonic() < deadline:
+            while (self._pending is not None or self._want_vent) and self._connected and time.monotonic() < deadline:
                 time.sleep(0.002)
             self._stop.set()
             self._wake.set()
             self._thread.join(2.0)
             self._thread = None
+        with self._lock:
+            self._connected = False
 
     # ------------------------------------------------------------------ commands (driver thread)
     def apply(self, jammed: Mapping[str, bool], vacuum_pressure: float | None, setpoints: Mapping[str, float],
@@ -227,14 +252,32 @@ class ModbusBoard(WholeCommandBoard):
         with self._lock:
             if not self._connected:
                 raise BoardUnavailable(str(self._problem))
+            if self._device_vent is not None and sequence == self._held_at_device_vent:
+                raise BoardUnavailable(f"{self._device_vent}; command {sequence} is the one the device held: "
+                                       f"only a new command leaves a vent of the device's own")
             self._pending = ("set", sequence, coils, registers)
+            self._want_vent = False
         self._wake.set()
 
     def vent(self, sequence: int = 0) -> None:
-        """Queue a vent (the link down: the next session starts with the safe state anyway)."""
+        """Queue a vent: the whole safe state, written again until a read-back confirms it
+        (:attr:`vent_confirmed`; the link down: the next session starts with the safe state)."""
         with self._lock:
             self._pending = ("vent", sequence)
+            self._want_vent, self._vent_written = True, False
+            self._vent_sequence = sequence
+            self._vented.clear()
         self._wake.set()
+
+    @property
+    def vent_confirmed(self) -> bool:
+        """False from a vent until the device read back the whole safe state."""
+        with self._lock:
+            return not self._want_vent
+
+    def wait_vented(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` (s) for the last vent's read-back; True when it confirmed the safe state."""
+        return self._vented.wait(timeout) and self.vent_confirmed
 
     def read(self) -> BoardReading:
         with self._lock:
@@ -282,24 +325,47 @@ class ModbusBoard(WholeCommandBoard):
                 out.update({first + i: int(regs[i]) for i in range(count)})
         return coils, holding, inputs
 
-    def _write(self, client, coils: Mapping[int, bool], registers: Mapping[int, int], vent: bool | None) -> None:
-        """Registers (setpoints) first, then the coils; a vent coil is set first and cleared last."""
+    def _requests(self, coils: Mapping[int, bool], registers: Mapping[int, int], vent: bool | None) -> list:
+        """The write requests of (coils, registers), in order: registers (setpoints) first, then the
+        coils; a vent coil is set first (vent True) or cleared last (vent False)."""
         vent_coil = self.map.vent_coil
+        out = []
         if vent and vent_coil is not None:
-            self._call(client, f"writing the vent coil {vent_coil}", "write_coil", vent_coil, True)
+            out.append((f"writing the vent coil {vent_coil}", "write_coil", vent_coil, True, {vent_coil: True}, {}))
         for first, count in spans(registers, MAX_WRITE_REGISTERS):
-            self._call(client, f"writing holding registers {first}..{first + count - 1}", "write_registers", first,
-                       [registers[a] for a in range(first, first + count)])
+            values = {a: registers[a] for a in range(first, first + count)}
+            out.append((f"writing holding registers {first}..{first + count - 1}", "write_registers", first,
+                        list(values.values()), {}, values))
         for first, count in spans(coils, MAX_WRITE_COILS):
-            self._call(client, f"writing coils {first}..{first + count - 1}", "write_coils", first,
-                       [coils[a] for a in range(first, first + count)])
+            values = {a: coils[a] for a in range(first, first + count)}
+            out.append((f"writing coils {first}..{first + count - 1}", "write_coils", first, list(values.values()),
+                        values, {}))
         if vent is False and vent_coil is not None:
-            self._call(client, f"clearing the vent coil {vent_coil}", "write_coil", vent_coil, False)
+            out.append((f"clearing the vent coil {vent_coil}", "write_coil", vent_coil, False, {vent_coil: False}, {}))
+        return out
+
+    def _write(self, client, coils: Mapping[int, bool], registers: Mapping[int, int], vent: bool | None,
+               done: list | None = None) -> None:
+        """Every request in order; the first refusal stops it (DeviceRefused). ``done`` gets the
+        (coils, registers) of each request the device answered."""
+        for what, method, address, value, wrote_coils, wrote_registers in self._requests(coils, registers, vent):
+            self._call(client, what, method, address, value)
+            if done is not None:
+                done.append((wrote_coils, wrote_registers))
         self.stats["writes"] += 1
 
-    def _write_safe_state(self, client) -> None:
+    def _write_safe_state(self, client) -> list[str]:
+        """Every request of the safe state, whatever the device refuses (the refusals, returned, are
+        faults); LinkError when the device does not answer. The read-back decides whether it holds."""
         coils, registers = self.map.safe_state()
-        self._write(client, coils, registers, vent=True)
+        refusals = []
+        for what, method, address, value, _, _ in self._requests(coils, registers, vent=True):
+            try:
+                self._call(client, what, method, address, value)
+            except DeviceRefused as exc:
+                refusals.append(str(exc))
+        self.stats["writes"] += 1
+        return refusals
 
     # ------------------------------------------------------------------ I/O thread
     def _set_down(self, text: str) -> None:
@@ -327,24 +393,40 @@ class ModbusBoard(WholeCommandBoard):
         if not connected:
             raise LinkError(f"cannot connect to {self.where}")
         try:
-            self._write_safe_state(client)
+            refusals = self._write_safe_state(client)
+            if refusals and self._session == 0:
+                raise DeviceRefused(refusals[0])
             tables = self._read_tables(client)
         except DeviceRefused as exc:
             if self._session == 0:
                 self._fatal = f"the Modbus device at {self.where} does not fit the register map: {exc}"
                 self._stop.set()
             raise LinkError(str(exc)) from exc
+        now = self.clock()
+        for text in refusals:
+            self._refused(f"safe state of a new session: {text}", now)
         with self._lock:
             self._session += 1
             if self._session > 1:
                 self.stats["reconnects"] += 1
             self._acked = 0
             self._pending = None if self._pending and self._pending[0] == "vent" else self._pending
+            self._want_vent, self._vent_written, self._vent_sequence = True, True, 0   # the read-back below confirms it
+            self._expected = self._safe_copy()
+            self._device_vent = None
+            self._refused_command = None
             self._connected = True
             self._problem = None
-        self._publish(tables, self.clock(), self.clock())
+        self._publish(tables, now, self.clock())
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:           # never a dead thread that still looks connected
+            self._set_down(f"the board's I/O thread stopped: {type(exc).__name__}: {exc}".splitlines()[0])
+            raise
+
+    def _loop(self) -> None:
         client = None
         while not self._stop.is_set():
             if client is None:
@@ -364,7 +446,7 @@ class ModbusBoard(WholeCommandBoard):
             except LinkError as exc:
                 silent = self.clock() - self._last_answer
                 if silent > self.link_timeout:
-                    self._mark_silent(silent, str(exc))
+                    self._mark_silent(f"link silent: no answered poll for {silent:.3f} s ({exc})")
                 if silent > max(REHANDSHAKE_AFTER, 4 * self.link_timeout) or not getattr(client, "connected", True):
                     self._set_down(f"{exc} (no answer for {silent:.2f} s): reconnecting")
                     client.close()
@@ -377,38 +459,171 @@ class ModbusBoard(WholeCommandBoard):
         if client is not None:
             with self._lock:
                 pending, self._pending = self._pending, None
-            if pending is not None and pending[0] == "vent" and self._connected:
+                want_vent = self._want_vent
+            if (want_vent or (pending is not None and pending[0] == "vent")) and self._connected:
                 try:
                     self._write_safe_state(client)
-                except (LinkError, DeviceRefused):
+                except LinkError:
                     pass
             client.close()
 
     def _cycle(self, client) -> None:
         with self._lock:
             pending, self._pending = self._pending, None
-        if pending is not None:
+            want_vent = self._want_vent
+        if pending is not None and pending[0] == "set":
+            self._command(client, pending)
+        elif want_vent:                       # a vent, or its retry until the read-back confirms it
+            if pending is None:
+                self.stats["vent_retries"] += 1
+            now = self.clock()
             try:
-                if pending[0] == "vent":
-                    self._write_safe_state(client)
-                else:
-                    self._write(client, pending[2], pending[3], vent=False)
+                refusals = self._write_safe_state(client)
                 with self._lock:
-                    self._acked = pending[1]
-            except DeviceRefused as exc:
-                self._refused(f"board refused command {pending[1]}: {exc}", self.clock())
+                    self._vent_written = True
+                    self._expected = self._safe_copy()
+                for text in refusals:
+                    self._refused(f"vent {self._vent_sequence}: {text}", now)
             except LinkError:
-                with self._lock:      # not applied: try again, unless a newer command came meanwhile
-                    if self._pending is None:
+                with self._lock:      # not known to be written: again, unless a command came meanwhile
+                    if self._pending is None and pending is not None:
                         self._pending = pending
                 raise
         t0 = self.clock()
         try:
             tables = self._read_tables(client)
-        except DeviceRefused as exc:
+        except DeviceRefused as exc:          # an exception is no measurement: a link fault at once
             self._refused(f"board refused a poll: {exc}", t0)
-            return
+            self._mark_silent(f"link silent: the device refused a poll ({exc}); no measurement for "
+                              f"{t0 - self._last_answer:.3f} s")
+            raise LinkError(str(exc)) from exc
         self._publish(tables, t0, self.clock())
+
+    def _command(self, client, pending: tuple) -> None:
+        """Write one command whole, or undo what of it the device took: a refused command never stays
+        half applied (the writes answered before the refusal are written back from the last poll; an
+        undo the device refuses too vents)."""
+        _, sequence, coils, registers = pending
+        done: list = []
+        try:
+            self._write(client, coils, registers, vent=False, done=done)
+        except DeviceRefused as exc:
+            now = self.clock()
+            self._refused(f"board refused command {sequence}: {exc}", now)
+            undo = self._undo(client, done)
+            with self._lock:
+                held = self._acked
+                if undo is None:
+                    self._refused_command = Fault(FaultCode.BOARD_REFUSED, (
+                        f"board refused command {sequence} ({exc}): {len(done)} of its writes written back, the "
+                        f"device holds command {held}"))
+                else:
+                    self._refused_command = Fault(FaultCode.BOARD_REFUSED, (
+                        f"board refused command {sequence} ({exc}) and the undo ({undo}): venting"))
+                    self._want_vent, self._vent_written, self._vent_sequence = True, False, held
+                    self._vented.clear()
+            return
+        except LinkError:
+            with self._lock:      # not known to be applied: again, unless a newer command came meanwhile
+                if self._pending is None:
+                    self._pending = pending
+            raise
+        with self._lock:
+            exp_coils, exp_registers = self._expected if self._expected is not None else ({}, {})
+            exp_coils = {**exp_coils, **coils}
+            if self.map.vent_coil is not None:
+                exp_coils[self.map.vent_coil] = False
+            self._expected = (exp_coils, {**exp_registers, **registers})
+            self._acked = sequence
+            self._device_vent = None
+            self._refused_command = None
+
+    def _undo(self, client, done: list) -> str | None:
+        """Write back, from the last poll, what the answered writes of a refused command changed;
+        None when done, else the reason it could not be."""
+        if not done:
+            return None
+        if self._last_tables is None:
+            return "no poll to write back from"
+        polled_coils, polled_holding, _ = self._last_tables
+        coils, registers = {}, {}
+        for wrote_coils, wrote_registers in done:
+            coils.update({a: polled_coils[a] for a in wrote_coils})
+            registers.update({a: polled_holding[a] for a in wrote_registers})
+        vent_coil = self.map.vent_coil
+        vent = coils.pop(vent_coil, None) if vent_coil is not None else None
+        try:
+            self._write(client, coils, registers, vent=None if vent is None else bool(vent))
+        except DeviceRefused as exc:
+            return str(exc)
+        return None
+
+    # ------------------------------------------------------------------ read-back
+    def _differences(self, coils: Mapping[int, bool], holding: Mapping[int, int],
+                     expected: tuple[dict, dict]) -> list[Fault]:
+        """A STUCK fault per channel (or the vent coil, the vacuum setpoint) that reads back other
+        than ``expected``."""
+        want_coils, want_registers = expected
+        out = []
+        names = {ch.output: ch.name for ch in self.map.fibers}
+        for address, want in want_coils.items():
+            if bool(coils.get(address)) != bool(want):
+                what = f"fiber {names[address]}" if address in names else f"the vent coil {address}"
+                out.append(Fault(FaultCode.STUCK, f"{what}: coil {address} reads {int(bool(coils.get(address)))}, "
+                                                  f"{int(bool(want))} was written", names.get(address, "")))
+        chambers = {ch.output.address: ch for ch in self.map.chambers}
+        s = self.map.signed
+        for address, want in want_registers.items():
+            got = holding.get(address)
+            if got == want:
+                continue
+            ch = chambers.get(address)
+            reg = ch.output if ch is not None else self.map.vacuum_setpoint
+            what = f"chamber {ch.name}" if ch is not None else "the vacuum setpoint"
+            got_pa = "nothing" if got is None else f"{reg.to_pa(got, s):.0f} Pa"
+            out.append(Fault(FaultCode.STUCK, f"{what}: holding register {address} reads {got_pa}, "
+                                              f"{reg.to_pa(want, s):.0f} Pa was written", ch.name if ch else ""))
+        return out
+
+    def _safe_copy(self) -> tuple[dict, dict]:
+        return dict(self._safe_image[0]), dict(self._safe_image[1])
+
+    def _at_safe_state(self, coils: Mapping[int, bool], holding: Mapping[int, int]) -> bool:
+        """Every fiber coil 0 and every chamber setpoint at 0 Pa: the device's outputs vented."""
+        safe_coils, safe_registers = self.map.safe_state()
+        return all(not coils.get(a) for a in safe_coils) and all(holding.get(a) == v for a, v in safe_registers.items())
+
+    def _check(self, coils: Mapping[int, bool], holding: Mapping[int, int]) -> list[Fault]:
+        """The poll against what was written (under the lock): confirms a vent, finds the device's own
+        vent and every other difference; returns the faults it shows."""
+        if self._want_vent:
+            if not self._vent_written:        # asked after this poll's writes: the next cycle writes it
+                return []
+            faults = self._differences(coils, holding, self._safe_image)
+            if not faults:
+                self._want_vent = False
+                self._acked = self._vent_sequence
+                self._expected = self._safe_copy()
+                self._vented.set()
+                return []
+            return [Fault(f.code, f"vent not confirmed: {f.text}", f.channel) for f in faults]
+        if self._expected is None:
+            return []
+        faults = self._differences(coils, holding, self._expected)
+        vent_coil = self.map.vent_coil
+        if faults and self._device_vent is None:
+            if vent_coil is not None and coils.get(vent_coil) and not self._expected[0].get(vent_coil):
+                why = f"its vent coil {vent_coil} reads 1"
+            elif self._at_safe_state(coils, holding):
+                why = "every fiber coil reads 0 and every chamber setpoint 0 Pa"
+            else:
+                why = None
+            if why is not None:
+                self._device_vent = f"the device vented by itself ({why}; command {self._acked} was written)"
+                self._held_at_device_vent = self._acked
+        if self._device_vent is not None:
+            return [Fault(FaultCode.BOARD_WATCHDOG, self._device_vent)]
+        return faults
 
     def _publish(self, tables, t0: float, t1: float) -> None:
         coils, holding, inputs = tables
@@ -416,7 +631,11 @@ class ModbusBoard(WholeCommandBoard):
         cal = self.calibration
         now = t1
         with self._lock:
-            faults = [Fault(FaultCode.BOARD_REFUSED, text) for at, text in self._refusals if now - at < REFUSAL_WINDOW]
+            self._last_tables = tables
+            faults = self._check(coils, holding)
+            faults += [Fault(FaultCode.BOARD_REFUSED, text) for at, text in self._refusals if now - at < REFUSAL_WINDOW]
+            if self._refused_command is not None:
+                faults.append(self._refused_command)
             stamp = 0.5 * (t0 + t1)
             self._reading = BoardReading(
                 time=stamp, fiber_open=values["fiber_open"],
@@ -428,11 +647,11 @@ class ModbusBoard(WholeCommandBoard):
             self._last_answer = now
             self.stats["polls"] += 1
 
-    def _mark_silent(self, silent: float, why: str) -> None:
+    def _mark_silent(self, text: str) -> None:
         with self._lock:
             if not self._connected:
                 return
-            fault = Fault(FaultCode.LINK_SILENT, f"link silent: no answered poll for {silent:.3f} s ({why})")
+            fault = Fault(FaultCode.LINK_SILENT, text)
             self._reading = reading_with_link_fault(self._reading, fault, connected=True, session=self._session,
                                                     stamp=self._reading.stamp,
                                                     acked_sequence=self._reading.acked_sequence)

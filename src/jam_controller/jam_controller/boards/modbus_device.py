@@ -8,6 +8,13 @@ vented and writes are only stored. A read of input registers returns the simulat
 measurement. ``watchdog`` (s, 0: off): no request for this long vents the device, as the
 communication fail-safe of an industrial valve terminal does.
 
+Fault switches (a device that misbehaves as real ones do), set from any thread:
+``refuse_coil_writes`` / ``refuse_register_writes`` (those writes answered DEVICE_FAILURE, nothing
+stored), ``refuse_all`` (every request answered DEVICE_FAILURE); changes the device makes by itself:
+:meth:`vent_by_itself` (its own vent coil set, as an e-stop or its fail-safe does),
+:meth:`set_coils_by_itself`, :meth:`set_holding_by_itself`, :meth:`reset_outputs` (every coil and
+holding register 0, as after a power cycle of its output stage).
+
     device = SimulatedModbusDevice(scene, RegisterMap.contiguous(scene.fiber_names, scene.chamber_names))
     device.start()            # device.port: the TCP port on 127.0.0.1
     ...
@@ -64,6 +71,9 @@ class SimulatedModbusDevice:
         if register_map.vacuum_setpoint is not None:
             self.holding[register_map.vacuum_setpoint.address] = register_map.vacuum_setpoint.count_for(
                 scene.vacuum_pressure, register_map.signed) or 0
+        self.refuse_coil_writes = False
+        self.refuse_register_writes = False
+        self.refuse_all = False
         self.requests = 0
         self.refused = 0
         self.watchdog_vents = 0
@@ -146,14 +156,61 @@ class SimulatedModbusDevice:
             await asyncio.sleep(self.step)
             now = time.monotonic()
             if self.watchdog > 0 and now - self._last_request > self.watchdog and not self._vented():
-                self.board.vent()
-                self.coils.update({ch.output: False for ch in self.map.fibers})
-                if self.map.vent_coil is not None:
-                    self.coils[self.map.vent_coil] = True
-                self._store_coils()
+                self._vent_outputs()
                 self.watchdog_vents += 1
             self.board.advance(min(now - last, 0.05))
             last = now
+
+    def _vent_outputs(self) -> None:
+        self.board.vent()
+        self.coils.update({ch.output: False for ch in self.map.fibers})
+        if self.map.vent_coil is not None:
+            self.coils[self.map.vent_coil] = True
+        self._store_coils()
+
+    # ------------------------------------------------------------------ changes the device makes by itself
+    def _in_loop(self, change) -> None:
+        """Run ``change()`` in the server's event loop (between requests) and wait for it."""
+        async def run():
+            change()
+        asyncio.run_coroutine_threadsafe(run(), self._loop).result(5.0)
+
+    def vent_by_itself(self) -> None:
+        """The device vents every output and sets its own vent coil (an e-stop, its own fail-safe)."""
+        self._in_loop(self._vent_outputs)
+
+    def set_coils_by_itself(self, coils: dict[int, bool]) -> None:
+        """The device changes coils without a request (a local panel, a program of its own)."""
+        def change():
+            self.coils = {**self.coils, **{a: bool(v) for a, v in coils.items()}}
+            self._store_coils()
+            self._apply(self.coils, self.holding)
+        self._in_loop(change)
+
+    def set_holding_by_itself(self, holding: dict[int, int]) -> None:
+        """The device changes holding registers (setpoints) without a request."""
+        def change():
+            self.holding = {**self.holding, **{a: int(v) for a, v in holding.items()}}
+            self._store_holding()
+            self._apply(self.coils, self.holding)
+        self._in_loop(change)
+
+    def reset_outputs(self) -> None:
+        """Every coil and holding register back to 0 (an output stage that restarted): every valve to
+        atmosphere, every regulator at count 0, the vent coil 0."""
+        def change():
+            self.coils = {a: False for a in self.coils}
+            self.holding = {a: 0 for a in self.holding}
+            self._store_coils()
+            self._store_holding()
+            self.board.vent()
+        self._in_loop(change)
+
+    def _store_holding(self) -> None:
+        runtime = self._server.context.devices[self.device_id]
+        start, _, registers, _ = runtime.block["h"]
+        for address, value in self.holding.items():
+            registers[address - start] = value & 0xFFFF
 
     def _vented(self) -> bool:
         vc = self.map.vent_coil
@@ -172,6 +229,11 @@ class SimulatedModbusDevice:
 
         self.requests += 1
         self._last_request = time.monotonic()
+        if self.refuse_all or (values is not None and (
+                (function_code in (5, 15) and self.refuse_coil_writes) or
+                (function_code in (6, 16) and self.refuse_register_writes))):
+            self.refused += 1
+            return ExcCodes.DEVICE_FAILURE
         if function_code == 4:                     # read input registers: the latest measurement
             self._fill_inputs(start_address, registers)
             return None
