@@ -246,3 +246,149 @@ def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_comman
     board.open()
     assert device.writes[since:] == SAFE_STATE, "no safe state written: no new session"
     pressurize(board, 2)
+
+
+# ---------------------------------------------------------------------------------------- a device that misbehaves
+def writes_of(device, since: int, function_code: int, address: int) -> list:
+    return [w for w in device.writes[since:] if w.function_code == function_code and w.address == address]
+
+
+def test_a_vent_the_device_refuses_is_written_whole_retried_and_reported_only_once_read_back(board, device):
+    pressurize(board, 3)
+    device.refuse_coil_writes = True
+    since = device.mark()
+    board.vent(4)
+    assert not board.wait_vented(0.3) and not board.vent_confirmed
+    # Every request of the safe state went out although the vent coil (the first) was refused:
+    # the chamber setpoint is at 0 Pa, the fibers stay at vacuum (coil writes refused).
+    assert device.holding[0] == 0 and device.coils[0] and not device.coils[VENT_COIL]
+    r = reading_where(board, lambda r: FaultCode.STUCK in codes(r), "STUCK faults of the unconfirmed vent")
+    stuck = {f.channel for f in r.faults if f.code == FaultCode.STUCK}
+    assert set(OMNI.fiber_names) <= stuck and all("vent not confirmed" in f for f in r.faults
+                                                   if f.code == FaultCode.STUCK)
+    assert r.acked_sequence == 3 and FaultCode.BOARD_REFUSED in codes(r)
+    # Retried: the vent coil and the fiber coils are written again, poll after poll.
+    until(lambda: len(writes_of(device, since, 15, 0)) >= 3, WAIT, "the fiber coils written again")
+    assert len(writes_of(device, since, 5, VENT_COIL)) >= 3 and board.link_values()["vent_retries"] >= 2
+    device.refuse_coil_writes = False
+    assert board.wait_vented(WAIT) and board.vent_confirmed
+    r = reading_where(board, lambda r: r.acked_sequence == 4 and FaultCode.STUCK not in codes(r),
+                      "vent 4 confirmed")
+    assert device_in_safe_state(device)
+    reading_where(board, measured_vented, "the device at atmosphere")
+    retries = board.link_values()["vent_retries"]
+    time.sleep(10 * board.poll_period)
+    assert board.link_values()["vent_retries"] == retries       # confirmed: written no more
+
+
+def test_a_vent_the_device_does_not_answer_at_all_is_never_confirmed(board, device):
+    pressurize(board, 3)
+    device.refuse_all = True
+    board.vent(4)
+    assert not board.wait_vented(0.3)
+    r = reading_where(board, lambda r: FaultCode.LINK_SILENT in codes(r), "LINK_SILENT")
+    assert r.acked_sequence == 3 and device.holding[0] == 800 and device.coils[0]
+    device.refuse_all = False
+    assert board.wait_vented(WAIT) and device_in_safe_state(device)
+
+
+def test_a_refused_coil_write_is_undone_the_device_keeps_the_old_command_whole(board, device):
+    pressurize(board, 3)                               # every fiber at vacuum, 8 kPa (800 counts), vacuum 1000
+    device.refuse_coil_writes = True
+    since = device.mark()
+    board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, -20e3, {"seg0": 5e3}, sequence=4)
+    r = reading_where(board, lambda r: FaultCode.BOARD_REFUSED in codes(r), "BOARD_REFUSED")
+    # The setpoints (written first and answered) were written back from the last poll.
+    assert device.writes[since:] == [Write(16, 0, (500, 2000)), Write(15, 0, tuple(j == 1 for j in range(8))),
+                                     Write(16, 0, (800, 1000))]
+    assert device.holding[0] == 800 and device.holding[1] == 1000 and all(device.coils[j] for j in range(8))
+    assert r.acked_sequence == 3
+    time.sleep(1.5)                                    # past the 1 s window of a refusal: still shown
+    r = board.read()
+    assert r.acked_sequence == 3 and any("refused command 4" in f and "holds command 3" in f for f in r.faults
+                                         if f.code == FaultCode.BOARD_REFUSED), r.faults
+    assert FaultCode.STUCK not in codes(r)             # the device holds command 3 whole
+    device.refuse_coil_writes = False
+    board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, -20e3, {"seg0": 5e3}, sequence=5)
+    reading_where(board, lambda r: r.acked_sequence == 5 and not r.faults, "command 5 applied, no fault")
+
+
+def test_a_refused_register_write_leaves_nothing_written(board, device):
+    pressurize(board, 3)
+    device.refuse_register_writes = True
+    since = device.mark()
+    board.apply({n: False for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=4)
+    r = reading_where(board, lambda r: FaultCode.BOARD_REFUSED in codes(r), "BOARD_REFUSED")
+    assert device.writes[since:] == [Write(16, 0, (500,))] and r.acked_sequence == 3
+    assert device.holding[0] == 800 and all(device.coils[j] for j in range(8))
+
+
+class RefusesTheUndo(RecordingModbusDevice):
+    """Refuses coil writes; once it refused one, it refuses register writes too (the undo)."""
+
+    async def _action(self, function_code, start_address, address, count, registers, values):
+        if function_code == 15 and values is not None and self.refuse_coil_writes:
+            self.refuse_register_writes = True
+        return await super()._action(function_code, start_address, address, count, registers, values)
+
+
+def test_an_undo_the_device_refuses_too_vents():
+    device = RefusesTheUndo(OMNI, MAP, noise_std=0.0).start()
+    board = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0, link_timeout=LINK_TIMEOUT,
+                        reconnect_period=0.05)
+    try:
+        board.open()
+        pressurize(board, 3)
+        device.refuse_coil_writes = True
+        board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=4)
+        reading_where(board, lambda r: any("venting" in f for f in r.faults if f.code == FaultCode.BOARD_REFUSED),
+                      "the refused undo reported")
+        assert not board.vent_confirmed and device.holding[0] == 500      # command 4's setpoint, not undone
+        device.refuse_coil_writes = device.refuse_register_writes = False
+        assert board.wait_vented(WAIT) and device_in_safe_state(device)
+        assert board.read().acked_sequence == 3
+    finally:
+        board.close()
+        device.stop()
+
+
+def test_the_devices_own_vent_is_a_board_side_vent_that_sticks_until_a_new_command(board, device):
+    pressurize(board, 3)
+    since = device.mark()
+    device.vent_by_itself()
+    r = reading_where(board, lambda r: FaultCode.BOARD_WATCHDOG in codes(r), "BOARD_WATCHDOG")
+    assert any(f"vent coil {VENT_COIL} reads 1" in f for f in r.faults) and r.connected and r.session == 1
+    from jam_controller.boards.base import BoardUnavailable
+
+    with pytest.raises(BoardUnavailable, match="vented by itself"):    # the held command again: refused
+        board.apply({n: True for n in OMNI.fiber_names}, -10e3, {"seg0": 8e3}, sequence=3)
+    time.sleep(10 * board.poll_period)
+    assert device.writes[since:] == [] and device.coils[VENT_COIL]          # the board does not clear it
+    assert FaultCode.BOARD_WATCHDOG in codes(board.read())
+    pressurize(board, 4)                                                      # a new command leaves it
+    assert not device.coils[VENT_COIL] and FaultCode.BOARD_WATCHDOG not in codes(board.read())
+
+
+def test_an_output_reset_of_the_device_is_a_board_side_vent(board, device):
+    pressurize(board, 3)
+    since = device.mark()
+    device.reset_outputs()                          # every coil 0, the vent coil too, every register 0
+    r = reading_where(board, lambda r: FaultCode.BOARD_WATCHDOG in codes(r), "BOARD_WATCHDOG")
+    assert any("every fiber coil reads 0" in f for f in r.faults)
+    time.sleep(10 * board.poll_period)
+    assert device.writes[since:] == []
+
+
+def test_coils_and_setpoints_the_device_changes_by_itself_are_stuck_faults_per_channel(board, device):
+    pressurize(board, 3)
+    since = device.mark()
+    device.set_coils_by_itself({2: False})
+    r = reading_where(board, lambda r: FaultCode.STUCK in codes(r), "STUCK for fiber 2")
+    assert {f.channel for f in r.faults if f.code == FaultCode.STUCK} == {"seg0/f2"}
+    device.set_holding_by_itself({0: 300})          # 3 kPa where 8 kPa was written
+    r = reading_where(board, lambda r: "seg0" in {f.channel for f in r.faults if f.code == FaultCode.STUCK},
+                      "STUCK for chamber seg0")
+    assert any("3000 Pa, 8000 Pa was written" in f for f in r.faults)
+    assert FaultCode.BOARD_WATCHDOG not in codes(r) and device.writes[since:] == []
+    pressurize(board, 4)
+    assert FaultCode.STUCK not in codes(board.read())

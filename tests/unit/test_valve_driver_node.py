@@ -295,3 +295,33 @@ def test_commands_waiting_at_the_watchdog_are_handled_in_order_and_a_bad_one_cha
     assert not state.vented and state.last_sequence == 2
     assert applied(d) == (True, 6e3) and d.node.gate.heartbeats == 1
     assert d.node.rejected_count == 1 and "command 3 rejected" in d.node.rejection
+
+
+def unconfirmed_vents(board):
+    """The driver's board, as a board whose vents are not confirmed until ``board.confirm`` is set
+    (a Modbus device refusing the safe state's writes): what it waited for is recorded."""
+    cls = type(board)
+    board.confirm, board.waited = False, []
+
+    def wait_vented(self, timeout):
+        self.waited.append(timeout)
+        return self.confirm
+    board.__class__ = type(f"Unconfirmed{cls.__name__}", (cls,), {
+        "vent_confirmed": property(lambda self: self.confirm), "wait_vented": wait_vented})
+
+
+def test_a_vent_the_board_does_not_confirm_is_a_failed_vent_service_and_not_vented(driver):
+    from std_srvs.srv import Trigger
+
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    unconfirmed_vents(d.node.board)
+    response = d.node.on_vent_service(Trigger.Request(), Trigger.Response())
+    assert not response.success and "not confirmed" in response.message, response.message
+    assert d.node.board.waited and d.vents == [1000.01]
+    assert not tick(d, 1000.02).vented                 # the gate vented, the board does not confirm it
+    d.node.board.confirm = True
+    assert tick(d, 1000.03).vented
+    response = d.node.on_vent_service(Trigger.Request(), Trigger.Response())
+    assert response.success, response.message

@@ -40,6 +40,9 @@ from .faults import (REJECTION_SHOWN, FaultCode, RejectionLog, SettleMonitor, cl
                      diagnostic_message, rejection_fault, vent_fault)
 
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+# s: how long the vent service waits for a board that reads its outputs back to confirm the vent
+# (a Modbus device: one write of the safe state and one poll, ~10 ms) before it answers failure.
+VENT_CONFIRM_WAIT = 0.5
 
 
 class ValveDriver(LifecycleNode):
@@ -243,6 +246,12 @@ class ValveDriver(LifecycleNode):
             response.message = "not configured: no board to vent"
             return response
         self.vent(VentReason.SERVICE, "vent service", time.monotonic())
+        if not self.board.wait_vented(VENT_CONFIRM_WAIT):
+            faults = "; ".join(self.board.read().faults) or "no read-back yet"
+            response.success = False
+            response.message = clipped(f"vent written, not confirmed by the board within {VENT_CONFIRM_WAIT:g} s "
+                                       f"(it is written again until it is): {faults}")
+            return response
         response.success = True
         response.message = "every channel vented; a new command leaves the vented state"
         return response
@@ -352,7 +361,8 @@ class ValveDriver(LifecycleNode):
         msg.supply_vacuum_pressure = float(reading.supply_vacuum)
         # A measurement older than the vent shows the board before it vented (boards with their own
         # reading time): the vent shows from the first measurement after it.
-        msg.vented = self.gate.vented and (reading.stamp is None or reading.stamp >= self._vent_wall)
+        msg.vented = self.gate.vented and self.board.vent_confirmed and \
+            (reading.stamp is None or reading.stamp >= self._vent_wall)
         msg.command_timeout = float(self.command_timeout)
         faults = list(reading.faults)
         faults += self.settle.update(now, self.board.chamber_names, reading.chamber_setpoint, reading.chamber_pressure)

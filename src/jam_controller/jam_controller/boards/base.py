@@ -77,6 +77,16 @@ class ValveBoard(abc.ABC):
     def vent(self, sequence: int = 0) -> None:
         """Fail-safe: every fiber and chamber open to atmosphere."""
 
+    @property
+    def vent_confirmed(self) -> bool:
+        """False while the last vent is not known to hold (a board that reads its outputs back and
+        found them otherwise, or has not read them yet); a board that cannot tell: True."""
+        return True
+
+    def wait_vented(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` (s) for :attr:`vent_confirmed` after a vent; its value."""
+        return self.vent_confirmed
+
     def advance(self, dt: float) -> None:
         """Let dt seconds pass (the simulation integrates; a real board does nothing)."""
 
