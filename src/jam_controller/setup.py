@@ -31,6 +31,7 @@ setup(
             'target = jam_controller.target_cli:main',
             'replay = jam_controller.replay:main',
             'virtual_board = jam_controller.virtual_board:main',
+            'modbus_conformance = jam_controller.modbus_conformance:main',
         ],
         # Valve boards by name (board:=<name>); a lab adds its own the same way, in its own package.
         'jam_controller.boards': [
