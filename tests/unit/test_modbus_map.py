@@ -98,3 +98,9 @@ def test_only_contiguous_addresses_share_a_request():
     assert spans([5, 1, 2, 3, 9, 10], 125) == [(1, 3), (5, 1), (9, 2)]
     assert spans(range(6), 4) == [(0, 4), (4, 2)]
     assert spans([], 10) == []
+
+
+def test_pascal_to_count_rounds_halves_to_even_as_docs_modbus_md_says():
+    reg = Scaled(0, 10.0, 0.0)
+    assert reg.count_for(12345.0, False) == 1234 and reg.count_for(12355.0, False) == 1236
+    assert reg.count_for(12344.9, False) == 1234 and reg.count_for(12346.0, False) == 1235
