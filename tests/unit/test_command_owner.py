@@ -59,3 +59,27 @@ def test_live_writers_count_only_those_heard_within_the_window():
     assert writers.alive(2.5) == 1           # a lasts heard at 0 s: gone (a killed driver whose lease still runs)
     writers.heard("driver a", 3.0)
     assert writers.alive(3.0) == 2
+
+
+def test_after_a_vent_an_older_command_of_the_same_source_is_refused_a_new_source_is_not():
+    owner = CommandOwner()
+    owner.claimed("a", 105879)
+    owner.vent_command("a", 105880)                  # a's stop
+    owner.release()
+    verdict, why = owner.check("a", 105879)          # its older command, resent after the vent
+    assert verdict == Verdict.BACKWARDS and "105879 after 105880" in why
+    assert owner.check("a", 105881) == (Verdict.ACCEPT, None)
+    assert owner.check("restarted", 1) == (Verdict.ACCEPT, None)    # a restarted planner starts again at 1
+    owner.claimed("restarted", 1)
+    assert owner.released is None
+
+
+def test_a_vent_command_on_a_free_board_still_orders_that_sources_later_commands():
+    owner = CommandOwner()
+    owner.claimed("a", 57)
+    owner.release()                                  # the watchdog vented
+    owner.vent_command("a", 60)
+    owner.release()
+    assert owner.check("a", 59)[0] == Verdict.BACKWARDS and owner.check("a", 60) == (Verdict.ACCEPT, None)
+    owner.vent_command("b", 3)                       # a vent of another source does not move a's sequences
+    assert owner.released == ("a", 60)

@@ -325,3 +325,19 @@ def test_a_vent_the_board_does_not_confirm_is_a_failed_vent_service_and_not_vent
     assert tick(d, 1000.03).vented
     response = d.node.on_vent_service(Trigger.Request(), Trigger.Response())
     assert response.success, response.message
+
+
+def test_an_older_command_resent_after_a_vent_command_does_not_end_the_vent(driver):
+    d = driver
+    d.node.on_command(command(105879))
+    tick(d, 1000.01)
+    stop = command(105880)
+    stop.vent = True
+    d.node.on_command(stop)
+    assert tick(d, 1000.02).vented
+    d.node.on_command(command(105879))               # the older command, resent after the vent
+    state = tick(d, 1000.03)
+    assert state.vented and applied(d) == (False, 0.0)
+    assert any("105879 after 105880" in f for f in state.faults)
+    d.node.on_command(command(105881))               # a new command leaves the vent
+    assert not tick(d, 1000.04).vented and applied(d) == (True, 5e3)

@@ -196,6 +196,7 @@ class ValveDriver(LifecycleNode):
                         else FaultCode.REJECTED)
             return
         if msg.vent:
+            self.owner.vent_command(msg.source, msg.sequence)    # its later commands come after this vent
             self.vent(VentReason.COMMAND, f"vent command {msg.sequence}" + (f" from {msg.source!r}" if msg.source
                                                                             else ""), now, sequence=msg.sequence)
             return
