@@ -39,8 +39,8 @@ TARGETS = [
     ("jam_controller/command_owner.py", "jam_controller.command_owner.*", ["tests/unit/test_command_owner.py"]),
     ("jam_controller/slip_check.py", "jam_controller.slip_check.*", ["tests/unit/test_graded.py"]),
     ("jam_controller/boards/link.py", "jam_controller.boards.link.*",
-     ["tests/unit/test_faults.py", "tests/unit/test_serial_board.py"]),
-    ("jam_controller/boards/serial.py", "jam_controller.boards.serial.*", ["tests/unit/test_serial_board.py"]),
+     ["tests/unit/test_faults.py", "tests/unit/test_serial_link.py"]),
+    ("jam_controller/boards/serial.py", "jam_controller.boards.serial.*", ["tests/unit/test_serial_link.py"]),
     ("jam_controller/boards/modbus.py", "jam_controller.boards.modbus.*", ["tests/unit/test_modbus_board.py"]),
 ]
 # Not here, and why: the nodes (valve_driver_node, planner_node) and their in-process tests create rclpy
@@ -146,7 +146,15 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
 }
 
 
-def stage(work: Path) -> None:
+def selected(patterns: list[str]) -> list[tuple]:
+    """The targets a run covers: every one without patterns, else those whose module a pattern names."""
+    if not patterns:
+        return list(TARGETS)
+    return [t for t in TARGETS if any(fnmatch.fnmatch(t[1].removesuffix("*") + "x", p) or
+                                      fnmatch.fnmatch(p.removesuffix("*"), t[1]) or p == t[1] for p in patterns)]
+
+
+def stage(work: Path, targets: list[tuple]) -> None:
     if work.exists():
         shutil.rmtree(work)
     (work / "src").mkdir(parents=True)
@@ -155,12 +163,12 @@ def stage(work: Path) -> None:
     shutil.copytree(ROOT / "tests", work / "tests", ignore=shutil.ignore_patterns("__pycache__", ".hypothesis"))
     shutil.copytree(ROOT / "config", work / "config")
     shutil.copy2(ROOT / "pytest.ini", work / "pytest.ini")
-    tests = sorted({t for _, _, files in TARGETS for t in files})
+    tests = sorted({t for _, _, files in targets for t in files})
     quoted = lambda items: "[" + ", ".join(json.dumps(i) for i in items) + "]"  # noqa: E731
     (work / "pyproject.toml").write_text(
         "[tool.mutmut]\n"
         'source_paths = ["src"]\n'
-        f"only_mutate = {quoted('src/' + f for f, _, _ in TARGETS)}\n"
+        f"only_mutate = {quoted('src/' + f for f, _, _ in targets)}\n"
         f"pytest_add_cli_args_test_selection = {quoted(tests)}\n"
         f'pytest_add_cli_args = {quoted(["-p", "no:randomly", "-x", "-q", *(a for t in DESELECT for a in ("--deselect", t))])}\n'
         'also_copy = ["config", "pytest.ini"]\n'
@@ -187,13 +195,13 @@ def function_of(name: str) -> str:
     return tail.removeprefix("x_").removeprefix("xǁ").replace("ǁ", ".")
 
 
-def collect(work: Path) -> list[dict]:
+def collect(work: Path, targets: list[tuple]) -> list[dict]:
     os.chdir(work)                       # mutmut reads its configuration from the working directory
     from mutmut.mutation.diff_apply import get_diff_for_mutant
     from mutmut.stats import status_by_exit_code
 
     rows = []
-    for file, pattern, tests in TARGETS:
+    for file, pattern, tests in targets:
         meta = work / "mutants" / "src" / (file + ".meta")
         codes = json.loads(meta.read_text())["exit_code_by_key"]
         module = file[:-3].replace("/", ".")
@@ -213,7 +221,7 @@ def collect(work: Path) -> list[dict]:
     return rows
 
 
-def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
+def report(rows: list[dict], seconds: float, nice: int, path: Path, targets: list[tuple]) -> None:
     lines = ["# Mutation testing of the safety-critical modules", "",
              f"`make mutate` (mutmut, `tools/mutate.py`), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
              f"{seconds:.0f} s on {os.cpu_count()} cores at nice {nice}. Each mutant runs only the unit tests "
@@ -221,7 +229,10 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
              "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
              "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
              "|---|---|---|---|---|---|---|"]
-    for file, pattern, tests in TARGETS:
+    if len(targets) < len(TARGETS):
+        lines += ["", f"A partial run: only {', '.join(f'`{t[1]}`' for t in targets)}; the other targets were not "
+                      f"run (their results are in docs/mutation.md of the last full `make mutate`).", ""]
+    for file, pattern, tests in targets:
         module = file[:-3].replace("/", ".")
         mine = [r for r in rows if r["module"] == module]
         killed = sum(r["status"] == "killed" for r in mine)
@@ -251,16 +262,22 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", default=str(ROOT / "out" / "mutate"))
-    parser.add_argument("--report", default=str(ROOT / "docs" / "mutation.md"))
+    parser.add_argument("--report", default=None, help="default: docs/mutation.md for a full run, "
+                        "out/mutate/mutation-partial.md for a run of some patterns (the full report is kept)")
     parser.add_argument("--max-children", default="2")
     parser.add_argument("--report-only", action="store_true", help="rewrite the report from the last run")
     parser.add_argument("patterns", nargs="*", help="mutant-name globs (default: every target's)")
     args = parser.parse_args()
     work = Path(args.work).resolve()
-    report_path = Path(args.report).resolve()
+    targets = selected(args.patterns)
+    if not targets:
+        parser.error(f"no target matches {args.patterns}: the targets are {[t[1] for t in TARGETS]}")
+    partial = len(targets) < len(TARGETS)
+    report_path = Path(args.report or (work / "mutation-partial.md" if partial else ROOT / "docs" / "mutation.md"))
+    report_path = report_path.resolve()
     seconds = float("nan")
     if not args.report_only:
-        stage(work)
+        stage(work, targets)
         start = time.monotonic()
         patterns = args.patterns or [p for _, p, _ in TARGETS]
         run = mutmut(work, "run", "--max-children", args.max_children, *patterns, capture=True)
@@ -273,11 +290,11 @@ def main() -> int:
     else:
         seconds = float((work / "seconds").read_text())
     nice = int((work / "nice").read_text()) if (work / "nice").exists() else MUTMUT_NICE
-    rows = collect(work)
-    report(rows, seconds, nice, report_path)
+    rows = collect(work, targets)
+    report(rows, seconds, nice, report_path, targets)
     bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
-          f"{len(bad)} survivors not accepted; report: {args.report}")
+          f"{len(bad)} survivors not accepted; report: {report_path}")
     for r in bad:
         print(f"  {r['name']}: {' / '.join(r['removed'])} -> {' / '.join(r['added'])}")
     return 0

@@ -347,6 +347,7 @@ def test_an_undo_the_device_refuses_too_vents():
         device.refuse_coil_writes = device.refuse_register_writes = False
         assert board.wait_vented(WAIT) and device_in_safe_state(device)
         assert board.read().acked_sequence == 3
+        reading_where(board, lambda r: not r.faults, "no fault once the vent is confirmed (the refusal window past)")
     finally:
         board.close()
         device.stop()

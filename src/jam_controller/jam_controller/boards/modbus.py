@@ -604,6 +604,7 @@ class ModbusBoard(WholeCommandBoard):
                 self._want_vent = False
                 self._acked = self._vent_sequence
                 self._expected = self._safe_copy()
+                self._refused_command = None          # the device holds the safe state now, not that command
                 self._vented.set()
                 return []
             return [Fault(f.code, f"vent not confirmed: {f.text}", f.channel) for f in faults]
