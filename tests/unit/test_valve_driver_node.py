@@ -341,3 +341,17 @@ def test_an_older_command_resent_after_a_vent_command_does_not_end_the_vent(driv
     assert any("105879 after 105880" in f for f in state.faults)
     d.node.on_command(command(105881))               # a new command leaves the vent
     assert not tick(d, 1000.04).vented and applied(d) == (True, 5e3)
+
+
+def test_a_shutdown_whose_vent_the_board_does_not_confirm_says_so_and_is_not_published_vented(driver):
+    from jam_controller import valve_driver_node
+
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    unconfirmed_vents(d.node.board)
+    valve_driver_node.time.sleep = lambda seconds: setattr(d.clock, "t", d.clock.t + seconds)
+    d.node.on_shutdown()
+    assert any(level == "error" and "not confirmed" in text for level, text in d.logged), d.logged
+    assert not any("every channel vented" in text for level, text in d.logged if level == "info")
+    assert not d.published[-1].vented
