@@ -350,8 +350,8 @@ def test_a_shutdown_whose_vent_the_board_does_not_confirm_says_so_and_is_not_pub
     d.node.on_command(command(1))
     tick(d, 1000.01)
     unconfirmed_vents(d.node.board)
-    valve_driver_node.time.sleep = lambda seconds: setattr(d.clock, "t", d.clock.t + seconds)
     d.node.on_shutdown()
+    assert d.node.board.waited == [valve_driver_node.VENT_CONFIRM_WAIT]
     assert any(level == "error" and "not confirmed" in text for level, text in d.logged), d.logged
     assert not any("every channel vented" in text for level, text in d.logged if level == "info")
     assert not d.published[-1].vented

@@ -176,11 +176,12 @@ class ValveDriver(LifecycleNode):
             self.board.vent(self.gate.last_sequence)
             self.board.advance(self.period)
             deadline = time.monotonic() + 5 * self.period      # a board with its own clock: its vented state
-            while (not self.board.vent_confirmed or self.board.read().stamp is not None and self.board.read().connected
-                   and self.board.read().stamp < self._vent_wall) and time.monotonic() < deadline:
+            while self.board.read().stamp is not None and self.board.read().connected and \
+                    self.board.read().stamp < self._vent_wall and time.monotonic() < deadline:
                 time.sleep(0.002)
+            confirmed = self.board.wait_vented(VENT_CONFIRM_WAIT)
             self.publish_state(now)
-            if self.board.vent_confirmed:
+            if confirmed:
                 self.get_logger().info(f"{what}: every channel vented")
             else:
                 self.get_logger().error(clipped(f"{what}: vent written, not confirmed by the board: "
