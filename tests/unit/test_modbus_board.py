@@ -124,6 +124,7 @@ def test_a_vent_writes_the_safe_state_once_and_the_device_then_measures_atmosphe
     reading_where(board, lambda r: r.acked_sequence == 4 and measured_vented(r), "vent 4 acknowledged and measured")
     time.sleep(10 * board.poll_period)                     # a vent is written once
     assert device.writes[since:] == SAFE_STATE and device_in_safe_state(device)
+    assert board.link_values()["vent_retries"] == 0 and board.wait_vented(0.0)
 
 
 def test_a_vent_just_before_close_still_reaches_the_device(board, device):
@@ -158,7 +159,7 @@ def test_a_lost_device_is_link_down_and_a_returning_one_a_new_session_in_the_saf
     try:
         r = until(lambda: (lambda r: r if r.connected else None)(board.read()), 5, "the link back")
         assert r.session == 2 and r.acked_sequence == 0 and r.fiber_open == (False,) * 8
-        assert board.link_values()["reconnects"] == 1
+        assert board.link_values()["reconnects"] == 1 and board.link_values()["session"] == 2
     finally:
         again.stop()
 
@@ -229,8 +230,10 @@ def test_a_device_that_refuses_every_poll_is_a_link_fault_at_once_then_a_new_ses
     """An exception is no measurement: LINK_SILENT from the first refused poll (its text says so,
     not the silence of link_timeout), then the link down and a new session once the device answers."""
     pressurize(board, 2)
+    refused_from = time.time()
     device.refuse_reads.set()
     r = reading_where(board, lambda r: FaultCode.LINK_SILENT in codes(r), "LINK_SILENT", timeout=LINK_TIMEOUT + 1.0)
+    assert r.stamp is not None and r.stamp < refused_from          # the last measurement's time, not now
     assert r.connected and any("refused a poll" in f for f in r.faults if f.code == FaultCode.LINK_SILENT), r.faults
     polls = board.link_values()["polls"]
     r = reading_where(board, lambda r: not r.connected, "the link down", timeout=REHANDSHAKE_AFTER + 2.0)
@@ -341,8 +344,9 @@ def test_an_undo_the_device_refuses_too_vents():
         pressurize(board, 3)
         device.refuse_coil_writes = True
         board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=4)
-        reading_where(board, lambda r: any("venting" in f for f in r.faults if f.code == FaultCode.BOARD_REFUSED),
-                      "the refused undo reported")
+        r = reading_where(board, lambda r: any("venting" in f for f in r.faults if f.code == FaultCode.BOARD_REFUSED),
+                          "the refused undo reported")
+        assert any("the undo (the device refused writing holding registers 0..0" in f for f in r.faults), r.faults
         assert not board.vent_confirmed and device.holding[0] == 500      # command 4's setpoint, not undone
         device.refuse_coil_writes = device.refuse_register_writes = False
         assert board.wait_vented(WAIT) and device_in_safe_state(device)
@@ -393,3 +397,82 @@ def test_coils_and_setpoints_the_device_changes_by_itself_are_stuck_faults_per_c
     assert FaultCode.BOARD_WATCHDOG not in codes(r) and device.writes[since:] == []
     pressurize(board, 4)
     assert FaultCode.STUCK not in codes(board.read())
+    # Every fiber coil 0 with the setpoint kept is no vent of the device's own: each fiber is STUCK.
+    device.set_coils_by_itself({j: False for j in range(8)})
+    r = reading_where(board, lambda r: len([f for f in r.faults if f.code == FaultCode.STUCK]) == 8, "8 STUCK")
+    assert FaultCode.BOARD_WATCHDOG not in codes(r)
+    pressurize(board, 5)
+    device.set_holding_by_itself({0: 0})              # the setpoint at 0 Pa, every fiber still at vacuum: no vent
+    r = reading_where(board, lambda r: "seg0" in {f.channel for f in r.faults if f.code == FaultCode.STUCK},
+                      "STUCK for chamber seg0 at 0 Pa")
+    assert FaultCode.BOARD_WATCHDOG not in codes(r)
+
+
+def test_a_vent_without_a_sequence_is_acknowledged_as_0(board, device):
+    pressurize(board, 3)
+    board.vent()
+    assert board.wait_vented(WAIT) and board.read().acked_sequence == 0
+
+
+def test_a_vent_replaced_by_a_command_before_it_was_written_is_not_reported_vented(board, device):
+    pressurize(board, 3)
+    device.hang.set()                     # nothing is answered: the vent cannot be read back meanwhile
+    board.vent(4)
+    board.apply({n: True for n in OMNI.fiber_names}, -10e3, {"seg0": 6e3}, sequence=5)
+    assert not board.wait_vented(0.2)
+    device.hang.clear()
+    reading_where(board, lambda r: r.acked_sequence == 5, "command 5 applied")
+
+
+class VentsDuringACommand:
+    """A client whose command's coil write is followed, at once, by a vent asked from another thread
+    (as the driver's vent service can, between a cycle's writes and its poll); it records the reading
+    the board shows when the vent's first request goes out (after the poll of that cycle)."""
+
+    def __init__(self, client, board_ref: list):
+        self.client, self.board_ref = client, board_ref
+        self.armed = False
+        self.seen = None
+
+    def __getattr__(self, name):
+        return getattr(self.client, name)
+
+    def write_coils(self, *args, **kwargs):
+        result = self.client.write_coils(*args, **kwargs)
+        if self.armed:
+            self.armed = False
+            self.board_ref[0].vent(6)
+        return result
+
+    def write_coil(self, address, value, **kwargs):
+        if address == VENT_COIL and value and self.board_ref[0]._want_vent and self.seen is None:
+            self.seen = self.board_ref[0].read()
+        return self.client.write_coil(address, value, **kwargs)
+
+
+def test_a_vent_asked_between_a_commands_writes_and_its_poll_is_judged_only_after_it_is_written(device):
+    from jam_controller.boards.modbus import make_client
+
+    ref: list = []
+    clients: list = []
+
+    def factory():
+        clients.append(VentsDuringACommand(make_client(transport="tcp", host="127.0.0.1", port=device.port,
+                                                       serial_port="", baud=19200, parity="E", stop_bits=1,
+                                                       timeout=0.05), ref))
+        return clients[-1]
+    board = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0, link_timeout=LINK_TIMEOUT,
+                        client_factory=factory)
+    ref.append(board)
+    try:
+        board.open()
+        pressurize(board, 3)
+        clients[-1].armed = True
+        board.apply({n: False for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=5)
+        until(lambda: clients[-1].seen is not None, WAIT, "the vent's first request")
+        assert board.wait_vented(WAIT)
+        seen = clients[-1].seen
+        assert seen is not None and FaultCode.STUCK not in codes(seen), seen
+        assert board.read().acked_sequence == 6
+    finally:
+        board.close()

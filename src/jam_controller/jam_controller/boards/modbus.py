@@ -206,7 +206,7 @@ class ModbusBoard(WholeCommandBoard):
 
     def _reset(self) -> None:
         """The state of a board that is not open (also before a second open on the same object)."""
-        self._pending: tuple | None = None     # ("set", seq, coils, registers) or ("vent", seq): the newest wins
+        self._pending: tuple | None = None     # (seq, coils, registers) of the newest command not written yet
         self._acked = 0
         self._connected = False
         self._fatal: str | None = None
@@ -255,7 +255,7 @@ class ModbusBoard(WholeCommandBoard):
             if self._device_vent is not None and sequence == self._held_at_device_vent:
                 raise BoardUnavailable(f"{self._device_vent}; command {sequence} is the one the device held: "
                                        f"only a new command leaves a vent of the device's own")
-            self._pending = ("set", sequence, coils, registers)
+            self._pending = (sequence, coils, registers)
             self._want_vent = False
         self._wake.set()
 
@@ -263,7 +263,7 @@ class ModbusBoard(WholeCommandBoard):
         """Queue a vent: the whole safe state, written again until a read-back confirms it
         (:attr:`vent_confirmed`; the link down: the next session starts with the safe state)."""
         with self._lock:
-            self._pending = ("vent", sequence)
+            self._pending = None                   # a vent replaces a command not written yet
             self._want_vent, self._vent_written = True, False
             self._vent_sequence = sequence
             self._vented.clear()
@@ -410,7 +410,6 @@ class ModbusBoard(WholeCommandBoard):
             if self._session > 1:
                 self.stats["reconnects"] += 1
             self._acked = 0
-            self._pending = None if self._pending and self._pending[0] == "vent" else self._pending
             self._want_vent, self._vent_written, self._vent_sequence = True, True, 0   # the read-back below confirms it
             self._expected = self._safe_copy()
             self._device_vent = None
@@ -460,7 +459,7 @@ class ModbusBoard(WholeCommandBoard):
             with self._lock:
                 pending, self._pending = self._pending, None
                 want_vent = self._want_vent
-            if (want_vent or (pending is not None and pending[0] == "vent")) and self._connected:
+            if want_vent and self._connected:
                 try:
                     self._write_safe_state(client)
                 except LinkError:
@@ -471,24 +470,18 @@ class ModbusBoard(WholeCommandBoard):
         with self._lock:
             pending, self._pending = self._pending, None
             want_vent = self._want_vent
-        if pending is not None and pending[0] == "set":
+        if pending is not None:
             self._command(client, pending)
         elif want_vent:                       # a vent, or its retry until the read-back confirms it
-            if pending is None:
+            if self._vent_written:
                 self.stats["vent_retries"] += 1
             now = self.clock()
-            try:
-                refusals = self._write_safe_state(client)
-                with self._lock:
-                    self._vent_written = True
-                    self._expected = self._safe_copy()
-                for text in refusals:
-                    self._refused(f"vent {self._vent_sequence}: {text}", now)
-            except LinkError:
-                with self._lock:      # not known to be written: again, unless a command came meanwhile
-                    if self._pending is None and pending is not None:
-                        self._pending = pending
-                raise
+            refusals = self._write_safe_state(client)     # LinkError: still wanted, written again next time
+            with self._lock:
+                self._vent_written = True
+                self._expected = self._safe_copy()
+            for text in refusals:
+                self._refused(f"vent {self._vent_sequence}: {text}", now)
         t0 = self.clock()
         try:
             tables = self._read_tables(client)
@@ -503,7 +496,7 @@ class ModbusBoard(WholeCommandBoard):
         """Write one command whole, or undo what of it the device took: a refused command never stays
         half applied (the writes answered before the refusal are written back from the last poll; an
         undo the device refuses too vents)."""
-        _, sequence, coils, registers = pending
+        sequence, coils, registers = pending
         done: list = []
         try:
             self._write(client, coils, registers, vent=False, done=done)
@@ -543,17 +536,14 @@ class ModbusBoard(WholeCommandBoard):
         None when done, else the reason it could not be."""
         if not done:
             return None
-        if self._last_tables is None:
-            return "no poll to write back from"
+        # (the vent coil is cleared by a command's last request: it is never among the writes before a refusal)
         polled_coils, polled_holding, _ = self._last_tables
         coils, registers = {}, {}
         for wrote_coils, wrote_registers in done:
             coils.update({a: polled_coils[a] for a in wrote_coils})
             registers.update({a: polled_holding[a] for a in wrote_registers})
-        vent_coil = self.map.vent_coil
-        vent = coils.pop(vent_coil, None) if vent_coil is not None else None
         try:
-            self._write(client, coils, registers, vent=None if vent is None else bool(vent))
+            self._write(client, coils, registers, vent=None)
         except DeviceRefused as exc:
             return str(exc)
         return None
