@@ -4,10 +4,13 @@
 
 One I/O thread per board owns the client, as in :mod:`.serial`: it connects (and reconnects every
 ``modbus.reconnect_period`` after the link is lost), starts every session by writing the safe state
-(the device's outputs are unknown after a reconnect), writes the newest command (the newest wins;
-a write the device answered is applied), and polls coils, holding and input registers at
-``modbus.poll_rate``. The driver's thread only queues commands and reads the latest measurement.
-Modbus has no device clock: a measurement is stamped with the host time half-way through its poll.
+(the device's outputs are unknown after a reconnect), writes the newest command whole or writes back
+what of it the device took before a refusal, and polls coils, holding and input registers at
+``modbus.poll_rate``. Every poll is compared with what was written: a vent is confirmed only by a
+read-back of the whole safe state (written again until then), a difference is a fault, and the
+device's own vent is a board-side vent that sticks until a new command. The driver's thread only
+queues commands and reads the latest measurement. Modbus has no device clock: a measurement is
+stamped with the host time half-way through its poll.
 """
 
 from __future__ import annotations
