@@ -56,3 +56,39 @@ def test_a_modbus_driver_stops_cleanly_and_leaves_the_device_vented(modbus_launc
     assert "every channel vented" in log and "Traceback" not in log, log
     # The driver wrote the safe state and the vent coil on its way out.
     assert device.coils[8] and not any(device.coils[j] for j in range(8)) and device.holding[0] == 0
+
+
+def test_a_device_that_vents_by_itself_stays_vented_while_the_heartbeat_goes_on(modbus_launch, client):
+    """The device's own vent (its vent coil set, as an e-stop does) is a board-side vent: the driver
+    reports it (vented, BOARD_WATCHDOG) and the planner's heartbeat of the held command does not undo
+    it for two watchdog periods; a new command does."""
+    import time
+
+    from jam_interfaces.msg import ValveState
+
+    driver = modbus_launch("jam_controller", "valve_driver", *OMNI)
+    states = client.collect(ValveState, "valve_state")
+    wait_for(lambda: states, 30, "valve_state from the driver")
+    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    heartbeat = client.heartbeat(pub, period=0.1)
+    heartbeat.publish(closed_loop.command(3, jammed=(2,), pressure=6e3))
+    wait_for(lambda: [s for s in list(states) if s.last_sequence == 3 and s.chamber_pressure[0] > 5e3], 10,
+             "command 3 applied and the chamber above 5 kPa")
+    device = modbus_launch.devices[0]
+    device.vent_by_itself()
+    since = len(states)
+    reported = wait_for(lambda: [s for s in list(states)[since:] if s.vented and
+                                 ValveState.FAULT_BOARD_WATCHDOG in s.fault_codes], 10,
+                        "valve_state vented with BOARD_WATCHDOG")
+    assert reported and not any(reported[0].fiber_valve_open)
+    time.sleep(2.0)                                   # two driver watchdog periods of heartbeats of command 3
+    assert device.coils[8] and not any(device.coils[j] for j in range(8))
+    assert abs(device.board.read().chamber_pressure[0]) < 50.0       # measured on the device: at atmosphere
+    assert list(states)[-1].vented
+    heartbeat.publish(closed_loop.command(4, jammed=(5,), pressure=6e3))    # a new target leaves it
+    wait_for(lambda: [s for s in list(states) if s.last_sequence == 4 and s.chamber_pressure[0] > 5e3 and
+                      ValveState.FAULT_BOARD_WATCHDOG not in s.fault_codes], 10, "command 4 applied")
+    assert not device.coils[8] and device.coils[5]
+    heartbeat.stop()
+    assert driver.stop() == 0 and "Traceback" not in driver.log()
