@@ -476,3 +476,18 @@ def test_a_vent_asked_between_a_commands_writes_and_its_poll_is_judged_only_afte
         assert board.read().acked_sequence == 6
     finally:
         board.close()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_an_io_thread_that_dies_of_an_unexpected_exception_reports_the_link_down(board, device):
+    pressurize(board, 2)
+
+    def broken(*args):
+        raise RuntimeError("injected: the I/O thread dies on the next poll")
+    board._publish = broken
+    r = reading_where(board, lambda r: not r.connected, "the link down")
+    assert codes(r) == {FaultCode.LINK_DOWN} and "I/O thread stopped: RuntimeError: injected" in r.faults[0]
+    from jam_controller.boards.base import BoardUnavailable
+
+    with pytest.raises(BoardUnavailable):
+        board.apply({"seg0/f2": True}, None, {}, sequence=3)
