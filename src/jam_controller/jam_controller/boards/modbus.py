@@ -31,6 +31,9 @@ __all__ = ["DeviceRefused", "LinkError", "ModbusBoard", "declare_modbus_paramete
 
 REFUSAL_WINDOW = 1.0      # s: a refused request stays an active fault this long
 REHANDSHAKE_AFTER = 1.0   # s: no answer for this long (and 4 link timeouts): reconnect, a new session
+# The fault of a board-side vent (the device's own vent coil, its outputs at the safe state by themselves): the
+# code the serial board gives its own watchdog vent, which the driver treats as the board having vented itself.
+BOARD_SIDE_VENT = FaultCode.BOARD_WATCHDOG
 
 _MAP_ARRAYS = {  # key -> (type, description); SI units in every description
     "fibers": ("s", "scene fiber names, every one once; the lists below are in this order"),
@@ -616,7 +619,7 @@ class ModbusBoard(WholeCommandBoard):
                 self._device_vent = f"the device vented by itself ({why}; command {self._acked} was written)"
                 self._held_at_device_vent = self._acked
         if self._device_vent is not None:
-            return [Fault(FaultCode.BOARD_WATCHDOG, self._device_vent)]
+            return [Fault(BOARD_SIDE_VENT, self._device_vent)]
         return faults
 
     def _publish(self, tables, t0: float, t1: float) -> None:
