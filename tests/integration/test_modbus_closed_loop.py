@@ -60,12 +60,15 @@ def test_a_modbus_driver_stops_cleanly_and_leaves_the_device_vented(modbus_launc
 
 def test_a_device_that_vents_by_itself_stays_vented_while_the_heartbeat_goes_on(modbus_launch, client):
     """The device's own vent (its vent coil set, as an e-stop does) is a board-side vent: the driver
-    reports it (vented, BOARD_WATCHDOG) and the planner's heartbeat of the held command does not undo
+    reports it (vented, the BOARD_SIDE_VENT code) and the planner's heartbeat of the held command does not undo
     it for two watchdog periods; a new command does."""
     import time
 
+    from jam_controller.boards.modbus import BOARD_SIDE_VENT
+    from jam_controller.fault_wire import CODE_OF
     from jam_interfaces.msg import ValveState
 
+    board_side_vent = CODE_OF[BOARD_SIDE_VENT]
     driver = modbus_launch("jam_controller", "valve_driver", *OMNI)
     states = client.collect(ValveState, "valve_state")
     wait_for(lambda: states, 30, "valve_state from the driver")
@@ -78,9 +81,8 @@ def test_a_device_that_vents_by_itself_stays_vented_while_the_heartbeat_goes_on(
     device = modbus_launch.devices[0]
     device.vent_by_itself()
     since = len(states)
-    reported = wait_for(lambda: [s for s in list(states)[since:] if s.vented and
-                                 ValveState.FAULT_BOARD_WATCHDOG in s.fault_codes], 10,
-                        "valve_state vented with BOARD_WATCHDOG")
+    reported = wait_for(lambda: [s for s in list(states)[since:] if s.vented and board_side_vent in s.fault_codes],
+                        10, "valve_state vented with the board-side vent's code")
     assert reported and not any(reported[0].fiber_valve_open)
     time.sleep(2.0)                                   # two driver watchdog periods of heartbeats of command 3
     assert device.coils[8] and not any(device.coils[j] for j in range(8))
@@ -88,7 +90,7 @@ def test_a_device_that_vents_by_itself_stays_vented_while_the_heartbeat_goes_on(
     assert list(states)[-1].vented
     heartbeat.publish(closed_loop.command(4, jammed=(5,), pressure=6e3))    # a new target leaves it
     wait_for(lambda: [s for s in list(states) if s.last_sequence == 4 and s.chamber_pressure[0] > 5e3 and
-                      ValveState.FAULT_BOARD_WATCHDOG not in s.fault_codes], 10, "command 4 applied")
+                      board_side_vent not in s.fault_codes], 10, "command 4 applied")
     assert not device.coils[8] and device.coils[5]
     heartbeat.stop()
     assert driver.stop() == 0 and "Traceback" not in driver.log()

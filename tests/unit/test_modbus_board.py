@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from board_fixtures import RecordingModbusDevice, Write
-from jam_controller.boards.modbus import REHANDSHAKE_AFTER, ModbusBoard
+from jam_controller.boards.modbus import BOARD_SIDE_VENT, REHANDSHAKE_AFTER, ModbusBoard
 from jam_controller.boards.modbus_device import SimulatedModbusDevice
 from jam_controller.boards.modbus_map import RegisterMap, load_map_file
 from jam_controller.faults import FaultCode
@@ -361,7 +361,7 @@ def test_the_devices_own_vent_is_a_board_side_vent_that_sticks_until_a_new_comma
     pressurize(board, 3)
     since = device.mark()
     device.vent_by_itself()
-    r = reading_where(board, lambda r: FaultCode.BOARD_WATCHDOG in codes(r), "BOARD_WATCHDOG")
+    r = reading_where(board, lambda r: BOARD_SIDE_VENT in codes(r), "BOARD_WATCHDOG")
     assert any(f"vent coil {VENT_COIL} reads 1" in f for f in r.faults) and r.connected and r.session == 1
     from jam_controller.boards.base import BoardUnavailable
 
@@ -369,16 +369,16 @@ def test_the_devices_own_vent_is_a_board_side_vent_that_sticks_until_a_new_comma
         board.apply({n: True for n in OMNI.fiber_names}, -10e3, {"seg0": 8e3}, sequence=3)
     time.sleep(10 * board.poll_period)
     assert device.writes[since:] == [] and device.coils[VENT_COIL]          # the board does not clear it
-    assert FaultCode.BOARD_WATCHDOG in codes(board.read())
+    assert BOARD_SIDE_VENT in codes(board.read())
     pressurize(board, 4)                                                      # a new command leaves it
-    assert not device.coils[VENT_COIL] and FaultCode.BOARD_WATCHDOG not in codes(board.read())
+    assert not device.coils[VENT_COIL] and BOARD_SIDE_VENT not in codes(board.read())
 
 
 def test_an_output_reset_of_the_device_is_a_board_side_vent(board, device):
     pressurize(board, 3)
     since = device.mark()
     device.reset_outputs()                          # every coil 0, the vent coil too, every register 0
-    r = reading_where(board, lambda r: FaultCode.BOARD_WATCHDOG in codes(r), "BOARD_WATCHDOG")
+    r = reading_where(board, lambda r: BOARD_SIDE_VENT in codes(r), "BOARD_WATCHDOG")
     assert any("every fiber coil reads 0" in f for f in r.faults)
     time.sleep(10 * board.poll_period)
     assert device.writes[since:] == []
@@ -394,18 +394,18 @@ def test_coils_and_setpoints_the_device_changes_by_itself_are_stuck_faults_per_c
     r = reading_where(board, lambda r: "seg0" in {f.channel for f in r.faults if f.code == FaultCode.STUCK},
                       "STUCK for chamber seg0")
     assert any("3000 Pa, 8000 Pa was written" in f for f in r.faults)
-    assert FaultCode.BOARD_WATCHDOG not in codes(r) and device.writes[since:] == []
+    assert BOARD_SIDE_VENT not in codes(r) and device.writes[since:] == []
     pressurize(board, 4)
     assert FaultCode.STUCK not in codes(board.read())
     # Every fiber coil 0 with the setpoint kept is no vent of the device's own: each fiber is STUCK.
     device.set_coils_by_itself({j: False for j in range(8)})
     r = reading_where(board, lambda r: len([f for f in r.faults if f.code == FaultCode.STUCK]) == 8, "8 STUCK")
-    assert FaultCode.BOARD_WATCHDOG not in codes(r)
+    assert BOARD_SIDE_VENT not in codes(r)
     pressurize(board, 5)
     device.set_holding_by_itself({0: 0})              # the setpoint at 0 Pa, every fiber still at vacuum: no vent
     r = reading_where(board, lambda r: "seg0" in {f.channel for f in r.faults if f.code == FaultCode.STUCK},
                       "STUCK for chamber seg0 at 0 Pa")
-    assert FaultCode.BOARD_WATCHDOG not in codes(r)
+    assert BOARD_SIDE_VENT not in codes(r)
 
 
 def test_a_vent_without_a_sequence_is_acknowledged_as_0(board, device):
