@@ -211,7 +211,7 @@ def collect(work: Path, targets: list[tuple]) -> list[dict]:
                 continue
             row = {"module": module, "name": name, "function": function_of(name),
                    "status": status_by_exit_code[code]}
-            if row["status"] != "killed":
+            if row["status"] not in ("killed", "not checked"):
                 out = get_diff_for_mutant(name, path=Path("src") / file)
                 row["removed"], row["added"] = diff_lines(out)
                 key = (module, row["function"], row["removed"][0] if row["removed"] else "",
@@ -244,7 +244,11 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path, targets: lis
         scope = "" if pattern.endswith(".*") else f" (`{pattern.split('.')[-1].removesuffix('*')}`)"
         lines.append(f"| `{module}`{scope} | {len(mine)} | {killed} | {len(survived)} ({equivalent}) | {other} | "
                      f"{rate:.1%} | {rate_eq:.1%} |")
-    open_rows = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
+    unchecked = [r for r in rows if r["status"] == "not checked"]
+    if unchecked:
+        lines += ["", f"{len(unchecked)} mutants were not checked (the run was stopped before them): they are in "
+                      f"'other' above and not listed below.", ""]
+    open_rows = [r for r in rows if r["status"] not in ("killed", "not checked") and not r.get("equivalent")]
     eq_rows = [r for r in rows if r["status"] != "killed" and r.get("equivalent")]
     lines += ["", "## Survivors not accepted (a test is missing)", ""]
     if not open_rows:
@@ -288,11 +292,11 @@ def main() -> int:
             sys.stdout.write(run.stdout[-4000:] + run.stderr[-4000:])
             return run.returncode
     else:
-        seconds = float((work / "seconds").read_text())
+        seconds = float((work / "seconds").read_text()) if (work / "seconds").exists() else float("nan")
     nice = int((work / "nice").read_text()) if (work / "nice").exists() else MUTMUT_NICE
     rows = collect(work, targets)
     report(rows, seconds, nice, report_path, targets)
-    bad = [r for r in rows if r["status"] != "killed" and not r.get("equivalent")]
+    bad = [r for r in rows if r["status"] not in ("killed", "not checked") and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
           f"{len(bad)} survivors not accepted; report: {report_path}")
     for r in bad:
