@@ -248,7 +248,15 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path, targets: lis
     if unchecked:
         lines += ["", f"{len(unchecked)} mutants were not checked (the run was stopped before them): they are in "
                       f"'other' above and not listed below.", ""]
-    open_rows = [r for r in rows if r["status"] not in ("killed", "not checked") and not r.get("equivalent")]
+    untested: dict[str, int] = {}
+    for r in rows:
+        if r["status"] == "no tests" and not r.get("equivalent"):
+            untested[f"{r['module']}.{r['function']}"] = untested.get(f"{r['module']}.{r['function']}", 0) + 1
+    if untested:
+        lines += ["", "## Functions no unit test reaches (their mutants: 'no tests')", ""]
+        lines += [f"- `{name}`: {n} mutants" for name, n in untested.items()]
+    open_rows = [r for r in rows if r["status"] not in ("killed", "not checked", "no tests")
+                 and not r.get("equivalent")]
     eq_rows = [r for r in rows if r["status"] != "killed" and r.get("equivalent")]
     lines += ["", "## Survivors not accepted (a test is missing)", ""]
     if not open_rows:
