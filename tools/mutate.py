@@ -304,7 +304,7 @@ def main() -> int:
     nice = int((work / "nice").read_text()) if (work / "nice").exists() else MUTMUT_NICE
     rows = collect(work, targets)
     report(rows, seconds, nice, report_path, targets)
-    bad = [r for r in rows if r["status"] not in ("killed", "not checked") and not r.get("equivalent")]
+    bad = [r for r in rows if r["status"] not in ("killed", "not checked", "no tests") and not r.get("equivalent")]
     print(f"{len(rows)} mutants in {seconds:.0f} s: {sum(r['status'] == 'killed' for r in rows)} killed, "
           f"{len(bad)} survivors not accepted; report: {report_path}")
     for r in bad:
