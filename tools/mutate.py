@@ -68,7 +68,20 @@ _AXIS = "the arrays are (k, 3), one row per chain tip: axis 1 is axis -1"
 _NO_EQ = (" (a private field: only the dataclass's == would see it, and trackers are never compared; a pose "
           "plan's array makes that == raise anyway)")
 _CODEC_CASE = "Python looks codec names up case-insensitively: 'ASCII' is the 'ascii' codec"
+_FALSY = ("only ever read for its truth value (if, not, and/or, the open wait of boards/link.start_and_wait): None "
+          "and False are the same there")
 EQUIVALENT: dict[tuple[str, str, str, str], str] = {
+    ("jam_controller.boards.modbus", "ModbusBoard._set_down", "self._connected = False", "self._connected = None"):
+        "ModbusBoard._connected is " + _FALSY,
+    ("jam_controller.boards.modbus", "ModbusBoard.close", "self._connected = False", "self._connected = None"):
+        "ModbusBoard._connected is " + _FALSY,
+    ("jam_controller.boards.modbus", "ModbusBoard.apply", "self._want_vent = False", "self._want_vent = None"):
+        "ModbusBoard._want_vent is " + _FALSY,
+    ("jam_controller.boards.modbus", "ModbusBoard.close",
+     "while (self._pending is not None or self._want_vent) and self._connected and time.monotonic() < deadline:",
+     "while (self._pending is not None or self._want_vent) and self._connected and time.monotonic() <= deadline:"):
+        "time.monotonic() is a float clock: it equals the deadline exactly on no run, and the loop body is a "
+        "2 ms sleep",
     ("jam_controller.commands", "validate_command",
      '+ (f", {value - pressure_max:.6g} Pa over" if value > pressure_max else ""))',
      '+ (f", {value - pressure_max:.6g} Pa over" if value >= pressure_max else ""))'):

@@ -148,12 +148,15 @@ def test_a_value_the_device_refuses_is_a_board_refused_fault_and_nothing_is_ackn
 def test_a_lost_device_is_link_down_and_a_returning_one_a_new_session_in_the_safe_state(board, device):
     board.apply({"seg0/f2": True}, None, {"seg0": 6e3}, sequence=2)
     until(lambda: board.read().acked_sequence == 2, 5, "command 2 acknowledged")
+    lost = time.time()
     device.stop()
     r = until(lambda: (lambda r: r if not r.connected else None)(board.read()), 5, "the link down")
     assert FaultCode.LINK_DOWN in codes(r) and r.acked_sequence == 0
+    assert r.connected is False and r.session == 1 and r.stamp is not None and r.stamp >= lost
+    assert board.link_values()["link_errors"] == 1
     from jam_controller.boards.base import BoardUnavailable
 
-    with pytest.raises(BoardUnavailable):
+    with pytest.raises(BoardUnavailable, match="link down: "):
         board.apply({"seg0/f2": True}, None, {}, sequence=3)
     again = SimulatedModbusDevice(OMNI, MAP, port=device.port, noise_std=0.0).start()
     try:
@@ -240,6 +243,11 @@ def test_a_device_that_refuses_every_poll_is_a_link_fault_at_once_then_a_new_ses
     assert board.link_values()["polls"] == polls          # no refused poll counted as an answer
     device.refuse_reads.clear()
     reading_where(board, lambda r: r.connected and r.session >= 2 and not r.faults, "a new session without faults")
+    assert board.link_values()["link_errors"] == 1
+    device.refuse_reads.set()                              # again: a second loss, counted
+    reading_where(board, lambda r: not r.connected, "the link down again", timeout=REHANDSHAKE_AFTER + 2.0)
+    assert board.link_values()["link_errors"] == 2
+    device.refuse_reads.clear()
 
 
 def test_open_close_open_on_the_same_object_runs_a_new_session_that_takes_commands(board, device):
@@ -324,6 +332,10 @@ def test_a_refused_register_write_leaves_nothing_written(board, device):
     r = reading_where(board, lambda r: FaultCode.BOARD_REFUSED in codes(r), "BOARD_REFUSED")
     assert device.writes[since:] == [Write(16, 0, (500,))] and r.acked_sequence == 3
     assert device.holding[0] == 800 and all(device.coils[j] for j in range(8))
+    assert board.link_values()["refused"] == 1
+    board.apply({n: False for n in OMNI.fiber_names}, None, {"seg0": 4e3}, sequence=5)
+    reading_where(board, lambda r: any("refused command 5" in f for f in r.faults), "command 5 refused")
+    assert board.link_values()["refused"] == 2
 
 
 class RefusesTheUndo(RecordingModbusDevice):
@@ -408,10 +420,56 @@ def test_coils_and_setpoints_the_device_changes_by_itself_are_stuck_faults_per_c
     assert BOARD_SIDE_VENT not in codes(r)
 
 
-def test_a_vent_without_a_sequence_is_acknowledged_as_0(board, device):
+def test_a_vent_and_a_command_without_a_sequence_are_acknowledged_as_0(board, device):
     pressurize(board, 3)
     board.vent()
     assert board.wait_vented(WAIT) and board.read().acked_sequence == 0
+    pressurize(board, 4)
+    board.apply({}, None, {"seg0": 5e3})
+    reading_where(board, lambda r: r.chamber_setpoint == (5e3,) and r.acked_sequence == 0, "acknowledged as 0")
+
+
+def test_close_after_a_vent_waits_for_its_read_back_and_no_longer(board, device):
+    pressurize(board, 3)
+    board.vent(4)
+    polls, t0 = board.link_values()["polls"], time.monotonic()
+    board.close()
+    took = time.monotonic() - t0
+    assert board.vent_confirmed and device_in_safe_state(device)
+    # Confirmed within a poll or two of the vent: close returns then, not at its 0.5 s bound.
+    assert board.link_values()["polls"] - polls <= 10 and took < 0.95, (board.link_values()["polls"] - polls, took)
+    from jam_controller.boards.base import BoardUnavailable
+
+    with pytest.raises(BoardUnavailable):
+        board.apply({"seg0/f2": True}, None, {}, sequence=5)
+
+
+def test_close_with_a_vent_the_device_refuses_retries_it_for_half_a_second(board, device):
+    pressurize(board, 3)
+    device.refuse_coil_writes = True
+    since = device.mark()
+    board.vent(4)
+    t0 = time.monotonic()
+    board.close()
+    took = time.monotonic() - t0
+    assert 0.45 <= took < 0.95 and not board.vent_confirmed, took
+    assert len(writes_of(device, since, 5, VENT_COIL)) >= 3 and device.holding[0] == 0
+
+
+def test_close_does_not_wait_for_a_request_the_device_never_answers_beyond_2_s(device):
+    """modbus.timeout 3 s and a device that answers nothing: close gives its I/O thread 2 s."""
+    board = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0, timeout=3.0)
+    board.open()
+    try:
+        device.hang.set()
+        time.sleep(0.1)                                # the I/O thread is in a request now
+        t0 = time.monotonic()
+        board.close()
+        took = time.monotonic() - t0
+        assert took < 2.8, took
+    finally:
+        device.hang.clear()
+        board.close()
 
 
 def test_a_vent_replaced_by_a_command_before_it_was_written_is_not_reported_vented(board, device):
