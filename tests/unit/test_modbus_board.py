@@ -94,13 +94,14 @@ def test_a_command_is_written_acknowledged_and_measured_back(board, device):
     first = board.read()
     assert first.connected and first.session == 1 and first.acked_sequence == 0
     assert first.fiber_open == (False,) * 8 and device.coils[MAP.vent_coil]       # the session starts vented
-    since = device.mark()
+    since, writes = device.mark(), board.link_values()["writes"]
     board.apply({n: n == "seg0/f1" for n in OMNI.fiber_names}, -10e3, {"seg0": 8e3}, sequence=5)
     r = until(lambda: (lambda r: r if r.acked_sequence == 5 and abs(r.chamber_pressure[0] - 8e3) < 100 and
                        r.fiber_pressure[1] < -9e3 else None)(board.read()), 5, "chamber at 8 kPa, fiber 1 at vacuum")
     assert r.fiber_open == tuple(j == 1 for j in range(8)) and r.chamber_setpoint == (8e3,)
     assert not device.coils[MAP.vent_coil] and device.holding[1] == 1000          # vacuum regulator at -10 kPa
     assert r.stamp is not None and abs(r.stamp - time.time()) < 1.0 and not r.faults
+    assert board.link_values()["writes"] == writes + 1 >= 2          # the session's safe state, this command
     # Registers first (8 kPa = 800 counts, -10 kPa = 1000 counts), then the coils, then the vent coil cleared.
     assert device.writes[since:] == [Write(16, 0, (800, 1000)), Write(15, 0, tuple(j == 1 for j in range(8))),
                                      Write(5, VENT_COIL, (False,))]

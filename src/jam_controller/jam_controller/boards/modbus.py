@@ -506,11 +506,10 @@ class ModbusBoard(WholeCommandBoard):
         done: list = []
         try:
             self._write(client, coils, registers, vent=False, done=done)
-        except DeviceRefused as exc:
-            now = self.clock()
-            self._refused(f"board refused command {sequence}: {exc}", now)
+        except DeviceRefused as exc:          # shown by the fault below, until the next command or a vent
             undo = self._undo(client, done)
             with self._lock:
+                self.stats["refused"] += 1
                 held = self._acked
                 if undo is None:
                     self._refused_command = Fault(FaultCode.BOARD_REFUSED, (
