@@ -238,10 +238,16 @@ def test_a_device_that_refuses_every_poll_is_a_link_fault_at_once_then_a_new_ses
     device.refuse_reads.set()
     r = reading_where(board, lambda r: FaultCode.LINK_SILENT in codes(r), "LINK_SILENT", timeout=LINK_TIMEOUT + 1.0)
     assert r.stamp is not None and r.stamp < refused_from          # the last measurement's time, not now
+    import re
+
+    silent = [f for f in r.faults if f.code == FaultCode.LINK_SILENT][0]
+    assert "the device refused reading coils 0..8 (DEVICE_FAILURE)" in silent, silent
+    assert 0.0 <= float(re.search(r"no measurement for (-?[0-9.]+) s", silent).group(1)) < 2.0, silent
     assert r.connected and any("refused a poll" in f for f in r.faults if f.code == FaultCode.LINK_SILENT), r.faults
     polls = board.link_values()["polls"]
     r = reading_where(board, lambda r: not r.connected, "the link down", timeout=REHANDSHAKE_AFTER + 2.0)
     assert board.link_values()["polls"] == polls          # no refused poll counted as an answer
+    assert "the device refused reading coils 0..8" in r.faults[0] and "reconnecting" in r.faults[0], r.faults
     device.refuse_reads.clear()
     reading_where(board, lambda r: r.connected and r.session >= 2 and not r.faults, "a new session without faults")
     assert board.link_values()["link_errors"] == 1
@@ -279,6 +285,9 @@ def test_a_vent_the_device_refuses_is_written_whole_retried_and_reported_only_on
     assert set(OMNI.fiber_names) <= stuck and all("vent not confirmed" in f for f in r.faults
                                                    if f.code == FaultCode.STUCK)
     assert r.acked_sequence == 3 and FaultCode.BOARD_REFUSED in codes(r)
+    assert "vent not confirmed: the vent coil 8: coil 8 reads 0, 1 was written" in r.faults
+    assert any(f.startswith("vent 4: the device refused writing the vent coil 8 (DEVICE_FAILURE)") for f in r.faults
+               if f.code == FaultCode.BOARD_REFUSED), r.faults
     # Retried: the vent coil and the fiber coils are written again, poll after poll.
     until(lambda: len(writes_of(device, since, 15, 0)) >= 3, WAIT, "the fiber coils written again")
     assert len(writes_of(device, since, 5, VENT_COIL)) >= 3 and board.link_values()["vent_retries"] >= 2
@@ -291,6 +300,40 @@ def test_a_vent_the_device_refuses_is_written_whole_retried_and_reported_only_on
     retries = board.link_values()["vent_retries"]
     time.sleep(10 * board.poll_period)
     assert board.link_values()["vent_retries"] == retries       # confirmed: written no more
+    assert len(writes_of(device, since, 5, VENT_COIL)) == retries + 1     # the first write and each retry
+
+
+def test_a_vent_half_refused_then_a_fiber_command_shows_the_setpoint_the_device_kept(board, device):
+    """The safe state's setpoint write refused, then a command that writes coils only: the board holds
+    the setpoint it wrote for the vent (0 Pa) as written, so the 8 kPa the device kept is STUCK."""
+    pressurize(board, 3)
+    device.refuse_register_writes = True
+    board.vent(4)
+    reading_where(board, lambda r: FaultCode.STUCK in codes(r), "the vent not confirmed")
+    device.refuse_register_writes = False
+    board.apply({"seg0/f3": True}, None, {}, sequence=5)
+    r = reading_where(board, lambda r: r.acked_sequence == 5 and FaultCode.STUCK in codes(r), "command 5, STUCK")
+    assert [f for f in r.faults if f.code == FaultCode.STUCK] == [
+        "chamber seg0: holding register 0 reads 8000 Pa, 0 Pa was written"], r.faults
+
+
+def test_each_difference_from_what_was_written_is_named_with_its_channel_and_values():
+    """ModbusBoard._differences on a signed map (no device): a fiber coil, the vent coil, a chamber and
+    the vacuum setpoint (int16 counts), a register the poll did not return."""
+    values = {**MAP.to_parameters(), "signed": True, "vacuum_setpoint_scale": [1.0]}
+    signed = RegisterMap.from_parameters(values, fiber_names=OMNI.fiber_names, chamber_names=OMNI.chamber_names,
+                                         pressure_max=OMNI.pressure_max, vacuum_pressure=OMNI.vacuum_pressure)
+    board = ModbusBoard(OMNI, register_map=signed)
+    vacuum = signed.vacuum_setpoint
+    want = ({0: True, 1: False, VENT_COIL: False}, {0: 800, 1: vacuum.count_for(-10e3, True)})
+    got = board._differences({0: False, 1: False, VENT_COIL: True}, {0: 800, 1: vacuum.count_for(-5e3, True)}, want)
+    assert [(f.code, f.text, f.channel) for f in got] == [
+        (FaultCode.STUCK, "fiber seg0/f0: coil 0 reads 0, 1 was written", "seg0/f0"),
+        (FaultCode.STUCK, f"the vent coil {VENT_COIL}: coil {VENT_COIL} reads 1, 0 was written", ""),
+        (FaultCode.STUCK, "the vacuum setpoint: holding register 1 reads -5000 Pa, -10000 Pa was written", "")]
+    got = board._differences({0: True, 1: False, VENT_COIL: False}, {1: vacuum.count_for(-10e3, True)}, want)
+    assert [(f.text, f.channel) for f in got] == [("chamber seg0: holding register 0 reads nothing, 8000 Pa was "
+                                                   "written", "seg0")]
 
 
 def test_a_vent_the_device_does_not_answer_at_all_is_never_confirmed(board, device):

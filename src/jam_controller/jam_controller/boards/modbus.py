@@ -492,7 +492,8 @@ class ModbusBoard(WholeCommandBoard):
         try:
             tables = self._read_tables(client)
         except DeviceRefused as exc:          # an exception is no measurement: a link fault at once
-            self._refused(f"board refused a poll: {exc}", t0)
+            with self._lock:
+                self.stats["refused"] += 1
             self._mark_silent(f"link silent: the device refused a poll ({exc}); no measurement for "
                               f"{t0 - self._last_answer:.3f} s")
             raise LinkError(str(exc)) from exc
