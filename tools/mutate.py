@@ -239,12 +239,12 @@ def report(rows: list[dict], seconds: float, nice: int, path: Path, targets: lis
              f"`make mutate` (mutmut, `tools/mutate.py`), {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
              f"{seconds:.0f} s on {os.cpu_count()} cores at nice {nice}. Each mutant runs only the unit tests "
              "that cover its function (`TARGETS` in tools/mutate.py names the test files per module). "
-             "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", "",
-             "| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
-             "|---|---|---|---|---|---|---|"]
+             "An accepted survivor is equivalent: no behaviour of the module changes; the reason is given.", ""]
     if len(targets) < len(TARGETS):
-        lines += ["", f"A partial run: only {', '.join(f'`{t[1]}`' for t in targets)}; the other targets were not "
-                      f"run (their results are in docs/mutation.md of the last full `make mutate`).", ""]
+        lines += [f"A partial run: only {', '.join(f'`{t[1]}`' for t in targets)}; the other targets were not "
+                  f"run (their results are in docs/mutation.md of the last full `make mutate`).", ""]
+    lines += ["| module | mutants | killed | survived (equivalent) | other | kill rate | kill rate, equivalents excluded |",
+              "|---|---|---|---|---|---|---|"]
     for file, pattern, tests in targets:
         module = file[:-3].replace("/", ".")
         mine = [r for r in rows if r["module"] == module]
