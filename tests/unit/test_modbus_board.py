@@ -593,3 +593,53 @@ def test_an_io_thread_that_dies_of_an_unexpected_exception_reports_the_link_down
 
     with pytest.raises(BoardUnavailable):
         board.apply({"seg0/f2": True}, None, {}, sequence=3)
+
+
+def test_a_vented_device_that_reads_otherwise_later_is_vented_again(board, device):
+    pressurize(board, 3)
+    board.vent(4)
+    assert board.wait_vented(WAIT)
+    device.set_coils_by_itself({2: True})           # e.g. a command's request that timed out, landing late
+    until(lambda: not device.coils[2], WAIT, "the fiber coil written back to 0")
+    assert board.wait_vented(WAIT) and device_in_safe_state(device) and board.read().acked_sequence == 4
+
+
+class TimesOutDuringAVent(VentsDuringACommand):
+    """The command's coil write gets no answer (OSError), and a vent is asked meanwhile."""
+
+    def write_coils(self, *args, **kwargs):
+        if self.armed:
+            self.armed = False
+            self.board_ref[0].vent(6)
+            raise OSError("injected: no answer")
+        return self.client.write_coils(*args, **kwargs)
+
+
+def test_a_command_that_timed_out_is_not_written_again_after_a_vent_asked_meanwhile(device):
+    from jam_controller.boards.modbus import make_client
+
+    ref: list = []
+    clients: list = []
+
+    def factory():
+        clients.append(TimesOutDuringAVent(make_client(transport="tcp", host="127.0.0.1", port=device.port,
+                                                       serial_port="", baud=19200, parity="E", stop_bits=1,
+                                                       timeout=0.05), ref))
+        return clients[-1]
+    board = ModbusBoard(OMNI, register_map=MAP, port=device.port, connect_timeout=3.0, link_timeout=LINK_TIMEOUT,
+                        client_factory=factory)
+    ref.append(board)
+    try:
+        board.open()
+        pressurize(board, 3)
+        clients[-1].armed = True
+        since = device.mark()
+        board.apply({n: False for n in OMNI.fiber_names}, None, {"seg0": 5e3}, sequence=5)
+        until(lambda: not clients[-1].armed, WAIT, "the command's coil write")
+        assert board.wait_vented(WAIT) and device_in_safe_state(device)
+        time.sleep(10 * board.poll_period)
+        # The setpoints went out once (before the coil write that got no answer), never again after the vent.
+        assert device.writes[since:].count(Write(16, 0, (500,))) == 1, device.writes[since:]
+        assert board.read().acked_sequence == 6
+    finally:
+        board.close()

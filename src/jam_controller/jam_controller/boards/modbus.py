@@ -523,8 +523,8 @@ class ModbusBoard(WholeCommandBoard):
                     self._vented.clear()
             return
         except LinkError:
-            with self._lock:      # not known to be applied: again, unless a newer command came meanwhile
-                if self._pending is None:
+            with self._lock:      # not known to be applied: again, unless a newer command or a vent came meanwhile
+                if self._pending is None and not self._want_vent:
                     self._pending = pending
             raise
         with self._lock:
@@ -607,6 +607,12 @@ class ModbusBoard(WholeCommandBoard):
         if self._expected is None:
             return []
         faults = self._differences(coils, holding, self._expected)
+        if faults and self._expected == self._safe_copy():
+            # Vented, and the device reads otherwise (a request that timed out and landed late, a change of
+            # its own): the safe state is written again until it reads back.
+            self._want_vent, self._vent_written, self._vent_sequence = True, False, self._acked
+            self._vented.clear()
+            return [Fault(f.code, f"vent not confirmed: {f.text}", f.channel) for f in faults]
         vent_coil = self.map.vent_coil
         if faults and self._device_vent is None:
             if vent_coil is not None and coils.get(vent_coil) and not self._expected[0].get(vent_coil):
