@@ -310,8 +310,7 @@ def test_a_vent_half_refused_then_a_fiber_command_shows_the_setpoint_the_device_
     device.refuse_register_writes = True
     board.vent(4)
     reading_where(board, lambda r: FaultCode.STUCK in codes(r), "the vent not confirmed")
-    device.refuse_register_writes = False
-    board.apply({"seg0/f3": True}, None, {}, sequence=5)
+    board.apply({"seg0/f3": True}, None, {}, sequence=5)      # coils only: the device takes it
     r = reading_where(board, lambda r: r.acked_sequence == 5 and FaultCode.STUCK in codes(r), "command 5, STUCK")
     assert [f for f in r.faults if f.code == FaultCode.STUCK] == [
         "chamber seg0: holding register 0 reads 8000 Pa, 0 Pa was written"], r.faults
