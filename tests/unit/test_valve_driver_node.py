@@ -303,3 +303,63 @@ def test_commands_waiting_at_the_watchdog_are_handled_in_order_and_a_bad_one_cha
     assert not state.vented and state.last_sequence == 2
     assert applied(d) == (True, 6e3) and d.node.gate.heartbeats == 1
     assert d.node.rejected_count == 1 and "command 3 rejected" in d.node.rejection
+
+
+def unconfirmed_vents(board):
+    """The driver's board, as a board whose vents are not confirmed until ``board.confirm`` is set
+    (a Modbus device refusing the safe state's writes): what it waited for is recorded."""
+    cls = type(board)
+    board.confirm, board.waited = False, []
+
+    def wait_vented(self, timeout):
+        self.waited.append(timeout)
+        return self.confirm
+    board.__class__ = type(f"Unconfirmed{cls.__name__}", (cls,), {
+        "vent_confirmed": property(lambda self: self.confirm), "wait_vented": wait_vented})
+
+
+def test_a_vent_the_board_does_not_confirm_is_a_failed_vent_service_and_not_vented(driver):
+    from std_srvs.srv import Trigger
+
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    unconfirmed_vents(d.node.board)
+    response = d.node.on_vent_service(Trigger.Request(), Trigger.Response())
+    assert not response.success and "not confirmed" in response.message, response.message
+    assert d.node.board.waited and d.vents == [1000.01]
+    assert not tick(d, 1000.02).vented                 # the gate vented, the board does not confirm it
+    d.node.board.confirm = True
+    assert tick(d, 1000.03).vented
+    response = d.node.on_vent_service(Trigger.Request(), Trigger.Response())
+    assert response.success, response.message
+
+
+def test_an_older_command_resent_after_a_vent_command_does_not_end_the_vent(driver):
+    d = driver
+    d.node.on_command(command(105879))
+    tick(d, 1000.01)
+    stop = command(105880)
+    stop.vent = True
+    d.node.on_command(stop)
+    assert tick(d, 1000.02).vented
+    d.node.on_command(command(105879))               # the older command, resent after the vent
+    state = tick(d, 1000.03)
+    assert state.vented and applied(d) == (False, 0.0)
+    assert any("105879 after 105880" in f for f in state.faults)
+    d.node.on_command(command(105881))               # a new command leaves the vent
+    assert not tick(d, 1000.04).vented and applied(d) == (True, 5e3)
+
+
+def test_a_shutdown_whose_vent_the_board_does_not_confirm_says_so_and_is_not_published_vented(driver):
+    from jam_controller import valve_driver_node
+
+    d = driver
+    d.node.on_command(command(1))
+    tick(d, 1000.01)
+    unconfirmed_vents(d.node.board)
+    d.node.on_shutdown()
+    assert d.node.board.waited == [valve_driver_node.VENT_CONFIRM_WAIT]
+    assert any(level == "error" and "not confirmed" in text for level, text in d.logged), d.logged
+    assert not any("every channel vented" in text for level, text in d.logged if level == "info")
+    assert not d.published[-1].vented

@@ -40,6 +40,9 @@ from .faults import (REJECTION_SHOWN, FaultCode, RejectionLog, SettleMonitor, cl
                      diagnostic_message, rejection_fault, vent_fault)
 
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+# s: how long the vent service waits for a board that reads its outputs back to confirm the vent
+# (a Modbus device: one write of the safe state and one poll, ~10 ms) before it answers failure.
+VENT_CONFIRM_WAIT = 0.5
 
 
 class ValveDriver(LifecycleNode):
@@ -175,8 +178,13 @@ class ValveDriver(LifecycleNode):
             while self.board.read().stamp is not None and self.board.read().connected and \
                     self.board.read().stamp < self._vent_wall and time.monotonic() < deadline:
                 time.sleep(0.002)
+            confirmed = self.board.wait_vented(VENT_CONFIRM_WAIT)
             self.publish_state(now)
-            self.get_logger().info(f"{what}: every channel vented")
+            if confirmed:
+                self.get_logger().info(f"{what}: every channel vented")
+            else:
+                self.get_logger().error(clipped(f"{what}: vent written, not confirmed by the board: "
+                                                f"{'; '.join(self.board.read().faults) or 'no read-back'}"))
         finally:
             self.board.close()
 
@@ -192,6 +200,7 @@ class ValveDriver(LifecycleNode):
                         else FaultCode.REJECTED)
             return
         if msg.vent:
+            self.owner.vent_command(msg.source, msg.sequence)    # its later commands come after this vent
             self.vent(VentReason.COMMAND, f"vent command {msg.sequence}" + (f" from {msg.source!r}" if msg.source
                                                                             else ""), now, sequence=msg.sequence)
             return
@@ -243,6 +252,12 @@ class ValveDriver(LifecycleNode):
             response.message = "not configured: no board to vent"
             return response
         self.vent(VentReason.SERVICE, "vent service", time.monotonic())
+        if not self.board.wait_vented(VENT_CONFIRM_WAIT):
+            faults = "; ".join(self.board.read().faults) or "no read-back yet"
+            response.success = False
+            response.message = clipped(f"vent written, not confirmed by the board within {VENT_CONFIRM_WAIT:g} s "
+                                       f"(it is written again until it is): {faults}")
+            return response
         response.success = True
         response.message = "every channel vented; a new command leaves the vented state"
         return response
@@ -358,7 +373,8 @@ class ValveDriver(LifecycleNode):
         msg.supply_vacuum_pressure = float(reading.supply_vacuum)
         # A measurement older than the vent shows the board before it vented (boards with their own
         # reading time): the vent shows from the first measurement after it.
-        msg.vented = self.gate.vented and (reading.stamp is None or reading.stamp >= self._vent_wall)
+        msg.vented = self.gate.vented and self.board.vent_confirmed and \
+            (reading.stamp is None or reading.stamp >= self._vent_wall)
         msg.command_timeout = float(self.command_timeout)
         faults = list(reading.faults)
         faults += self.settle.update(now, self.board.chamber_names, reading.chamber_setpoint, reading.chamber_pressure)
