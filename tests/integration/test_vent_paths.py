@@ -71,14 +71,15 @@ def assert_last_state_vented(states: list, what: str) -> None:
 
 @pytest.mark.parametrize("board_launch", BOARDS, indirect=True)
 def test_stop_cancel_release_and_the_vent_service_depressurize_the_board(board_launch, client, probe):
-    """settle_time 2 s (shipped 0.3 s) keeps each goal settling long enough to cancel it while it runs."""
+    """The planner runs with its shipped defaults, except for the cancel: settle_time is set to 4 s (live)
+    for that goal alone, so that it is still settling when the cancel comes on a loaded machine."""
     from rclpy.action import ActionClient
     from std_srvs.srv import Trigger
 
     from jam_interfaces.action import ReachTarget
 
     board_launch("jam_controller", "valve_driver", *OMNI)
-    board_launch("jam_controller", "planner", *OMNI, "-p", "cancel_action:=vent", "-p", "settle_time:=2.0")
+    board_launch("jam_controller", "planner", *OMNI, "-p", "cancel_action:=vent")
     action = ActionClient(client.node, ReachTarget, "reach_target")
     wait_for(action.server_is_ready, 30, "the reach_target action server")
     client.wait_until_seen_by("/jam/planner")
@@ -97,13 +98,22 @@ def test_stop_cancel_release_and_the_vent_service_depressurize_the_board(board_l
         wait_for(future.done, 20, "the goal result")
         return future.result().result
 
+    def settle_time(value: float) -> None:
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        request = SetParameters.Request(parameters=[Parameter("settle_time", value=value).to_parameter_msg()])
+        assert call(client, SetParameters, "planner/set_parameters", "/jam/planner", request).results[0].successful
+
     # A goal canceled while it settles, with cancel_action vent.
+    settle_time(4.0)
     handle = send(0.0)
     t = now()
     cancel = handle.cancel_goal_async()
     wait_for(cancel.done, 10, "the cancel response")
     assert result_of(handle).outcome == R.CANCELED
     probe.assert_vented_after(t, VENT_TIME, "cancel with vent")
+    settle_time(0.3)                          # the shipped default again
 
     # The planner's stop.
     send(90.0)
