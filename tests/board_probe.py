@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from harness import stamp, wait_for
 
 ATMOSPHERE = 250.0     # Pa: |gauge pressure| below this is atmosphere (the sims' sensor noise is 20 Pa std)
+REPRESSURIZED = 1000.0  # Pa: a chamber above this after a vent was pressurized again (not the decay's tail)
 VENT_TIME = 1.0        # s: from a vent to every chamber and sleeve at atmosphere (the sim board takes ~0.15 s)
 
 
@@ -113,8 +114,10 @@ class BoardProbe:
         return first
 
     def assert_stays_vented(self, since: float, seconds: float, what: str) -> None:
-        """Every sample from ``since`` for ``seconds`` s is at atmosphere (nothing re-pressurized it)."""
+        """No sample from ``since`` for ``seconds`` s has a valve open or a chamber above REPRESSURIZED
+        (the tail of the decay hovers at ATMOSPHERE: noise crosses it; a command would refill the chamber)."""
         wait_for(lambda: [s for s in self.samples() if s.stamp > since + seconds], seconds + 10.0,
                  f"{what}: samples {seconds} s after the vent")
-        bad = [s for s in self.samples() if since < s.stamp <= since + seconds and not s.at_atmosphere]
+        bad = [s for s in self.samples() if since < s.stamp <= since + seconds and
+               (any(s.fiber_open) or max(s.chamber_pressure) > REPRESSURIZED)]
         assert not bad, f"{what}: re-pressurized {bad[0].stamp - since:.3f} s after: {bad[0].describe()}"

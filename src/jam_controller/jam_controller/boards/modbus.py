@@ -31,9 +31,9 @@ __all__ = ["DeviceRefused", "LinkError", "ModbusBoard", "declare_modbus_paramete
 
 REFUSAL_WINDOW = 1.0      # s: a refused request stays an active fault this long
 REHANDSHAKE_AFTER = 1.0   # s: no answer for this long (and 4 link timeouts): reconnect, a new session
-# The fault of a board-side vent (the device's own vent coil, its outputs at the safe state by themselves): the
-# code the serial board gives its own watchdog vent, which the driver treats as the board having vented itself.
-BOARD_SIDE_VENT = FaultCode.BOARD_WATCHDOG
+# The fault of a board-side vent (the device's own vent coil, its outputs at the safe state by themselves), also
+# given as the reading's board_vent: the driver treats it as the board having vented itself (it sticks).
+BOARD_SIDE_VENT = FaultCode.BOARD_VENTED
 
 _MAP_ARRAYS = {  # key -> (type, description); SI units in every description
     "fibers": ("s", "scene fiber names, every one once; the lists below are in this order"),
@@ -647,7 +647,8 @@ class ModbusBoard(WholeCommandBoard):
                 chamber_setpoint=values["chamber_setpoint"],
                 chamber_pressure=tuple(cal(n, p) for n, p in zip(self.chamber_names, values["chamber_pressure"])),
                 supply_vacuum=cal(SUPPLY_SENSOR, values["supply"] or 0.0), faults=tuple(faults), stamp=stamp,
-                acked_sequence=self._acked, connected=True, session=self._session)
+                acked_sequence=self._acked, connected=True, session=self._session,
+                board_vent=BOARD_SIDE_VENT if self._device_vent is not None else None)
             self._last_answer = now
             self.stats["polls"] += 1
 
