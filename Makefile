@@ -60,7 +60,7 @@ bench-quick: $(BUILD_STAMP)
 mutate: $(BUILD_STAMP)
 	$(ENV) nice -n 10 python tools/mutate.py
 
-# Issue 17: the reliability tests with full counts (1000 inputs per interface, 10 s flood, 30 s loss), and
+# The reliability tests with full counts (1000 inputs per interface, 10 s flood, 30 s loss), and
 # docs/reliability.md regenerated from the same scenarios. Not part of `make test` (which runs short counts).
 soak: $(BUILD_STAMP)
 	$(ENV) JAM_SOAK=1 JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \

@@ -1,4 +1,4 @@
-"""Issue 17: every interface of every node fuzzed (topics, services, the action, parameter services).
+"""Every interface of every node fuzzed (topics, services, the action, parameter services).
 
 Under ``make test`` a short burst per interface (JAM_FUZZ_COUNT, default 60: every category of every
 generator at least 4 times); ``make soak`` sets JAM_FUZZ_COUNT=1000. After each burst: every node alive,

@@ -1,4 +1,4 @@
-"""Issue 17: nodes killed (SIGKILL) mid-hold and started again; a flood of targets at 1 kHz.
+"""Nodes killed (SIGKILL) mid-hold and started again; a flood of targets at 1 kHz.
 
 Shipped defaults throughout (driver command_timeout 1 s, planner execution_timeout 5 s).
 """

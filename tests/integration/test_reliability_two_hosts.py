@@ -1,4 +1,4 @@
-"""Issue 17: the driver on one "host", planner and model on another (two network namespaces and a veth),
+"""The driver on one "host", planner and model on another (two network namespaces and a veth),
 discovery confined to that link (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET inside the namespaces only): a held
 plan, a 2 s outage (veth down) and its recovery, then 10 % packet loss (nftables). One run for the module.
 Skipped, with the reason printed, where namespaces or nftables cannot be made. Delay is not measured (no

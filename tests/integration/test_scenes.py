@@ -65,7 +65,7 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
         for data in shapes.values():
             points = np.array(data["points"])
             assert points.shape[1] == 3 and np.isfinite(points).all()
-    elif scene in ("arm", "trunk"):          # trunk: 3 segments x 8 fibers (issue 12: once refused)
+    elif scene in ("arm", "trunk"):          # trunk: 3 segments x 8 fibers
         kinds = [r["data"]["kind"] for r in rows]
         assert "reachable" in kinds and "unreachable" in kinds
         for r in rows:

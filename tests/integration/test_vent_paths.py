@@ -60,6 +60,18 @@ def now() -> float:
     return time.time()
 
 
+def hold_a_command(client, probe):
+    """Command 1 (fiber 2 jammed, 6 kPa) with a 0.1 s heartbeat, as a planner holds a plan; returns the
+    heartbeat once the board measures it pressurized."""
+    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
+    client.wait_for_subscribers(pub)
+    heartbeat = client.heartbeat(pub, period=0.1)
+    sent = now()
+    heartbeat.publish(closed_loop.command(1, jammed=(2,), pressure=6e3))
+    probe.wait_pressurized(4e3, after=sent)
+    return heartbeat
+
+
 def assert_last_state_vented(states: list, what: str) -> None:
     """The sim board's last reading, published as its driver stops: every valve closed, every setpoint 0."""
     time.sleep(0.2)            # the last state is on its way
@@ -143,18 +155,13 @@ def test_lifecycle_deactivate_and_shutdown_depressurize_the_board(board_launch, 
     from lifecycle_msgs.srv import ChangeState
 
     driver = board_launch("jam_controller", "valve_driver", *OMNI)
-    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
-    client.wait_for_subscribers(pub)
-    heartbeat = client.heartbeat(pub, period=0.1)
 
     def transition(tid: int) -> None:
         result = call(client, ChangeState, "valve_driver/change_state", "/jam/valve_driver",
                       ChangeState.Request(transition=Transition(id=tid)))
         assert result.success, tid
 
-    sent = now()
-    heartbeat.publish(closed_loop.command(1, jammed=(2,), pressure=6e3))
-    probe.wait_pressurized(4e3, after=sent)
+    heartbeat = hold_a_command(client, probe)
     t = now()
     transition(Transition.TRANSITION_DEACTIVATE)
     vented = probe.assert_vented_after(t, VENT_TIME, "lifecycle deactivate")
@@ -184,12 +191,7 @@ def test_a_signal_to_the_driver_leaves_the_board_depressurized(board_launch, cli
     """The board outlives the driver: what it measures after the driver exited is the proof (before its
     own watchdog could vent it: the board's watchdog flag must not be what vented it)."""
     driver = board_launch("jam_controller", "valve_driver", *OMNI)
-    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
-    client.wait_for_subscribers(pub)
-    heartbeat = client.heartbeat(pub, period=0.1)
-    sent = now()
-    heartbeat.publish(closed_loop.command(1, jammed=(2,), pressure=6e3))
-    probe.wait_pressurized(4e3, after=sent)
+    heartbeat = hold_a_command(client, probe)
     t = now()
     driver.proc.send_signal(signum)
     assert driver.wait_exit(15) == 0
@@ -231,12 +233,7 @@ def test_a_lost_serial_link_leaves_the_board_to_vent_on_its_own_watchdog(board_l
 
     board_launch("jam_controller", "valve_driver", *OMNI)
     states = client.collect(ValveState, "valve_state", qos=1000)
-    pub = client.publisher(type(closed_loop.command(0)), "valve_command")
-    client.wait_for_subscribers(pub)
-    heartbeat = client.heartbeat(pub, period=0.1)
-    sent = now()
-    heartbeat.publish(closed_loop.command(1, jammed=(2,), pressure=6e3))
-    probe.wait_pressurized(4e3, after=sent)
+    heartbeat = hold_a_command(client, probe)
     t = now()
     request = SetParameters.Request(parameters=[Parameter("fault.disappear", value=True).to_parameter_msg()])
     assert call(client, SetParameters, "virtual_board/set_parameters", "/jam/virtual_board",

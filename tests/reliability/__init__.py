@@ -1,4 +1,4 @@
-"""Reliability scenarios (issue 17): fuzz every interface, restarts, floods, two hosts.
+"""Reliability scenarios: fuzz every interface, restarts, floods, two hosts.
 
 ``fuzz`` makes malformed inputs (pure, seeded); ``stack`` runs the nodes and measures; ``netns``
 builds and removes the two-host namespaces. Used by tests/integration/test_reliability_*.py (small

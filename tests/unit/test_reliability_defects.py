@@ -1,4 +1,4 @@
-"""Defects found by the reliability work (issue 17) in the execution policy, each pinned by a test
+"""Defects of the execution policy found by the reliability scenarios, each pinned by a test
 that failed before its fix: the end of a blind spell is reported (the latched execution_status said
 'holding blind' while the plan was held again), and a NaN chamber pressure no longer poisons the
 hold filter for good."""

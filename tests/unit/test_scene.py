@@ -119,7 +119,7 @@ def test_node_sections_are_kept_apart(tmp_path):
     {"strain_limit": 0.2},
     {"strain_limit": math.nextafter(1.0, 0.0)},
     {"vacuum_fit_max": math.nextafter(10e3, 11e3)},
-    # the weakest vacuum, with a pressure_max low enough that its fibers do not slip (issue 16's check)
+    # the weakest vacuum, with a pressure_max low enough that its fibers do not slip (the loader's slip check)
     {"vacuum_pressure": -1.0, "jam_threshold": 0.5, "pressure_max": 1.0, "nominal_pressure": 0.0},
     {"jam_threshold": 0.5},
     {"jam_threshold": math.nextafter(10e3, 0.0)},

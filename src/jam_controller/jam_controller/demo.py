@@ -314,7 +314,7 @@ def arm_targets(scene: Scene, quick: bool):
         targets.append(("reachable", tip[:3, 3]))
     targets.append(("unreachable", np.array([0.4, 0.0, 0.6])))
     if not quick:   # below the base, out of reach at pressure_max: the plan sits at the pressure limit
-        # (issue 11's case; (0, 0, -0.3) m for the arm, -0.45 m for the 3-segment trunk, which reaches -0.3 m
+        # ((0, 0, -0.3) m for the arm, -0.45 m for the 3-segment trunk, which reaches -0.3 m
         # curled up, a pose so sensitive that 20 Pa of sensor noise is millimetres of tip)
         targets.append(("below the base", np.array([0.0, 0.0, -0.15 * len(segments)])))
     return targets
