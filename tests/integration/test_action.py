@@ -133,12 +133,19 @@ def test_a_late_subscriber_gets_the_last_plan_and_status(launch, client):
     from std_msgs.msg import String
 
     action = start(launch, client)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    published = []  # every status line, as an early subscriber sees them
+    client.node.create_subscription(String, "execution_status", published.append, latched)
     result = result_of(send(action, pose_goal(arm_target())))
     assert result.outcome == ReachTarget.Result.REACHED
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    wait_for(lambda: published, 10, "a status line")
+    before = len(published)
     plans, status = [], []
     client.node.create_subscription(Plan, "plan", plans.append, latched)
     client.node.create_subscription(String, "execution_status", status.append, latched)
     plan = wait_for(lambda: plans[:1], 10, "the last plan, published before this subscription")[0]
     assert plan.command.sequence == result.plan.command.sequence
-    assert wait_for(lambda: status[:1], 10, "the last status")[0].data.startswith("reached")
+    # The late subscriber's first line is the latest one published before it subscribed (or one
+    # published while it was matching: the hold may add lines, e.g. the measured tip's report).
+    first = wait_for(lambda: status[:1], 10, "the last status")[0].data
+    assert first in [m.data for m in published[before - 1:]]
