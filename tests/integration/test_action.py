@@ -104,7 +104,9 @@ def test_a_second_goal_preempts_the_first_and_cancel_releases(launch, client):
     # lag, and the driver's first (vented, idle) states of start-up once arrived after the cancel.
     vented = wait_for(lambda: [s for s in list(states) if s.vented and stamp(s) > released_at], 5,
                       "the watchdog vent after the release")
-    assert any("no valid command" in f for f in vented[0].faults), (list(vented[0].faults), vented[0].last_sequence)
+    # the vent asked for by the release, not a lost planner's
+    assert list(vented[0].fault_codes) == [ValveState.FAULT_VENTED_REQUEST], (list(vented[0].faults),
+                                                                              vented[0].last_sequence)
     # Nothing sent after the release (each command is stamped when sent; a heartbeat sent just before the
     # release can still be on its way when the result arrives, so counting messages would race)
     late = [c.sequence for c in list(commands) if stamp(c) > released_at]

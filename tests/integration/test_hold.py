@@ -114,13 +114,15 @@ def test_an_arm_pose_is_held_for_30_s_with_the_scene_file_only_and_noise_causes_
 
 def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     from geometry_msgs.msg import Vector3Stamped
+    from jam_interfaces.msg import ValveState
 
     stack = start_stack(launch, client, Vector3Stamped, "target_direction")
     msg = Vector3Stamped()
     msg.vector.x, msg.vector.z = 0.5, 0.8
     stack.pub.publish(msg)
     reached(stack)
-    # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
+    # release: the heartbeat ends; the driver keeps the command until command_timeout after the release
+    # command, then vents as asked (not a fault: a released board is idle).
     stack.status.clear()
     assert "no longer held" in trigger(client, "release")
     released_at = client.node.get_clock().now().nanoseconds * 1e-9
@@ -132,7 +134,7 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     last_command = max(stamp(c) for c in stack.commands)
     silence = stamp(vented) - last_command
     assert COMMAND_TIMEOUT <= silence <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.1, silence
-    assert any("no valid command" in f for f in vented.faults)
+    assert list(vented.fault_codes) == [ValveState.FAULT_VENTED_REQUEST], (list(vented.faults), vented.fault_codes)
     wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("released")], 5, "released reported")
     # A new target leaves the vented state and is held again; stop then vents within one period.
     stack.status.clear()

@@ -125,3 +125,26 @@ def test_expired_says_whether_the_watchdog_would_vent_and_changes_nothing():
     assert not gate.expired(11.5) and gate.on_tick(11.5) is None
     assert gate.expired(12.1) and gate.on_tick(12.1) == Action.VENT
     assert not gate.expired(20.0)                    # once vented, never again
+
+
+def test_a_release_keeps_the_command_until_the_timeout_then_the_vent_is_the_one_asked_for():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    gate.on_release(0.5)
+    assert not gate.vented and gate.on_tick(1.4) is None          # held for command_timeout after the release
+    assert gate.on_tick(1.51) == Action.VENT
+    assert gate.vented and gate.vent_reason == VentReason.RELEASE
+
+
+def test_a_resend_after_a_release_is_a_new_command_and_a_later_watchdog_is_a_lost_planner_again():
+    gate = CommandGate(command_timeout=1.0)
+    applied(gate, cmd(1), 0.0)
+    gate.on_release(0.2)
+    assert applied(gate, cmd(1), 0.3) == Action.APPLY             # taken back: not a heartbeat of the released one
+    assert gate.on_tick(1.31) == Action.VENT and gate.vent_reason == VentReason.WATCHDOG
+
+
+def test_a_release_while_vented_changes_nothing():
+    gate = CommandGate(command_timeout=1.0)
+    gate.on_release(0.2)
+    assert gate.vented and gate.vent_reason == VentReason.STARTUP and not gate.released

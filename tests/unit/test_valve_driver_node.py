@@ -363,3 +363,59 @@ def test_a_shutdown_whose_vent_the_board_does_not_confirm_says_so_and_is_not_pub
     assert any(level == "error" and "not confirmed" in text for level, text in d.logged), d.logged
     assert not any("every channel vented" in text for level, text in d.logged if level == "info")
     assert not d.published[-1].vented
+
+
+def release(sequence, source=""):
+    from jam_interfaces.msg import ValveCommand
+
+    return ValveCommand(sequence=sequence, release=True, source=source)
+
+
+def diagnostics(d):
+    arrays = []
+    d.node.diag_pub = types.SimpleNamespace(publish=arrays.append)
+    d.node.on_diagnostics()
+    return arrays[-1].status[0]
+
+
+def test_a_release_vents_at_the_timeout_as_asked_and_diagnostics_stay_ok(driver):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from jam_controller.fault_wire import wire_codes
+
+    d = driver
+    d.node.on_command(command(1, pressure=5e3))
+    tick(d, 1000.5)
+    d.clock.t = 1000.6
+    d.node.on_command(release(1))
+    assert not tick(d, 1001.5).vented and applied(d) == (True, 5e3)     # held until command_timeout
+    state = tick(d, 1001.65)
+    assert state.vented and d.vents == [1001.65]
+    assert list(state.fault_codes) == wire_codes([f for f in d.node.last_faults]) and \
+        {f.code for f in d.node.last_faults} == {FaultCode.VENTED_REQUEST}
+    assert diagnostics(d).level == DiagnosticStatus.OK
+    tick(d, 1010.0)
+    assert diagnostics(d).level == DiagnosticStatus.OK                   # and stays so while idle
+
+
+def test_a_held_plan_lost_to_the_watchdog_is_an_error_until_a_new_command(driver):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    d = driver
+    vented_by_the_watchdog(d, 1)
+    tick(d, 1002.0)
+    assert {f.code for f in d.node.last_faults} == {FaultCode.VENTED_WATCHDOG}
+    assert diagnostics(d).level == DiagnosticStatus.ERROR
+    d.node.on_command(command(2))
+    tick(d, 1002.1)
+    assert d.node.last_faults == [] and diagnostics(d).level == DiagnosticStatus.OK
+
+
+def test_a_release_from_another_source_is_refused_and_the_owner_keeps_the_board(driver):
+    d = driver
+    msg = command(1)
+    msg.source = "owner"
+    d.node.on_command(msg)
+    d.node.on_command(release(5, source="intruder"))
+    assert not d.node.gate.released and d.node.owner.owner == "owner"
+    assert d.node.rejection_code == FaultCode.FOREIGN_SOURCE

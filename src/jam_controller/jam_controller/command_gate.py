@@ -11,6 +11,8 @@
   ``VentReason.BOARD`` or ``VentReason.LINK``. They stick until a new command; the held plan's
   heartbeat does not apply it again. (A restarted driver starts idle, holding nothing: the held
   plan's heartbeat is a new command to it.)
+- A *release* (the owner hands the board back) keeps the last command until the watchdog runs
+  out; that vent is then the one asked for (``VentReason.RELEASE``), not a lost planner's.
 - The watchdog vents when no valid command (new or heartbeat) came for ``command_timeout``.
   It arms with the first command: a driver starts vented (every channel to atmosphere, the
   board's rest state), which is idle, not a fault.
@@ -42,6 +44,7 @@ class VentReason(enum.Enum):
     DEACTIVATE = "deactivate"        # the lifecycle deactivated the driver (outputs disabled)
     LINK = "link"                    # the link to the board was lost
     BOARD = "board"                  # the board vented by itself (watchdog, e-stop, over-pressure) or restarted
+    RELEASE = "release"              # the owner released the board: command_timeout later, as asked
 
 
 @dataclass
@@ -52,8 +55,9 @@ class CommandGate:
     vented: bool = True
     vent_reason: VentReason | None = VentReason.STARTUP
     heartbeats: int = 0
+    released: bool = False                   # the owner released the board: the watchdog's vent is asked for
     _last_content: tuple | None = field(default=None, repr=False)
-    _last_source: str = field(default="", repr=False)
+    _last_source: str | None = field(default="", repr=False)   # None: nobody (a released command)
 
     @staticmethod
     def content(command: BoardCommand) -> tuple:
@@ -86,6 +90,15 @@ class CommandGate:
         self._last_source = source
         self.vented = False
         self.vent_reason = None
+        self.released = False
+
+    def on_release(self, now: float) -> None:
+        """The owner released the board at ``now``: the last command stays until ``command_timeout``
+        after it (a heartbeat of it no longer counts), then the watchdog vents it as asked."""
+        if not self.vented:
+            self.released = True
+            self.last_valid = now
+            self._last_source = None   # no source's resend is a heartbeat of a released command
 
     def on_vent(self, reason: VentReason, now: float, sequence: int | None = None) -> Action:
         """Vent now (a vent command with its sequence, the vent service, shutdown; a board-side vent or a
@@ -105,7 +118,7 @@ class CommandGate:
     def on_tick(self, now: float) -> Action | None:
         """The driver's clock: VENT when the watchdog runs out (once), else None."""
         if self.expired(now):
-            self.on_vent(VentReason.WATCHDOG, now)
+            self.on_vent(VentReason.RELEASE if self.released else VentReason.WATCHDOG, now)
             return Action.VENT
         return None
 

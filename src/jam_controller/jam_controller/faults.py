@@ -129,6 +129,9 @@ def vent_fault(reason, command_timeout: float) -> Fault | None:
     value = getattr(reason, "value", reason)
     if value is None or value == "start-up":
         return None
+    if value == "release":
+        return Fault(FaultCode.VENTED_REQUEST, f"vented: released by its owner, {command_timeout:g} s later (until a "
+                                               f"new command)")
     if value == "watchdog":
         return Fault(FaultCode.VENTED_WATCHDOG, f"vented: no valid command for more than {command_timeout:g} s")
     if value == "link":

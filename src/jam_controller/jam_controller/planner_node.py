@@ -777,6 +777,14 @@ class PlannerNode(Node):
         self.last_command = vent
         return self.sequence
 
+    def send_release(self) -> None:
+        """Tell the driver the held command is let go (after the heartbeat stopped): it keeps it until its
+        command_timeout and then vents as asked, which is not a fault; the board is free for others."""
+        release = self.ValveCommand(sequence=self.sequence, release=True, source=self.source)
+        release.header.stamp = self.get_clock().now().to_msg()
+        release.header.frame_id = self.scene.frame_id
+        self.command_pub.publish(release)
+
     def on_diagnostics(self) -> None:
         """1 Hz: the execution's health (a blind hold, a limited or failed plan) for diagnostic tools."""
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -906,6 +914,8 @@ class PlannerNode(Node):
             # The same command (sequence and content), stamped when it is sent again.
             self.last_command.header.stamp = self.get_clock().now().to_msg()
             self.command_pub.publish(self.last_command)
+        if update.outcome is Outcome.RELEASED:
+            self.send_release()
         if update.report:
             # One call site per severity: rclpy refuses a call site whose severity changes between calls.
             if update.phase == Phase.FAILED:

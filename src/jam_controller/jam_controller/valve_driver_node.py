@@ -199,6 +199,9 @@ class ValveDriver(LifecycleNode):
             self.reject(msg.sequence, why, code=FaultCode.FOREIGN_SOURCE if verdict == Verdict.FOREIGN
                         else FaultCode.REJECTED)
             return
+        if msg.release and not msg.vent:
+            self.on_release(msg, now)
+            return
         if msg.vent:
             self.owner.vent_command(msg.source, msg.sequence)    # its later commands come after this vent
             self.vent(VentReason.COMMAND, f"vent command {msg.sequence}" + (f" from {msg.source!r}" if msg.source
@@ -245,6 +248,17 @@ class ValveDriver(LifecycleNode):
         self.rejection = None
         if was_vented:
             self.get_logger().info(f"command {command.sequence} accepted: leaving the vented state")
+
+    def on_release(self, msg: ValveCommand, now: float) -> None:
+        """The owner hands the board back: the board keeps the last command until command_timeout, then
+        the watchdog vents it as asked (OK, not a fault); another source may claim the board at once."""
+        if self.gate.vented or self.owner.owner is None:
+            return                          # nothing held: nothing to release
+        self.gate.on_release(now)
+        self.owner.vent_command(msg.source, msg.sequence)
+        self.owner.release()
+        self.get_logger().info(f"command {self.gate.last_sequence} released by {msg.source!r}: held until "
+                               f"command_timeout ({self.command_timeout:g} s), then vented")
 
     def on_vent_service(self, request, response):
         if not self.configured:
@@ -298,9 +312,13 @@ class ValveDriver(LifecycleNode):
             self.owner.release()            # the owner's heartbeat ended: the board is free
             self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
-            self.get_logger().warning(
-                f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
-                f"{self.command_timeout:g} s): every channel vented")
+            if self.gate.vent_reason == VentReason.RELEASE:
+                self.get_logger().info(f"released command_timeout ({self.command_timeout:g} s) ago: every "
+                                       f"channel vented")
+            else:
+                self.get_logger().warning(
+                    f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
+                    f"{self.command_timeout:g} s): every channel vented")
         if dt > 0.0:
             self.board.advance(dt)
         self.publish_state(now)

@@ -6,6 +6,9 @@ uint32 sequence                 # increasing per sender; echoed as ValveState.la
 string source                   # who sends it: a session id a planner draws at start-up. The driver serves one
                                 # source at a time (ValveState.owner); others are refused until it vents
 bool vent                       # true: vent every channel now (stop); the fields below are then ignored
+bool release                    # true: the sender hands the board back (release): the board keeps the last
+                                # command until command_timeout, then vents as asked (not a fault); another
+                                # source may claim it at once. The fields below are then ignored
 
 # Fiber vacuum valves, JointState style: parallel arrays, names "<segment>/f<j>".
 # A fiber not named keeps its current state. true = connect the sleeve to the vacuum supply.

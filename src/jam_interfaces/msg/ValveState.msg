@@ -33,7 +33,8 @@ uint8 FAULT_LINK_DROPS=10       # frames dropped on the link (CRC, framing)
 uint8 FAULT_SLOW=11             # a chamber off its setpoint for longer than settle_timeout
 uint8 FAULT_REJECTED=12         # the driver rejected a command whole
 uint8 FAULT_VENTED_WATCHDOG=13  # the driver's watchdog vented (no valid command for command_timeout)
-uint8 FAULT_VENTED_REQUEST=14   # vented by a vent command, the vent service, a lifecycle transition or shutdown
+uint8 FAULT_VENTED_REQUEST=14   # vented as asked: a vent command, the vent service, a release (at command_timeout),
+                                # a lifecycle transition or shutdown
 uint8 FAULT_VENTED_LINK=15      # vented because the link to the board was lost
 uint8 FAULT_FOREIGN_SOURCE=16   # a command from a source other than the owner was refused (names both)
 uint8 FAULT_BOARD_VENTED=17     # the board vented on its own, not on its watchdog (an e-stop, a local vent)
