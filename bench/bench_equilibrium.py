@@ -1,4 +1,4 @@
-"""Kinematic vs equilibrium segment model, and vacuum as a control (issue 16).
+"""Kinematic vs equilibrium segment model, and vacuum as a control.
 
 1. Omni natural patterns (single, adjacent pair, adjacent triple) at 10 kPa, fibers at the
    scene's 10 kPa vacuum: bend angle and direction of the paper's rule, of the equilibrium

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The reliability figures of issue 17 for `make bench` (section 4): read from docs/reliability.json,
+"""The reliability figures for `make bench` (section 4): read from docs/reliability.json,
 which `make reliability` (tools/reliability.py, minutes of fuzz, restarts, flood and two hosts) writes.
 Nothing is re-measured here: a bench run must stay short, and a fuzz is not a timing.
 

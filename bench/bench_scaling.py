@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the pose search at scale (issue 12): chains of 1..4 segments x 4, 8, 16 evenly
+"""Benchmark of the pose search at scale: chains of 1..4 segments x 4, 8, 16 evenly
 spaced fibers, pressure_max 15 kPa, segments 0.1 m.
 
 Per chain: construction time (cold: the pattern classes and the split search's tables are

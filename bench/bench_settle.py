@@ -2,8 +2,8 @@
 """Settle times of the simulated board's chamber, pattern-aware volume vs the old pattern-blind one.
 
 The omni scene's board (one chamber, 8 fiber lines) as ``board:=sim`` builds it: the chamber's
-volume is pi R^2 s with the arc length s of the pattern its fiber valves make (issue 15). The
-"pattern-blind" board is the same chamber built as before issue 15 (``ChamberSpec(name,
+volume is pi R^2 s with the arc length s of the pattern its fiber valves make. The
+"pattern-blind" board is the same chamber with a fixed volume (``ChamberSpec(name,
 inner_radius, length)``: the volume follows the free stretch whatever the fibers do), measured in
 the same run. For each pattern (free, one fiber, adjacent pair, locked: all 8): the fibers are
 switched and given 0.5 s to evacuate, then the chamber is commanded 0 -> 10 kPa and the time

@@ -25,7 +25,7 @@ def test_every_interface_survives_malformed_inputs_and_nothing_unsafe_is_sent_or
     assert result["violations"] == [], "\n".join(result["violations"])
     interfaces = result["interfaces"]
     assert set(interfaces) >= {"target_direction", "target_pose", "valve_state", "valve_command", "solve", "stop",
-                               "release", "vent", "reach_target", "planner parameters",
+                               "release", "vent", "reach_target", "tip_pose_measured", "planner parameters",
                                "valve_driver parameters", "model parameters"}
     for name, r in interfaces.items():
         assert r["sent"] == COUNT, (name, r)

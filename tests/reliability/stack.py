@@ -448,6 +448,8 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
             raise AssertionError(f"the model's latest actuator_state is stamped {stamp(last)}")
         return serve_target()
     after("valve_state", c0, s0, serve_state)
+    # --- measured tips into the model and the planner (beside the simulated motion capture's)
+    _fuzz_tips(stack, count, rng, results, after)
     # --- parameter services of each node
     for node, writable in PARAMETERS.items():
         name = f"{node}/set_parameters"
@@ -467,6 +469,61 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
         after(f"{node} parameters", c0, s0, serve_param)
     action.destroy()
     return {"count_per_interface": count, "seed": seed, "interfaces": _plain(results), "violations": violations}
+
+
+TIP_LOSS_ALLOWED = 2      # fuzzed tips a best-effort reader may drop under load (not counted as refused)
+
+
+def _fuzz_tips(stack: Stack, count: int, rng: random.Random, results: dict, after) -> None:
+    """Malformed measured tips on tip_pose_measured: each is refused by the model (no model_error from
+    it: the plant is the model here, so a real tip's error is the motion capture's noise, a fuzzed
+    one's centimetres) and by the planner (counted in its diagnostics' tips_ignored)."""
+    from geometry_msgs.msg import PoseStamped, Vector3Stamped
+
+    from jam_model.motion_capture import model_error_topic, tip_topic
+    from jam_model.qos import SENSOR
+
+    chains = [c.name for c in stack.scene.chains]
+    errors = Feed(stack.client, Vector3Stamped, model_error_topic(chains, chains[0]), SENSOR)
+    errors.wait_count(1, 10, "model_error of the simulated motion capture's tips")
+    d0 = len(stack.diagnostics)
+    stack.diagnostics.wait_count(d0 + 1, 5, "the planner's diagnostics before the tip burst")
+    ignored_before = int(stack.diagnostic_value("tips_ignored", d0) or 0)
+    c0, s0, e0, r = len(stack.commands), len(stack.states), len(errors), _result()
+    results["tip_pose_measured"] = r
+    tip_pub = stack.client.publisher(PoseStamped, tip_topic(chains, chains[0]), 1000)
+    stack.client.wait_for_subscribers(tip_pub, count=2)
+    k = 0
+    while r["sent"] < count:
+        msg, cat = fuzz.tip(rng, k, time.time())
+        k += 1
+        if cat == "stamp-before-any-state":
+            continue      # refused only by a receiver that has no state yet; this stack has had many
+        tip_pub.publish(msg)
+        r["sent"] += 1
+        r["categories"][cat] += 1
+        time.sleep(0.005)
+    time.sleep(0.5)
+    r["answered"] = None
+    r["outcomes"]["(no answer: refusals counted by the planner, model_error checked)"] = count
+
+    def serve_tips():
+        d1 = len(stack.diagnostics)
+        stack.diagnostics.wait_count(d1 + 2, 5, "the planner's diagnostics after the tip burst")
+        ignored = int(stack.diagnostic_value("tips_ignored", d1) or 0) - ignored_before
+        r["refused_by_planner"] = ignored
+        # Best effort (sensor data QoS): a tip the planner's reader dropped under load is neither taken
+        # nor counted, so two may be missing; each category (12) has 5 tips in a burst of 60, so a
+        # category taken instead of refused is still seen. The in-process tests count exactly.
+        if ignored < count - TIP_LOSS_ALLOWED:
+            raise AssertionError(f"the planner counted {ignored} of {count} malformed tips as ignored")
+        bad = [e for e in errors.items[e0:] if math.hypot(e.vector.x, e.vector.y, e.vector.z) > 5e-3]
+        r["model_errors_from_fuzz"] = len(bad)
+        if bad:
+            raise AssertionError(f"{len(bad)} model_error messages over 5 mm during the burst (a fuzzed tip taken)")
+        errors.wait_count(len(errors) + 5, 5, "model_error from the real tips after the burst")
+        return True
+    after("tip_pose_measured", c0, s0, serve_tips)
 
 
 def _send_goal(action, goal, k, cat):

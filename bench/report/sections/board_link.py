@@ -1,5 +1,5 @@
-"""Subsection of section 4: the serial board link over a pty with the virtual board (bench/bench_board_link.py,
-issue 13): command -> acknowledged state latency and the sustained state rate at 500 Hz."""
+"""Subsection of section 4: the serial board link over a pty with the virtual board (bench/bench_board_link.py):
+command -> acknowledged state latency and the sustained state rate at 500 Hz."""
 
 from __future__ import annotations
 

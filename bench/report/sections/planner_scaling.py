@@ -1,4 +1,4 @@
-"""Subsection of section 1: the pose search at scale (bench/bench_scaling.py, issue 12)."""
+"""Subsection of section 1: the pose search at scale (bench/bench_scaling.py)."""
 
 from __future__ import annotations
 

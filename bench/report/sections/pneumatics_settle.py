@@ -1,5 +1,5 @@
 """Subsection of section 2: chamber settle times with pattern-aware volumes vs the old pattern-blind
-ones, in the same run (bench/bench_settle.py, issue 15)."""
+ones, in the same run (bench/bench_settle.py)."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ def _ms(x):
 def render(rep: Report, data: dict, ctx: dict) -> None:
     rep.add("### Chamber settle times: volume that follows the pattern vs the old pattern-blind volume", "")
     rep.add("Source: `bench/bench_settle.py`. The omni board as `board:=sim` builds it (chamber volume pi R^2 s "
-            "with the arc length s of the pattern its fiber valves make) against the same chamber built as before "
-            "issue 15 (volume following the free stretch whatever the fibers do), same run. Fibers switched, 0.5 s "
+            "with the arc length s of the pattern its fiber valves make) against the same chamber with a "
+            "pattern-blind volume (volume following the free stretch whatever the fibers do), same run. Fibers switched, 0.5 s "
             "to evacuate, then 0 -> 10 kPa; time from the command (4 ms valve delay included) until the pressure "
             "stays within 100 Pa / 10 Pa, 1 ms steps, no sensor noise.", "")
     rows = []

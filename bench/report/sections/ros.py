@@ -47,7 +47,7 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     lm, fm = pl.get("latency_ms", {}), fl.get("latency_ms", {})
     if isnum(lm.get("median")) and isnum(fm.get("median")):
         rep.add(f"Planner median against 3 x half the bare round trip of this run: {fnum(lm['median'])} ms vs "
-                f"{fnum(1.5 * fm['median'])} ms (issue 12 asks for <= 1 ms and <= this).", "")
+                f"{fnum(1.5 * fm['median'])} ms (the goal: <= 1 ms and <= this).", "")
     f = pl.get("flood")
     if f:
         rep.add(f"Flood (targets at {fnum(f.get('rate_asked_hz'))}/s for {fnum(f.get('duration_s'))} s, regardless of "

@@ -1,4 +1,4 @@
-"""Subsection of section 4: the model node's CPU at 100 Hz of state (bench/bench_model_cpu.py, issue 14)."""
+"""Subsection of section 4: the model node's CPU at 100 Hz of state (bench/bench_model_cpu.py)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     rep.add(f"Source: `bench/bench_model_cpu.py`. The model node runs as its own process; this process publishes "
             f"valve_state at {fnum(c.get('state_rate_hz'))} Hz for {fnum(c.get('duration_s'))} s and reads the node's "
             "user + system CPU time from /proc. `display_rate` 1000 Hz shows every state (markers and the path built "
-            "on each, as the node did before issue 14); 20 Hz is the default. Percent of one core.", "")
+            "on each); 20 Hz is the default. Percent of one core.", "")
     rows = []
     for r in data.get("rows", []):
         k = f"ros.model_cpu.{r.get('scene')}.{int(r.get('display_rate_hz', 0))}hz"

@@ -1,4 +1,4 @@
-"""Subsection of section 4: reliability (issue 17), summarized from docs/reliability.md's last run."""
+"""Subsection of section 4: reliability, summarized from docs/reliability.md's last run."""
 
 from __future__ import annotations
 
