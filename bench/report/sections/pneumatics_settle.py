@@ -22,8 +22,8 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
     rep.add("Source: `bench/bench_settle.py`. The omni board as `board:=sim` builds it (chamber volume pi R^2 s "
             "with the arc length s of the pattern its fiber valves make) against the same chamber with a "
             "pattern-blind volume (volume following the free stretch whatever the fibers do), same run. "
-            "Fibers switched, 0.5 s to evacuate, then 0 -> 10 kPa; time from the command (4 ms valve delay included) until the pressure "
-            "stays within 100 Pa / 10 Pa, 1 ms steps, no sensor noise.", "")
+            "Fibers switched, 0.5 s to evacuate, then 0 -> 10 kPa; time from the command (4 ms valve delay "
+            "included) until the pressure stays within 100 Pa / 10 Pa, 1 ms steps, no sensor noise.", "")
     rows = []
     for r in data.get("rows", []):
         a, b = r.get(AWARE, {}), r.get(BLIND, {})
