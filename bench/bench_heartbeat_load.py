@@ -276,14 +276,14 @@ def measure(scene: str, hog_counts: list, seconds: float, logs: Path, log=print)
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="omni only, 0 and 4 hogs, 3 s each")
+    ap.add_argument("--quick", action="store_true", help="omni only, 0 and 1 hog, 2 s each (the report's form)")
     ap.add_argument("--json", default=None)
-    ap.add_argument("--hogs", default=None, help="comma-separated hog counts (default 0,1,2,4; quick 0,4)")
-    ap.add_argument("--duration", type=float, default=None, help="s per window (default 6; quick 3)")
+    ap.add_argument("--hogs", default=None, help="comma-separated hog counts (default 0,1,2,4; quick 0,1)")
+    ap.add_argument("--duration", type=float, default=None, help="s per window (default 6; quick 2)")
     ap.add_argument("--scenes", default=None, help="comma-separated: omni, arm (default both; quick omni)")
     args = ap.parse_args(argv)
-    hog_counts = [int(h) for h in (args.hogs or ("0,4" if args.quick else "0,1,2,4")).split(",")]
-    seconds = args.duration or (3.0 if args.quick else 6.0)
+    hog_counts = [int(h) for h in (args.hogs or ("0,1" if args.quick else "0,1,2,4")).split(",")]
+    seconds = args.duration or (2.0 if args.quick else 6.0)
     scenes = [s.strip() for s in (args.scenes or ("omni" if args.quick else "omni,arm")).split(",")]
     domain = ensure_ros_environment()
     rows, settings = [], {}

@@ -7,6 +7,7 @@ reached plan alive against the watchdog as shipped (1 s), for many times that ti
 from __future__ import annotations
 
 import math
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -19,6 +20,8 @@ pytestmark = pytest.mark.integration
 COMMAND_TIMEOUT = 1.0     # s, the driver's shipped default (read back from valve_state below)
 SETTLE_TOLERANCE = 500.0  # Pa, the driver's shipped settle_tolerance
 PUBLISH_PERIOD = 0.01     # s, the driver's shipped publish_rate of 100 Hz
+# watchdog timeouts the arm pose is held for: 10 (1000 noisy states, 100 heartbeats) in `make test`, 30 in `make soak`
+ARM_HOLD = 30 if os.environ.get("JAM_SOAK") == "1" else 10
 
 
 def start_stack(launch, client, target_type, topic, *args):
@@ -88,9 +91,9 @@ def test_a_direction_is_held_for_ten_watchdog_timeouts_with_no_parameters_at_all
     assert len(stack.commands) >= 10 * COMMAND_TIMEOUT / (COMMAND_TIMEOUT / 2)
 
 
-def test_an_arm_pose_is_held_for_30_s_with_the_scene_file_only_and_noise_causes_no_trim(launch, client):
-    """30 watchdog timeouts; the arm's tip moves ~39 um per Pa of seg0, so the shipped 20 Pa sensor
-    noise is ~0.8 mm of raw tip noise against the 1 mm tolerance: no trim may come of it."""
+def test_an_arm_pose_is_held_with_the_scene_file_only_and_noise_causes_no_trim(launch, client):
+    """ARM_HOLD watchdog timeouts (10; 30 under `make soak`); the arm's tip moves ~39 um per Pa of seg0,
+    so the shipped 20 Pa sensor noise is ~0.8 mm of raw tip noise against the 1 mm tolerance: no trim may come of it."""
     from geometry_msgs.msg import PoseStamped
     from jam_interfaces.msg import Plan
 
@@ -108,7 +111,7 @@ def test_an_arm_pose_is_held_for_30_s_with_the_scene_file_only_and_noise_causes_
     plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
     reached(stack)
-    assert_held(stack, plan, 30 * COMMAND_TIMEOUT)
+    assert_held(stack, plan, ARM_HOLD * COMMAND_TIMEOUT)
     assert not [m.data for m in stack.status if m.data.startswith("holding")], [m.data for m in stack.status]
 
 

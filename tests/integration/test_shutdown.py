@@ -3,6 +3,7 @@ while data flows and the CPU is loaded. Exit 0, no traceback, and the driver ven
 
 from __future__ import annotations
 
+import os
 import random
 import subprocess
 import sys
@@ -12,7 +13,9 @@ import pytest
 
 pytestmark = pytest.mark.integration
 
-ROUNDS = 20
+# Rounds of three nodes stopped at random moments (each signal kind about as often): `make soak` (JAM_SOAK=1)
+# runs 20; `make test` 9, whose 27 stops already see every node under every signal kind with this seed.
+ROUNDS = 20 if os.environ.get("JAM_SOAK") == "1" else 9
 NODES = [("jam_controller", "valve_driver"), ("jam_model", "model"), ("jam_controller", "planner")]
 SIGNALS = ["SIGINT", "SIGTERM", "SIGINT+SIGTERM"]
 
@@ -44,6 +47,7 @@ def test_every_node_stops_cleanly_at_random_moments_while_data_flows(launch, cli
     rng = random.Random(20261215)
     pub = client.publisher(Vector3Stamped, "target_direction")
     stopped = {name: 0 for _, name in NODES}
+    kinds = set()      # (node, signal kind) seen
     for round_ in range(ROUNDS):
         procs = [launch(package, executable) for package, executable in NODES]
         for proc in procs:
@@ -58,7 +62,9 @@ def test_every_node_stops_cleanly_at_random_moments_while_data_flows(launch, cli
             while time.monotonic() - t0 < moment:
                 pub.publish(msg)
                 time.sleep(0.02)
-            send(proc, rng.choice(SIGNALS))
+            how = rng.choice(SIGNALS)
+            kinds.add((proc.name.split("/")[1], how))
+            send(proc, how)
         for proc in procs:
             code = proc.proc.wait(30)
             log = proc.log()
@@ -68,3 +74,4 @@ def test_every_node_stops_cleanly_at_random_moments_while_data_flows(launch, cli
         driver = procs[0]
         assert "shutting down: every channel vented" in driver.log(), driver.log()
     assert stopped == {name: ROUNDS for _, name in NODES}
+    assert {(name, how) for name, how in kinds} == {(n, h) for _, n in NODES for h in SIGNALS}, sorted(kinds)

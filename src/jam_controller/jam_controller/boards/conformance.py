@@ -524,7 +524,10 @@ def _check_new_session(run: _Run) -> None:
     seq = run.next_sequence()
     run.apply(p.SetFibers(seq, run.vacuum_level(), tuple((i, True) for i in range(len(run.caps.fibers)))))
     caps, error, mark = run.hello(min(100, run.caps.max_state_rate), run.watchdog_ms)
-    state = run.state_where(lambda s: True, mark) if caps is not None else None
+    # The new session's first STATE follows its CAPABILITIES: a STATE already on the line when the HELLO
+    # went out is the old session's.
+    answered = next((i for i in range(mark, run.line.mark()) if run.line.log[i].frame is caps), mark)
+    state = run.state_where(lambda s: True, answered + 1) if caps is not None else None
     problems = ["no CAPABILITIES" if error is None else f"answered {error}"] if caps is None else (
         ["no STATE"] if state is None else
         ([f"acked {state.acked_sequence}"] if state.acked_sequence else []) +
