@@ -47,6 +47,8 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
                                                                       omni.ogden)}
         measured = results["fig_s8"]
         assert len(measured) == 3
+        assert results["fig_s8_readings"] == [{"fibers": 8, "points": 24, "directions": 16, "assumed": True},
+                                              {"fibers": 12, "points": 24, "directions": 24, "assumed": False}]
         for label, tip in measured.items():
             assert np.linalg.norm(np.array(tip) - predicted[label]) < 1e-3, (label, tip, predicted[label])
     elif scene == "gripper":

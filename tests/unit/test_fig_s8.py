@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ from scipy.optimize import brentq
 
 from jam_model.fig_s8 import binary_direction_error, fig_s8_points, natural_patterns
 from jam_model.params import OgdenParams, SegmentParams
+
+SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
 
 OG = OgdenParams()
 R, T, L, r = 11.3e-3, 1.2e-3, 0.12, 12.5e-3   # m, Note S5
@@ -68,3 +71,26 @@ def test_binary_model_direction_error_for_24_azimuths_is_a_7_5_degree_limit():
     assert math.degrees(e.median) == pytest.approx(7.5, abs=1e-9)
     assert sum(x < 1e-9 for x in expect) == 8
     assert len(e.reachable) == 16
+
+
+def test_the_two_readings_of_fig_s8_give_24_points_with_16_and_24_directions():
+    """Closed form: q evenly spaced fibers bend toward multiples of 360/(2q) deg (a single fiber away
+    from itself, a pair away from their midpoint); triples bend where singles do. So 8 fibers' 24
+    natural patterns point in 16 directions (22.5 deg apart) and 12 fibers' singles and pairs in 24
+    (15 deg apart)."""
+    import math
+
+    from jam_model.fig_s8 import FIG_S8_ASSUMED, fig_s8_reading
+    from jam_model.scene import load_scene
+
+    readings = {}
+    for name in ("omni", "omni12"):
+        scene = load_scene(SCENES / f"{name}.yaml")
+        readings[name] = r = fig_s8_reading(scene.segments[0], scene.nominal_pressure, scene.ogden)
+        assert len(r.points) == 24
+        step = 360.0 / (2 * r.fiber_count)
+        azimuths = sorted({round(math.degrees(p.bend_direction) % 360.0, 6) for p in r.points})
+        assert all(abs(a / step - round(a / step)) < 1e-6 for a in azimuths), azimuths
+    assert (readings["omni"].fiber_count, readings["omni"].runs, readings["omni"].directions) == (8, (1, 2, 3), 16)
+    assert (readings["omni12"].fiber_count, readings["omni12"].runs, readings["omni12"].directions) == (12, (1, 2), 24)
+    assert FIG_S8_ASSUMED == readings["omni"].fiber_count

@@ -209,7 +209,7 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
     plot_chains(demo.out / "omni_directions.png", rows,
                 f"omni: {count} equally spaced azimuths at the nominal pressure (binary jamming limit)")
     measured = measure_fig_s8(demo, states, 3 if quick else None)
-    report_fig_s8(demo.out / "omni_fig_s8.png", demo.scene, count, measured)
+    demo.extra["fig_s8_readings"] = report_fig_s8(demo.out / "omni_fig_s8.png", demo.scene, count, measured)
     demo.extra["fig_s8"] = measured
     return rows
 
@@ -256,10 +256,10 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
     return measured
 
 
-def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = None) -> None:
+def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = None) -> list[dict]:
     """Fig S8 as the model predicts it (the 24 natural patterns' end effector at the nominal
-    pressure, table and 3D scatter), as measured through the loop where given, and the binary
-    model's direction error for the sweep."""
+    pressure, table and 3D scatter), as measured through the loop where given, the binary
+    model's direction error for the sweep, and the figure's two readings (returned)."""
     from jam_model.fig_s8 import binary_direction_error, fig_s8_points
 
     measured = measured or {}
@@ -280,6 +280,7 @@ def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = 
     print(f"binary jamming: {len(err.reachable)} bend azimuths; for {count} equally spaced targets the direction "
           f"error is {math.degrees(err.worst):.2f} deg worst, {math.degrees(err.median):.2f} deg median "
           f"(a limit of binary jamming: Note S5's FEA also used partially jammed fibers)")
+    readings = print_fig_s8_readings(seg, scene)
     plt = _figure()
     fig = plt.figure(figsize=(7, 6))
     ax = _axes3d(fig)
@@ -298,6 +299,27 @@ def report_fig_s8(path: Path, scene: Scene, count: int, measured: dict | None = 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return readings
+
+
+def print_fig_s8_readings(seg, scene: Scene) -> list[dict]:
+    """Fig S8's 24 directions read two ways (the supplement gives no fiber count): 8 fibers (this
+    stack's omni scene, assumed) and 12 fibers (the omni12 scene), each with its direction count."""
+    from dataclasses import replace
+
+    from jam_model.fig_s8 import FIG_S8_ASSUMED, fig_s8_reading
+
+    print("Fig S8 read two ways (the supplement gives no fiber count):")
+    out = []
+    for q in (8, 12):
+        segment = seg if len(seg.fiber_angles) == q else \
+            replace(seg, fiber_angles=tuple(2 * math.pi * j / q for j in range(q)))
+        r = fig_s8_reading(segment, scene.nominal_pressure, scene.ogden)
+        which = "assumed: scene omni" if q == FIG_S8_ASSUMED else "scene omni12"
+        print(f"  {r.label}: {len(r.points)} points, {r.directions} directions ({which})")
+        out.append({"fibers": q, "points": len(r.points), "directions": r.directions,
+                    "assumed": q == FIG_S8_ASSUMED})
+    return out
 
 
 def arm_targets(scene: Scene, quick: bool):
@@ -511,8 +533,8 @@ def run_fiber(demo: Demo, quick: bool) -> list[Row]:
     return rows
 
 
-RUNNERS = {"omni": run_omni, "arm": run_arm, "trunk": run_arm, "gripper": run_gripper, "membrane": run_membrane,
-           "fiber": run_fiber}
+RUNNERS = {"omni": run_omni, "omni12": run_omni, "arm": run_arm, "trunk": run_arm, "gripper": run_gripper,
+           "membrane": run_membrane, "fiber": run_fiber}
 
 
 # ------------------------------------------------------------------------ output
@@ -635,7 +657,8 @@ def summary(scene: str, rows: list[Row]) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="omni",
-                        help="installed scene name (omni, arm, gripper, membrane, fiber) or scene file path")
+                        help="installed scene name (omni, omni12, arm, trunk, gripper, membrane, fiber) or a "
+                             "scene file path")
     parser.add_argument("--quick", action="store_true", help="a few targets only (tests)")
     parser.add_argument("--out", default=None, help="output folder (default out/demo/<scene>)")
     parser.add_argument("--timeout", type=float, default=20.0, help="s; longest wait for one target to settle")
@@ -659,7 +682,7 @@ def main(argv=None) -> int:
         return 2
     out = Path(args.out or Path("out") / "demo" / scene.name)
     out.mkdir(parents=True, exist_ok=True)
-    planner_args = ["-p", "direction_mode:=azimuth"] if scene.name == "omni" else []
+    planner_args = ["-p", "direction_mode:=azimuth"] if scene.name in ("omni", "omni12") else []
     record = None
     if not args.no_record:
         record = Path(args.record) if args.record else out / "bag"

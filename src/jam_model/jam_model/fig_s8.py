@@ -25,7 +25,8 @@ from .errors import ModelError
 from .kinematics import Mode, forward_kinematics, pattern_geometry
 from .params import OgdenParams, SegmentParams
 
-__all__ = ["NaturalPattern", "natural_patterns", "fig_s8_points", "DirectionError", "binary_direction_error"]
+__all__ = ["NaturalPattern", "natural_patterns", "fig_s8_points", "DirectionError", "binary_direction_error",
+           "FigS8Reading", "FIG_S8_ASSUMED", "fig_s8_reading"]
 
 
 @dataclass(frozen=True)
@@ -36,12 +37,15 @@ class NaturalPattern:
     bend_direction: float = 0.0    # rad, phi of the pattern
 
 
-def natural_patterns(fiber_count: int = 8) -> list[NaturalPattern]:
-    """The 3 q patterns of runs of 1, 2 and 3 adjacent fibers (q >= 4 fibers), in that order."""
+def natural_patterns(fiber_count: int = 8, runs: tuple[int, ...] = (1, 2, 3)) -> list[NaturalPattern]:
+    """The patterns of ``runs`` adjacent fibers (default 1, 2 and 3: 3 q patterns; q >= 4 fibers), in
+    that order."""
     if isinstance(fiber_count, bool) or not isinstance(fiber_count, int) or fiber_count < 4:
         raise ModelError(f"fiber_count must be an integer >= 4, got {fiber_count!r}")
+    if not runs or any(isinstance(r, bool) or not isinstance(r, int) or not 1 <= r < fiber_count for r in runs):
+        raise ModelError(f"runs must be integers in [1, {fiber_count - 1}], got {runs!r}")
     out = []
-    for run in (1, 2, 3):
+    for run in runs:
         for start in range(fiber_count):
             members = [(start + k) % fiber_count for k in range(run)]
             jammed = tuple(j in members for j in range(fiber_count))
@@ -50,10 +54,10 @@ def natural_patterns(fiber_count: int = 8) -> list[NaturalPattern]:
 
 
 def fig_s8_points(segment: SegmentParams | None = None, pressure: float = 10e3,
-                  ogden: OgdenParams | None = None) -> list[NaturalPattern]:
-    """End-effector position (m) of every natural pattern at ``pressure`` (Pa gauge)."""
+                  ogden: OgdenParams | None = None, runs: tuple[int, ...] = (1, 2, 3)) -> list[NaturalPattern]:
+    """End-effector position (m) of every natural pattern (``runs`` adjacent fibers) at ``pressure`` (Pa gauge)."""
     seg = SegmentParams() if segment is None else segment
-    pats = natural_patterns(len(seg.fiber_angles))
+    pats = natural_patterns(len(seg.fiber_angles), runs)
     masks = np.array([p.jammed for p in pats])
     pose = forward_kinematics([seg], [masks], np.full((len(pats), 1), float(pressure)), ogden,
                               samples_per_segment=0)
@@ -98,3 +102,35 @@ def binary_direction_error(fiber_angles, target_count: int = 24) -> DirectionErr
     errors = diff.min(axis=1)
     return DirectionError(tuple(targets.tolist()), tuple(errors.tolist()), float(errors.max()),
                           float(np.median(errors)), tuple(reachable.tolist()))
+
+
+@dataclass(frozen=True)
+class FigS8Reading:
+    """One reading of Fig S8's "24 directions": a fiber count and the patterns that make the 24 points."""
+
+    fiber_count: int
+    runs: tuple[int, ...]              # adjacent-fiber run lengths of the patterns
+    points: tuple[NaturalPattern, ...]
+    directions: int                    # distinct bend azimuths among the points
+
+    @property
+    def label(self) -> str:
+        names = {1: "singles", 2: "adjacent pairs", 3: "adjacent triples"}
+        return f"{self.fiber_count} fibers: " + ", ".join(f"{self.fiber_count} {names.get(r, f'runs of {r}')}"
+                                                          for r in self.runs)
+
+
+# The reading the shipped omni scene takes: Movie S2's actuator has 8 fibers; its 24 natural patterns
+# (singles, pairs, triples) are Fig S8's 24 points, though only 16 of their directions differ.
+FIG_S8_ASSUMED = 8
+
+
+def fig_s8_reading(segment: SegmentParams, pressure: float = 10e3, ogden: OgdenParams | None = None) -> FigS8Reading:
+    """Fig S8 read for ``segment``'s fiber count q: runs of 1, 2, ... adjacent fibers until there are
+    24 patterns or more (8 fibers: singles, pairs and triples, 16 directions; 12 fibers: singles and
+    pairs, 24 directions)."""
+    q = len(segment.fiber_angles)
+    runs = tuple(range(1, min(math.ceil(24 / q), q - 1) + 1))
+    points = fig_s8_points(segment, pressure, ogden, runs)
+    directions = len({round(p.bend_direction % (2 * math.pi), 9) for p in points})
+    return FigS8Reading(q, runs, tuple(points), directions)
