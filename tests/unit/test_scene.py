@@ -211,12 +211,12 @@ def test_a_limit_error_starts_with_the_scene_file_it_comes_from(tmp_path, edits,
 def test_the_unjammed_fiber_model_is_a_scene_key_defaulting_to_free():
     assert scene_from_parameters(omni_params()).fiber.unjammed == "free"
     assert scene_from_parameters(omni_params(**{"fiber_model.unjammed": "eq9"})).fiber.unjammed == "eq9"
-    with pytest.raises(ModelError, match=r"FiberParams.unjammed must be one of \['free', 'eq9'\], got 'stiff'"):
+    with pytest.raises(ModelError, match=r"scene: fiber_model.unjammed must be one of \[.free., .eq9.\], got .stiff."):
         scene_from_parameters(omni_params(**{"fiber_model.unjammed": "stiff"}))
 
 
 def test_the_wall_law_is_a_scene_key_defaulting_to_eq_28s_uniaxial_wall():
     assert scene_from_parameters(omni_params()).ogden.wall_law == "uniaxial"
     assert scene_from_parameters(omni_params(**{"ogden.wall_law": "constrained"})).ogden.wall_law == "constrained"
-    with pytest.raises(ModelError, match="OgdenParams.wall_law must be one of"):
+    with pytest.raises(ModelError, match="scene: ogden.wall_law must be one of"):
         scene_from_parameters(omni_params(**{"ogden.wall_law": "biaxial"}))

@@ -68,6 +68,15 @@ _SCENE_DESCRIPTIONS = {
     "frame_id": "base frame of every pose the stack publishes",
     "strain_limit": "1; largest strain of a jammed fiber a plan may ask for (Note S1: 0.1), in (0, 1)",
     "vacuum_fit_max": "Pa; largest vacuum magnitude a plan may use, the top of eq 6's fitted range (40 kPa)",
+    "calibration.parameters": "the constants a calibration fitted (docs/calibration.md)",
+    "calibration.covariance": "SI units squared; covariance of the fitted constants, row-major",
+    "calibration.date": "when the calibration was fitted (ISO 8601, UTC)",
+    "calibration.data": "what the calibration was fitted to",
+    "calibration.samples": "1; samples the calibration was fitted to",
+    "calibration.rms_residual": "m; rms tip distance the calibration left",
+    "calibration.mocap_frame": "frame of the motion capture the calibration registered",
+    "calibration.mocap_xyz": "m; the base frame's origin in the mocap frame",
+    "calibration.mocap_rpy": "rad; the base frame's roll-pitch-yaw in the mocap frame (fixed axes x, y, z)",
 }
 _SUFFIX_UNITS = {
     "fiber_angles": "rad, fiber angles in the segment base xy-plane from x, CCW about z",

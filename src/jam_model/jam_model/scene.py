@@ -13,6 +13,7 @@ are flattened on load.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 
 __all__ = [
-    "COMPONENTS", "DEFAULT_STRAIN_LIMIT", "DEFAULT_VACUUM_FIT_MAX", "SEGMENT_MODELS", "ChainSpec",
+    "CalibrationSpec", "COMPONENTS", "DEFAULT_STRAIN_LIMIT", "DEFAULT_VACUUM_FIT_MAX", "SEGMENT_MODELS", "ChainSpec",
     "MembraneSpec", "Scene", "default_scene", "load_scene", "read_parameter_file", "scene_from_parameters", "flatten",
 ]
 
@@ -155,6 +156,48 @@ class MembraneSpec:
 
 
 @dataclass(frozen=True)
+class CalibrationSpec:
+    """What a calibration fitted (``calibration.*`` keys; written by ``calibrate fit``, docs/calibration.md).
+
+    The fitted values themselves are the scene's own keys (``ogden.unit``, ``<seg>.fiber_radius``,
+    ``<seg>.length``); this block says which they are and how well they are known."""
+
+    parameters: tuple[str, ...]                 # the fitted constants (jam_model.model_constants names)
+    covariance: tuple[float, ...] = ()          # their covariance, row-major n x n, SI units squared (empty: none)
+    date: str = ""                              # when fitted (ISO 8601, UTC)
+    data: str = ""                              # what it was fitted to, for people
+    samples: int = 0                            # how many samples
+    rms_residual: float | None = None           # m, rms tip distance left by the fit
+    mocap_frame: str = ""                       # frame_id of the motion capture registered ('': none)
+    mocap_xyz: tuple[float, float, float] | None = None   # m, the base frame's origin in the mocap frame
+    mocap_rpy: tuple[float, float, float] | None = None   # rad, its roll-pitch-yaw there (fixed axes x, y, z)
+
+    @property
+    def covariance_matrix(self) -> np.ndarray | None:
+        """(n, n) SI units squared, in the order of ``parameters``; None when the block has none."""
+        if not self.covariance:
+            return None
+        n = len(self.parameters)
+        return np.asarray(self.covariance, dtype=float).reshape(n, n)
+
+    def to_parameters(self) -> dict[str, Any]:
+        p: dict[str, Any] = {"calibration.parameters": list(self.parameters)}
+        if self.covariance:
+            p["calibration.covariance"] = [float(v) for v in self.covariance]
+        for key in ("date", "data", "mocap_frame"):
+            if getattr(self, key):
+                p[f"calibration.{key}"] = getattr(self, key)
+        if self.samples:
+            p["calibration.samples"] = self.samples
+        if self.rms_residual is not None:
+            p["calibration.rms_residual"] = self.rms_residual
+        if self.mocap_xyz is not None:
+            p["calibration.mocap_xyz"] = list(self.mocap_xyz)
+            p["calibration.mocap_rpy"] = list(self.mocap_rpy)
+        return p
+
+
+@dataclass(frozen=True)
 class Scene:
     """A validated scene: what hardware there is and what the nodes must build."""
 
@@ -176,6 +219,7 @@ class Scene:
     slip_margin: float = 0.1              # 1; a taut fiber must stay below (1 - margin) of its slip tension
     strain_limit: float = DEFAULT_STRAIN_LIMIT      # 1; largest strain a jammed fiber may take (Note S1)
     vacuum_fit_max: float = DEFAULT_VACUUM_FIT_MAX  # Pa; largest vacuum magnitude a plan may use (eq 6's fit)
+    calibration: CalibrationSpec | None = None      # what a calibration fitted, and its covariance (None: none)
 
     # ---------------------------------------------------------------- derived names
     def has(self, component: str) -> bool:
@@ -236,6 +280,8 @@ class Scene:
             for key in _MEMBRANE_KEYS:
                 if getattr(self.membrane, key) is not None:      # ROS parameters have no None
                     p[f"membrane.{key}"] = getattr(self.membrane, key)
+        if self.calibration is not None:
+            p.update(self.calibration.to_parameters())
         return p
 
 
@@ -273,6 +319,64 @@ def _floats(name: str, value: list, count: int | None = None) -> tuple[float, ..
     if count is not None and len(out) != count:
         raise ModelError(f"{name} must have {count} entries, got {len(out)}")
     return out
+
+
+@contextlib.contextmanager
+def _named(source: str, prefix: str, key_prefix: str):
+    """Say a parameter class's refusal with the scene file and its key (``seg0.length``, not
+    ``SegmentParams.length``)."""
+    try:
+        yield
+    except ModelError as exc:
+        raise ModelError(f"{source}: {str(exc).replace(prefix, key_prefix)}") from None
+
+
+def _calibration(take, source: str, segment_names: list[str]) -> CalibrationSpec:
+    """The ``calibration.*`` block, validated: known constants, a symmetric positive semi-definite
+    covariance of the right size, a registration given whole."""
+    from .model_constants import parse_constants
+
+    names = take("calibration.parameters", list, None, required=True)
+    try:
+        parse_constants([n if isinstance(n, str) else repr(n) for n in names], segment_names)
+    except ModelError as exc:
+        raise ModelError(f"{source}: calibration.parameters: {exc}") from None
+    n = len(names)
+    covariance = _floats(f"{source}: calibration.covariance", take("calibration.covariance", list, []))
+    if covariance:
+        if len(covariance) != n * n:
+            raise ModelError(f"{source}: calibration.covariance must have {n * n} entries ({n} parameters squared, "
+                             f"row-major), got {len(covariance)}")
+        c = np.asarray(covariance).reshape(n, n)
+        scale = np.sqrt(np.outer(np.abs(np.diag(c)), np.abs(np.diag(c))))
+        if np.any(np.diag(c) < 0.0):
+            raise ModelError(f"{source}: calibration.covariance has a negative variance on its diagonal: "
+                             f"{np.diag(c).tolist()}")
+        if np.any(np.abs(c - c.T) > 1e-9 * np.maximum(scale, 1e-300)):
+            raise ModelError(f"{source}: calibration.covariance must be symmetric (row-major {n} x {n})")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.where(np.diag(c) > 0, 1.0 / np.sqrt(np.diag(c)), 0.0)
+        smallest = float(np.linalg.eigvalsh(c * np.outer(d, d)).min())
+        if smallest < -1e-9:
+            raise ModelError(f"{source}: calibration.covariance is not positive semi-definite (its correlation "
+                             f"matrix has the eigenvalue {smallest:.3g})")
+    samples = take("calibration.samples", int, 0)
+    if samples < 0:
+        raise ModelError(f"{source}: calibration.samples must be >= 0, got {samples}")
+    rms = take("calibration.rms_residual", float, None)
+    if rms is not None and rms < 0.0:
+        raise ModelError(f"{source}: calibration.rms_residual must be >= 0 m, got {rms:g}")
+    xyz = take("calibration.mocap_xyz", list, None)
+    rpy = take("calibration.mocap_rpy", list, None)
+    frame = take("calibration.mocap_frame", str, "")
+    if (xyz is None) != (rpy is None) or (xyz is not None and not frame):
+        raise ModelError(f"{source}: a registration needs calibration.mocap_frame, calibration.mocap_xyz (m) and "
+                         f"calibration.mocap_rpy (rad) together")
+    return CalibrationSpec(
+        parameters=tuple(names), covariance=covariance, date=take("calibration.date", str, ""),
+        data=take("calibration.data", str, ""), samples=samples, rms_residual=rms, mocap_frame=frame,
+        mocap_xyz=None if xyz is None else _floats(f"{source}: calibration.mocap_xyz", xyz, 3),
+        mocap_rpy=None if rpy is None else _floats(f"{source}: calibration.mocap_rpy", rpy, 3))
 
 
 def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> Scene:
@@ -324,8 +428,9 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
                              f"{seg}.fiber_count = {count} fibers")
         geometry = {k: take(f"{seg}.{k}", float) for k in ("length", "inner_radius",
                                                              "wall_thickness", "fiber_radius")}
-        segments.append(SegmentParams(name=seg, fiber_angles=angles,
-                                      **{k: v for k, v in geometry.items() if v is not None}))
+        with _named(source, "SegmentParams.", f"{seg}."):
+            segments.append(SegmentParams(name=seg, fiber_angles=angles,
+                                          **{k: v for k, v in geometry.items() if v is not None}))
     if segments:
         kwargs["segments"] = tuple(segments)
     else:
@@ -359,13 +464,15 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
     kwargs["fibers"] = fibers
 
     fiber_kw = {k: take(f"fiber_model.{k}", kind) for k, kind in _FIBER_MODEL_KEYS.items()}
-    kwargs["fiber"] = FiberParams(**{k: v for k, v in fiber_kw.items() if v is not None})
+    with _named(source, "FiberParams.", "fiber_model."):
+        kwargs["fiber"] = FiberParams(**{k: v for k, v in fiber_kw.items() if v is not None})
     ogden_kw = {k: take(f"ogden.{k}", kind) for k, kind in _OGDEN_KEYS.items()}
     if ogden_kw["alphas"] is not None:
         ogden_kw["alphas"] = _floats(f"{source}: ogden.alphas", ogden_kw["alphas"])
     if ogden_kw["coefficients"] is not None:
         ogden_kw["coefficients"] = _floats(f"{source}: ogden.coefficients", ogden_kw["coefficients"])
-    kwargs["ogden"] = OgdenParams(**{k: v for k, v in ogden_kw.items() if v is not None})
+    with _named(source, "OgdenParams", "ogden"):
+        kwargs["ogden"] = OgdenParams(**{k: v for k, v in ogden_kw.items() if v is not None})
 
     for key in ("pressure_max", "limit_margin", "nominal_pressure", "vacuum_pressure", "jam_threshold",
                 "slip_margin", "strain_limit", "vacuum_fit_max"):
@@ -391,6 +498,9 @@ def scene_from_parameters(params: Mapping[str, Any], source: str = "scene") -> S
         stray = sorted(k for k in params if k.startswith("membrane."))
         if stray:
             raise ModelError(f"{source}: {stray[0]!r} is set but component 'membrane' is not named")
+
+    if any(k.startswith("calibration.") for k in params):
+        kwargs["calibration"] = _calibration(take, source, [s.name for s in kwargs["segments"]])
 
     unknown = sorted(set(params) - used)
     if unknown:

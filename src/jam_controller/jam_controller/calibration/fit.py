@@ -395,6 +395,7 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
     variance = float(np.sum(r[inliers] ** 2)) / dof if dof > 0 else math.nan
     try:
         cov = np.linalg.inv(j_in.T @ j_in) * variance
+        cov = 0.5 * (cov + cov.T)
     except np.linalg.LinAlgError:
         raise Unidentifiable(f"the inlier samples cannot identify {', '.join(all_names)}; the data: {summary}",
                              all_names) from None
