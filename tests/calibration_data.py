@@ -27,7 +27,7 @@ def plant(scene, unit_factor=1.15, fiber_radius=13.5e-3, segment_model="kinemati
                                        length_scale=length_scale))
 
 
-MEAN_NOISE = 0.2e-3 / np.sqrt(30)     # m, the std of a mean of 30 measurements of 0.2 mm
+MEAN_NOISE = 0.2e-3 / 30 ** 0.5     # m, the std of a mean of 30 measurements of 0.2 mm
 
 
 def plant_samples(scene, the_plant, excitations, noise=MEAN_NOISE, seed=1, transform=None, frame_id=""):
@@ -68,3 +68,38 @@ def board_stream(scene, constants, excitations, hold=0.6, latency=0.0, noise=2e-
             for chain, tip in board.true_tips().items():
                 tips.append(TipRecord(t + latency, chain, tuple(tip[:3, 3] + rng.normal(0.0, noise, 3))))
     return states, tips
+
+
+def write_bag(path, scene, states, tips, with_tips=True, frame_id="jam_base"):
+    """A bag as the recorder writes it (rosbag2, MCAP) of a state and tip stream."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from jam_controller.recording import typestore
+    from jam_interfaces.msg import ValveState
+
+    store = typestore()
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    state_conn = writer.add_connection("/jam/valve_state", "jam_interfaces/msg/ValveState", typestore=store)
+    tip_conn = writer.add_connection("/jam/tip_pose_measured", "geometry_msgs/msg/PoseStamped", typestore=store)
+
+    def stamp(msg, t):
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+
+    for s in states:
+        m = ValveState(fiber_names=list(s.fiber_names), fiber_valve_open=list(s.fiber_open),
+                       fiber_pressure=list(s.fiber_pressure), chamber_names=list(s.chamber_names),
+                       chamber_setpoint=list(s.chamber_setpoint), chamber_pressure=list(s.chamber_pressure),
+                       vented=s.vented)
+        stamp(m, s.stamp)
+        writer.write(state_conn, int(s.stamp * 1e9), serialize_message(m))
+    for t in tips if with_tips else []:
+        m = PoseStamped()
+        stamp(m, t.stamp)
+        m.header.frame_id = frame_id
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = t.position
+        writer.write(tip_conn, int(t.stamp * 1e9), serialize_message(m))
+    writer.close()

@@ -31,6 +31,7 @@ setup(
             'demo = jam_controller.demo:main',
             'target = jam_controller.target_cli:main',
             'replay = jam_controller.replay:main',
+            'calibrate = jam_controller.calibrate:main',
             'virtual_board = jam_controller.virtual_board:main',
             'board_conformance = jam_controller.board_conformance:main',
             'modbus_conformance = jam_controller.modbus_conformance:main',

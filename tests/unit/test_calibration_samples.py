@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from calibration_data import arm, board_stream, plant, plant_samples
+from calibration_data import arm, board_stream, plant, plant_samples, write_bag
 from jam_controller.calibration import ResidualVerdict, SampleError, fit, read_bag, read_csv, samples_from_stream
 from jam_controller.calibration.excitation import Excitation, design
 from jam_controller.calibration.latency import estimate_latency
@@ -179,40 +179,6 @@ def test_vented_states_and_states_without_tips_give_no_sample(scene):
 
 
 # ------------------------------------------------------------------ bags
-def write_bag(path, scene, states, tips, with_tips=True, frame_id="jam_base"):
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import serialize_message
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from jam_controller.recording import typestore
-    from jam_interfaces.msg import ValveState
-
-    store = typestore()
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    state_conn = writer.add_connection("/jam/valve_state", "jam_interfaces/msg/ValveState", typestore=store)
-    tip_conn = writer.add_connection("/jam/tip_pose_measured", "geometry_msgs/msg/PoseStamped", typestore=store)
-
-    def stamp(msg, t):
-        msg.header.stamp.sec = int(t)
-        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
-
-    for s in states:
-        m = ValveState(fiber_names=list(s.fiber_names), fiber_valve_open=list(s.fiber_open),
-                       fiber_pressure=list(s.fiber_pressure), chamber_names=list(s.chamber_names),
-                       chamber_setpoint=list(s.chamber_setpoint), chamber_pressure=list(s.chamber_pressure),
-                       vented=s.vented)
-        stamp(m, s.stamp)
-        writer.write(state_conn, int(s.stamp * 1e9), serialize_message(m))
-    for t in tips if with_tips else []:
-        m = PoseStamped()
-        stamp(m, t.stamp)
-        m.header.frame_id = frame_id
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = t.position
-        writer.write(tip_conn, int(t.stamp * 1e9), serialize_message(m))
-    writer.close()
-
-
 def test_a_bag_gives_the_samples_its_stream_gives(scene, tmp_path):
     states, tips = board_stream(scene, constants(scene), EXCITATION, hold=0.6)
     write_bag(tmp_path / "bag", scene, states, tips)

@@ -57,6 +57,16 @@ _SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=R
                       durability=DurabilityPolicy.VOLATILE)
 _RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS,
                "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
+# Measured tips (tip_pose_measured[/<chain>]) are sensor data, best effort where the stack publishes them; a
+# reliable reader would not match that writer. A best-effort reader matches a lab's reliable mocap too.
+_MEASUREMENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE)
+
+
+def _record_qos(topic: str) -> QoSProfile:
+    if topic.split("/", 1)[0] == "tip_pose_measured":
+        return _MEASUREMENTS
+    return _RECORD_QOS.get(topic, _SAMPLES)
 
 
 def typestore():
@@ -119,7 +129,7 @@ class Recorder:
         self._unchecked = {t for t, cls in self._classes.items()
                            if start_at is not None and t != start_at and hasattr(cls, "header")}
         for topic, type_name in topics.items():
-            qos = _RECORD_QOS.get(topic, _SAMPLES)
+            qos = _record_qos(topic)
             subscription = node.create_subscription(
                 self._classes[topic], topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)

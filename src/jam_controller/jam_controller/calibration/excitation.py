@@ -5,8 +5,9 @@ hence the length of a free segment and both curvature and arc length of a bent o
 radius moves the curvature alone (kappa r, hence the arc length, does not depend on r in eq 29);
 a rest length scales a segment's arc length. So the excitation mixes
 
-- **free extension** of every segment at several pressures, each segment at a pressure level of
-  its own (their lengths add up along the chain: different levels tell them apart);
+- **free extension** of every segment at four pressure levels, each segment at a level of its
+  own (their lengths add up along the chain: different levels tell them apart), every such
+  assignment once before any comes again;
 - **bending** of each segment by a single fiber or an adjacent pair (two half-angles delta in
   eq 29), at pressures spread over the range, the other segments bent or free.
 
@@ -19,6 +20,7 @@ pattern changes with the chambers vented: fibers jam at rest length).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -66,10 +68,11 @@ def design(scene: Scene, count: int, seed: int = 0, low: float = 0.3, high: floa
         raise ValueError(f"pressure fractions must satisfy 0 < low <= high <= 1, got {low}, {high}")
     rng = np.random.default_rng(seed)
     levels = np.linspace(low, high, 4) * scene.pressure_max
-    # free extensions: every segment at a level of its own (while there are levels enough), the
-    # assignment shifted from one extension to the next and drawn anew every len(levels) of them
+    # free extensions: every segment at a level of its own, each assignment of distinct levels once (in an
+    # order of the seed's) before any comes again; random levels when there are more segments than levels
     n = len(scene.segments)
-    assignments: list[np.ndarray] = []
+    assignments = list(itertools.permutations(range(len(levels)), n)) if n <= len(levels) else []
+    assignments = [assignments[i] for i in rng.permutation(len(assignments))]
     options = {s.name: _bending_options(s) for s in scene.segments}
     out = []
     for k in range(count):
@@ -77,10 +80,9 @@ def design(scene: Scene, count: int, seed: int = 0, low: float = 0.3, high: floa
         pressures = {}
         if k % 3 == 0:
             free = k // 3
-            if free // len(levels) >= len(assignments):
-                assignments.append(rng.permutation(max(n, len(levels)))[:n])
-            for seg, a in zip(scene.segments, assignments[free // len(levels)]):
-                pressures[seg.name] = float(levels[(a + free) % len(levels)])
+            chosen = assignments[free % len(assignments)] if assignments else rng.integers(len(levels), size=n)
+            for seg, level in zip(scene.segments, chosen):
+                pressures[seg.name] = float(levels[level])
             kind = "free"
         else:
             for seg in scene.segments:

@@ -32,7 +32,7 @@ from jam_model.motion_capture import tip_topic
 from jam_model.scene import Scene
 
 __all__ = ["CSV_COLUMNS", "Hold", "Sample", "SampleError", "StateRecord", "TipRecord", "read_bag", "read_csv",
-           "samples_from_stream"]
+           "samples_from_stream", "settled"]
 
 #: Columns of a calibration CSV: name -> meaning (SI units). ``pressure.<chamber>`` is one column per chamber.
 CSV_COLUMNS = {
@@ -79,6 +79,14 @@ class StateRecord:
     chamber_pressure: tuple[float, ...]     # Pa gauge
     vented: bool = False
 
+    @classmethod
+    def from_message(cls, m) -> "StateRecord":
+        """From a jam_interfaces/ValveState (an rclpy or a rosbags message)."""
+        return cls(_seconds(m.header.stamp), tuple(m.fiber_names), tuple(bool(v) for v in m.fiber_valve_open),
+                   tuple(float(v) for v in m.fiber_pressure), tuple(m.chamber_names),
+                   tuple(float(v) for v in m.chamber_setpoint), tuple(float(v) for v in m.chamber_pressure),
+                   bool(m.vented))
+
     @property
     def command(self) -> tuple:
         """What the board was told: a change of it starts a new hold."""
@@ -107,7 +115,9 @@ def _finite(values) -> bool:
     return all(math.isfinite(float(v)) for v in values)
 
 
-def _settled(scene: Scene, state: StateRecord, band: float) -> bool:
+def settled(scene: Scene, state: StateRecord, band: float) -> bool:
+    """Whether a state is settled: not vented, every chamber within ``band`` Pa of its setpoint, every
+    fiber jammed (its vacuum beyond the scene's jam_threshold) exactly when its valve is open."""
     if state.vented or not _finite(state.chamber_pressure) or not _finite(state.fiber_pressure):
         return False
     if any(abs(p - s) > band for p, s in zip(state.chamber_pressure, state.chamber_setpoint)):
@@ -140,7 +150,7 @@ def samples_from_stream(scene: Scene, states: Sequence[StateRecord], tips: Seque
         if i < 0 or t - stamps[i] > max_gap or not _finite(tip.position):
             continue
         hold = holds[index_hold[i]]
-        if t - hold.start < settle or not _settled(scene, states[i], pressure_band):
+        if t - hold.start < settle or not settled(scene, states[i], pressure_band):
             continue
         hold.tips.setdefault(tip.chain, []).append((tip, states[i]))
     out = []
@@ -199,12 +209,7 @@ def read_bag(path: str | Path, scene: Scene) -> tuple[list[StateRecord], list[Ti
                 topics.add(connection.topic)
                 leaf = connection.topic.rsplit("/", 1)[-1]
                 if leaf == "valve_state":
-                    m = reader.deserialize(raw, connection.msgtype)
-                    states.append(StateRecord(
-                        _seconds(m.header.stamp), tuple(m.fiber_names), tuple(bool(v) for v in m.fiber_valve_open),
-                        tuple(float(v) for v in m.fiber_pressure), tuple(m.chamber_names),
-                        tuple(float(v) for v in m.chamber_setpoint), tuple(float(v) for v in m.chamber_pressure),
-                        bool(m.vented)))
+                    states.append(StateRecord.from_message(reader.deserialize(raw, connection.msgtype)))
                     continue
                 chain = _chain_of_topic(scene, connection.topic)
                 if chain is not None and connection.msgtype == "geometry_msgs/msg/PoseStamped":

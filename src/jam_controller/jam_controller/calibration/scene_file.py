@@ -30,11 +30,11 @@ def utc_now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
 
 
-def format_value(value: float, unit: str) -> str:
-    """A value for people: lengths in mm, the rest in its SI unit."""
+def format_value(value: float, unit: str, digits: int = 6) -> str:
+    """A value for people: lengths in mm, the rest in its SI unit, ``digits`` significant digits."""
     if unit == "m":
-        return f"{value * 1e3:.5g} mm"
-    return f"{value:.6g}{' ' + unit if unit != '1' else ''}"
+        return f"{value * 1e3:.{digits}g} mm"
+    return f"{value:.{digits}g}{' ' + unit if unit != '1' else ''}"
 
 
 def calibrated_scene(result: FitResult, date: str, data: str) -> Scene:
@@ -65,7 +65,7 @@ def _comment(result: FitResult, scene: Scene, date: str, data: str) -> list[str]
              f"Data: {data_summary(scene, result.samples)}.", "Fitted (value +- standard error; the scene's before):"]
     for c in result.constants:
         unit = c.constant.unit
-        lines.append(f"  {c.constant.name} = {format_value(c.value, unit)} +- {format_value(c.std_error, unit)} "
+        lines.append(f"  {c.constant.name} = {format_value(c.value, unit)} +- {format_value(c.std_error, unit, 2)} "
                      f"({format_value(c.start, unit)})")
     lines.append(f"Tip residual: rms {result.rms_before * 1e3:.3g} -> {result.rms_after * 1e3:.3g} mm, "
                  f"max {result.max_before * 1e3:.3g} -> {result.max_after * 1e3:.3g} mm"
