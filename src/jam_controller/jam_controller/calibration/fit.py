@@ -10,21 +10,24 @@ the model's tips at the measured pressures closest to the measured tips:
    normalised and a singular value below :data:`RANK_RTOL` of the largest means the data cannot
    tell some constants apart (or do not move with one at all). The fit is then refused with the
    constants of that direction and what data would identify them (:class:`Unidentifiable`).
-2. **Bounded, robust least squares** (scipy's ``least_squares``, trust region reflective): a
-   plain fit gives the residuals' scale (the median distance); a second fit uses the
-   ``soft_l1`` loss at three times that scale, so that a few bad samples (a marker knocked, a
-   pose that never settled) weigh little. Bounds keep every constant where the model has a
-   shape (the Ogden unit above the one whose limit point is the largest measured pressure).
-3. **Standard errors and correlations** from the Jacobian at the solution over the inlier
-   samples (a distance below :data:`OUTLIER_SIGMAS` residual scales: the median distance's, at
-   least the samples' standard error): covariance ``s^2 (J^T J)^-1`` with ``s^2``
-   the residual variance (so a model-form error widens them, as it should).
-4. **The verdict on the residual**: compared with what the measurement noise explains (the
-   samples' standard errors of the tip, and of their mean chamber pressures carried through
-   the model's sensitivity to them: 20 Pa of sensor noise moves the arm's predicted tip by up
-   to 1 mm), a residual more than :data:`MODEL_FORM_RATIO` times larger is
-   a *model-form error*: the model cannot represent this actuator, the constants are the best it
-   has (not a failure; reported).
+2. **Weights from the noise each sample's measurements explain**: the standard error of its
+   measured tip (``tip_std``) and that of its mean chamber pressures (``chamber_std``) carried
+   through the model's sensitivity to them (20 Pa of sensor noise moves the arm's predicted tip
+   by up to 1 mm, ten times more at some poses than at others). Each residual is divided by it;
+   samples without a ``tip_std`` (a CSV without the column) leave the fit unweighted.
+3. **Bounded, robust least squares** (scipy's ``least_squares``, trust region reflective): a
+   plain fit gives the residuals' scale (from the median distance, at least 1 in units of the
+   expected noise); a second fit uses the ``soft_l1`` loss at three times that scale, so that a
+   few bad samples (a marker knocked, a pose that never settled) weigh little. Bounds keep every
+   constant where the model has a shape (the Ogden unit above the one whose limit point is the
+   largest measured pressure).
+4. **Standard errors and correlations** from the Jacobian at the solution over the inlier
+   samples (a distance below :data:`OUTLIER_SIGMAS` residual scales): covariance
+   ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance (about 1 when the noise explains the
+   residual; a model-form error widens them, as it should).
+5. **The verdict on the residual**: its rms in units of the noise each sample's measurements
+   explain; more than :data:`MODEL_FORM_RATIO` is a *model-form error*: the model cannot
+   represent this actuator, the constants are the best it has (not a failure; reported).
 
 With ``register`` the rigid transform of the motion-capture frame (:mod:`.registration`) is fitted
 too: its start is the Kabsch registration of the scene's tips onto the measured ones, then its
@@ -62,6 +65,7 @@ OUTLIER_SIGMAS = 5.0
 #: normalised bounds (x the scene's value) of each kind of constant
 _BOUNDS = {ConstantKind.OGDEN_UNIT: (0.2, 5.0), ConstantKind.FIBER_RADIUS: (0.2, 5.0), ConstantKind.LENGTH: (0.5, 2.0)}
 _STEP = 1e-5                 # central-difference step: relative for constants, rad and m for the registration
+_STD_FLOOR = 1e-6            # m: a sample's expected noise is taken as at least this (a CSV may say std 0)
 _REGISTRATION_NAMES = ("mocap.rx", "mocap.ry", "mocap.rz", "mocap.x", "mocap.y", "mocap.z")
 
 
@@ -103,6 +107,7 @@ class FitResult:
     predicted_after: np.ndarray      # (m, 3) m, the calibrated model's tips (tip frame)
     outliers: tuple[int, ...]        # sample indices left out of the standard errors
     noise: float                     # m, rms std of one coordinate of a sample's residual the noise explains
+    residual_ratio: float            # 1, rms of the residuals in units of the noise each sample's explains (nan)
     verdict: ResidualVerdict
     scene: Scene                     # the scene with the fitted constants
     registration: RigidTransform | None = None
@@ -138,11 +143,6 @@ class FitResult:
     @property
     def max_after(self) -> float:
         return float(self.distances_after.max())
-
-    @property
-    def residual_ratio(self) -> float:
-        """1: the rms residual of one coordinate over the samples' rms standard error (nan: unknown)."""
-        return self.rms_after / math.sqrt(3.0) / self.noise if self.noise > 0 else math.nan
 
 
 # ------------------------------------------------------------------ the model's tips
@@ -285,20 +285,21 @@ def _pressure_variance(scene: Scene, inputs: Sequence[_Inputs], samples: Sequenc
     return out
 
 
-def _noise(scene: Scene, inputs: Sequence[_Inputs], samples: Sequence[Sample]) -> float:
-    """m: the rms standard deviation of one coordinate of a sample's residual that the measurements explain:
-    the measured tip's own and the model's at the noisy mean pressures (nan: a sample carries no tip_std)."""
+def _expected_std(scene: Scene, inputs: Sequence[_Inputs], samples: Sequence[Sample]) -> np.ndarray | None:
+    """(m,) m: the standard deviation of one coordinate of each sample's residual that its measurements
+    explain, the measured tip's own (``tip_std``) and the model's at the noisy mean pressures; at least
+    :data:`_STD_FLOOR`. None when a sample carries no ``tip_std``."""
     stds = np.array([s.tip_std for s in samples], dtype=float)
     if not np.all(np.isfinite(stds)):
-        return math.nan
-    return float(np.sqrt(np.mean(stds ** 2 + _pressure_variance(scene, inputs, samples))))
+        return None
+    return np.maximum(np.sqrt(stds ** 2 + _pressure_variance(scene, inputs, samples)), _STD_FLOOR)
 
 
-def _sigma(distances: np.ndarray, noise: float) -> float:
-    """m: the residuals' scale per coordinate, from the median 3-d distance (1.538 sigma for a Gaussian),
-    at least the samples' standard error when they carry one."""
-    sigma = float(np.median(distances)) / 1.538
-    return max(sigma, noise) if noise > 0 else sigma
+def _scale(normalized: np.ndarray, weighted: bool) -> float:
+    """The residuals' scale per coordinate from the median 3-d distance (1.538 sigma for a Gaussian); in
+    units of the expected noise when weighted, and then at least 1."""
+    scale = float(np.median(np.linalg.norm(normalized, axis=1))) / 1.538
+    return max(scale, 1.0) if weighted else scale
 
 
 def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
@@ -343,7 +344,9 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
     except ModelError as exc:
         raise FitError(f"the scene's model has no shape at a sample: {exc}") from None
     summary = data_summary(scene, samples)
-    noise = _noise(scene, inputs, samples)
+    expected = _expected_std(scene, inputs, samples)
+    weighted = expected is not None
+    weights = 1.0 / expected if weighted else np.ones(len(samples))
     start_rms = math.nan
     if register:
         try:
@@ -365,7 +368,7 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
         predicted_before = before_base
 
     def residual(z: np.ndarray) -> np.ndarray:
-        return (registered(z, model_tips(z)) - measured).ravel()
+        return ((registered(z, model_tips(z)) - measured) * weights[:, None]).ravel()
 
     all_names = tuple(c.name for c in constants) + (_REGISTRATION_NAMES if register else ())
     steps = np.full(total, _STEP)
@@ -375,24 +378,24 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
         lo = np.concatenate([lower, np.full(total - n, -np.inf)])
         hi = np.concatenate([upper, np.full(total - n, np.inf)])
         plain = least_squares(residual, z0, bounds=(lo, hi), jac="3-point", x_scale="jac", method="trf")
-        sigma = _sigma(np.linalg.norm(plain.fun.reshape(-1, 3), axis=1), noise)
+        scale = _scale(plain.fun.reshape(-1, 3), weighted)
         z = plain.x
-        if sigma > 0.0:
+        if scale > 0.0:
             robust = least_squares(residual, plain.x, bounds=(lo, hi), jac="3-point", x_scale="jac", method="trf",
-                                   loss="soft_l1", f_scale=3.0 * sigma)
+                                   loss="soft_l1", f_scale=3.0 * scale)
             z = robust.x
         jac = _central_jacobian(residual, z, steps)
         _check_rank(jac, all_names, constants, summary, "at the fitted constants")
-        r = residual(z).reshape(-1, 3)
+        normalized = residual(z).reshape(-1, 3)
     except ModelError as exc:
         raise FitError(f"the model has no shape at a sample during the fit: {exc}") from None
-    distances = np.linalg.norm(r, axis=1)
-    sigma = _sigma(distances, noise)
-    inliers = distances <= OUTLIER_SIGMAS * sigma if sigma > 0 else np.ones(len(samples), bool)
+    scale = _scale(normalized, weighted)
+    distances = np.linalg.norm(normalized, axis=1)
+    inliers = distances <= OUTLIER_SIGMAS * scale if scale > 0 else np.ones(len(samples), bool)
     rows = np.repeat(inliers, 3)
     j_in = jac[rows]
     dof = int(rows.sum()) - total
-    variance = float(np.sum(r[inliers] ** 2)) / dof if dof > 0 else math.nan
+    variance = float(np.sum(normalized[inliers] ** 2)) / dof if dof > 0 else math.nan
     try:
         cov = np.linalg.inv(j_in.T @ j_in) * variance
         cov = 0.5 * (cov + cov.T)
@@ -409,9 +412,9 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
     cov_si = cov[:n, :n] * np.outer(start, start)
     fitted = tuple(FittedConstant(c, float(s), float(v), float(e))
                    for c, s, v, e in zip(constants, start, values, std[:n] * scale_si[:n]))
-    rms_coord = float(np.sqrt(np.mean(r ** 2)))
-    verdict = ResidualVerdict.UNKNOWN if not noise > 0 else (
-        ResidualVerdict.MODEL_FORM if rms_coord > MODEL_FORM_RATIO * noise else ResidualVerdict.NOISE)
+    ratio = float(np.sqrt(np.mean(normalized ** 2))) if weighted else math.nan
+    verdict = ResidualVerdict.UNKNOWN if not weighted else (
+        ResidualVerdict.MODEL_FORM if ratio > MODEL_FORM_RATIO else ResidualVerdict.NOISE)
     registration = registration_std = None
     if register:
         registration = RigidTransform(Rotation.from_rotvec(z[n:n + 3]) * rotation0, z[n + 3:n + 6].copy())
@@ -419,7 +422,9 @@ def fit(scene: Scene, samples: Sequence[Sample], names: Sequence[str], *,
     calibrated = with_constants(scene, constants, values)
     return FitResult(constants=fitted, covariance=cov_si, names=all_names, correlation=correlation,
                      samples=samples, measured=measured, predicted_before=predicted_before,
-                     predicted_after=r + measured, outliers=tuple(int(i) for i in np.flatnonzero(~inliers)),
-                     noise=noise, verdict=verdict, scene=calibrated, registration=registration,
+                     predicted_after=normalized / weights[:, None] + measured,
+                     outliers=tuple(int(i) for i in np.flatnonzero(~inliers)),
+                     noise=float(np.sqrt(np.mean(expected ** 2))) if weighted else math.nan,
+                     residual_ratio=ratio, verdict=verdict, scene=calibrated, registration=registration,
                      registration_std=registration_std, registration_start_rms=start_rms,
                      mocap_frame=frames[0] if frames else "")
