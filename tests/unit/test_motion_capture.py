@@ -123,3 +123,28 @@ def test_topics_are_per_chain_only_when_there_are_several():
     assert model_error_topic(fingers, "finger2") == "model_error/finger2"
     with pytest.raises(ModelError, match="unknown chain"):
         tip_topic(fingers, "arm")
+
+
+def test_tips_are_measured_in_a_shifted_and_turned_frame_when_given_one():
+    """p_mocap = Rz(yaw) p_base + offset, checked on a tip at (0.1, 0, 0.2): turned 30 deg about z it is at
+    (0.1 cos 30, 0.1 sin 30, 0.2), then shifted."""
+    from jam_model.motion_capture import mocap_frame
+
+    capture = SimulatedMotionCapture(noise_std=0.0, latency=0.0, frame=mocap_frame((0.3, -0.2, 0.05), math.radians(30)),
+                                     frame_id="world")
+    [(_, m)] = run(capture, 0.0, 0.01, lambda now: {"arm": tip(0.1, 0.0, 0.2, yaw=0.5)})
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    assert m.position == pytest.approx((0.3 + 0.1 * c, -0.2 + 0.1 * s, 0.25), abs=1e-15)
+    assert np.allclose(m.orientation, quaternion_from_matrix(tip(0, 0, 0, yaw=0.5 + math.radians(30))))
+    assert capture.frame_id == "world"
+    capture.frame = None                      # back to the base frame
+    assert np.array_equal(capture.frame, np.eye(4))
+
+
+@pytest.mark.parametrize("frame", [np.zeros((4, 4)), np.eye(3), np.diag([1.0, 1.0, -1.0, 1.0]),
+                                   np.full((4, 4), np.nan)])
+def test_a_frame_that_is_not_a_rigid_transform_is_refused(frame):
+    capture = SimulatedMotionCapture()
+    with pytest.raises(ModelError, match="transform"):
+        capture.frame = frame
+    assert np.array_equal(capture.frame, np.eye(4))

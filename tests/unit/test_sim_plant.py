@@ -154,3 +154,32 @@ def test_with_several_chains_each_tip_has_its_topic(driver_on):
 def test_a_scene_without_an_actuator_declares_no_plant(driver_on):
     assert driver_on.topics == {}
     assert not driver_on.node.has_parameter("sim.plant.ogden_unit")
+
+
+@pytest.mark.parametrize("driver_on", ["arm"], indirect=True)
+def test_the_tip_can_be_published_in_a_shifted_and_turned_mocap_frame(driver_on):
+    from jam_model.motion_capture import mocap_frame
+
+    node = driver_on.node
+    described = {d.name: d for d in node.describe_parameters(["sim.mocap.offset", "sim.mocap.yaw",
+                                                               "sim.mocap.frame_id"])}
+    assert described["sim.mocap.offset"].description.startswith("m;")
+    assert described["sim.mocap.yaw"].description.startswith("rad;")
+    assert described["sim.mocap.yaw"].floating_point_range[0].to_value == pytest.approx(math.pi)
+    assert np.array_equal(node.board.motion_capture.frame, np.eye(4))        # by default: the base frame
+    assert set_parameter(node, "sim.mocap.offset", [0.3, -0.2, 0.05]).successful
+    assert set_parameter(node, "sim.mocap.yaw", math.radians(30.0)).successful
+    assert set_parameter(node, "sim.mocap.frame_id", "world").successful
+    assert np.allclose(node.board.motion_capture.frame, mocap_frame((0.3, -0.2, 0.05), math.radians(30.0)))
+    refused = set_parameter(node, "sim.mocap.offset", [0.0, 0.0, 11.0])
+    assert not refused.successful and "[-10, 10] m" in refused.reason
+    assert not set_parameter(node, "sim.mocap.offset", [0.0, 0.0]).successful
+    assert not set_parameter(node, "sim.mocap.yaw", 4.0).successful
+    node.board.motion_capture.latency = 0.0
+    node.board.motion_capture.noise_std = 0.0
+    node.on_tip_timer()
+    [msg] = driver_on.published["arm"]
+    assert msg.header.frame_id == "world"
+    true = node.board.true_tips()["arm"][:3, 3]
+    expected = mocap_frame((0.3, -0.2, 0.05), math.radians(30.0))[:3, :3] @ true + [0.3, -0.2, 0.05]
+    assert [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z] == pytest.approx(expected, abs=1e-12)

@@ -407,9 +407,14 @@ class ValveDriver(LifecycleNode):
                                 for chain in chains}
         self._tip_timer = self.create_timer(0.5 / capture.rate, self.on_tip_timer)
         differences = self.board.plant.constants.differences(self.scene)
+        import numpy as np
+
+        shifted = "" if np.array_equal(capture.frame, np.eye(4)) else \
+            f", in frame {capture.frame_id or self.scene.frame_id!r} shifted and turned from the base"
         self.get_logger().info(
             f"simulated actuator: {'; '.join(differences) if differences else 'the scene model (no override)'}; tip "
-            f"measured at {capture.rate:g} Hz, noise {capture.noise_std * 1e3:g} mm, latency {capture.latency:g} s")
+            f"measured at {capture.rate:g} Hz, noise {capture.noise_std * 1e3:g} mm, latency {capture.latency:g} s"
+            f"{shifted}")
 
     def on_tip_timer(self) -> None:
         if not self.configured:
@@ -431,7 +436,7 @@ class ValveDriver(LifecycleNode):
 
         msg = PoseStamped()
         msg.header.stamp = Time(nanoseconds=round(measurement.stamp * 1e9)).to_msg()
-        msg.header.frame_id = self.scene.frame_id
+        msg.header.frame_id = self.board.motion_capture.frame_id or self.scene.frame_id
         p, q = msg.pose.position, msg.pose.orientation
         p.x, p.y, p.z = measurement.position
         q.x, q.y, q.z, q.w = measurement.orientation

@@ -134,7 +134,7 @@ class SimulatedBoard(ValveBoard):
                  method: str = "auto", leak_channel: str = "",
                  leak_conductance: float = 2e-10, stuck_channel: str = "", stuck_mode: str = "vent",
                  plant: PlantConstants | None = None, tip_rate: float = 100.0, tip_noise_std: float = 2e-4,
-                 tip_latency: float = 0.01):
+                 tip_latency: float = 0.01, tip_frame=None, tip_frame_id: str = ""):
         from jam_model.errors import ModelError
 
         chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length,
@@ -172,7 +172,8 @@ class SimulatedBoard(ValveBoard):
         if scene.has("actuator"):
             try:
                 self.plant = Plant(scene, plant)
-                self.motion_capture = SimulatedMotionCapture(tip_rate, tip_noise_std, tip_latency, seed=(seed, 1))
+                self.motion_capture = SimulatedMotionCapture(tip_rate, tip_noise_std, tip_latency, seed=(seed, 1),
+                                                             frame=tip_frame, frame_id=tip_frame_id)
             except ModelError as exc:
                 from jam_model.node_tools import ConfigurationError
 

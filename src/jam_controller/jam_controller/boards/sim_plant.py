@@ -4,16 +4,20 @@
 (:class:`jam_model.plant.Plant`, constants defaulting to the scene's) and a motion-capture
 system on its tips (:class:`jam_model.motion_capture.SimulatedMotionCapture`). The driver
 publishes what that system measures on ``tip_pose_measured`` (one chain) or
-``tip_pose_measured/<chain>``. The plant's constants, the noise and the latency apply at run
-time; a value the plant cannot take is refused with the reason and changes nothing.
+``tip_pose_measured/<chain>``, in the scene's base frame or (``sim.mocap.*``) in a frame shifted
+and turned from it, as an unregistered tracker's. The plant's constants, the noise, the latency
+and the frame apply at run time; a value the plant cannot take is refused with the reason and
+changes nothing.
 """
 
 from __future__ import annotations
 
+import math
+
 from jam_model.plant import PlantConstants, plant_problem
 from jam_model.scene import SEGMENT_MODELS, Scene
 
-__all__ = ["declare_plant_parameters", "plant_constants"]
+__all__ = ["declare_mocap_frame", "declare_plant_parameters", "mocap_offset_problem", "plant_constants"]
 
 #: ROS parameter -> PlantConstants field
 _CONSTANT_KEYS = {"sim.plant.segment_model": "segment_model", "sim.plant.ogden_unit": "ogden_unit",
@@ -109,6 +113,64 @@ def declare_plant_parameters(node, scene: Scene, live=None) -> dict:
         name = f"sim.plant.{field}"
         settings[field] = declare(node, name, default, text, **limits) if live is None else \
             live.declare(name, default, text, set_sensor(field), **limits)
+    frame = declare_mocap_frame(node, live)
     return {"plant": plant_constants(scene, values), "tip_rate": settings["rate"],
-            "tip_noise_std": settings["noise_std"], "tip_latency": settings["latency"]}
+            "tip_noise_std": settings["noise_std"], "tip_latency": settings["latency"], **frame}
+
+
+#: m: the largest |offset| per axis of the simulated mocap frame
+MOCAP_OFFSET_MAX = 10.0
+
+
+def mocap_offset_problem(value) -> str | None:
+    """Why a value cannot be ``sim.mocap.offset`` (None: it can)."""
+    try:
+        values = [float(v) for v in value]
+    except (TypeError, ValueError):
+        return f"must be 3 numbers (m), got {value!r}"
+    if len(values) != 3 or isinstance(value, str):
+        return f"must be 3 numbers (m: x, y, z), got {len(values)}"
+    if not all(math.isfinite(v) and abs(v) <= MOCAP_OFFSET_MAX for v in values):
+        return f"each must be a finite number in [{-MOCAP_OFFSET_MAX:g}, {MOCAP_OFFSET_MAX:g}] m, got {values}"
+    return None
+
+
+def declare_mocap_frame(node, live=None) -> dict:
+    """Declare ``sim.mocap.offset``, ``sim.mocap.yaw`` and ``sim.mocap.frame_id``: the frame the simulated
+    motion capture measures the tips in (p_mocap = Rz(yaw) p_base + offset; default the base frame itself,
+    as a tracker registered to the base). Returns the SimulatedBoard keyword arguments ``tip_frame`` and
+    ``tip_frame_id``; with ``live`` they apply at run time to ``node.board``'s motion capture."""
+    from jam_model.motion_capture import mocap_frame
+    from jam_model.node_tools import ConfigurationError, declare
+
+    values: dict = {}
+
+    def apply(field: str):
+        def set_value(value):
+            values[field] = list(value) if field == "offset" else value
+            capture = getattr(getattr(node, "board", None), "motion_capture", None)
+            if capture is not None:
+                capture.frame = mocap_frame(values["offset"], values["yaw"])
+                capture.frame_id = values["frame_id"]
+        return set_value
+
+    entries = {
+        "offset": ([0.0, 0.0, 0.0], f"m; the scene's base origin in the frame the simulated motion capture measures "
+                                    f"tips in (x, y, z; each within +-{MOCAP_OFFSET_MAX:g} m)", {}),
+        "yaw": (0.0, "rad; the base frame turned about that frame's z: p_mocap = Rz(yaw) p_base + offset",
+                dict(low=-math.pi, high=math.pi)),
+        "frame_id": ("", "frame_id of the simulated tip measurements ('': the scene's frame_id)", {}),
+    }
+    for field, (default, text, limits) in entries.items():
+        name = f"sim.mocap.{field}"
+        check = mocap_offset_problem if field == "offset" else None
+        if live is None:
+            values[field] = declare(node, name, default, text, **limits)
+        else:
+            values[field] = live.declare(name, default, text, apply(field), check=check, **limits)
+    problem = mocap_offset_problem(values["offset"])
+    if problem:
+        raise ConfigurationError(f"parameter 'sim.mocap.offset': {problem}")
+    values["offset"] = [float(v) for v in values["offset"]]
+    return {"tip_frame": mocap_frame(values["offset"], values["yaw"]), "tip_frame_id": str(values["frame_id"])}
 
