@@ -85,6 +85,8 @@ class Collector:
         self.source = f"calibrate-{secrets.token_hex(4)}"
         self.sequence = 0
         self.heartbeat = None
+        self._action = None          # the reach_target client, made on the first planned pose
+        self._publisher = None       # valve_command, --direct
         self.commanded = False       # this tool (direct) or the planner (through it) has commanded a pose
 
     # ------------------------------------------------------------------ state
@@ -145,7 +147,7 @@ class Collector:
     def _hold_planned(self, e: Excitation) -> Outcome:
         from jam_interfaces.action import ReachTarget
 
-        if not hasattr(self, "_action"):
+        if self._action is None:
             from rclpy.action import ActionClient
 
             from ..target_cli import _wait_seen_by_server
@@ -202,12 +204,9 @@ class Collector:
         if not self.spin_until(lambda: self._publisher.get_subscription_count() > 0, self.timeout):
             raise CollectError("the valve driver does not subscribe to valve_command")
         self._vent_now()
-        self.heartbeat = self.session_heartbeat()
-
-    def session_heartbeat(self):
         from ..processes import Heartbeat
 
-        return Heartbeat(self.node, self._publisher, 0.25)
+        self.heartbeat = Heartbeat(self.node, self._publisher, 0.25)
 
     def _vent_now(self) -> bool:
         vent = self._command((), {}, vent=True)
