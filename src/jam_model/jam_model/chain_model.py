@@ -49,25 +49,29 @@ def chain_vacuums(segments: Sequence[SegmentParams], fibers: Mapping[str, tuple]
 
 
 def chain_model(scene: Scene, segments: Sequence[SegmentParams], patterns, pressures, vacuums, *, base=None,
-                samples_per_segment: int = 0, with_loads: bool = False) -> ChainModel:
+                samples_per_segment: int = 0, with_loads: bool = False, lock_stretch=None) -> ChainModel:
     """The chain's pose with the scene's segment model, and (``with_loads``) every fiber's load.
 
     patterns: one bool array per segment; pressures (n,) Pa gauge; vacuums: one array of vacuum
-    magnitudes (Pa) per segment (0 for free fibers), e.g. from :func:`chain_vacuums`.
+    magnitudes (Pa) per segment (0 for free fibers), e.g. from :func:`chain_vacuums`;
+    lock_stretch: None (every jammed fiber locked at its rest length) or one (q_i,) array of lock
+    stretches per segment (entries of free fibers ignored).
     """
     states = None
     if scene.segment_model == "equilibrium":
         pose, states = equilibrium_chain(segments, patterns, pressures, vacuums, scene.ogden, scene.fiber,
-                                         base=base, samples_per_segment=samples_per_segment)
+                                         base=base, samples_per_segment=samples_per_segment,
+                                         lock_stretch=lock_stretch)
     elif scene.segment_model == "kinematic":
         pose = forward_kinematics(segments, patterns, pressures, scene.ogden, base=base,
-                                  samples_per_segment=samples_per_segment)
+                                  samples_per_segment=samples_per_segment, lock_stretch=lock_stretch)
     else:
         raise ModelError(f"segment_model {scene.segment_model!r} is neither kinematic nor equilibrium")
     loads = {}
     if with_loads:
         if states is None:
-            states = [segment_equilibrium(s, scene.ogden, scene.fiber, patterns[i], vacuums[i], float(pressures[i]))
+            states = [segment_equilibrium(s, scene.ogden, scene.fiber, patterns[i], vacuums[i], float(pressures[i]),
+                                          lock_stretch=None if lock_stretch is None else lock_stretch[i])
                       for i, s in enumerate(segments)]
         for i, (s, st) in enumerate(zip(segments, states)):
             mask = np.asarray(patterns[i], dtype=bool)

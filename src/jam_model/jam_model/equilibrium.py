@@ -14,14 +14,15 @@ instead (``docs/model.md``, "Equilibrium segment model"):
   ``n(lam) = T sum_p mu_p (lam^(a_p - 1) - lam^(-a_p/2 - 1))`` = (R/2) P_eq28(lam);
 * each fiber j at radius r is a tension-only spring of stiffness k_j (N/m; the pre-slip
   jammed stiffness of Note S2, eqs 10/12, at its vacuum; 0 for a free fiber):
-  ``T_j = k_j L max(lam_j - 1, 0)`` (N);
+  ``T_j = k_j L max(lam_j - lam_L,j, 0)`` (N), lam_L,j its lock stretch (its length when it
+  jammed over L; 1, the default, when it jammed at rest);
 * the chamber pressure P pushes the end cap with ``P pi R^2`` (N) at the section's centre.
 
 Every section then balances ``int n R dtheta + sum T_j = P pi R^2`` (axial force) and
 ``int n R (R cos, R sin) dtheta + sum T_j r (cos, sin theta_j) = 0`` (the two bending
 moments about the centre, N m).  These are the gradient of the potential
 
-    Pi / L = int w(lam) R dtheta + sum_j k_j L (lam_j - 1)_+^2 / 2 - P pi R^2 a,
+    Pi / L = int w(lam) R dtheta + sum_j k_j L (lam_j - lam_L,j)_+^2 / 2 - P pi R^2 a,
 
 ``w(lam) = T sum_p (mu_p / a_p)(lam^a_p + 2 lam^(-a_p/2) - 3)`` (eq 20 at the uniaxial
 stretches lam, lam^-1/2), which is strictly convex while every generator stays in
@@ -100,6 +101,7 @@ class SegmentEquilibrium:
     residual: float              # relative residual of force and moments at the solution
     iterations: int
     method: str                  # "newton" or "least_squares"
+    lock_stretch: np.ndarray | None = None   # (q,) 1, the lock stretches solved with (None: 1, jammed at rest)
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,22 @@ def _check_segment(segment) -> SegmentParams:
     return segment
 
 
+def _check_lock(segment: SegmentParams, lock_stretch):
+    """None (every fiber locked at its rest length) or the lock strains lam_L - 1 (q,)."""
+    if lock_stretch is None:
+        return None
+    lk = _as_float_array(f"lock_stretch (segment {segment.name!r})", lock_stretch)
+    if lk.shape != (segment.n_fibers,):
+        raise ModelError(f"lock_stretch of segment {segment.name!r} must have one entry per fiber: shape "
+                         f"({segment.n_fibers},), got {lk.shape}")
+    if lk.size and not (lk > 0.0).all():
+        raise ModelError(f"lock_stretch must be > 0 (a fiber's length when it jammed over the rest length), got "
+                         f"{_fmt(lk.min())} (segment {segment.name!r})")
+    if not (lk != 1.0).any():
+        return None                     # every fiber locked at rest: the solve without locks, exactly
+    return lk - 1.0
+
+
 def _check_stiffness(segment: SegmentParams, stiffness) -> np.ndarray:
     k = _as_float_array(f"fiber stiffness (segment {segment.name!r})", stiffness)
     if k.shape != (segment.n_fibers,):
@@ -222,9 +240,10 @@ def _check_stiffness(segment: SegmentParams, stiffness) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the solve
-def _evaluate(y, k, P, geo, T, L):
+def _evaluate(y, k, P, geo, T, L, lock=None):
     """Gradient g (N), Hessian H (N) of the potential and the section terms at y, or None
-    outside the convex domain (a generator beyond (lam_lo, lam*))."""
+    outside the convex domain (a generator beyond (lam_lo, lam*)). ``lock``: the fibers' lock
+    strains lam_L - 1 (None: 0, locked at rest)."""
     W, V, dtheta_R, terms, (lam_lo, lam_hi), area = geo
     e_wall = W.T @ y                                        # lam_i - 1 at the quadrature nodes
     if not (e_wall.min() > lam_lo - 1.0 and e_wall.max() < lam_hi - 1.0):
@@ -233,8 +252,9 @@ def _evaluate(y, k, P, geo, T, L):
     if not (dn > 0.0).all():
         return None
     e_fib = V.T @ y                                         # lam_j - 1
-    taut = (e_fib > 0.0) & (k > 0.0)
-    tension = np.where(taut, k * L * e_fib, 0.0)            # N
+    over = e_fib if lock is None else e_fib - lock          # lam_j - lam_L,j
+    taut = (over > 0.0) & (k > 0.0)
+    tension = np.where(taut, k * L * over, 0.0)             # N
     load = P * area                                         # N, P pi R^2 on the end cap
     wall = dtheta_R * n                                     # N per node
     g = W @ wall + V @ tension
@@ -264,11 +284,11 @@ def _attainable(y, k, L, g_parts, rho):
     return max(_RESIDUAL_ACCEPT, stiff / fs)
 
 
-def bounded_newton(y, k, P, geo, T, L, rho):
+def bounded_newton(y, k, P, geo, T, L, rho, lock=None):
     """Newton's method on the gradient of the convex potential; the step length keeps every
     generator in the convex domain and stops where the directional derivative has fallen to
     half its magnitude (or changed sign by less).  Returns (y, parts, iterations, ok)."""
-    parts = _evaluate(y, k, P, geo, T, L)
+    parts = _evaluate(y, k, P, geo, T, L, lock)
     if parts is None:
         return y, None, 0, False
     for it in range(1, _MAX_ITERATIONS + 1):
@@ -286,7 +306,7 @@ def bounded_newton(y, k, P, geo, T, L, rho):
         t = 1.0
         accepted = None
         for _ in range(60):
-            trial = _evaluate(y + t * d, k, P, geo, T, L)
+            trial = _evaluate(y + t * d, k, P, geo, T, L, lock)
             if trial is None:
                 t *= 0.5
                 continue
@@ -305,7 +325,7 @@ def bounded_newton(y, k, P, geo, T, L, rho):
     return y, parts, _MAX_ITERATIONS, True
 
 
-def _least_squares(y, k, P, geo, T, L):
+def _least_squares(y, k, P, geo, T, L, lock=None):
     """Fallback: scipy.optimize.least_squares on the force and moment residuals."""
     from scipy.optimize import least_squares
 
@@ -313,13 +333,13 @@ def _least_squares(y, k, P, geo, T, L):
         pass
 
     def fun(x):
-        p = _evaluate(x, k, P, geo, T, L)
+        p = _evaluate(x, k, P, geo, T, L, lock)
         if p is None:
             raise _Outside
         return p[0]
 
     def jac(x):
-        p = _evaluate(x, k, P, geo, T, L)
+        p = _evaluate(x, k, P, geo, T, L, lock)
         if p is None:
             raise _Outside
         return p[1]
@@ -328,12 +348,19 @@ def _least_squares(y, k, P, geo, T, L):
         sol = least_squares(fun, y, jac=jac, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
     except (_Outside, ValueError, np.linalg.LinAlgError):
         return y, None
-    return sol.x, _evaluate(sol.x, k, P, geo, T, L)
+    return sol.x, _evaluate(sol.x, k, P, geo, T, L, lock)
 
 
-def _initial_guess(seg: SegmentParams, k: np.ndarray, lam_free: float) -> np.ndarray:
-    """The paper's kinematic state of the fibers with k > 0 (inextensible): close to the
-    equilibrium for stiff fibers, and always inside the convex domain (P < P_max)."""
+def _initial_guess(seg: SegmentParams, k: np.ndarray, lam_free: float, lock=None) -> np.ndarray:
+    """The paper's kinematic state of the fibers with k > 0 (inextensible, at their lock
+    stretches): close to the equilibrium for stiff fibers, and always inside the convex domain
+    (P < P_max)."""
+    if lock is not None:
+        from .lock_kinematics import locked_section
+
+        sec = locked_section(lam_free, np.where(k > 0.0, 1.0 + lock, math.inf), seg.fiber_angles)
+        scale = seg.inner_radius / seg.fiber_radius                 # R b = (R / r) c
+        return np.array([float(sec.stretch) - 1.0, scale * float(sec.bend_x), scale * float(sec.bend_y)])
     geo = pattern_geometry(seg.fiber_angles, k > 0.0)
     if geo.mode == Mode.EXTEND:
         return np.array([lam_free - 1.0, 0.0, 0.0])
@@ -346,9 +373,12 @@ def _initial_guess(seg: SegmentParams, k: np.ndarray, lam_free: float) -> np.nda
     return np.array([a - 1.0, Rb * math.cos(geo.direction), Rb * math.sin(geo.direction)])
 
 
-def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, pressure) -> SegmentEquilibrium:
+def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, pressure,
+                  lock_stretch=None) -> SegmentEquilibrium:
     """Equilibrium of one segment whose fiber j is a tension-only spring of ``stiffness[j]``
-    (N/m, 0 = free) at chamber pressure ``pressure`` (Pa gauge, 0 <= P < P_max of eq 28).
+    (N/m, 0 = free) at chamber pressure ``pressure`` (Pa gauge, 0 <= P < P_max of eq 28),
+    taut beyond its lock stretch ``lock_stretch[j]`` (its length when it jammed over the rest
+    length; None: 1 for every fiber, jammed at rest).
 
     Raises ModelError with the reason when there is no stable equilibrium (for example a
     generator pushed past the limit point lam* of eq 28) or the solve does not converge.
@@ -356,6 +386,7 @@ def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, 
     seg = _check_segment(segment)
     og = _check_ogden(ogden)
     k = _check_stiffness(seg, stiffness)
+    lock = _check_lock(seg, lock_stretch)
     P = _check_real(f"pressure (segment {seg.name!r})", pressure)
     if P < _REST_PRESSURE:
         # Far below any sensor, and where subnormal arithmetic leaves no relative precision
@@ -367,12 +398,12 @@ def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, 
         raise ModelError(f"segment {seg.name!r}: {exc}") from None
     geo = _section(seg.fiber_angles, seg.inner_radius, seg.wall_thickness, seg.fiber_radius, og)
     T, L, rho = seg.wall_thickness, seg.length, seg.fiber_radius / seg.inner_radius
-    y0 = _initial_guess(seg, k, lam_free)
-    y, parts, iterations, ok = bounded_newton(y0, k, P, geo, T, L, rho)
+    y0 = _initial_guess(seg, k, lam_free, lock)
+    y, parts, iterations, ok = bounded_newton(y0, k, P, geo, T, L, rho, lock)
     method = "newton"
     res = _relative(parts[0], parts[2], parts[3], parts[6], rho) if parts is not None else math.inf
     if not (ok and parts is not None and res <= _attainable(y, k, L, parts, rho)):
-        y2, parts2 = _least_squares(y, k, P, geo, T, L)
+        y2, parts2 = _least_squares(y, k, P, geo, T, L, lock)
         res2 = _relative(parts2[0], parts2[2], parts2[3], parts2[6], rho) if parts2 is not None else math.inf
         if parts2 is None or not res2 <= _attainable(y2, k, L, parts2, rho):
             lam_lo, lam_hi = geo[4]
@@ -382,10 +413,10 @@ def solve_segment(segment: SegmentParams, ogden: OgdenParams | None, stiffness, 
                 f"after least squares); a stable one needs every wall generator in ({lam_lo:.4g}, {lam_hi:.4g}) "
                 f"(lam* = {lam_hi:.4g} is eq 28's limit point): lower the pressure")
         y, parts, res, method = y2, parts2, res2, "least_squares"
-    return _state(seg, P, lam_free, k, y, parts, res, iterations, method)
+    return _state(seg, P, lam_free, k, y, parts, res, iterations, method, lock)
 
 
-def _state(seg, P, lam_free, k, y, parts, res, iterations, method) -> SegmentEquilibrium:
+def _state(seg, P, lam_free, k, y, parts, res, iterations, method, lock=None) -> SegmentEquilibrium:
     _, _, _, tension, taut, e_fib, _ = parts
     if not taut.any():
         y = np.array([y[0], 0.0, 0.0])      # no taut fiber: the section is symmetric, no bend
@@ -408,21 +439,23 @@ def _state(seg, P, lam_free, k, y, parts, res, iterations, method) -> SegmentEqu
         fiber_stiffness=ro(k), fiber_stretch=ro(1.0 + e_fib), fiber_extension=ro(seg.length * e_fib),
         fiber_strain=ro(e_fib),
         fiber_tension=ro(tension), taut=np.array(taut, dtype=bool), residual=float(res),
-        iterations=int(iterations), method=method)
+        iterations=int(iterations), method=method, lock_stretch=None if lock is None else ro(1.0 + lock))
 
 
 def equilibrium_residuals(segment: SegmentParams, ogden: OgdenParams | None, stiffness, pressure,
-                          strain: float, curvature: float, direction: float) -> Residuals:
+                          strain: float, curvature: float, direction: float, lock_stretch=None) -> Residuals:
     """Force and moment balance (N, N m) of a section for a given centreline strain a - 1,
-    curvature kappa (1/m) and bend direction phi (rad), with this module's quadrature."""
+    curvature kappa (1/m) and bend direction phi (rad), with this module's quadrature
+    (``lock_stretch`` as in :func:`solve_segment`)."""
     seg = _check_segment(segment)
     og = _check_ogden(ogden)
     k = _check_stiffness(seg, stiffness)
+    lock = _check_lock(seg, lock_stretch)
     P = _check_real("pressure", pressure)
     b = (1.0 + strain) * curvature
     y = np.array([strain, seg.inner_radius * b * math.cos(direction), seg.inner_radius * b * math.sin(direction)])
     geo = _section(seg.fiber_angles, seg.inner_radius, seg.wall_thickness, seg.fiber_radius, og)
-    parts = _evaluate(y, k, P, geo, seg.wall_thickness, seg.length)
+    parts = _evaluate(y, k, P, geo, seg.wall_thickness, seg.length, lock)
     if parts is None:
         raise ModelError("the given state puts a wall generator outside the convex domain of eq 28")
     g, _, wall, tension, _, _, load = parts
@@ -471,10 +504,12 @@ def taut_fiber_stiffness(fiber: FiberParams | None, jammed, vacuum_pa, length_m:
 
 
 def segment_equilibrium(segment: SegmentParams, ogden: OgdenParams | None, fiber: FiberParams | None, jammed,
-                        vacuum_pa, pressure, free_stiffness: float = 0.0) -> SegmentEquilibrium:
+                        vacuum_pa, pressure, free_stiffness: float = 0.0, lock_stretch=None) -> SegmentEquilibrium:
     """Equilibrium of one segment for a jamming pattern, its vacuum (Pa magnitude, scalar or
     per fiber) and a chamber pressure (Pa gauge). ``free_stiffness`` (N/m): the spring of each
-    free fiber (0, the paper's kinematics; eq 9's unjammed stiffness is the physical one)."""
+    free fiber (0, the paper's kinematics; eq 9's unjammed stiffness is the physical one).
+    ``lock_stretch`` (q,): each jammed fiber's lock stretch (None: 1, jammed at rest); a free
+    fiber's spring always starts at the rest length."""
     seg = _check_segment(segment)
     mask = _pattern_array(f"jammed (segment {seg.name!r})", jammed, seg.n_fibers)
     # The fibers run along the segment: their stiffness is that of a fiber of the segment's length.
@@ -484,17 +519,26 @@ def segment_equilibrium(segment: SegmentParams, ogden: OgdenParams | None, fiber
         raise ModelError(f"free_stiffness must be >= 0 N/m, got {_fmt(free)} N/m")
     if free > 0.0:
         k = np.where(mask, k, free)
-    return solve_segment(seg, ogden, k, pressure)
+    if lock_stretch is not None:
+        lk = _as_float_array(f"lock_stretch (segment {seg.name!r})", lock_stretch)
+        if lk.shape != (seg.n_fibers,):
+            raise ModelError(f"lock_stretch of segment {seg.name!r} must have one entry per fiber: shape "
+                             f"({seg.n_fibers},), got {lk.shape}")
+        lock_stretch = np.where(mask, lk, 1.0)
+        if not (lock_stretch != 1.0).any():
+            lock_stretch = None                 # every jammed fiber at rest: the solve without locks, exactly
+    return solve_segment(seg, ogden, k, pressure, lock_stretch)
 
 
 def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, vacuums, ogden: OgdenParams | None = None,
                       fiber: FiberParams | None = None, base=None, samples_per_segment: int = 16,
-                      free_stiffness: float = 0.0):
+                      free_stiffness: float = 0.0, lock_stretch=None):
     """Pose of a chain of equilibrium segments (one chain, no batch dims).
 
     patterns: one bool (q_i,) array per segment; pressures (n_seg,) Pa gauge; vacuums: one
     per segment, each a scalar or a (q_i,) array of vacuum magnitudes (Pa); free_stiffness
-    (N/m): the spring of every free fiber (:func:`segment_equilibrium`).  Returns
+    (N/m): the spring of every free fiber (:func:`segment_equilibrium`); lock_stretch: None or one
+    entry per segment, each None or its (q_i,) lock stretches (:func:`segment_equilibrium`).  Returns
     (ChainPose, [SegmentEquilibrium]); the ChainPose's ``stretch`` is the centreline stretch
     s / L (not eq 28's free stretch) and ``half_angle`` is 0.
     """
@@ -510,7 +554,11 @@ def equilibrium_chain(segments: Sequence[SegmentParams], patterns, pressures, va
                          f"{P.shape} and {len(vac)}")
     S = _check_int("samples_per_segment", samples_per_segment, 0)
     B = _check_base(base)
-    states = [segment_equilibrium(sg, ogden, fiber, pats[i], vac[i], P[i], free_stiffness) for i, sg in enumerate(segs)]
+    locks = [None] * n if lock_stretch is None else list(lock_stretch)
+    if len(locks) != n:
+        raise ModelError(f"lock_stretch needs one entry per segment ({n}), got {len(locks)}")
+    states = [segment_equilibrium(sg, ogden, fiber, pats[i], vac[i], P[i], free_stiffness, locks[i])
+              for i, sg in enumerate(segs)]
     Tc = np.eye(4) if B is None else np.array(B, dtype=float)
     tips = np.empty((n, 4, 4))
     centre = np.empty((n * S + 1, 3))

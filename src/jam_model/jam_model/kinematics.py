@@ -14,6 +14,11 @@ If that arc is pi or more the segment neither extends nor bends (LOCKED); with n
 jammed it extends freely (EXTEND).  The kinematics is binary: a fiber is jammed
 (inextensible) or not.
 
+Lock lengths: a fiber jammed mid-inflation locks at the length it has then (its lock stretch,
+that length over L; 1 when jammed at rest, the paper's case). ``segment_state`` and
+``forward_kinematics`` take the lock stretches (``lock_stretch``, default: 1 everywhere, which
+gives the paper's rule bit for bit) and then follow :mod:`jam_model.lock_kinematics`.
+
 Directions are returned in [-pi, pi).
 """
 
@@ -33,7 +38,7 @@ from .params import OgdenParams, SegmentParams, _as_float_array, _check_int, _ch
 
 __all__ = ["Mode", "PatternGeometry", "bend_direction", "pattern_geometry", "classify_patterns",
            "curvature_and_arc_length", "arc_transform", "SegmentState", "segment_state", "ChainPose",
-           "forward_kinematics", "LOCK_TOLERANCE"]
+           "forward_kinematics", "LOCK_TOLERANCE", "fiber_stretches"]
 
 TWO_PI = 2.0 * math.pi
 #: A covering arc within this many radians of pi counts as pi (LOCKED): rounding of
@@ -328,19 +333,102 @@ def _stretch(segment: SegmentParams, ogden: OgdenParams, pressure):
         raise ModelError(f"segment {segment.name!r}: {exc}") from None
 
 
-def segment_state(segment: SegmentParams, ogden: OgdenParams | None, jammed, pressure) -> SegmentState:
-    """Quasi-static state of one segment for one pattern and one pressure."""
+def segment_state(segment: SegmentParams, ogden: OgdenParams | None, jammed, pressure,
+                  lock_stretch=None) -> SegmentState:
+    """Quasi-static state of one segment for one pattern and one pressure.
+
+    ``lock_stretch``: (q,) each jammed fiber's lock stretch (its length when it jammed over the
+    rest length; entries of free fibers are ignored); None or 1 everywhere: the paper's rule."""
     if not isinstance(segment, SegmentParams):
         raise ModelError(f"segment must be a SegmentParams, got {type(segment).__name__}")
     ogden = _check_ogden(ogden)
     g = pattern_geometry(segment.fiber_angles, jammed)
     p = _check_real(f"pressure (segment {segment.name!r})", pressure)
     lam = float(_stretch(segment, ogden, p))
+    locks = _check_locks(f"lock_stretch (segment {segment.name!r})", lock_stretch, segment.n_fibers)
+    mask = _pattern_array("jammed", jammed, segment.n_fibers)
+    if _needs_locks(locks, mask):
+        mode, phi, kappa, s = _locked_single(segment, mask, locks, lam)
+        return SegmentState(name=segment.name, mode=Mode(mode), stretch=lam, curvature=kappa, direction=phi,
+                            bend_angle=kappa * s, arc_length=s, pressure=p, half_angle=0.0)
     kappa, s = _curvature_core(np.float64(lam), np.int8(g.mode), np.float64(g.half_angle),
                                segment.length, segment.fiber_radius)
     kappa, s = float(kappa), float(s)
     return SegmentState(name=segment.name, mode=g.mode, stretch=lam, curvature=kappa, direction=g.direction,
                         bend_angle=kappa * s, arc_length=s, pressure=p, half_angle=g.half_angle)
+
+
+# --------------------------------------------------------------------------- lock lengths
+def _check_locks(name: str, lock_stretch, q: int):
+    """None (1 everywhere) or a float array (..., q) of finite lock stretches."""
+    if lock_stretch is None:
+        return None
+    arr = _as_float_array(name, lock_stretch)
+    if arr.ndim == 0 or arr.shape[-1] != q:
+        raise ModelError(f"{name} must have one entry per fiber: shape (..., {q}), got shape {arr.shape}")
+    return arr
+
+
+def _needs_locks(locks, mask) -> bool:
+    """Whether a jammed fiber is locked at a stretch other than 1 (else the paper's rule applies as is)."""
+    if locks is None:
+        return False
+    off = locks != 1.0
+    if not off.any():
+        return False
+    jammed_off = off & mask
+    if not jammed_off.any():
+        return False
+    bad = jammed_off & ~(locks > 0.0)
+    if bad.any():
+        raise ModelError(f"lock stretch of a jammed fiber must be > 0 (its length over the rest length), got "
+                         f"{_fmt(np.broadcast_to(locks, bad.shape)[bad].ravel()[0])}")
+    return True
+
+
+def _wrap_direction(cx, cy):
+    phi = np.arctan2(cy, cx)
+    phi = np.where(phi >= math.pi, phi - TWO_PI, phi)
+    return np.where(phi == 0.0, 0.0, phi)
+
+
+def _locked_single(seg: SegmentParams, mask, locks, lam: float):
+    """(mode, phi, kappa, s) of one segment with lock stretches (lock_kinematics)."""
+    from .lock_kinematics import section_scalar
+
+    nx, ny = _normals(seg.fiber_angles)
+    lk = [float(v) if m else math.inf for v, m in zip(np.asarray(locks, dtype=float).tolist(), mask.tolist())]
+    mode, a, cx, cy = section_scalar(lam, lk, nx, ny)
+    c = math.hypot(cx, cy)
+    phi = math.atan2(cy, cx) if c > 0.0 else 0.0
+    if phi >= math.pi:
+        phi -= TWO_PI
+    return mode, phi + 0.0, c / (seg.fiber_radius * a), a * seg.length
+
+
+@functools.lru_cache(maxsize=256)
+def _normals(angles: tuple):
+    return [math.cos(a) for a in angles], [math.sin(a) for a in angles]
+
+
+def _locked_batched(seg: SegmentParams, mask, locks, lam):
+    """(mode, phi, kappa, s) arrays of one segment over a batch (lock_kinematics)."""
+    from .lock_kinematics import locked_section
+
+    sec = locked_section(lam, np.where(mask, locks, math.inf), seg.fiber_angles)
+    c = sec.bend
+    phi = np.where(c > 0.0, _wrap_direction(sec.bend_x, sec.bend_y), 0.0)
+    return sec.mode, phi, c / (seg.fiber_radius * sec.stretch), sec.stretch * seg.length
+
+
+def fiber_stretches(segment: SegmentParams, curvature, direction, arc_length) -> np.ndarray:
+    """Each fiber's stretch (length over the rest length) in a constant-curvature state of the
+    segment, ``s / L (1 - kappa r cos(theta_j - phi))`` (Note S3); (..., q) over the state's batch.
+    A fiber jammed in this state locks at this stretch."""
+    from .lock_kinematics import fiber_stretch
+
+    return fiber_stretch(segment.fiber_angles, curvature, direction, arc_length, segment.length,
+                         segment.fiber_radius)
 
 
 # --------------------------------------------------------------------------- chains
@@ -380,12 +468,15 @@ def _check_base(base):
 
 
 def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, ogden: OgdenParams | None = None,
-                       base=None, samples_per_segment: int = 16) -> ChainPose:
+                       base=None, samples_per_segment: int = 16, lock_stretch=None) -> ChainPose:
     """Pose of a chain of constant-curvature segments, vectorized over batch dims.
 
     patterns: one bool array per segment, shape (..., q_i); pressures: (..., n_seg) Pa gauge;
     all batch shapes broadcast.  base: optional (4, 4) (or (..., 4, 4)) transform of the
-    chain base.  Returns a ChainPose whose arrays carry the broadcast batch shape.
+    chain base.  lock_stretch: None (every jammed fiber locked at its rest length: the paper's
+    rule) or one entry per segment, each None or an array (..., q_i) of the jammed fibers' lock
+    stretches (entries of free fibers are ignored).  Returns a ChainPose whose arrays carry the
+    broadcast batch shape; a segment with a lock stretch other than 1 has ``half_angle`` 0.
     """
     segs = [segments] if isinstance(segments, SegmentParams) else list(segments)
     n = len(segs)
@@ -413,17 +504,21 @@ def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, o
     if P.ndim == 0 or P.shape[-1] != n:
         raise ModelError(f"pressures must have shape (..., {n}) (one per segment), got shape {P.shape}")
     B = _check_base(base)
+    locks = _chain_locks(segs, lock_stretch)
 
-    if P.ndim == 1 and (B is None or B.ndim == 2) and all(np.ndim(p_) == 1 for p_ in pats):
-        return _fk_single(segs, pats, P, ogden, B, S)
+    if P.ndim == 1 and (B is None or B.ndim == 2) and all(np.ndim(p_) == 1 for p_ in pats) \
+            and all(lk is None or lk.ndim == 1 for lk in locks):
+        return _fk_single(segs, pats, P, ogden, B, S, locks)
     try:
-        shapes = [np.shape(p_)[:-1] for p_ in pats] + [P.shape[:-1]] + ([B.shape[:-2]] if B is not None else [])
+        shapes = [np.shape(p_)[:-1] for p_ in pats] + [P.shape[:-1]] + ([B.shape[:-2]] if B is not None else []) \
+            + [lk.shape[:-1] for lk in locks if lk is not None]
         batch = np.broadcast_shapes(*shapes)
     except ValueError:
-        raise ModelError(f"batch shapes of patterns, pressures and base do not broadcast: {shapes}") from None
+        raise ModelError(f"batch shapes of patterns, pressures, base and lock stretches do not broadcast: "
+                         f"{shapes}") from None
     total = math.prod(batch)
     if total <= 2 * CHUNK:
-        return _fk_batched(segs, pats, P, ogden, B, S)
+        return _fk_batched(segs, pats, P, ogden, B, S, locks)
     # Large batches: flatten and evaluate in chunks that keep temporaries in cache.
     flat_pats = []
     for i, (sg, p_) in enumerate(zip(segs, pats)):
@@ -433,8 +528,11 @@ def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, o
         flat_pats.append(np.broadcast_to(arr, batch + arr.shape[-1:]).reshape(total, arr.shape[-1]))
     Pf = np.broadcast_to(P, batch + (n,)).reshape(total, n)
     Bf = None if B is None else np.broadcast_to(B, batch + (4, 4)).reshape(total, 4, 4)
+    Lf = [None if lk is None else np.broadcast_to(lk, batch + lk.shape[-1:]).reshape(total, lk.shape[-1])
+          for lk in locks]
     parts = [_fk_batched(segs, [fp[a:a + CHUNK] for fp in flat_pats], Pf[a:a + CHUNK], ogden,
-                         None if Bf is None else Bf[a:a + CHUNK], S) for a in range(0, total, CHUNK)]
+                         None if Bf is None else Bf[a:a + CHUNK], S,
+                         [None if lk is None else lk[a:a + CHUNK] for lk in Lf]) for a in range(0, total, CHUNK)]
     fields = ("tips", "centreline", "stretch", "curvature", "direction", "bend_angle", "arc_length", "mode",
               "half_angle")
     merged = {}
@@ -444,7 +542,24 @@ def forward_kinematics(segments: Sequence[SegmentParams], patterns, pressures, o
     return ChainPose(**merged)
 
 
-def _fk_batched(segs, pats, P, ogden, B, S) -> ChainPose:
+def _chain_locks(segs, lock_stretch) -> list:
+    """One entry per segment: None or its lock stretches (..., q_i)."""
+    if lock_stretch is None:
+        return [None] * len(segs)
+    if isinstance(lock_stretch, np.ndarray) and lock_stretch.dtype != object:
+        raise ModelError("lock_stretch must be a sequence with one entry per segment (None or an array), not a "
+                         "single array")
+    try:
+        items = list(lock_stretch)
+    except TypeError:
+        raise ModelError("lock_stretch must be a sequence with one entry per segment (None or an array)") from None
+    if len(items) != len(segs):
+        raise ModelError(f"lock_stretch must have one entry per segment: expected {len(segs)}, got {len(items)}")
+    return [_check_locks(f"lock_stretch[{i}] (segment {sg.name!r})", lk, sg.n_fibers)
+            for i, (sg, lk) in enumerate(zip(segs, items))]
+
+
+def _fk_batched(segs, pats, P, ogden, B, S, locks=None) -> ChainPose:
     n = len(segs)
     modes, geos = [], []
     for i, sg in enumerate(segs):
@@ -489,6 +604,14 @@ def _fk_batched(segs, pats, P, ogden, B, S) -> ChainPose:
         lam_e = np.where(g[..., 6] > 0, 1.0, lam_sm[i])              # LOCKED: no extension
         kappa[i] = g[..., 5] * (lam_e - 1.0) / (sg.fiber_radius * (1.0 + lam_e * g[..., 4]))
         s[i] = lam_e * sg.length / (1.0 + kappa[i] * sg.fiber_radius)
+        lk = None if locks is None else locks[i]
+        if lk is not None:
+            mask = np.broadcast_to(np.asarray(pats[i], dtype=bool), batch + (sg.n_fibers,))
+            lk = np.broadcast_to(lk, batch + (sg.n_fibers,))
+            if _needs_locks(lk, mask):
+                m_l, phi_l, k_l, s_l = _locked_batched(sg, mask, lk, lam_sm[i])
+                mode[i], kappa[i], s[i] = m_l, k_l, s_l
+                g[..., 0], g[..., 1], g[..., 2], g[..., 3] = phi_l, 0.0, np.cos(phi_l), np.sin(phi_l)
 
     tips = np.zeros(batch + (n, 4, 4))
     tips[..., 3, 3] = 1.0
@@ -639,7 +762,7 @@ def _single_geometry(sg: SegmentParams, i: int, pattern):
     return hit
 
 
-def _fk_single(segs, pats, P, ogden, B, S):
+def _fk_single(segs, pats, P, ogden, B, S, locks=None):
     """forward_kinematics for one chain (no batch dims): scalar math, one numpy pass for
     the centreline.  Same formulas as the batched path."""
     n = len(segs)
@@ -650,7 +773,12 @@ def _fk_single(segs, pats, P, ogden, B, S):
             lm = _stretch_scalar(pv, ogden, sg.inner_radius, sg.wall_thickness)
         except ModelError as exc:
             raise ModelError(f"segment {sg.name!r}: {exc}") from None
-        if m == 1:
+        lk = None if locks is None else locks[i]
+        mask = None if lk is None else _pattern_array(f"patterns[{i}] (segment {sg.name!r})", pats[i], sg.n_fibers)
+        if lk is not None and _needs_locks(lk, mask):
+            m, ph, k, s = _locked_single(sg, mask, lk, lm)
+            de = 0.0
+        elif m == 1:
             k = (lm - 1.0) / (sg.fiber_radius * (1.0 + lm * math.cos(de)))
             s = lm * sg.length / (1.0 + k * sg.fiber_radius)
         elif m == 0:
