@@ -154,3 +154,19 @@ def test_with_several_chains_each_tip_has_its_topic(driver_on):
 def test_a_scene_without_an_actuator_declares_no_plant(driver_on):
     assert driver_on.topics == {}
     assert not driver_on.node.has_parameter("sim.plant.ogden_unit")
+
+
+@pytest.mark.parametrize("driver_on", ["omni"], indirect=True)
+def test_the_plant_lock_lengths_parameter_switches_tracking_at_run_time(driver_on):
+    node = driver_on.node
+    [described] = node.describe_parameters(["sim.plant.lock_lengths"])
+    assert "rest" in described.description and "tracked" in described.description
+    assert node.get_parameter("sim.plant.lock_lengths").value == "rest"
+    assert not node.board.plant.tracks_locks
+    refused = set_parameter(node, "sim.plant.lock_lengths", "soft")
+    assert not refused.successful and "lock_lengths must be one of" in refused.reason
+    assert set_parameter(node, "sim.plant.lock_lengths", "tracked").successful
+    assert node.board.plant.tracks_locks
+    node.board.apply({"seg0/f3": True}, -10e3, {"seg0": 0.0})
+    settle(node.board, 0.2)
+    assert node.board.plant.locks.stretch("seg0/f3") == pytest.approx(1.0, abs=1e-12)

@@ -16,12 +16,12 @@ import numpy as np
 
 from .equilibrium import equilibrium_chain, segment_equilibrium
 from .errors import ModelError
-from .kinematics import forward_kinematics
+from .kinematics import fiber_stretches, forward_kinematics, segment_state
 from .params import SegmentParams
 from .scene import Scene
 from .slip import fiber_loads
 
-__all__ = ["ChainModel", "FiberLoad", "chain_model", "chain_vacuums"]
+__all__ = ["ChainModel", "FiberLoad", "chain_model", "chain_vacuums", "segment_fiber_stretch"]
 
 
 @dataclass(frozen=True)
@@ -81,3 +81,17 @@ def chain_model(scene: Scene, segments: Sequence[SegmentParams], patterns, press
                                                     float(ld.tension[j]), float(ld.slip_tension[j]),
                                                     float(ld.usage[j]))
     return ChainModel(pose, loads)
+
+
+def segment_fiber_stretch(scene: Scene, segment: SegmentParams, jammed, pressure: float, vacuum, lock_stretch=None,
+                          free_stiffness: float = 0.0) -> np.ndarray:
+    """Every fiber's stretch (its length over the rest length, (q,)) in one segment's state with the
+    scene's segment model: jammed pattern, chamber pressure (Pa gauge), vacuum magnitudes (Pa, for
+    the equilibrium model's stiffness), lock stretches of the jammed fibers (None: 1). A fiber
+    that jams in this state locks at its entry."""
+    if scene.segment_model == "equilibrium":
+        st = segment_equilibrium(segment, scene.ogden, scene.fiber, jammed, vacuum, float(pressure), free_stiffness,
+                                 lock_stretch=lock_stretch)
+        return np.array(st.fiber_stretch, dtype=float)
+    st = segment_state(segment, scene.ogden, jammed, float(pressure), lock_stretch=lock_stretch)
+    return np.asarray(fiber_stretches(segment, st.curvature, st.direction, st.arc_length), dtype=float)

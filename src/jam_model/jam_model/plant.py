@@ -13,7 +13,11 @@ so that with no override it is the model exactly, and with one it is a different
 - ``fiber_radius`` (m): r of every segment (None: each segment's own);
 - ``length_scale`` (1): every segment's rest length times this;
 - ``unjammed_stiffness`` (N/m): each free fiber is a tension-only spring of this stiffness
-  (equilibrium model only: the kinematic rule has no fiber stiffness).
+  (equilibrium model only: the kinematic rule has no fiber stiffness);
+- ``lock_lengths``: ``rest`` (every jammed fiber locked at its rest length, the paper's) or
+  ``tracked``: the plant follows its true states (:meth:`Plant.observe`) and each fiber locks at
+  its own length at the instant its true vacuum passes the jam threshold (between two states,
+  interpolated linearly); unjamming clears the lock (docs/model.md, "Lock lengths").
 
 A fiber counts as jammed when its true vacuum exceeds the scene's ``jam_threshold``, as in the
 model. What the plant has that the model lacks is listed in docs/plant.md.
@@ -28,6 +32,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ModelError
+from .lock_tracker import LOCK_LENGTHS, LockState, lock_arrays
 from .scene import SEGMENT_MODELS, Scene
 
 __all__ = ["Plant", "PlantConstants", "plant_problem"]
@@ -42,6 +47,7 @@ class PlantConstants:
     fiber_radius: float | None = None  # m: r of every segment (None: each segment's own)
     length_scale: float = 1.0          # 1: multiplies every segment's rest length
     unjammed_stiffness: float = 0.0    # N/m: tension-only spring of each free fiber (equilibrium only)
+    lock_lengths: str = "rest"         # rest | tracked: a jammed fiber's lock length (lock_tracker.LOCK_LENGTHS)
 
     @classmethod
     def of_scene(cls, scene: Scene) -> "PlantConstants":
@@ -63,6 +69,8 @@ class PlantConstants:
             out.append(f"rest lengths x {self.length_scale:.6g}")
         if self.unjammed_stiffness != 0.0:
             out.append(f"free fibers {self.unjammed_stiffness:.4g} N/m")
+        if self.lock_lengths != "rest":
+            out.append(f"lock lengths {self.lock_lengths} (each fiber locks at its length when it jams)")
         return out
 
 
@@ -77,6 +85,8 @@ def plant_problem(scene: Scene, constants: PlantConstants) -> str | None:
     c = constants
     if c.segment_model not in SEGMENT_MODELS:
         return f"segment_model must be one of {list(SEGMENT_MODELS)}, got {c.segment_model!r}"
+    if c.lock_lengths not in LOCK_LENGTHS:
+        return f"lock_lengths must be one of {list(LOCK_LENGTHS)}, got {c.lock_lengths!r}"
     for name, value, unit in (("ogden_unit", c.ogden_unit, "Pa"), ("length_scale", c.length_scale, "1"),
                               ("unjammed_stiffness", c.unjammed_stiffness, "N/m")):
         reason = _finite(name, value, unit)
@@ -126,6 +136,72 @@ class Plant:
         self.scene = replace(scene, segments=segments, ogden=replace(scene.ogden, unit=constants.ogden_unit),
                              segment_model=constants.segment_model)
         self._chains = [(chain.name, self.scene.chain_segments(chain), chain.base) for chain in self.scene.chains]
+        #: The fibers' locks after the true states observed so far (lock_lengths tracked).
+        self.locks = LockState()
+        self._last: tuple | None = None     # the last observed state: (time, vacuums, chambers, jammed)
+        self._fiber_segment = {f"{seg.name}/f{j}": (seg, j) for seg in self.scene.segments
+                               for j in range(len(seg.fiber_angles))}
+
+    @property
+    def tracks_locks(self) -> bool:
+        return self.constants.lock_lengths == "tracked"
+
+    def adopt(self, other: "Plant") -> None:
+        """Take the lock history of another plant of the same scene (new constants, same actuator)."""
+        self.locks, self._last = other.locks, other._last
+
+    def observe(self, time: float, fiber_pressure: Mapping[str, float], chamber_pressure: Mapping[str, float]) -> None:
+        """Follow the true state at ``time`` (s; pressures Pa gauge): a fiber whose true vacuum passed
+        the jam threshold since the last state locks at its length at the crossing (the instant and the
+        chamber pressures there interpolated linearly between the two states, fibers in the order they
+        crossed), one that fell below it is released. Nothing is kept with ``lock_lengths: rest``."""
+        if not self.tracks_locks:
+            return
+        from .measurement import StateError, chamber_inputs, measured_inputs
+
+        threshold = self.scene.jam_threshold
+        try:
+            fibers = measured_inputs(self.scene, list(fiber_pressure), list(fiber_pressure.values()), threshold)
+            chambers = chamber_inputs(self.scene, list(chamber_pressure), list(chamber_pressure.values()))
+        except StateError as exc:
+            raise ModelError(f"plant: {exc}") from None
+        jammed = {n: j for n, (j, _) in fibers.items()}
+        vacuums = {n: v for n, (_, v) in fibers.items()}
+        stretches = {}
+        new = self.locks.newly_jammed(jammed)
+        if new and self._last is not None:
+            stretches = self._stretches_at_crossing(new, jammed, vacuums, chambers, threshold)
+        self.locks = self.locks.advance(jammed, stretches, time)
+        self._last = (float(time), vacuums, chambers, jammed)
+
+    def _stretches_at_crossing(self, new, jammed, vacuums, chambers, threshold) -> dict[str, float]:
+        from .chain_model import segment_fiber_stretch
+
+        _, vac0, ch0, jam0 = self._last
+        fraction = {}
+        for name in new:
+            v0, v1 = vac0[name], vacuums[name]
+            fraction[name] = min(max((threshold - v0) / (v1 - v0), 0.0), 1.0) if v1 != v0 else 1.0
+        held = {n: jam0[n] and jammed[n] for n in jammed}            # released fibers go first
+        locks = {n: lk.stretch for n, lk in self.locks.locks.items() if held.get(n, False)}
+        out = {}
+        for name in sorted(new, key=lambda n: fraction[n]):
+            f = fraction[name]
+            if name not in self._fiber_segment:      # a fiber of no segment (a membrane's): shapes nothing here
+                out[name] = 1.0
+                continue
+            seg, j = self._fiber_segment[name]
+            fibers = [f"{seg.name}/f{i}" for i in range(len(seg.fiber_angles))]
+            pattern = np.array([held[n] for n in fibers])
+            vac = np.array([(vac0[n] + f * (vacuums[n] - vac0[n])) if held[n] else 0.0 for n in fibers])
+            pressure = ch0[seg.name] + f * (chambers[seg.name] - ch0[seg.name])
+            lock = np.array([locks.get(n, 1.0) for n in fibers])
+            stretch = segment_fiber_stretch(self.scene, seg, pattern, pressure, vac, lock,
+                                            self.constants.unjammed_stiffness)
+            out[name] = float(stretch[j])
+            held[name] = True
+            locks[name] = out[name]
+        return out
 
     @property
     def chain_names(self) -> tuple[str, ...]:
@@ -133,8 +209,10 @@ class Plant:
 
     def tips(self, fiber_pressure: Mapping[str, float], chamber_pressure: Mapping[str, float]) -> dict[str, np.ndarray]:
         """Chain name -> its tip (4, 4) in the scene's base frame (m), from the true pressures
-        (Pa gauge) of every fiber and chamber of the scene. Raises ModelError when the plant has no
-        shape there (a pressure past its limit point, an equilibrium that does not converge)."""
+        (Pa gauge) of every fiber and chamber of the scene, with the locks observed so far
+        (``lock_lengths: tracked``; a jammed fiber with no lock observed is locked at rest). Raises
+        ModelError when the plant has no shape there (a pressure past its limit point, an
+        equilibrium that does not converge)."""
         from .chain_model import chain_vacuums
         from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
 
@@ -147,18 +225,19 @@ class Plant:
         out = {}
         for name, segments, base in self._chains:
             patterns, pressures = chain_inputs(segments, fibers, chambers)
-            out[name] = self._chain_tip(segments, patterns, pressures, chain_vacuums(segments, fibers), base)
+            locks = lock_arrays(segments, self.locks) if self.tracks_locks else None
+            out[name] = self._chain_tip(segments, patterns, pressures, chain_vacuums(segments, fibers), base, locks)
         return out
 
-    def _chain_tip(self, segments, patterns, pressures, vacuums, base) -> np.ndarray:
+    def _chain_tip(self, segments, patterns, pressures, vacuums, base, locks=None) -> np.ndarray:
         if self.constants.unjammed_stiffness > 0.0:
             from .equilibrium import equilibrium_chain
 
             pose, _ = equilibrium_chain(segments, patterns, pressures, vacuums, self.scene.ogden, self.scene.fiber,
                                         base=base, samples_per_segment=0,
-                                        free_stiffness=self.constants.unjammed_stiffness)
+                                        free_stiffness=self.constants.unjammed_stiffness, lock_stretch=locks)
         else:
             from .chain_model import chain_model
 
-            pose = chain_model(self.scene, segments, patterns, pressures, vacuums, base=base).pose
+            pose = chain_model(self.scene, segments, patterns, pressures, vacuums, base=base, lock_stretch=locks).pose
         return np.array(pose.tips[-1], dtype=float)

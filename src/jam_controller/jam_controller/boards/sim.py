@@ -7,6 +7,12 @@ the scene's Ogden law (Note S3, eq 28); the membrane's cavity follows the area o
 (``jam_model.pneumatics.volumes``, ``docs/pneumatics.md``). For a scene with an actuator the
 board also simulates the actuator with constants of its own (:mod:`.sim_plant`, ``sim.plant.*``)
 and a motion-capture system on its tips, which the driver publishes on ``tip_pose_measured``.
+With ``sim.plant.lock_lengths: tracked`` the plant follows every true state: while a fiber valve
+switches (from its command until, once it has taken effect, every sleeve's true vacuum is on the
+side of the jam threshold its valve drives it to, or LOCK_WINDOW after it took effect) the board
+advances in steps of at most LOCK_STEP, so the instant a sleeve passes the threshold, and the
+chamber pressure then, are resolved to a fraction of a millisecond (the lock stretch of a fiber
+jammed while its chamber fills at the board's full rate is within 1e-5 of a 0.01 ms resolution).
 """
 
 from __future__ import annotations
@@ -23,7 +29,13 @@ from jam_model.scene import MEMBRANE_CHAMBER, Scene
 from ..faults import Fault, FaultCode
 from .base import BoardReading, ValveBoard
 
-__all__ = ["SimulatedBoard", "declare_sim_parameters"]
+__all__ = ["SimulatedBoard", "declare_sim_parameters", "LOCK_STEP", "LOCK_WINDOW"]
+
+#: s: the largest step of the simulation while a fiber valve switches (plant with tracked locks).
+LOCK_STEP = 2.5e-4
+#: s: the longest the fine steps go on after a fiber valve took effect, if a sleeve has not passed
+#: the jam threshold by then (a sleeve line passes 5 kPa within 2 ms; a weak vacuum supply never).
+LOCK_WINDOW = 0.25
 
 
 _FAULT_KEYS = {"sim.fault.leak_channel": "leak_channel", "sim.fault.leak_conductance": "leak_conductance",
@@ -169,6 +181,8 @@ class SimulatedBoard(ValveBoard):
         self.scene = scene
         self.plant: Plant | None = None
         self.motion_capture: SimulatedMotionCapture | None = None
+        self._fine_until = -math.inf       # s of simulated time: fine steps at most until then (tracked locks)
+        self._valve_at = -math.inf         # s of simulated time: the last fiber command takes effect
         if scene.has("actuator"):
             try:
                 self.plant = Plant(scene, plant)
@@ -179,8 +193,12 @@ class SimulatedBoard(ValveBoard):
                 raise ConfigurationError(f"sim.plant: {exc}") from exc
 
     def set_plant(self, constants: PlantConstants) -> None:
-        """Replace the plant's constants (refused with ModelError, changing nothing, if it cannot take them)."""
-        self.plant = Plant(self.scene, constants)
+        """Replace the plant's constants (refused with ModelError, changing nothing, if it cannot take them);
+        the locks it has seen stay (the same actuator)."""
+        plant = Plant(self.scene, constants)
+        if self.plant is not None:
+            plant.adopt(self.plant)
+        self.plant = plant
 
     def true_tips(self) -> dict:
         """Chain name -> the plant's true tip (4, 4), m, from the noiseless pressures now (ModelError
@@ -212,9 +230,16 @@ class SimulatedBoard(ValveBoard):
             at = " at" if what == "valve" else ""
             faults.append(Fault(FaultCode.STUCK, f"{what} {stuck_channel} stuck{at} {stuck_mode}", stuck_channel))
         self._faults = tuple(faults)
+        self._fibers_switch()
+
+    def _fibers_switch(self) -> None:
+        """A fiber valve may switch now (after the valve delay): fine steps for a while."""
+        self._valve_at = self.sim.time + self.sim.config.valve_delay
+        self._fine_until = self._valve_at + LOCK_WINDOW
 
     def set_fibers(self, jammed: Mapping[str, bool], vacuum_pressure: float | None) -> None:
         self.sim.command(fibers_jammed=dict(jammed) if jammed else None, vacuum_level=vacuum_pressure)
+        self._fibers_switch()
 
     def set_chambers(self, setpoints: Mapping[str, float]) -> None:
         if setpoints:
@@ -225,12 +250,34 @@ class SimulatedBoard(ValveBoard):
         # One sim.command call: it validates everything before it schedules anything.
         self.sim.command(fibers_jammed=dict(jammed) if jammed else None,
                          chamber_setpoints=dict(setpoints) if setpoints else None, vacuum_level=vacuum_pressure)
+        if jammed:
+            self._fibers_switch()
 
     def vent(self, sequence: int = 0) -> None:
         self.sim.vent_all()
+        self._fibers_switch()
 
     def advance(self, dt: float) -> None:
-        self.sim.advance(dt)
+        plant = self.plant
+        if plant is None or not plant.tracks_locks:
+            self.sim.advance(dt)
+            return
+        end = self.sim.time + dt
+        while True:
+            left = end - self.sim.time
+            if left <= 1e-12 * max(1.0, abs(end)):
+                break
+            fine = self.sim.time < self._fine_until
+            self.sim.advance(min(LOCK_STEP, left) if fine else left)
+            state = self.sim.true_state()
+            plant.observe(state.time, state.fiber_pressure, state.chamber_pressure)
+            if fine and state.time > self._valve_at and self._fibers_settled(state):
+                self._fine_until = -math.inf
+
+    def _fibers_settled(self, state) -> bool:
+        """Every sleeve's true vacuum on the side of the jam threshold its valve drives it to."""
+        threshold = self.scene.jam_threshold
+        return all((-state.fiber_pressure[n] > threshold) == bool(state.fiber_jammed[n]) for n in self.fiber_names)
 
     def read(self) -> BoardReading:
         r = self.sim.read()

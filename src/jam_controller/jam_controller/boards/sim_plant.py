@@ -10,6 +10,7 @@ time; a value the plant cannot take is refused with the reason and changes nothi
 
 from __future__ import annotations
 
+from jam_model.lock_tracker import LOCK_LENGTHS
 from jam_model.plant import PlantConstants, plant_problem
 from jam_model.scene import SEGMENT_MODELS, Scene
 
@@ -18,7 +19,7 @@ __all__ = ["declare_plant_parameters", "plant_constants"]
 #: ROS parameter -> PlantConstants field
 _CONSTANT_KEYS = {"sim.plant.segment_model": "segment_model", "sim.plant.ogden_unit": "ogden_unit",
                   "sim.plant.fiber_radius": "fiber_radius", "sim.plant.length_scale": "length_scale",
-                  "sim.plant.unjammed_stiffness": "unjammed_stiffness"}
+                  "sim.plant.unjammed_stiffness": "unjammed_stiffness", "sim.plant.lock_lengths": "lock_lengths"}
 
 
 def _common_fiber_radius(scene: Scene) -> float:
@@ -34,7 +35,8 @@ def plant_constants(scene: Scene, values: dict) -> PlantConstants:
     keep = radius == 0.0 or radius == _common_fiber_radius(scene)
     return PlantConstants(segment_model=str(values["segment_model"]), ogden_unit=float(values["ogden_unit"]),
                           fiber_radius=None if keep else radius, length_scale=float(values["length_scale"]),
-                          unjammed_stiffness=float(values["unjammed_stiffness"]))
+                          unjammed_stiffness=float(values["unjammed_stiffness"]),
+                          lock_lengths=str(values["lock_lengths"]))
 
 
 def declare_plant_parameters(node, scene: Scene, live=None) -> dict:
@@ -76,6 +78,9 @@ def declare_plant_parameters(node, scene: Scene, live=None) -> dict:
         "unjammed_stiffness": (0.0, "N/m; tension-only spring of each free fiber in the plant (0 as in the paper; "
                                     "Note S2 eq 9 gives ~35 N/m; needs segment_model equilibrium)",
                                dict(low=0.0, high=1e4)),
+        "lock_lengths": ("rest", f"the plant's lock lengths: {' | '.join(LOCK_LENGTHS)} (rest: every jammed fiber "
+                                 "locked at its rest length, the paper's; tracked: at its length when its true "
+                                 "vacuum passes jam_threshold)", {}),
     }
     for name, field in _CONSTANT_KEYS.items():
         default, text, limits = descriptions[field]
