@@ -10,7 +10,8 @@ then its outputs (``fiber_stiffness``, ``actuator_state``, ``membrane_state`` as
 the next. States the model would ignore as stale (``jam_model.stream``) are skipped. Outputs are
 matched to the recorded ones by stamp; the tool prints how many matched and the largest
 differences, and exits 0 when every matched tip pose agrees within ``--tolerance`` (m), 1 when
-not, 2 when it cannot run.
+not, 2 when it cannot run. The model's ``lock_lengths`` is the recording's (its actuator_state
+says which: ``tracked`` follows the locks from the states fed, from the bag's first).
 """
 
 from __future__ import annotations
@@ -52,6 +53,16 @@ def read_bag(path: Path):
                 msg = reader.deserialize(raw, connection.msgtype)
                 outputs[leaf][_stamp(msg)] = msg
     return states, {k: v for k, v in outputs.items() if v}, scene
+
+
+def lock_lengths_of(recorded: dict) -> str:
+    """The model's lock_lengths in a recording: tracked if a recorded ActuatorState says so (bags
+    from before the field read as rest)."""
+    from jam_interfaces.msg import ActuatorState
+
+    states = recorded.get("actuator_state", {}).values()
+    tracked = any(getattr(m, "lock_lengths", ActuatorState.LOCKS_REST) == ActuatorState.LOCKS_TRACKED for m in states)
+    return "tracked" if tracked else "rest"
 
 
 def _position(pose):
@@ -101,7 +112,8 @@ def replay(bag: Path, scene_file: Path | None = None, namespace: str = "/jam_rep
     log_dir = Path(log_dir or Path(tmp.name, "logs"))
     model = NodeProcess("jam_model", "model", ["--ros-args", "--params-file", str(scene_file),
                                                "-r", f"__ns:={namespace}",
-                                               "-p", f"restart_threshold:={restart_threshold}"],
+                                               "-p", f"restart_threshold:={restart_threshold}",
+                                               "-p", f"lock_lengths:={lock_lengths_of(recorded)}"],
                         localhost_env(), log_dir)
     client = None
     recorder = None

@@ -4,3 +4,12 @@ string segment_model            # kinematic (the paper's rule) | equilibrium (fi
 SegmentState[] segments         # every segment of the scene, in chain order
 geometry_msgs/Pose tip          # tip of the (first) chain in the base frame, m
 geometry_msgs/Pose[] chain_tips # tip of every chain (gripper: every fingertip), m
+
+# Lock lengths: a fiber jammed mid-inflation locks at its length then (docs/model.md, "Lock lengths").
+uint8 LOCKS_REST=0              # every jammed fiber locked at its rest length (the paper's rule)
+uint8 LOCKS_TRACKED=1           # each fiber locked at its length when it jammed, from the valve_state history
+uint8 lock_lengths              # LOCKS_*: how the lock stretches below were found (the model's lock_lengths)
+string[] fiber_names            # every fiber of the chains' segments, "<segment>/f<j>", in chain order
+float64[] fiber_lock_stretch    # 1, each fiber's length when it jammed over its rest length; 0: free (not jammed)
+bool[] fiber_lock_assumed       # true: jammed since before the first state of the stream: not seen, assumed 1
+bool locks_assumed              # true: some jammed fiber's lock stretch is assumed (any of fiber_lock_assumed)

@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["LOCK_LENGTHS", "FiberLock", "LockState", "lock_arrays"]
+__all__ = ["LOCK_LENGTHS", "FiberLock", "LockState", "follow_state", "lock_arrays"]
 
 #: How the lock lengths are known: ``rest`` (every jammed fiber locked at its rest length, the
 #: paper's assumption) or ``tracked`` (each fiber's length when it jammed, from the state history).
@@ -112,3 +112,31 @@ def lock_arrays(segments: Sequence, state: LockState) -> list[np.ndarray]:
     """Per segment (each with ``name`` and ``fiber_angles``), its fibers' lock stretches (q,):
     the lock of ``<segment>/f<j>``, 1 where it has none (the segment models ignore free fibers)."""
     return [np.array([state.stretch(f"{s.name}/f{j}") for j in range(len(s.fiber_angles))]) for s in segments]
+
+
+def follow_state(locks: LockState, scene, fibers: Mapping[str, tuple], chambers: Mapping[str, float],
+                 time: float) -> LockState:
+    """The locks after a measured state at ``time`` (s) as the model sees it: ``fibers`` maps every
+    fiber of the scene to (jammed, vacuum magnitude in Pa) (``measurement.measured_inputs``),
+    ``chambers`` every chamber to its pressure (Pa gauge). A fiber jammed now and free in the last
+    state locks at its stretch in the model's state of this instant with it still free (the scene's
+    segment model, the locks so far); fibers of no segment lock at 1. Raises ModelError when the
+    model has no state there."""
+    jammed = {name: bool(j) for name, (j, _) in fibers.items()}
+    new = locks.newly_jammed(jammed)
+    stretches: dict[str, float] = {}
+    if new:
+        from .chain_model import segment_fiber_stretch
+
+        for seg in scene.segments:
+            names = [f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))]
+            mine = [n for n in names if n in new]
+            if not mine:
+                continue
+            before = np.array([jammed[n] and n not in new for n in names])
+            vacuum = np.array([fibers[n][1] if before[i] else 0.0 for i, n in enumerate(names)])
+            lock = np.array([locks.stretch(n) for n in names])
+            stretch = segment_fiber_stretch(scene, seg, before, chambers[seg.name], vacuum, lock)
+            stretches.update({n: float(stretch[names.index(n)]) for n in mine})
+        stretches.update({n: 1.0 for n in new if n not in stretches})
+    return locks.advance(jammed, stretches, time)

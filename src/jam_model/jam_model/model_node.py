@@ -16,9 +16,12 @@ the first chain's centreline), ``markers`` (MarkerArray for RViz) and ``membrane
 (PointCloud2). QoS profiles: ``jam_model.qos``.
 
 A fiber counts as jammed when its vacuum magnitude exceeds ``jam_threshold``; the kinematics
-is binary (docs/model.md). Invalid or stale states are ignored with a throttled warning; a
-state older than the last by more than ``restart_threshold`` starts a new stream
-(``jam_model.stream``).
+is binary (docs/model.md). ``lock_lengths``: ``rest`` (every jammed fiber locked at its rest
+length, the paper's) or ``tracked``: each fiber locks at its stretch in the model's state of the
+first valve_state in which it reads jammed (``jam_model.lock_tracker``); fibers already jammed in
+a stream's first state are reported as assumed (lock stretch 1). Invalid or stale states are
+ignored with a throttled warning; a state older than the last by more than ``restart_threshold``
+starts a new stream (``jam_model.stream``), with the locks unknown again.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import numpy as np
 from rclpy.node import Node
 
 from .errors import ModelError
+from .lock_tracker import LOCK_LENGTHS, LockState, follow_state, lock_arrays
 from .model_error import PredictionHistory, TipLimits, TipRejection, TipRejections, check_tip
 from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
 from .node_tools import LiveParameters, declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
@@ -60,6 +64,15 @@ class ModelNode(Node):
         self.curve_extension = declare(self, "curve_max_extension", 0.012,
                                        "m; the force-displacement curve spans [0, this] (Fig 2A: 12 mm)",
                                        low=1e-6, high=1.0)
+        self.lock_lengths = declare(self, "lock_lengths", "rest", f"lock lengths of the jammed fibers: "
+                                    f"{' | '.join(LOCK_LENGTHS)} (rest: at their rest length, the paper's; tracked: "
+                                    f"at their length when they jammed, from the valve_state history)")
+        if self.lock_lengths not in LOCK_LENGTHS:
+            from .node_tools import ConfigurationError
+
+            raise ConfigurationError(f"parameter 'lock_lengths' = {self.lock_lengths!r}: use "
+                                     f"{' or '.join(LOCK_LENGTHS)}")
+        self.locks = LockState()        # the fibers' locks after the states accepted so far (tracked)
         live = LiveParameters(self)
         self.display = DisplayThrottle(live.declare(
             "display_rate", 20.0, "Hz of state time; rate of the display topics (markers, actuator_path, "
@@ -160,8 +173,9 @@ class ModelNode(Node):
             chambers = chamber_inputs(self.scene, list(msg.chamber_names), list(msg.chamber_pressure))
             if verdict is Verdict.RESTART:
                 self.display.reset()
+            locks = self._next_locks(verdict, fibers, chambers, stamp)
             show = self.display.due(stamp)
-            outputs = self.predict(msg, fibers, chambers, display=show)
+            outputs = self.predict(msg, fibers, chambers, display=show, locks=locks)
         except (StateError, ModelError) as exc:
             self.warn("invalid", f"ignoring a valve_state: {exc}")
             return
@@ -171,6 +185,7 @@ class ModelNode(Node):
         if verdict is Verdict.RESTART:
             self.get_logger().info(f"valve_state stream restarted: {stamp:.6f} s after {self.gate.last:.6f} s")
         self.gate.accept(stamp)
+        self.locks = locks
         if self._predicted:
             self.history.add(stamp, self._predicted)
         if show:
@@ -211,6 +226,13 @@ class ModelNode(Node):
         self.warn(f"tip:{reason.name}", f"ignoring a measured tip of chain {chain!r}: {reason.value}{detail}; "
                                         f"{total} ignored so far ({self.tip_rejections.summary()})")
 
+    def _next_locks(self, verdict, fibers, chambers, stamp: float) -> LockState:
+        """The locks after this state (not kept until its outputs are made); a new stream starts unknown."""
+        if self.lock_lengths != "tracked":
+            return self.locks
+        return follow_state(LockState() if verdict is Verdict.RESTART else self.locks, self.scene, fibers, chambers,
+                            stamp)
+
     # ------------------------------------------------------------------ prediction
     def header_of(self, msg):
         """A new header: the state's stamp in the scene's frame (the incoming message is never changed)."""
@@ -220,30 +242,34 @@ class ModelNode(Node):
         stamp = msg.header.stamp
         return Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id=self.scene.frame_id)
 
-    def predict(self, msg, fibers, chambers, display: bool = True) -> list:
-        """Every message to publish for this state (display topics only if ``display``);
-        nothing is published if any part fails."""
-        models = self.chain_models(fibers, chambers, display) if self.scene.has("actuator") else []
+    def predict(self, msg, fibers, chambers, display: bool = True, locks: LockState | None = None) -> list:
+        """Every message to publish for this state (display topics only if ``display``; ``locks``: the
+        fibers' locks, default the node's); nothing is published if any part fails."""
+        locks = self.locks if locks is None else locks
+        models = self.chain_models(fibers, chambers, display, locks) if self.scene.has("actuator") else []
         self._predicted = {chain.name: np.array(m.pose.tips[-1][:3, 3]) for (chain, _, _), m in zip(
             getattr(self, "chains", []), models)}
         loads = {name: load for m in models for name, load in m.loads.items()}
         out = [(self.fiber_pub, self.fiber_message(msg, fibers, loads))]
         if self.scene.has("actuator"):
-            out.extend(self.actuator_messages(msg, fibers, chambers, display, models))
+            out.extend(self.actuator_messages(msg, fibers, chambers, display, models, locks))
         if self.scene.has("membrane"):
             out.extend(self.membrane_messages(msg, fibers, chambers, display))
         return out
 
-    def chain_models(self, fibers, chambers, display: bool) -> list:
-        """Every chain's pose (the scene's segment model) and its fibers' loads (equilibrium model)."""
+    def chain_models(self, fibers, chambers, display: bool, locks: LockState | None = None) -> list:
+        """Every chain's pose (the scene's segment model, with the tracked locks) and its fibers' loads
+        (equilibrium model)."""
         from .chain_model import chain_model, chain_vacuums
 
+        tracked = self.lock_lengths == "tracked"
         models = []
         for chain, segments, base in self.chains:
             patterns, pressures = chain_inputs(segments, fibers, chambers)
             models.append(chain_model(self.scene, segments, patterns, pressures, chain_vacuums(segments, fibers),
                                       base=base, samples_per_segment=self.samples if display else 0,
-                                      with_loads=True))
+                                      with_loads=True,
+                                      lock_stretch=lock_arrays(segments, locks or self.locks) if tracked else None))
         return models
 
     def fiber_message(self, msg, fibers, loads=None):
@@ -277,16 +303,19 @@ class ModelNode(Node):
             array.curve_force = np.asarray(fiber_force(params, vacuum_pa=first_vacuum, extension_m=x)).tolist()
         return array
 
-    def actuator_messages(self, msg, fibers, chambers, display: bool = True, models=None) -> list:
+    def actuator_messages(self, msg, fibers, chambers, display: bool = True, models=None,
+                          locks: LockState | None = None) -> list:
         from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
         from jam_interfaces.msg import ActuatorState, SegmentState
         from nav_msgs.msg import Path
         from visualization_msgs.msg import Marker, MarkerArray
 
         header = self.header_of(msg)
+        locks = self.locks if locks is None else locks
         if models is None:
-            models = self.chain_models(fibers, chambers, display)
+            models = self.chain_models(fibers, chambers, display, locks)
         state = ActuatorState(header=header, segment_model=self.scene.segment_model)
+        self._lock_fields(state, fibers, locks)
         poses = PoseArray(header=header)
         path = Path(header=header)
         markers = MarkerArray()
@@ -331,6 +360,21 @@ class ModelNode(Node):
         if display:
             out += [(self.path_pub, path), (self.marker_pub, markers)]
         return out
+
+    def _lock_fields(self, state, fibers, locks: LockState) -> None:
+        """ActuatorState's lock fields: every segment fiber's lock stretch (0 free), assumed or seen."""
+        tracked = self.lock_lengths == "tracked"
+        state.lock_lengths = state.LOCKS_TRACKED if tracked else state.LOCKS_REST
+        for _, segments, _ in self.chains:
+            for seg in segments:
+                for j in range(len(seg.fiber_angles)):
+                    name = f"{seg.name}/f{j}"
+                    lock = locks.locks.get(name) if tracked else None
+                    state.fiber_names.append(name)
+                    state.fiber_lock_stretch.append(0.0 if not fibers[name][0] else 1.0 if lock is None
+                                                    else lock.stretch)
+                    state.fiber_lock_assumed.append(bool(lock is not None and lock.assumed))
+        state.locks_assumed = any(state.fiber_lock_assumed)
 
     def membrane_messages(self, msg, fibers, chambers, display: bool = True) -> list:
         from jam_interfaces.msg import MembraneState
