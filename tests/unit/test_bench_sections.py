@@ -85,3 +85,23 @@ def test_the_sensitivity_section_tabulates_every_choice_and_names_the_largest_ch
     assert "| r = R | 100 | 114 | (155.0, -27.7) | (124.3, -56.0) |" in text
     assert "| unjammed eq 9 | n/a | 14.8 | n/a | (123.6, 221.5) |" in text
     assert sensitivity.headline({"rows": rows}).endswith("the largest change: unjammed eq 9, 14.8 deg")
+
+
+def test_the_jam_timing_rows_show_both_errors_and_register_the_solve_times():
+    from bench.report.markdown import Report
+    from bench.report.sections import planner_jam_timing
+
+    row = {"azimuth_deg": 10, "bend_deg": 55, "static_error_deg": 8.178, "error_deg": 1.3e-14, "steps": 2,
+           "solve_ms": 6.1, "static_solve_ms": 0.09, "over_static": 67.8, "jam_pressure_pa": 4098.0,
+           "lock_stretch": 1.01662, "deg_per_100pa": 0.354}
+    data = {"config": {"pressure_max_pa": 15e3, "timing": "best of 5"}, "rows": [row], "equilibrium": [],
+            "sweep": {"static": {"max_deg": 6.14, "median_deg": 6.14}, "jam_timing": {"max_deg": 7e-13,
+                                                                                      "median_deg": 6e-13}},
+            "worst_error_deg": 1.3e-14, "median_solve_ms": 6.1, "median_over_static": 67.8}
+    rep = Report(None)
+    planner_jam_timing.render(rep, data, {})
+    line = next(x for x in rep.lines if x.startswith("| 10 / 55"))
+    assert "| 8.18 | 1.3e-14 | 2 | 4,098 | 1.01662 | 0.354 | 6.1 | ×67.8 |" in line
+    assert rep.metrics["planner.jam_timing.10_55.solve_ms"] == {"value": 6.1, "unit": "ms"}
+    assert "jam timing worst 7e-13 deg" in "\n".join(rep.lines)
+    assert "×67.8 the static solve" in planner_jam_timing.headline_clause(data)

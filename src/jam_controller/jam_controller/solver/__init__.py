@@ -19,6 +19,8 @@ See ``docs/planner.md``.  The algorithm, one module per step:
 * :mod:`.split_search` -- pose targets on long chains: meet in the middle on the tip position
   (prefix samples x a k-d tree of suffix tips), then the polish of the best few.
 * :mod:`.chain` -- :class:`ChainSolver`: construction, requests, the shared choice rule.
+* :mod:`.jam_timing` -- direction targets of one segment as sequences of steps that jam fibers
+  mid-inflation (lock lengths), against the static plan; not used by the planner node yet.
 * :mod:`.reference` -- :func:`exhaustive_pose_search` (brute force) and
   :func:`multistart_pose_search` (many random starts), to measure the solver against.
 
