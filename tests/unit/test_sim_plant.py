@@ -183,3 +183,19 @@ def test_the_tip_can_be_published_in_a_shifted_and_turned_mocap_frame(driver_on)
     true = node.board.true_tips()["arm"][:3, 3]
     expected = mocap_frame((0.3, -0.2, 0.05), math.radians(30.0))[:3, :3] @ true + [0.3, -0.2, 0.05]
     assert [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z] == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("driver_on", ["omni"], indirect=True)
+def test_the_plant_lock_lengths_parameter_switches_tracking_at_run_time(driver_on):
+    node = driver_on.node
+    [described] = node.describe_parameters(["sim.plant.lock_lengths"])
+    assert "rest" in described.description and "tracked" in described.description
+    assert node.get_parameter("sim.plant.lock_lengths").value == "rest"
+    assert not node.board.plant.tracks_locks
+    refused = set_parameter(node, "sim.plant.lock_lengths", "soft")
+    assert not refused.successful and "lock_lengths must be one of" in refused.reason
+    assert set_parameter(node, "sim.plant.lock_lengths", "tracked").successful
+    assert node.board.plant.tracks_locks
+    node.board.apply({"seg0/f3": True}, -10e3, {"seg0": 0.0})
+    settle(node.board, 0.2)
+    assert node.board.plant.locks.stretch("seg0/f3") == pytest.approx(1.0, abs=1e-12)
