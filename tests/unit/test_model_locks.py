@@ -207,3 +207,40 @@ def test_the_replay_runs_its_model_with_the_recordings_lock_lengths():
     assert lock_lengths_of({"actuator_state": {(1, 0): ActuatorState()}}) == "rest"
     assert lock_lengths_of({"actuator_state": {(1, 0): types.SimpleNamespace()}}) == "rest"    # an older bag
     assert lock_lengths_of({"fiber_stiffness": {}}) == "rest"
+
+
+@pytest.mark.parametrize("node", ["rest"], indirect=True)
+def test_the_node_reports_each_fibers_strain_and_a_jammed_one_past_the_limit(node):
+    """Closed forms of the paper's rule: with no fiber jammed every fiber stretches as the free
+    generator (lam - 1, eq 28); with fiber 0 jammed it keeps its rest length (strain 0), the
+    opposite fiber is the free generator (s/L (1 + kappa r) = lam with kappa r = (lam - 1)/(lam + 1),
+    s/L = (lam + 1)/2) and the side fibers follow the centreline (s/L - 1 = (lam - 1)/2)."""
+    scene = node.scene
+    out = states_of(node)
+    node.on_state(valve_state(scene, 10.0, (), 9e3))
+    free = out[-1]
+    assert list(free.fiber_strain) == pytest.approx([lam_of(9e3) - 1.0] * 8, rel=1e-12)
+    assert free.fiber_strain_limit == scene.strain_limit and not free.strain_over_limit
+    node.on_state(valve_state(scene, 10.01, (0,), 9e3))
+    bent = out[-1]
+    lam = lam_of(9e3)
+    assert bent.fiber_strain[0] == pytest.approx(0.0, abs=1e-12)
+    assert bent.fiber_strain[4] == pytest.approx(lam - 1.0, rel=1e-12)
+    assert bent.fiber_strain[2] == bent.fiber_strain[6] == pytest.approx(0.5 * (lam - 1.0), rel=1e-12)
+    assert not bent.strain_over_limit                         # the jammed fiber is not stretched
+    node.scene = dataclasses.replace(scene, strain_limit=0.05)
+    node.on_state(valve_state(scene, 10.02, (4,), 9e3))       # free fibers stretch: not a jammed fiber's strain
+    assert not out[-1].strain_over_limit
+
+
+@pytest.mark.parametrize("node", ["tracked"], indirect=True)
+def test_a_fiber_jammed_while_stretched_past_the_limit_is_reported(node):
+    """Jammed while straight at 9 kPa, fiber 0 keeps the free stretch lam (eq 28): strain lam - 1 =
+    28.7 %, past the default 10 % limit (Note S1)."""
+    scene = node.scene
+    out = states_of(node)
+    node.on_state(valve_state(scene, 10.0, (), 9e3))
+    node.on_state(valve_state(scene, 10.01, (0,), 9e3))
+    last = out[-1]
+    assert last.fiber_strain[0] == pytest.approx(lam_of(9e3) - 1.0, rel=1e-12) and lam_of(9e3) - 1.0 > 0.2
+    assert last.strain_over_limit

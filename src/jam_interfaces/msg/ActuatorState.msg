@@ -13,3 +13,8 @@ string[] fiber_names            # every fiber of the chains' segments, "<segment
 float64[] fiber_lock_stretch    # 1, each fiber's length when it jammed over its rest length; 0: free (not jammed)
 bool[] fiber_lock_assumed       # true: jammed since before the first state of the stream: not seen, assumed 1
 bool locks_assumed              # true: some jammed fiber's lock stretch is assumed (any of fiber_lock_assumed)
+
+# Fiber strain (Note S1: a fiber's normal range is about 10 % strain, degraded beyond 20 %).
+float64[] fiber_strain          # 1, each fiber's length along its segment over its rest length, minus 1 (fiber_names order)
+float64 fiber_strain_limit      # 1, the scene's strain_limit for a jammed fiber
+bool strain_over_limit          # true: a jammed fiber's strain is above fiber_strain_limit

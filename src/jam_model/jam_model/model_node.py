@@ -356,10 +356,28 @@ class ModelNode(Node):
             tip.scale.x = tip.scale.y = tip.scale.z = 0.01
             tip.color.g, tip.color.a = 0.8, 1.0
             markers.markers.extend([line, tip])
+        self._strain_fields(state, fibers, models)
         out = [(self.state_pub, state), (self.poses_pub, poses)]
         if display:
             out += [(self.path_pub, path), (self.marker_pub, markers)]
         return out
+
+    def _strain_fields(self, state, fibers, models) -> None:
+        """ActuatorState's strain fields: every segment fiber's strain from its segment's state (the
+        fiber_names order of the lock fields), and whether a jammed one is past the scene's limit."""
+        from .lock_kinematics import fiber_stretch
+
+        over = False
+        for index, (_, segments, _) in enumerate(self.chains):
+            fk = models[index].pose
+            for i, seg in enumerate(segments):
+                strain = fiber_stretch(seg.fiber_angles, fk.curvature[i], fk.direction[i], fk.arc_length[i],
+                                       seg.length, seg.fiber_radius) - 1.0
+                state.fiber_strain.extend(float(e) for e in strain)
+                over = over or any(fibers[f"{seg.name}/f{j}"][0] and e > self.scene.strain_limit
+                                   for j, e in enumerate(strain))
+        state.fiber_strain_limit = float(self.scene.strain_limit)
+        state.strain_over_limit = bool(over)
 
     def _lock_fields(self, state, fibers, locks: LockState) -> None:
         """ActuatorState's lock fields: every segment fiber's lock stretch (0 free), assumed or seen."""
