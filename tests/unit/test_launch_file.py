@@ -80,7 +80,7 @@ def _evaluate(fake, **arguments):
 
 def test_the_launch_file_starts_three_nodes_on_the_installed_default_scene(fake_launch):
     declared, nodes = _evaluate(fake_launch)
-    assert declared == {"scene": "omni", "namespace": "/jam"}
+    assert declared == {"scene": "omni", "namespace": "/jam", "params_file": "", "board": "", "tip_feedback": ""}
     assert [(n.kwargs["package"], n.kwargs["executable"]) for n in nodes] == [
         ("jam_controller", "valve_driver"), ("jam_model", "model"), ("jam_controller", "planner")]
     installed = share_directory() / "config" / "scenes" / "omni.yaml"
@@ -113,3 +113,17 @@ def test_scenes_resolve_by_name_by_file_name_and_by_path(tmp_path):
         resolve_scene(tmp_path / "missing.yaml")
     with pytest.raises(SceneNotFound, match="empty"):
         resolve_scene(" ")
+
+
+def test_board_tip_feedback_and_a_params_file_are_laid_over_the_scene(fake_launch, tmp_path):
+    lab = tmp_path / "lab.yaml"
+    lab.write_text("/**:\n  ros__parameters:\n    serial.port: /dev/ttyACM0\n")
+    _, nodes = _evaluate(fake_launch, scene="arm", board="serial", tip_feedback="measured", params_file=str(lab))
+    by = {n.kwargs["executable"]: n.kwargs["parameters"] for n in nodes}
+    arm = str(share_directory() / "config/scenes/arm.yaml")
+    assert by["valve_driver"] == [arm, str(lab.resolve()), {"board": "serial"}]
+    assert by["planner"] == [arm, str(lab.resolve()), {"tip_feedback": "measured"}]
+    assert by["model"] == [arm, str(lab.resolve())]
+    # empty arguments leave the files' values alone
+    _, nodes = _evaluate(fake_launch, scene="arm")
+    assert {len(n.kwargs["parameters"]) for n in nodes} == {1}
