@@ -32,6 +32,7 @@ setup(
             'target = jam_controller.target_cli:main',
             'replay = jam_controller.replay:main',
             'calibrate = jam_controller.calibrate:main',
+            'display_config = jam_controller.display_configs:main',
             'virtual_board = jam_controller.virtual_board:main',
             'board_conformance = jam_controller.board_conformance:main',
             'modbus_conformance = jam_controller.modbus_conformance:main',

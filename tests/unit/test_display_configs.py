@@ -36,3 +36,26 @@ def test_the_foxglove_layout_parses_and_names_only_published_topics():
     panels = set(layout["configById"])
     assert {"3D!jam", "Plot!pressures"} <= panels
     assert layout["configById"]["3D!jam"]["followTf"] == "jam_base"
+
+
+def test_the_display_configs_follow_the_namespace_and_still_parse():
+    from jam_controller.display_configs import NamespaceError, for_namespace
+
+    import pytest
+
+    rviz_text = (CONFIG / "jam.rviz").read_text()
+    moved = yaml.safe_load(for_namespace(rviz_text, "/left_arm"))
+    topics = {d["Topic"]["Value"] for d in moved["Visualization Manager"]["Displays"] if "Topic" in d}
+    assert topics == {"/left_arm/markers", "/left_arm/actuator_path", "/left_arm/actuator_poses",
+                      "/left_arm/membrane_surface"}
+    assert "share/jam_controller/config/jam.rviz" in for_namespace(rviz_text, "/left_arm")    # not a topic
+    nested = yaml.safe_load(for_namespace(rviz_text, "robot/arm2/"))
+    assert {d["Topic"]["Value"] for d in nested["Visualization Manager"]["Displays"] if "Topic" in d} == {
+        f"/robot/arm2/{t}" for t in ("markers", "actuator_path", "actuator_poses", "membrane_surface")}
+    layout = json.loads(for_namespace((CONFIG / "foxglove_layout.json").read_text(), "/left_arm"))
+    text = json.dumps(layout)
+    assert "/jam/" not in text and set(re.findall(r"/left_arm/([a-z_]+)", text)) <= set(TOPIC_PROFILES)
+    assert for_namespace(rviz_text, "/jam") == rviz_text
+    for bad in ("/1arm", "/left arm", "/a//b"):
+        with pytest.raises(NamespaceError):
+            for_namespace(rviz_text, bad)

@@ -80,7 +80,8 @@ def _evaluate(fake, **arguments):
 
 def test_the_launch_file_starts_three_nodes_on_the_installed_default_scene(fake_launch):
     declared, nodes = _evaluate(fake_launch)
-    assert declared == {"scene": "omni", "namespace": "/jam", "params_file": "", "board": "", "tip_feedback": ""}
+    assert declared == {"scene": "omni", "namespace": "/jam", "params_file": "", "board": "", "tip_feedback": "",
+                        "rviz": "false"}
     assert [(n.kwargs["package"], n.kwargs["executable"]) for n in nodes] == [
         ("jam_controller", "valve_driver"), ("jam_model", "model"), ("jam_controller", "planner")]
     installed = share_directory() / "config" / "scenes" / "omni.yaml"
@@ -127,3 +128,16 @@ def test_board_tip_feedback_and_a_params_file_are_laid_over_the_scene(fake_launc
     # empty arguments leave the files' values alone
     _, nodes = _evaluate(fake_launch, scene="arm")
     assert {len(n.kwargs["parameters"]) for n in nodes} == {1}
+
+
+def test_rviz_starts_with_the_config_moved_to_the_namespace(fake_launch):
+    import yaml
+
+    _, nodes = _evaluate(fake_launch, scene="arm", namespace="/left_arm", rviz="true")
+    rviz = [n for n in nodes if n.kwargs["package"] == "rviz2"]
+    assert len(rviz) == 1 and rviz[0].kwargs["arguments"][0] == "-d"
+    config = yaml.safe_load(Path(rviz[0].kwargs["arguments"][1]).read_text())
+    topics = {d["Topic"]["Value"] for d in config["Visualization Manager"]["Displays"] if "Topic" in d}
+    assert topics and all(t.startswith("/left_arm/") for t in topics)
+    Path(rviz[0].kwargs["arguments"][1]).unlink()
+    assert not [n for n in _evaluate(fake_launch, scene="arm")[1] if n.kwargs["package"] == "rviz2"]

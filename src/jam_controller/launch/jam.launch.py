@@ -5,6 +5,7 @@
     ros2 launch jam_controller jam.launch.py scene:=/path/to/my_scene.yaml
     ros2 launch jam_controller jam.launch.py scene:=arm board:=serial params_file:=/path/to/lab.yaml
     ros2 launch jam_controller jam.launch.py scene:=arm tip_feedback:=measured
+    ros2 launch jam_controller jam.launch.py scene:=arm namespace:=/left_arm rviz:=true
 
 ``scene`` is an installed scene's name (share/jam_controller/config/scenes/<name>.yaml) or a
 path; every node gets that file with ``--params-file``, then ``params_file`` (a parameter file
@@ -41,7 +42,22 @@ def _nodes(context, *args, **kwargs):
                   if node == executable and (value := LaunchConfiguration(argument).perform(context).strip())}
         nodes.append(Node(package=package, executable=executable, name=executable, namespace=namespace,
                           parameters=files + ([values] if values else []), output="screen"))
+    if LaunchConfiguration("rviz").perform(context).strip().lower() in ("true", "1", "yes"):
+        nodes.append(Node(package="rviz2", executable="rviz2", name="rviz2", namespace=namespace,
+                          arguments=["-d", _rviz_config(namespace)], output="screen"))
     return nodes
+
+
+def _rviz_config(namespace: str) -> str:
+    """The installed jam.rviz with its topics in ``namespace``, written to a file of its own."""
+    import tempfile
+
+    from jam_controller.display_configs import for_namespace, installed_config
+
+    handle, path = tempfile.mkstemp(prefix="jam_", suffix=".rviz")
+    with open(handle, "w") as f:
+        f.write(for_namespace(installed_config("rviz"), namespace))
+    return path
 
 
 def generate_launch_description():
@@ -55,6 +71,8 @@ def generate_launch_description():
                               description="a parameter file laid over the scene's for every node (empty: none)"),
         DeclareLaunchArgument("board", default_value="",
                               description="the driver's board: sim, serial, modbus (empty: the files' value)"),
+        DeclareLaunchArgument("rviz", default_value="false",
+                              description="true: also start rviz2 with jam.rviz moved to the namespace"),
         DeclareLaunchArgument("tip_feedback", default_value="",
                               description="the planner's tip_feedback: model or measured (empty: the files' value)"),
         OpaqueFunction(function=_nodes),
