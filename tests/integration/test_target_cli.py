@@ -26,6 +26,8 @@ def standin(client):
     from std_srvs.srv import Trigger
 
     node = client.node
+    if not node.has_parameter("scene"):
+        node.declare_parameter("scene", "gripper")      # the scene the planner reports (recorded bags keep it)
     seen = {"goals": [], "solve": [], "stop": 0, "release": 0}
     plan_pub = node.create_publisher(Plan, "plan", LATCHED)
     command_pub = node.create_publisher(ValveCommand, "valve_command", COMMAND)
@@ -130,6 +132,15 @@ def test_record_writes_a_bag_of_the_run(standin, ros_env, tmp_path):
             reader.deserialize(raw, connection.msgtype)
     assert counts.get("/jam/valve_state", 0) > 0 and counts.get("/jam/valve_command") == 1
     assert counts.get("/jam/plan") == 1
+    # the scene the planner runs, for the replay; and each topic with the QoS the stack offers it with
+    import yaml
+
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert "scene: gripper" in metadata["custom_data"]["scene"] and "keeps no scene" not in out.stderr
+    offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+               for t in metadata["topics_with_message_count"]}
+    assert offered["/jam/plan"][0]["durability"] == "transient_local" and offered["/jam/plan"][0]["depth"] == 1
+    assert offered["/jam/valve_state"][0]["reliability"] == "reliable"
 
 
 def test_without_a_stack_the_tool_says_what_is_missing_and_exits_2(ros_env):

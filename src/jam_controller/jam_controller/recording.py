@@ -69,6 +69,28 @@ def _record_qos(topic: str) -> QoSProfile:
     return _RECORD_QOS.get(topic, _SAMPLES)
 
 
+def offered_qos(topic: str):
+    """The QoS the stack's writer of ``topic`` offers (jam_model.qos), as rosbag2 metadata keeps it, so
+    that ``ros2 bag play`` offers the same (a latched plan and status stay latched); () if unknown."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    from jam_model.qos import TOPIC_PROFILES
+
+    profiles = TOPIC_PROFILES.get(topic.split("/", 1)[0])
+    if profiles is None:
+        return ()
+    qos = profiles[0]
+
+    def duration(d) -> QosTime:
+        ns = int(d.nanoseconds)
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return (Qos(QosHistory[qos.history.name], int(qos.depth), QosReliability[qos.reliability.name],
+                QosDurability[qos.durability.name], duration(qos.deadline), duration(qos.lifespan),
+                QosLiveliness[qos.liveliness.name], duration(qos.liveliness_lease_duration),
+                bool(qos.avoid_ros_namespace_conventions)),)
+
+
 def typestore():
     """rosbags' Kilted type store plus every jam_interfaces message, from the installed .msg files."""
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
@@ -113,8 +135,7 @@ class Recorder:
         self._store = typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         if scene_file is not None:
-            self._writer.set_custom_data("scene_file", str(scene_file))
-            self._writer.set_custom_data("scene", Path(scene_file).read_text(encoding="utf-8"))
+            self.set_scene(scene_file)
         self._writer.open()
         self._lock = threading.Lock()
         self._connections: dict[str, object] = {}
@@ -135,6 +156,11 @@ class Recorder:
                 qos, raw=True)
             self._names[topic] = subscription.topic_name
             self._subscriptions.append(subscription)
+
+    def set_scene(self, scene_file: str | Path) -> None:
+        """Keep the scene file (its path and text) in the bag's custom_data, for the replay."""
+        self._writer.set_custom_data("scene_file", str(scene_file))
+        self._writer.set_custom_data("scene", Path(scene_file).read_text(encoding="utf-8"))
 
     def _started(self, topic: str, data: bytes) -> bool:
         """Whether this message belongs in the bag (called under the lock)."""
@@ -162,7 +188,7 @@ class Recorder:
             connection = self._connections.get(topic)
             if connection is None:
                 connection = self._connections[topic] = self._writer.add_connection(
-                    self._names[topic], type_name, typestore=self._store)
+                    self._names[topic], type_name, typestore=self._store, offered_qos_profiles=offered_qos(topic))
             self._writer.write(connection, stamp, bytes(data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
 

@@ -220,6 +220,31 @@ def _wait_seen_by_server(session, service: str, timeout: float) -> None:
         raise Unreachable(f"{server} offers {service} but did not answer within {timeout:g} s")
 
 
+def _record_the_scene(session, action: str, timeout: float) -> None:
+    """The planner's scene (the ``scene`` parameter of the node serving ``action``, an installed scene's
+    name) into the bag, so that ``replay`` needs no --scene; said and skipped when that node does not
+    answer or the scene is not installed under that name."""
+    from rcl_interfaces.srv import GetParameters
+
+    from .discovery import server_of
+    from .scene_files import SceneNotFound, resolve_scene
+
+    server = server_of(session.node, f"{action}/_action/send_goal") or \
+        f"{session.node.get_namespace().rstrip('/')}/planner"
+    client = session.node.create_client(GetParameters, f"{server}/get_parameters")
+    try:
+        if not client.wait_for_service(timeout_sec=min(timeout, 5.0)):
+            raise Unreachable(f"{server}/get_parameters is not available")
+        answer = session.spin_until(client.call_async(GetParameters.Request(names=["scene"])), min(timeout, 5.0),
+                                    f"{server}/get_parameters")
+        name = answer.values[0].string_value if answer.values else ""
+        session.recorder.set_scene(resolve_scene(name))
+    except (Unreachable, SceneNotFound) as exc:
+        print(f"target: the bag keeps no scene ({exc}); replay it with --scene", file=sys.stderr)
+    finally:
+        session.node.destroy_client(client)
+
+
 def run_goal(session, kind: str, args, timeout: float) -> int:
     from jam_interfaces.action import ReachTarget
     from rclpy.action import ActionClient
@@ -230,6 +255,7 @@ def run_goal(session, kind: str, args, timeout: float) -> int:
         raise Unreachable(f"action server {name} is not available after {timeout:g} s")
     _wait_seen_by_server(session, f"{name}/_action/send_goal", timeout)
     if session.recorder is not None:
+        _record_the_scene(session, name, timeout)
         session.spin_for(0.5)          # let the recorder's subscriptions match before the goal
     goal = ReachTarget.Goal()
     _fill_target(goal, kind, args)
