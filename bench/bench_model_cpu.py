@@ -81,13 +81,14 @@ def measure(scene: str, display_rate: float, duration: float, logs: Path) -> dic
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--quick", action="store_true", help="the arm only, 2 s per row (the report's form)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
-    duration = 3.0 if args.quick else 10.0
+    duration = 2.0 if args.quick else 10.0
+    scenes = ("arm",) if args.quick else ("arm", "omni")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for scene in ("arm", "omni"):
+        for scene in scenes:
             for rate in (1000.0, 20.0):
                 row = measure(scene, rate, duration, Path(tmp))
                 rows.append(row)
@@ -98,7 +99,7 @@ def main(argv=None) -> int:
     data = {"config": {"state_rate_hz": RATE, "duration_s": duration, "rmw": os.environ.get("RMW_IMPLEMENTATION"),
                        "ros_domain_id": os.environ.get("ROS_DOMAIN_ID")},
             "rows": rows,
-            "ratios": {s: by[(s, 1000.0)] / by[(s, 20.0)] for s in ("arm", "omni") if by.get((s, 20.0))}}
+            "ratios": {s: by[(s, 1000.0)] / by[(s, 20.0)] for s in scenes if by.get((s, 20.0))}}
     if args.json:
         Path(args.json).write_text(json.dumps(data, indent=1))
     return 0
