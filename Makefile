@@ -66,7 +66,7 @@ soak: $(BUILD_STAMP)
 	$(ENV) JAM_SOAK=1 JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \
 	  tests/integration/test_reliability_fuzz.py tests/integration/test_reliability_restarts.py \
 	  tests/integration/test_reliability_two_hosts.py tests/integration/test_hold_under_load.py \
-	  tests/integration/test_shutdown.py tests/integration/test_hold.py -rxs $(PYTEST_ARGS)
+	  tests/integration/test_shutdown.py tests/integration/test_hold.py tests/unit/test_protocol_fuzz.py -rxs $(PYTEST_ARGS)
 
 reliability: $(BUILD_STAMP)
 	$(ENV) nice -n 10 python tools/reliability.py

@@ -1,10 +1,11 @@
-"""Fuzzing the decoder and the board side: >= 100k random and corrupted byte strings.
+"""Fuzzing the decoder and the board side: random and corrupted byte strings (25k; 100k in make soak).
 
 Whatever arrives, the decoder raises nothing, yields only frames whose CRC is valid, counts what
 it drops, and the board applies no command that was not sent intact."""
 
 from __future__ import annotations
 
+import os
 import random
 import struct
 
@@ -13,7 +14,9 @@ from jam_controller.boards.virtual import BoardCore
 
 from test_protocol import crc16_bitwise
 
-N = 100_000
+# corrupted strings: 100 000 under `make soak` (JAM_SOAK=1), 25 000 in `make test` (every corruption kind
+# thousands of times, every drop reason seen; the suite's time budget is shared by 1500 tests)
+N = 100_000 if os.environ.get("JAM_SOAK") == "1" else 25_000
 
 
 class RecordingBoard:
@@ -74,7 +77,7 @@ def corrupt(rng, frames) -> tuple[bytes, str]:
     return p.cobs_encode(body + struct.pack("<H", p.crc16(body))) + b"\x00", kind
 
 
-def test_a_hundred_thousand_corrupted_strings_never_crash_never_pass_a_bad_crc_never_apply():
+def test_corrupted_strings_never_crash_never_pass_a_bad_crc_never_apply():
     rng = random.Random(20261215)
     frames = valid_frames(rng)
     decoder = p.Decoder()
@@ -104,7 +107,7 @@ def test_a_hundred_thousand_corrupted_strings_never_crash_never_pass_a_bad_crc_n
             assert len(board.calls) == before, f"string {i} ({kind}) applied {board.calls[before:]}"
         decoder.feed(b"\x00")        # a delimiter between strings, as an idle line gives
         core.receive(b"\x00", 0.001 * i)
-    assert sum(by_kind.values()) >= 100_000
+    assert sum(by_kind.values()) >= N
     # Every corrupted string is counted as (at least) one drop, by reason.
     corrupted = N - by_kind.get("garbage_between", 0)
     assert decoder.dropped_total >= corrupted * 0.99, (decoder.dropped, by_kind)
