@@ -41,8 +41,9 @@ def pytest_configure(config):
 
 # Started first under pytest-xdist (make test runs whole files on 2 workers): the longest files, so that the
 # short unit files fill the end of the run instead of one long file running alone.
-_LONGEST_FIRST = ("test_shutdown.py", "test_bench_report.py", "test_hold.py", "test_vent_paths.py",
-                  "test_recording.py", "test_serial_board.py", "test_recovery.py", "test_calibration.py")
+_LONGEST_FIRST = ("test_bench_report.py", "test_scenes.py", "test_shutdown.py", "test_hold.py", "test_calibration.py",
+                  "test_vent_paths.py", "test_recording.py", "test_serial_board.py", "test_recovery.py",
+                  "test_tip_feedback_loop.py", "test_action.py")
 
 
 def pytest_collection_modifyitems(config, items):
