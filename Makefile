@@ -28,8 +28,10 @@ $(VENV_STAMP): requirements.txt
 
 $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
 	@tools/system-deps.sh
+	@# src/vendor/* (tf2_msgs) is built only where no ROS 2 install provides it: tools/provided-packages.sh
+	skip="$$(tools/provided-packages.sh | tr '\n' ' ')"; \
 	$(ENV) colcon --log-base log build --base-paths src --build-base build --install-base install \
-	  --event-handlers console_direct- console_stderr- \
+	  $${skip:+--packages-skip $$skip} --event-handlers console_direct- console_stderr- \
 	  --cmake-args -DPython3_EXECUTABLE=$(abspath $(VENV))/bin/python -DBUILD_TESTING=OFF
 	@touch $@
 

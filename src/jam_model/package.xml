@@ -16,6 +16,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <!-- Oldest supported: Ubuntu 22.04 / Humble (jam_model/versions.py checks the same on import). -->
   <exec_depend version_gte="1.21.5">python3-numpy</exec_depend>
   <exec_depend version_gte="1.8.0">python3-scipy</exec_depend>

@@ -91,3 +91,55 @@ def test_a_plant_that_differs_shows_its_difference_in_model_error(launch, client
     print(f"plant Ogden unit +15 %, fiber radius 13.5 mm, at 8 and 6 kPa: model_error {got * 1e3} mm, "
           f"|{np.linalg.norm(got) * 1e3:.2f}| mm")
     assert np.linalg.norm(got) > 5e-3
+
+
+def test_tf_carries_every_segment_tip_at_the_display_rate_with_the_states_stamp(launch, client):
+    """/tf_static (latched, joined late) and /tf composed by the project's own lookup give each segment
+    tip of actuator_state at the same stamp to 1e-9 m; /tf comes at the shipped 20 Hz display rate."""
+    import time
+
+    from jam_interfaces.msg import ActuatorState
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from tf2_msgs.msg import TFMessage
+
+    from jam_model.node_tools import stamp_to_seconds
+    from jam_model.tf_tree import FrameTransform, StaticTree
+
+    moving, actuator = [], []
+    client.node.create_subscription(TFMessage, "/tf", moving.append, 100)
+    client.node.create_subscription(ActuatorState, "actuator_state", actuator.append, 500)
+    start = time.monotonic()
+    run_arm(launch, client, NOISELESS, hold=2.0)
+    elapsed = time.monotonic() - start
+    fixed = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    client.node.create_subscription(TFMessage, "/tf_static", fixed.append, latched)
+    wait_for(lambda: fixed, 10, "the latched /tf_static")
+
+    def matrix(t):
+        from scipy.spatial.transform import Rotation
+
+        m = np.eye(4)
+        r = t.transform.rotation
+        m[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
+        m[:3, 3] = [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z]
+        return m
+
+    by_stamp = {stamp(a): a for a in list(actuator)}
+    checked = 0
+    for message in list(moving)[-10:]:
+        tree = StaticTree()
+        for t in list(fixed[0].transforms) + list(message.transforms):
+            tree.add(FrameTransform(t.header.frame_id, t.child_frame_id, matrix(t)))
+        when = stamp_to_seconds(message.transforms[0].header.stamp)
+        assert {stamp_to_seconds(t.header.stamp) for t in message.transforms} == {when}
+        state = by_stamp[when]                       # a /tf for a state the model published
+        for segment in state.segments:
+            p = tree.pose_in("jam_base", f"{segment.name}_tip")[:3, 3]
+            assert np.abs(p - [segment.tip.position.x, segment.tip.position.y, segment.tip.position.z]).max() < 1e-9
+        checked += 1
+    assert checked == 10
+    assert {t.child_frame_id for t in fixed[0].transforms} == {"arm_base"}
+    rate = len(moving) / elapsed
+    print(f"/tf: {len(moving)} messages in {elapsed:.1f} s ({rate:.1f} Hz, display_rate 20 Hz)")
+    assert len(moving) >= 20           # 20 Hz of state time over the > 2 s hold

@@ -32,6 +32,10 @@ def test_outgoing_messages_copy_the_header_and_leave_the_state_alone(model_node)
     assert msg.header.frame_id == "board_frame"            # the incoming state is not rewritten
     assert len(outputs) >= 4
     for _, out in outputs:
+        if hasattr(out, "transforms"):                      # /tf: every transform stamped with the state's stamp
+            assert out.transforms and all((t.header.stamp.sec, t.header.stamp.nanosec) == (12, 345) and
+                                          t.header.stamp is not msg.header.stamp for t in out.transforms)
+            continue
         header = getattr(out, "header", None)
         if header is None:                                  # MarkerArray: each marker has one
             header = out.markers[0].header

@@ -109,6 +109,10 @@ class ModelNode(Node):
             topics += ["actuator_state", "actuator_poses", "actuator_path", "markers"]
             self.chains = [(c, scene.chain_segments(c), c.base) for c in scene.chains]
             topics += self._subscribe_tips()
+            from .tf_publisher import TfPublisher
+
+            self.tf = TfPublisher(self, scene)
+            topics += ["/tf", "/tf_static"]
         if scene.has("membrane"):
             from jam_interfaces.msg import MembraneState
             from sensor_msgs.msg import PointCloud2
@@ -359,7 +363,7 @@ class ModelNode(Node):
         self._strain_fields(state, fibers, models)
         out = [(self.state_pub, state), (self.poses_pub, poses)]
         if display:
-            out += [(self.path_pub, path), (self.marker_pub, markers)]
+            out += [(self.path_pub, path), (self.marker_pub, markers), (self.tf.pub, self.tf.message(header, models))]
         return out
 
     def _strain_fields(self, state, fibers, models) -> None:
