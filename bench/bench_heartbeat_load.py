@@ -116,9 +116,8 @@ class Stack:
     def __init__(self, scene: str, logs: Path):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped, Vector3Stamped
-        from jam_interfaces.msg import Plan, ValveCommand, ValveState
+        from jam_interfaces.msg import ExecutionState, Plan, ValveCommand, ValveState
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import String
 
         from jam_controller.processes import Client, NodeProcess, localhost_env
         from jam_model.qos import COMMAND, LATCHED
@@ -138,7 +137,7 @@ class Stack:
             every = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
             self.commands = Inbox(self.client, ValveCommand, "valve_command", every)
             self.states = Inbox(self.client, ValveState, "valve_state", every)
-            self.status = Inbox(self.client, String, "execution_status", LATCHED)
+            self.execution = Inbox(self.client, ExecutionState, "execution_state", LATCHED)
             self.plans = Inbox(self.client, Plan, "plan", LATCHED)
             self.diagnostics = Inbox(self.client, DiagnosticArray, "/diagnostics", 10)
             msg_type, topic = (Vector3Stamped, "target_direction") if scene == "omni" else (PoseStamped, "target_pose")
@@ -173,15 +172,15 @@ class Stack:
 
     def hold(self, timeout: float = 30.0):
         """Send the target and wait until its plan is reached (held); returns the Plan."""
-        first_plan, first_status = len(self.plans.items), len(self.status.items)
+        first_plan, first_state = len(self.plans.items), len(self.execution.items)
         self.target_pub.publish(self.target())
         plan = self.plans.wait(lambda p: True, first_plan, 10, "the plan of the target")
         if plan.status != 0:
             raise RuntimeError(f"the target's plan has status {plan.status}: {plan.message}")
-        done = self.status.wait(lambda m: m.data.startswith(("reached", "failed")), first_status, timeout,
-                                "reached or failed")
-        if not done.data.startswith("reached"):
-            raise RuntimeError(f"the target was not reached: {done.data}")
+        done = self.execution.wait(lambda m: m.plan_sequence >= plan.command.sequence and m.outcome != m.OUTCOME_NONE,
+                                   first_state, timeout, "reached or failed")
+        if done.outcome != done.OUTCOME_REACHED:
+            raise RuntimeError(f"the target was not reached: {done.message}")
         return plan
 
     def settings(self) -> dict:
@@ -200,7 +199,7 @@ class Stack:
 
     def window(self, hogs: int, seconds: float) -> dict:
         """``seconds`` of the held plan with ``hogs`` CPU hogs beside the stack."""
-        c0, s0, st0 = len(self.commands.items), len(self.states.items), len(self.status.items)
+        c0, s0, st0 = len(self.commands.items), len(self.states.items), len(self.execution.items)
         from jam_controller.processes import CpuHogs
 
         with CpuHogs(hogs, RAMP + seconds + 0.5):
@@ -212,8 +211,11 @@ class Stack:
             end = time.monotonic()
             wall_end = time.time()
             cpu1 = {n: cpu_seconds(p.proc.pid) for n, p in self.procs.items()}
-        from jam_model.node_tools import stamp_to_seconds
+        from jam_controller.fault_wire import CODE_OF
+        from jam_controller.faults import VENT_CODES
+        from jam_model.frames import stamp_to_seconds
 
+        vent_wire = {CODE_OF[c] for c in VENT_CODES}
         commands = self.commands.since(max(c0 - 1, 0))
         stamps = [stamp_to_seconds(m.header.stamp) for _, m in commands]
         states = [(t, s) for t, s in self.states.since(s0) if start <= t <= end]
@@ -226,13 +228,14 @@ class Stack:
         for _, s in states:
             events += bool(s.vented and not was)
             was = s.vented
-        failed = [m.data for _, m in self.status.since(st0) if m.data.startswith("failed")]
+        failed = [m.message for _, m in self.execution.since(st0) if m.phase == m.FAILED and m.message]
         return {"scene": self.scene, "hogs": hogs, "duration_s": end - start,
                 "held_s": held_until - start,
                 "heartbeat": gap_stats(stamps, wall_start, min(held_until_wall, wall_end)),
                 "arrival": gap_stats([t for t, _ in commands], start, held_until),
                 "states": len(states), "vented_states": len(vented), "vent_events": events,
-                "vent_faults": sorted({f for s in vented for f in s.faults if "vent" in f})[:3],
+                "vent_faults": sorted({f for s in vented for f, c in zip(s.faults, s.fault_codes)
+                                       if c in vent_wire})[:3],
                 "failed_reports": failed[:3],
                 "cpu_percent": {n: 100.0 * (cpu1[n] - cpu0[n]) / (end - start) for n in cpu0},
                 "load_1min": os.getloadavg()[0]}

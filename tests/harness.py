@@ -20,7 +20,7 @@ SCENES = REPO / "config" / "scenes"
 
 def stamp(msg) -> float:
     """The header stamp of ``msg`` in seconds (the project's conversion, jam_model.node_tools)."""
-    from jam_model.node_tools import stamp_to_seconds
+    from jam_model.frames import stamp_to_seconds
 
     return stamp_to_seconds(msg.header.stamp)
 

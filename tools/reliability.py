@@ -150,11 +150,12 @@ def render(d: dict) -> str:
               f"| unsafe commands / invalid applied | {rs['unsafe_commands']} / {rs['invalid_applied']} |", "",
               "The model's death does not blind the planner: its closed loop computes the pose from the measured "
               "state itself (jam_model, in-process); only the model's outputs (actuator_state, markers) stop. "
-              "A blind planner says so three ways: `execution_status` (`holding blind: ...`, latched), its 1 Hz "
+              "A blind planner says so three ways: `execution_status` (`holding blind: ...`, latched; typed on "
+              "`execution_state`: phase HOLDING_BLIND, EVENT_BLIND), its 1 Hz "
               "/diagnostics (WARN, `blind: no valve_state for X s while command N is held`) and, while a "
               "`reach_target` goal runs, the goal's feedback (phase `holding blind`). When states come back and "
-              "acknowledge the held command, `holding: valve_state back after X s` replaces the latched status "
-              "(tests/unit/test_reliability_defects.py).", ""]
+              "acknowledge the held command, `holding: valve_state back after X s` (EVENT_STATES_BACK, phase "
+              "HOLDING) replaces the latched status (tests/unit/test_reliability_defects.py).", ""]
     else:
         L += [f"Not run or failed: {rs}", ""]
     fl = d.get("flood", {})

@@ -47,6 +47,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MembraneState.msg"
   "msg/Plan.msg"
   "msg/ShapeTarget.msg"
+  "msg/ExecutionState.msg"
   "srv/Solve.srv"
   "action/ReachTarget.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs unique_identifier_msgs

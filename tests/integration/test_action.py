@@ -104,7 +104,7 @@ def test_a_second_goal_preempts_the_first_and_cancel_releases(launch, client):
     # lag, and the driver's first (vented, idle) states of start-up once arrived after the cancel.
     vented = wait_for(lambda: [s for s in list(states) if s.vented and stamp(s) > released_at], 5,
                       "the watchdog vent after the release")
-    assert any("no valid command" in f for f in vented[0].faults), (list(vented[0].faults), vented[0].last_sequence)
+    assert ValveState.FAULT_VENTED_WATCHDOG in vented[0].fault_codes, (list(vented[0].faults), vented[0].last_sequence)
     # Nothing sent after the release (each command is stamped when sent; a heartbeat sent just before the
     # release can still be on its way when the result arrives, so counting messages would race)
     late = [c.sequence for c in list(commands) if stamp(c) > released_at]
@@ -128,7 +128,7 @@ def test_cancel_vents_when_told_to(launch, client):
 
 def test_a_late_subscriber_gets_the_last_plan_and_status(launch, client):
     from jam_interfaces.action import ReachTarget
-    from jam_interfaces.msg import Plan
+    from jam_interfaces.msg import ExecutionState, Plan
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
@@ -140,12 +140,17 @@ def test_a_late_subscriber_gets_the_last_plan_and_status(launch, client):
     assert result.outcome == ReachTarget.Result.REACHED
     wait_for(lambda: published, 10, "a status line")
     before = len(published)
-    plans, status = [], []
+    plans, status, execution = [], [], []
     client.node.create_subscription(Plan, "plan", plans.append, latched)
     client.node.create_subscription(String, "execution_status", status.append, latched)
+    client.node.create_subscription(ExecutionState, "execution_state", execution.append, latched)
     plan = wait_for(lambda: plans[:1], 10, "the last plan, published before this subscription")[0]
     assert plan.command.sequence == result.plan.command.sequence
     # The late subscriber's first line is the latest one published before it subscribed (or one
     # published while it was matching: the hold may add lines, e.g. the measured tip's report).
     first = wait_for(lambda: status[:1], 10, "the last status")[0].data
     assert first in [m.data for m in published[before - 1:]]
+    # The typed state beside it: the held plan, reached (later lines of the hold keep its outcome).
+    state = wait_for(lambda: execution[:1], 10, "the last execution_state")[0]
+    assert state.plan_sequence == plan.command.sequence and state.outcome == state.OUTCOME_REACHED, state
+    assert state.phase == state.HOLDING, state

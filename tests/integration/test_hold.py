@@ -22,15 +22,15 @@ PUBLISH_PERIOD = 0.01     # s, the driver's shipped publish_rate of 100 Hz
 
 
 def start_stack(launch, client, target_type, topic, *args):
-    from jam_interfaces.msg import Plan, ValveCommand, ValveState
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ExecutionState, Plan, ValveCommand, ValveState
 
     for package, executable in (("jam_controller", "valve_driver"), ("jam_model", "model"),
                                 ("jam_controller", "planner")):
         launch(package, executable, *args)
     stack = SimpleNamespace(plans=client.collect(Plan, "plan"), commands=client.collect(ValveCommand, "valve_command"),
                             states=client.collect(ValveState, "valve_state", qos=1000),
-                            status=client.collect(String, "execution_status"), pub=client.publisher(target_type, topic))
+                            execution=client.collect(ExecutionState, "execution_state"),
+                            pub=client.publisher(target_type, topic))
     client.wait_for_subscribers(stack.pub)
     wait_for(lambda: stack.states, 30, "valve_state from the driver")
     return stack
@@ -46,11 +46,16 @@ def trigger(client, name: str) -> str:
     return future.result().message
 
 
-def reached(stack, timeout=20.0):
-    done = wait_for(lambda: [m.data for m in list(stack.status) if m.data.startswith(("reached", "failed"))],
-                    timeout, "execution_status reached or failed")
-    assert done[0].startswith("reached"), [m.data for m in stack.status]
-    return done[0]
+def outcome(execution, plan, timeout=20.0):
+    """The first execution_state that says how following ``plan`` went: held (reached or approximate) or failed."""
+    return wait_for(lambda: [m for m in list(execution) if m.plan_sequence == plan.command.sequence and
+                             m.outcome != m.OUTCOME_NONE], timeout, "execution_state reached or failed")[0]
+
+
+def reached(stack, plan, timeout=20.0):
+    done = outcome(stack.execution, plan, timeout)
+    assert done.event in (done.EVENT_REACHED, done.EVENT_ACHIEVABLE), [m.message for m in stack.execution]
+    return done
 
 
 def assert_held(stack, plan, seconds: float) -> None:
@@ -66,7 +71,7 @@ def assert_held(stack, plan, seconds: float) -> None:
     planned = dict(zip(plan.command.chamber_names, plan.command.chamber_pressure))
     worst = max(abs(p - planned[n]) for s in held for n, p in zip(s.chamber_names, s.chamber_pressure))
     assert worst <= SETTLE_TOLERANCE, f"a chamber {worst:.0f} Pa off the plan while held"
-    assert not [m.data for m in stack.status if m.data.startswith("failed")]
+    assert not [m.message for m in stack.execution if m.phase == m.FAILED]
 
 
 def test_a_direction_is_held_for_ten_watchdog_timeouts_with_no_parameters_at_all(launch, client):
@@ -81,7 +86,7 @@ def test_a_direction_is_held_for_ten_watchdog_timeouts_with_no_parameters_at_all
     stack.pub.publish(msg)
     plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
-    reached(stack)
+    reached(stack, plan)
     assert_held(stack, plan, 10 * COMMAND_TIMEOUT)
     # The heartbeat resends the plan's own sequence: nothing new was applied while holding.
     assert {c.sequence for c in stack.commands} == {plan.command.sequence}
@@ -107,9 +112,11 @@ def test_an_arm_pose_is_held_for_30_s_with_the_scene_file_only_and_noise_causes_
     stack.pub.publish(msg)
     plan = wait_for(lambda: stack.plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
-    reached(stack)
+    reached(stack, plan)
     assert_held(stack, plan, 30 * COMMAND_TIMEOUT)
-    assert not [m.data for m in stack.status if m.data.startswith("holding")], [m.data for m in stack.status]
+    hold_reports = [m.message for m in stack.execution if m.phase in (m.HOLDING, m.HOLDING_BLIND) and
+                    m.event not in (m.EVENT_REACHED, m.EVENT_TIP_NOTE)]
+    assert not hold_reports, [m.message for m in stack.execution]
 
 
 def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
@@ -119,9 +126,9 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     msg = Vector3Stamped()
     msg.vector.x, msg.vector.z = 0.5, 0.8
     stack.pub.publish(msg)
-    reached(stack)
+    reached(stack, wait_for(lambda: stack.plans[:1], 10, "a Plan")[0])
     # release: the heartbeat ends; the driver's watchdog vents command_timeout after the last command.
-    stack.status.clear()
+    stack.execution.clear()
     assert "no longer held" in trigger(client, "release")
     released_at = client.node.get_clock().now().nanoseconds * 1e-9
     # (states by their stamps, not their arrival: a loaded client's reader can lag)
@@ -132,12 +139,12 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
     last_command = max(stamp(c) for c in stack.commands)
     silence = stamp(vented) - last_command
     assert COMMAND_TIMEOUT <= silence <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.1, silence
-    assert any("no valid command" in f for f in vented.faults)
-    wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("released")], 5, "released reported")
+    assert vented.FAULT_VENTED_WATCHDOG in vented.fault_codes, list(vented.faults)
+    wait_for(lambda: [m for m in list(stack.execution) if m.event == m.EVENT_RELEASED], 5, "released reported")
     # A new target leaves the vented state and is held again; stop then vents within one period.
-    stack.status.clear()
+    stack.plans.clear()
     stack.pub.publish(msg)
-    reached(stack)
+    reached(stack, wait_for(lambda: stack.plans[:1], 10, "a Plan")[0])
     stopped_at = client.node.get_clock().now().nanoseconds * 1e-9
     assert trigger(client, "stop").startswith("stopped")
     vent_command = wait_for(lambda: [c for c in list(stack.commands) if c.vent], 5, "the vent command")[0]
@@ -145,7 +152,7 @@ def test_release_lets_the_watchdog_vent_and_stop_vents_at_once(launch, client):
                       "the driver vented")[0]
     assert vented.last_sequence == vent_command.sequence
     assert stamp(vented) - stamp(vent_command) <= PUBLISH_PERIOD + 0.05
-    wait_for(lambda: [m for m in list(stack.status) if m.data.startswith("stopped")], 5, "stopped reported")
+    wait_for(lambda: [m for m in list(stack.execution) if m.event == m.EVENT_STOPPED], 5, "stopped reported")
     import time
 
     # The vent command is resent only until a state shows it (a lossy link could lose it): once the
@@ -213,19 +220,17 @@ def test_closed_loop_off_reports_the_open_loop_error_instead_of_reached(launch, 
            "-p", "sim.fault.leak_conductance:=3e-9")
     launch("jam_model", "model", *args)
     launch("jam_controller", "planner", *args, "-p", "closed_loop:=false")
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ExecutionState, Plan
 
-    status = client.collect(String, "execution_status")
+    execution, plans = client.collect(ExecutionState, "execution_state"), client.collect(Plan, "plan")
     pub = client.publisher(PoseStamped, "target_pose")
     client.wait_for_subscribers(pub)
     msg = PoseStamped()
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
     pub.publish(msg)
-    done = wait_for(lambda: [m.data for m in list(status) if m.data.startswith(("reached", "held", "failed"))], 20,
-                    "the open-loop outcome")
-    assert done[0].startswith("held open loop: predicted error"), done
-    error_mm = float(done[0].split("predicted error ")[1].split(" ")[0])
-    assert error_mm > 1.0        # the position_tolerance: this is not reached
+    done = outcome(execution, wait_for(lambda: plans[:1], 10, "a Plan")[0])
+    assert done.event == done.EVENT_OPEN_LOOP and done.outcome == done.OUTCOME_HELD_APPROXIMATE, done.message
+    assert done.predicted_error > 1e-3        # m, the position_tolerance: this is not reached
 
 
 def filtered_errors(scene, states, planned_tip, tau=0.2):
@@ -272,10 +277,9 @@ def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, 
     launch("jam_controller", "valve_driver", *args, "-p", "sim.noise_std:=5.0")
     launch("jam_model", "model", *args)
     launch("jam_controller", "planner", *args)
-    from jam_interfaces.msg import Plan, ValveState
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ExecutionState, Plan, ValveState
 
-    status = client.collect(String, "execution_status")
+    execution = client.collect(ExecutionState, "execution_state")
     plans = client.collect(Plan, "plan")
     states = client.collect(ValveState, "valve_state", qos=5000)
     pub = client.publisher(PoseStamped, "target_pose")
@@ -294,7 +298,7 @@ def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, 
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
     pub.publish(msg)
     plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
-    wait_for(lambda: [m for m in list(status) if m.data.startswith("reached")], 20, "reached")
+    assert outcome(execution, plan).event == ExecutionState.EVENT_REACHED
     time.sleep(1.0)
     first = len(states)
     switch("sim.fault.leak_conductance", 1.2e-10)
@@ -307,11 +311,11 @@ def test_a_leak_that_grows_during_the_hold_is_trimmed_and_the_pose_kept(launch, 
     held = list(states)[first:]
     planned = np.array([plan.predicted_tip.position.x, plan.predicted_tip.position.y, plan.predicted_tip.position.z])
     errors = filtered_errors(scene, held, planned)
-    reports = [m.data for m in status]
-    trims = [r for r in reports if r.startswith("holding: trim")]
+    reports = [m.message for m in execution]
+    trims = [m.message for m in execution if m.phase == m.HOLDING and m.event == m.EVENT_TRIM]
     assert len(trims) >= 2, reports
-    assert "setpoint offsets seg0 +" in trims[-1]
-    assert not any(s.vented for s in held) and not [r for r in reports if r.startswith("failed")]
+    assert "setpoint offsets seg0 +" in trims[-1]          # what the line tells people: the leak's side
+    assert not any(s.vented for s in held) and not [m for m in execution if m.phase == m.FAILED], reports
     # After the first second (the observer's own filter starting up): within tolerance throughout.
     assert errors[100:].max() <= 1e-3, f"filtered pose {errors[100:].max() * 1e3:.3f} mm off; {reports}"
 
@@ -320,14 +324,13 @@ def test_the_arm_target_at_the_pressure_limit_gives_the_same_outcome_20_times(la
     """(0, 0, -300) mm is out of reach; its plan puts both chambers at the planning limit. With the
     trim headroom every execution ends the same way, never as a noise-dependent failure."""
     from geometry_msgs.msg import PoseStamped
-    from jam_interfaces.msg import Plan
+    from jam_interfaces.msg import ExecutionState, Plan
 
     stack = start_stack(launch, client, PoseStamped, "target_pose", "--ros-args", "--params-file",
                         str(SCENES / "arm.yaml"))
     outcomes, statuses = [], set()
     for k in range(20):
         stack.plans.clear()
-        stack.status.clear()
         msg = PoseStamped()
         msg.pose.position.z = -0.3 if k % 2 == 0 else -0.30001     # a new target each time
         stack.pub.publish(msg)
@@ -335,8 +338,6 @@ def test_the_arm_target_at_the_pressure_limit_gives_the_same_outcome_20_times(la
         statuses.add(plan.status)
         assert plan.status == Plan.APPROXIMATE, plan.message
         assert max(plan.command.chamber_pressure) <= 15e3 - 500.0 + 1e-6      # within the headroom
-        done = wait_for(lambda: [m.data for m in list(stack.status)
-                                 if m.data.startswith(("reached", "failed"))], 20, f"outcome {k}")[0]
-        outcomes.append(done.split(":")[0])
-    assert outcomes == ["reached"] * 20, outcomes
+        outcomes.append(outcome(stack.execution, plan).event)
+    assert outcomes == [ExecutionState.EVENT_REACHED] * 20, outcomes
     assert len(statuses) == 1

@@ -58,8 +58,7 @@ def pose_target():
 @pytest.mark.parametrize("scene, topic, make_target", [("omni", "target_direction", direction_target),
                                                        ("arm", "target_pose", pose_target)])
 def test_a_plan_held_60_s_beside_4_cpu_hogs_is_never_vented(launch, client, scene, topic, make_target):
-    from jam_interfaces.msg import Plan, ValveState
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ExecutionState, Plan, ValveState
 
     from jam_controller.processes import CpuHogs
 
@@ -67,7 +66,7 @@ def test_a_plan_held_60_s_beside_4_cpu_hogs_is_never_vented(launch, client, scen
     procs = [launch(package, executable, *args) for package, executable in
              (("jam_controller", "valve_driver"), ("jam_model", "model"), ("jam_controller", "planner"))]
     target = make_target()
-    plans, status = client.collect(Plan, "plan"), client.collect(String, "execution_status")
+    plans, execution = client.collect(Plan, "plan"), client.collect(ExecutionState, "execution_state")
     states = client.collect(ValveState, "valve_state", qos=1000)
     pub = client.publisher(type(target), topic)
     client.wait_for_subscribers(pub)
@@ -75,9 +74,9 @@ def test_a_plan_held_60_s_beside_4_cpu_hogs_is_never_vented(launch, client, scen
     pub.publish(target)
     plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
-    done = wait_for(lambda: [m.data for m in list(status) if m.data.startswith(("reached", "failed"))], 20,
-                    "execution_status reached or failed")
-    assert done[0].startswith("reached"), done
+    done = wait_for(lambda: [m for m in list(execution) if m.outcome != m.OUTCOME_NONE], 20,
+                    "execution_state reached or failed")
+    assert done[0].event == done[0].EVENT_REACHED, done[0].message
 
     first = len(states)
     with CpuHogs(HOGS, HOLD + 5.0) as hogs:
@@ -98,7 +97,7 @@ def test_a_plan_held_60_s_beside_4_cpu_hogs_is_never_vented(launch, client, scen
     planned = dict(zip(plan.command.chamber_names, plan.command.chamber_pressure))
     worst = max(abs(p - planned[n]) for s in held for n, p in zip(s.chamber_names, s.chamber_pressure) if n in planned)
     assert worst <= SETTLE_TOLERANCE, f"a chamber {worst:.0f} Pa off the plan while held beside the hogs"
-    assert not [m.data for m in status if m.data.startswith("failed")], [m.data for m in status]
+    assert not [m for m in execution if m.phase == m.FAILED], [m.message for m in execution]
     # After the hogs: still held, the plan's command (or a trim of it) acknowledged.
     last = wait_for(lambda: [s for s in list(states)[len(held) + first:] if s.last_sequence >= plan.command.sequence],
                     5, "a valve_state after the hogs")[-1]

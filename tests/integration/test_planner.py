@@ -25,8 +25,7 @@ def start_loop(launch, client, scene, target_type, topic, driver=(), planner=())
     """The three nodes of a scene as processes, and the client's subscriptions and target publisher."""
     from types import SimpleNamespace
 
-    from jam_interfaces.msg import ActuatorState, Plan, ValveCommand
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ActuatorState, ExecutionState, Plan, ValveCommand
 
     args = scene_args(scene)
     launch("jam_controller", "valve_driver", *args, *driver)
@@ -34,7 +33,7 @@ def start_loop(launch, client, scene, target_type, topic, driver=(), planner=())
     launch("jam_controller", "planner", *args, *planner)
     loop = SimpleNamespace(plans=client.collect(Plan, "plan"), commands=client.collect(ValveCommand, "valve_command"),
                            states=client.collect(ActuatorState, "actuator_state", qos=500),
-                           status=client.collect(String, "execution_status"),
+                           execution=client.collect(ExecutionState, "execution_state"),
                            pub=client.publisher(target_type, topic))
     client.wait_for_subscribers(loop.pub)
     wait_for(lambda: loop.states, 30, "actuator_state from the model")
@@ -54,7 +53,7 @@ def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
     patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
     target = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
     loop = start_loop(launch, client, "arm", PoseStamped, "target_pose")
-    plans, commands, states, status, pub = loop.plans, loop.commands, loop.states, loop.status, loop.pub
+    plans, commands, states, execution, pub = loop.plans, loop.commands, loop.states, loop.execution, loop.pub
     msg = PoseStamped()
     msg.header.frame_id = "jam_base"
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
@@ -73,8 +72,8 @@ def test_pose_target_on_the_arm_settles_within_tolerance(launch, client):
     settled = wait_for(lambda: [s for s in list(states)[-3:] if np.linalg.norm(position(s.tip) - target) <= 1.5e-3],
                        15, "the measured pose within 1.5 mm of the target", poll=0.05)
     assert settled
-    reached = wait_for(lambda: [m for m in status if m.data.startswith("reached")], 15, "execution_status reached")
-    assert "within" in reached[0].data
+    reached = wait_for(lambda: [m for m in execution if m.event == m.EVENT_REACHED], 15, "execution_state reached")
+    assert reached[0].outcome == reached[0].OUTCOME_REACHED and reached[0].predicted_error <= 1e-3, reached[0]
 
 
 def test_direction_target_on_omni_bends_that_way(launch, client):
@@ -242,16 +241,15 @@ def test_closed_loop_trims_a_leaking_chamber_until_the_pose_matches(launch, clie
                       driver=["-p", "sim.fault.leak_channel:=seg0", "-p", "sim.fault.leak_conductance:=1e-9",
                               "-p", "sim.noise_std:=5.0"],
                       planner=["-p", "settle_time:=0.4", "-p", "execution_timeout:=10.0"])
-    plans, commands, states, status, pub = loop.plans, loop.commands, loop.states, loop.status, loop.pub
+    plans, commands, states, execution, pub = loop.plans, loop.commands, loop.states, loop.execution, loop.pub
     msg = PoseStamped()
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
     pub.publish(msg)
     plan = wait_for(lambda: plans[:1], 10, "a Plan")[0]
     assert plan.status == Plan.OK, plan.message
-    done = wait_for(lambda: [m for m in status if m.data.startswith(("reached", "failed"))], 15,
-                    "the closed loop to finish")
-    assert done[0].data.startswith("reached"), [m.data for m in status]
-    assert any("trim" in m.data for m in status), [m.data for m in status]
+    done = wait_for(lambda: [m for m in execution if m.outcome != m.OUTCOME_NONE], 15, "the closed loop to finish")
+    assert done[0].event == done[0].EVENT_REACHED, [m.message for m in execution]
+    assert any(m.event == m.EVENT_TRIM for m in execution), [m.message for m in execution]
     trimmed = [c for c in commands if c.sequence > plan.command.sequence]
     assert trimmed and trimmed[-1].chamber_pressure[0] > plan.command.chamber_pressure[0]   # pushed against the leak
     tip = position(list(states)[-1].tip)

@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-RECORDED = ("valve_command", "valve_state", "plan", "execution_status", "fiber_stiffness", "actuator_state",
-            "actuator_poses", "actuator_path", "markers")
+RECORDED = ("valve_command", "valve_state", "plan", "execution_status", "execution_state", "fiber_stiffness",
+            "actuator_state", "actuator_poses", "actuator_path", "markers")
 
 
 @pytest.fixture(scope="module")

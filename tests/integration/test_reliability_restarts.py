@@ -21,6 +21,8 @@ EXECUTION_TIMEOUT = 5.0     # s, the planner's shipped execution_timeout: 'holdi
 
 
 def test_driver_model_and_planner_killed_mid_hold_are_survived_and_recovered(launch, client):
+    from jam_interfaces.msg import ValveState
+
     stack = Stack(launch, "omni", client=client)
     r = restarts(stack)
     # the driver: noticed within execution_timeout (+ the 20 ms tick, + delivery), heartbeat kept, re-sent, reached
@@ -33,7 +35,7 @@ def test_driver_model_and_planner_killed_mid_hold_are_survived_and_recovered(lau
     # the planner: the driver's watchdog vents within command_timeout plus one period (+ delivery)
     assert r["command_timeout_s"] == COMMAND_TIMEOUT
     assert COMMAND_TIMEOUT <= r["planner_kill_silence_to_vent_s"] <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.1, r
-    assert any("no valid command" in f for f in r["planner_kill_vent_fault"]), r
+    assert ValveState.FAULT_VENTED_WATCHDOG in r["planner_kill_vent_codes"], r
     assert r["sequence_problems"] == [], r
     assert r["unsafe_commands"] == 0 and r["invalid_applied"] == 0 and all(r["alive"].values()), r
 

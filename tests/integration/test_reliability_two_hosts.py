@@ -35,17 +35,19 @@ def run(tmp_path_factory):
 
 def test_two_hosts_hold_a_plan_and_recover_cleanly_from_a_2_s_outage(run):
     r = run
-    assert r["first_report"].startswith("reached"), r
+    from jam_interfaces.msg import ExecutionState, ValveState
+
+    assert r["first_outcome"] == ExecutionState.OUTCOME_REACHED, r
     p = r["clean_hold"]
     assert p["vented_states"] == 0 and p["commands_in_order"], p
     assert p["commands_at_driver_host"] >= 2 * p["seconds"], p      # heartbeats at ~3 Hz got through
     # the outage: the driver's watchdog vents within command_timeout (+ a period, + the probe's delivery)
     assert COMMAND_TIMEOUT <= r["outage_vent_after_last_command_s"] <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.4, r
     assert r["outage_vent_after_link_down_s"] <= COMMAND_TIMEOUT + PUBLISH_PERIOD + 0.4, r
-    assert any("no valid command" in f for f in r["outage_vent_faults"]), r
+    assert ValveState.FAULT_VENTED_WATCHDOG in r["outage_vent_codes"], r
     # clean recovery (docs/reliability.md): the vent sticks, the planner reports failed and sends nothing more,
     # a new target is reached and held
-    assert r["outage_report"].startswith("failed: the board is vented"), r
+    assert r["outage_event"] == ExecutionState.EVENT_FAILED_VENTED, r
     assert r["stayed_vented_until_new_target"] and r["commands_after_failed"] == 0, r
     assert r["recovered"] and r["held_after_recovery"], r
 

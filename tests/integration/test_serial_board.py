@@ -57,8 +57,7 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_vent_sticks_until_a_
     """The held plan fails safe when the link goes (the planner reports it failed); after the device is back
     the held plan's heartbeat does not re-pressurize the board; a new target is applied and reached."""
     from geometry_msgs.msg import Vector3Stamped
-    from jam_interfaces.msg import ValveState
-    from std_msgs.msg import String
+    from jam_interfaces.msg import ExecutionState, ValveState
 
     link = tmp_path / "board"
     board = launch("jam_controller", "virtual_board", *OMNI, "-p", f"link:={link}")
@@ -68,19 +67,19 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_vent_sticks_until_a_
     launch("jam_controller", "planner", *OMNI)
     states = client.collect(ValveState, "valve_state", qos=2000)
     measured = client.collect(ValveState, "virtual_board/measured_state", qos=2000)
-    status = client.collect(String, "execution_status")
+    execution = client.collect(ExecutionState, "execution_state")
     pub = client.publisher(Vector3Stamped, "target_direction")
     client.wait_for_subscribers(pub)
     wait_for(lambda: states, 30, "valve_state")
     msg = Vector3Stamped()
     msg.vector.x, msg.vector.z = 0.5, 0.8
     pub.publish(msg)
-    wait_for(lambda: [m for m in status if m.data.startswith("reached")], 20, "reached")
+    wait_for(lambda: [m for m in execution if m.event == m.EVENT_REACHED], 20, "reached")
     held = list(states)[-1]
     sequence, setpoint = held.last_sequence, held.chamber_setpoint[0]
     assert sequence > 0 and setpoint > 1e3 and not held.vented
 
-    status.clear()
+    execution.clear()
     set_parameter(client, "virtual_board", "fault.disappear", True)        # unplug
     wait_for(lambda: not os.path.lexists(link), 5, "the link to vanish")
     gone_at = len(states)
@@ -90,9 +89,9 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_vent_sticks_until_a_
     first = list(states).index(down[0])
     assert first - gone_at <= 2, [s.faults for s in list(states)[gone_at:first + 1]]
     assert down[0].vented and down[0].last_sequence == sequence     # the held command, vented
-    failed = wait_for(lambda: [m for m in status if m.data.startswith(("failed", "reached"))], 10,
+    failed = wait_for(lambda: [m for m in execution if m.phase == m.FAILED or m.event == m.EVENT_REACHED], 10,
                       "the planner's report of the vent")
-    assert failed[0].data.startswith("failed") and "vented" in failed[0].data, failed[0].data
+    assert failed[0].event == failed[0].EVENT_FAILED_VENTED, failed[0].message
     board.wait_for_log("board watchdog: no frame from the host", 5)          # it vents by itself
     set_parameter(client, "virtual_board", "fault.disappear", False)       # plug back in
     back = wait_for(lambda: [s for s in list(states)[first:] if not any(f.startswith("link") for f in s.faults)],
@@ -107,12 +106,12 @@ def test_pulling_the_device_mid_run_vents_the_board_and_the_vent_sticks_until_a_
     assert board_side and all(abs(s.chamber_pressure[0]) < 300 and not any(s.fiber_valve_open) for s in board_side), \
         "the board was pressurized again without a new command"
     assert "new board session" in driver.log()
-    s0 = len(status)
+    s0 = len(execution)
     msg.vector.x, msg.vector.y = 0.0, 0.5                 # a new target leaves the vent
     pub.publish(msg)
-    reached = wait_for(lambda: [m for m in list(status)[s0:] if m.data.startswith(("reached", "failed"))], 20,
-                       "the new target's outcome")
-    assert reached[0].data.startswith("reached"), [m.data for m in status]
+    reached = wait_for(lambda: [m for m in list(execution)[s0:] if m.event == m.EVENT_REACHED or m.phase == m.FAILED],
+                       20, "the new target's outcome")
+    assert reached[0].event == reached[0].EVENT_REACHED, [m.message for m in execution]
     reached_state = list(states)[-1]
     assert not reached_state.vented and reached_state.last_sequence > sequence
     assert "Traceback" not in driver.log() + board.log()

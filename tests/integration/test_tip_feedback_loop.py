@@ -49,9 +49,8 @@ class Stack:
     def __init__(self, launch, client, driver_args=(), planner_args=()):
         from geometry_msgs.msg import PoseStamped
         from jam_interfaces.action import ReachTarget
-        from jam_interfaces.msg import ValveState
+        from jam_interfaces.msg import ExecutionState, ValveState
         from rclpy.action import ActionClient
-        from std_msgs.msg import String
 
         from jam_model.qos import LATCHED, SENSOR
 
@@ -62,8 +61,8 @@ class Stack:
         self.states = client.collect(ValveState, "valve_state", qos=500)
         self.tips = []
         client.node.create_subscription(PoseStamped, "tip_pose_measured", self.tips.append, SENSOR)
-        self.status = []
-        client.node.create_subscription(String, "execution_status", lambda m: self.status.append(m.data), LATCHED)
+        self.execution = []
+        client.node.create_subscription(ExecutionState, "execution_state", self.execution.append, LATCHED)
         self.action = ActionClient(client.node, ReachTarget, "reach_target")
         wait_for(lambda: self.action.server_is_ready(), 30, "the reach_target action server")
         client.wait_until_seen_by("/jam/planner")
@@ -99,7 +98,7 @@ class Stack:
 
 def test_with_the_model_judging_reached_hides_nothing_the_measured_tip_is_mm_off(launch, client):
     """tip_feedback model (the default): a target the model reaches exactly is reported reached, and the
-    measured tip of the plant is several mm off, which the planner says on execution_status."""
+    measured tip of the plant is several mm off, which the planner says on execution_status and execution_state."""
     from jam_interfaces.action import ReachTarget
     from jam_model.scene import load_scene
 
@@ -110,12 +109,11 @@ def test_with_the_model_judging_reached_hides_nothing_the_measured_tip_is_mm_off
     assert result.message.startswith("reached: predicted pose within")
     measured, _ = stack.measured_tip(after=time.time() + 0.5)
     off = float(np.linalg.norm(measured - target))
-    told = wait_for(lambda: [s for s in list(stack.status) if "measured tip" in s], 10,
-                    "the measured tip's error on execution_status")
-    print(f"tip_feedback model: reached; measured tip {off * 1e3:.2f} mm off the target; status: {told[0]!r}")
+    told = wait_for(lambda: [m for m in list(stack.execution) if m.event == m.EVENT_TIP_NOTE], 10,
+                    "the measured tip's error on execution_state")
+    print(f"tip_feedback model: reached; measured tip {off * 1e3:.2f} mm off the target; status: {told[0].message!r}")
     assert off > 5e-3
-    said = float(told[0].split("measured tip ")[1].split(" mm")[0]) * 1e-3
-    assert abs(said - off) < 1e-3
+    assert abs(told[0].measured_error - off) < 1e-3
 
 
 def test_with_the_measured_tip_judging_three_plant_targets_are_reached_and_held_and_nothing_vents(launch, client):
@@ -140,7 +138,8 @@ def test_with_the_measured_tip_judging_three_plant_targets_are_reached_and_held_
         wait_for(lambda: [f for f in list(feedback) if not math.isnan(f.measured_error)], 5,
                  "feedback that carries the measured error")
     print("\n".join(lines))
-    print("\n".join(s for s in stack.status if s.startswith("re-plan")))
+    print("\n".join(m.message for m in stack.execution if m.event in (m.EVENT_REPLANNING, m.EVENT_REPLANNED,
+                                                                        m.EVENT_REPLAN_REFUSED)))
     assert stack.vented_states() == []
 
 
@@ -163,18 +162,19 @@ def test_tip_measurements_that_stop_mid_hold_are_reported_and_the_hold_resumes_o
     assert result.outcome == ReachTarget.Result.REACHED, result.message
     time.sleep(1.0)
     held = list(stack.states)[-1].chamber_setpoint
-    before = len(stack.status)
+    before = len(stack.execution)
     relay["on"] = False
     stopped = time.monotonic()
-    stale = wait_for(lambda: [s for s in list(stack.status)[before:] if s.startswith("holding on the model")], 5.0,
+    stale = wait_for(lambda: [m.message for m in list(stack.execution)[before:] if m.phase == m.HOLDING and
+                              m.event == m.EVENT_TIPS_MISSING], 5.0,
                      "the hold reported on the model within execution_timeout")
     reported = time.monotonic() - stopped
     time.sleep(3.0)
     during = [s for s in list(stack.states) if stamp(s) > time.time() - 2.5]
-    before = len(stack.status)
+    before = len(stack.execution)
     relay["on"] = True
-    back = wait_for(lambda: [s for s in list(stack.status)[before:] if s.startswith("holding: tip measurements back")],
-                    5.0, "the hold back on the tip")
+    back = wait_for(lambda: [m.message for m in list(stack.execution)[before:] if m.phase == m.HOLDING and
+                             m.event == m.EVENT_TIPS_BACK], 5.0, "the hold back on the tip")
     measured, noise = stack.measured_tip(seconds=1.0, after=time.time() + 1.0)
     off = float(np.linalg.norm(measured - target))
     print(f"tips stopped: reported after {reported:.2f} s: {stale[0]!r}; back: {back[0]!r}; tip {off * 1e3:.3f} mm off")
@@ -196,9 +196,9 @@ def test_noisy_and_delayed_tips_are_reached_and_the_trims_stop(launch, client):
     target = static_tip(plant().scene, jammed, pressures)
     result, _ = stack.reach(target)
     assert result.outcome == ReachTarget.Result.REACHED, result.message
-    reached = len(stack.status)
+    reached = len(stack.execution)
     measured, noise = stack.measured_tip(seconds=5.0, after=time.time())
-    trims = [s for s in stack.status[reached:] if "trim" in s]
+    trims = [m.message for m in stack.execution[reached:] if m.event == m.EVENT_TRIM]
     off = float(np.linalg.norm(measured - target))
     print(f"1 mm noise, 50 ms latency: {result.message}; 5 s of hold: {len(trims)} trims, mean tip "
           f"{off * 1e3:.3f} mm off")

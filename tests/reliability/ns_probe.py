@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Run inside a network namespace: record valve_command, valve_state and execution_status as JSON lines;
+"""Run inside a network namespace: record valve_command, valve_state and execution_state as JSON lines;
 optionally publish a direction target (again until a plan answers) and a second one when a trigger file appears.
 
     ns_probe.py --out FILE [--target THETA_DEG PHI_DEG] [--trigger FILE --second THETA_DEG PHI_DEG]
@@ -24,9 +24,8 @@ def main() -> int:
     a = ap.parse_args()
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
-    from jam_interfaces.msg import Plan, ValveCommand, ValveState
+    from jam_interfaces.msg import ExecutionState, Plan, ValveCommand, ValveState
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
 
     rclpy.init()
     node = rclpy.create_node("ns_probe", namespace="/jam")
@@ -41,10 +40,13 @@ def main() -> int:
     node.create_subscription(ValveCommand, "valve_command",
                              lambda m: w("command", seq=m.sequence, vent=m.vent), 1000)
     node.create_subscription(ValveState, "valve_state",
-                             lambda m: w("state", seq=m.last_sequence, vented=m.vented, faults=list(m.faults)), 1000)
+                             lambda m: w("state", seq=m.last_sequence, vented=m.vented, faults=list(m.faults),
+                                         codes=list(m.fault_codes)), 1000)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     plans = []
-    node.create_subscription(String, "execution_status", lambda m: w("status", data=m.data), latched)
+    node.create_subscription(ExecutionState, "execution_state",
+                             lambda m: w("execution", phase=m.phase, event=m.event, outcome=m.outcome,
+                                         plan=m.plan_sequence, message=m.message), latched)
     node.create_subscription(Plan, "plan", lambda m: (plans.append(m), w("plan", seq=m.command.sequence)), latched)
     pub = node.create_publisher(Vector3Stamped, "target_direction", 10)
 

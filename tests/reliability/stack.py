@@ -140,9 +140,8 @@ class Stack:
     def __init__(self, start, scene: str = "omni", driver=(), model=(), planner=(), client: Client | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped, Vector3Stamped
-        from jam_interfaces.msg import ActuatorState, Plan, ValveCommand, ValveState
+        from jam_interfaces.msg import ActuatorState, ExecutionState, Plan, ValveCommand, ValveState
         from jam_interfaces.srv import Solve
-        from std_msgs.msg import String
         from std_srvs.srv import Trigger
 
         from jam_model.scene import load_scene
@@ -165,7 +164,7 @@ class Stack:
         self.plans = Feed(c, Plan, "plan", latched)
         self.commands = Feed(c, ValveCommand, "valve_command", 1000)
         self.states = Feed(c, ValveState, "valve_state", 1000)
-        self.status = Feed(c, String, "execution_status", latched)
+        self.execution = Feed(c, ExecutionState, "execution_state", latched)
         self.actuator = Feed(c, ActuatorState, "actuator_state", 100)
         self.diagnostics = Feed(c, DiagnosticArray, "/diagnostics", 100)
         self.direction_pub = c.publisher(Vector3Stamped, "target_direction", 100)
@@ -220,17 +219,18 @@ class Stack:
         """A valid direction target: its plan OK, the board applies it, reached reported. Returns times (s)."""
         from jam_interfaces.msg import Plan
 
-        first_plan, first_status, first_state = len(self.plans), len(self.status), len(self.states)
+        first_plan, first_state, first_measured = len(self.plans), len(self.execution), len(self.states)
         t0 = time.monotonic()
         self.direction_pub.publish(self.direction(theta_deg, phi_deg))
         i, plan = self.plans.wait_match(lambda p: True, first_plan, 10, "the plan of a valid target")
         if plan.status != Plan.OK:
             raise AssertionError(f"a valid target got status {plan.status}: {plan.message}")
-        j, done = self.status.wait_match(lambda m: m.data.startswith(("reached", "failed")), first_status, timeout,
-                                         "reached or failed for a valid target")
-        if not done.data.startswith("reached"):
-            raise AssertionError(f"a valid target was not reached: {done.data}")
-        t_reached = self.status.times[j]
+        j, done = self.execution.wait_match(lambda m: m.plan_sequence >= plan.command.sequence and
+                                            m.outcome != m.OUTCOME_NONE, first_state, timeout,
+                                            "reached or failed for a valid target")
+        if done.outcome != done.OUTCOME_REACHED:
+            raise AssertionError(f"a valid target was not reached: {done.message}")
+        t_reached = self.execution.times[j]
         planned = dict(zip(plan.command.chamber_names, plan.command.chamber_pressure))
 
         def applied(s) -> bool:     # the plan's own command (or a later trim of it) in force, not vented
@@ -238,9 +238,9 @@ class Stack:
                 return False
             have = dict(zip(s.chamber_names, s.chamber_setpoint))
             return s.last_sequence > plan.command.sequence or all(abs(have[n] - p) <= 1e-6 for n, p in planned.items())
-        self.states.wait_match(applied, first_state, 5, f"the board to apply plan {plan.command.sequence} "
+        self.states.wait_match(applied, first_measured, 5, f"the board to apply plan {plan.command.sequence} "
                                f"with its setpoints {planned}")
-        return {"plan": plan, "reached_s": t_reached - t0, "report": done.data}
+        return {"plan": plan, "reached_s": t_reached - t0, "report": done.message}
 
     def diagnostic_value(self, key: str, start: int = 0):
         for d in reversed(self.diagnostics.items[start:]):
@@ -592,15 +592,16 @@ def restarts(stack: Stack, log=print) -> dict:
     res, cuts = {}, []
     # --- the driver
     held = stack.reach(45, 135)["plan"]
-    s0 = len(stack.status)
+    s0 = len(stack.execution)
     cuts.append(len(stack.states))
     t_kill = time.monotonic()
     stack.procs["driver"].proc.kill()
     stack.procs["driver"].proc.wait(5)
-    j, blind = stack.status.wait_match(lambda m: m.data.startswith("holding blind"), s0, 20,
-                                       "'holding blind' after the driver was killed")
-    res["driver_kill_reported_after_s"] = stack.status.times[j] - t_kill
-    res["driver_kill_report"] = blind.data
+    j, blind = stack.execution.wait_match(lambda m: m.phase == m.HOLDING_BLIND, s0, 20,
+                                          "'holding blind' after the driver was killed")
+    res["driver_kill_reported_after_s"] = stack.execution.times[j] - t_kill
+    res["driver_kill_report"] = blind.message
+    res["driver_kill_event"] = blind.event
     c0 = len(stack.commands)
     time.sleep(1.0)
     res["heartbeats_per_s_while_blind"] = len(stack.commands) - c0
@@ -618,25 +619,24 @@ def restarts(stack: Stack, log=print) -> dict:
         seen = sorted({(s.last_sequence, s.vented) for s in stack.states.items[st:]})
         raise AssertionError(f"{exc}; held sequences {held_sequences}, states since (last_sequence, vented) {seen}, "
                              f"commands since {sorted({c.sequence for c in stack.commands.items[c0:]})}, reports "
-                             f"{[m.data for m in stack.status.items[s0:]]}") from None
+                             f"{[m.message for m in stack.execution.items[s0:]]}") from None
     res["driver_restart_to_plan_applied_s"] = stack.states.times[k] - t_start
-    # When the first state of the new driver already acknowledges the held sequence (the heartbeat came first),
-    # the planner stays HOLDING and reports nothing: the latched status still says 'holding blind' (a defect,
-    # tests/unit/test_reliability_defects.py). Either way the plan must be applied and held, never failed.
+    # The first state of the new driver that acknowledges the held sequence says the states are back (HOLDING);
+    # one that reports another command sends the planner settling again, until it reaches (HOLDING) or fails.
     try:
-        j2, again = stack.status.wait_match(lambda m: m.data.startswith(("reached", "holding:", "failed")), j + 1, 8,
-                                            "reached (or failed) after the driver came back")
-        res["driver_restart_to_reached_s"] = stack.status.times[j2] - t_start
-        res["driver_restart_report"] = again.data
-        res["driver_restart_reached"] = again.data.startswith(("reached", "holding:"))
+        j2, again = stack.execution.wait_match(lambda m: m.phase in (m.HOLDING, m.FAILED), j + 1, 8,
+                                               "reached (or failed) after the driver came back")
+        res["driver_restart_to_reached_s"] = stack.execution.times[j2] - t_start
+        res["driver_restart_report"] = again.message
+        res["driver_restart_reached"] = again.phase == again.HOLDING
     except AssertionError:
         later = stack.states.items[k:]
         res["driver_restart_to_reached_s"] = None
-        res["driver_restart_report"] = f"nothing reported after {stack.status.items[-1].data!r}"
+        res["driver_restart_report"] = f"nothing reported after {stack.execution.items[-1].message!r}"
         res["driver_restart_reached"] = bool(later) and all(not s.vented and s.last_sequence >= back.last_sequence
                                                             for s in later)
         res["driver_back_not_reported"] = True
-    res["reports_after_driver_kill"] = [m.data for m in stack.status.items[s0:]]
+    res["reports_after_driver_kill"] = [m.message for m in stack.execution.items[s0:] if m.message]
     res["held_plan_resent_with_its_sequence"] = any(c.sequence in held_sequences for c in stack.commands.items[c0:])
     # The held command is the plan's, or its last trim (the closed loop trims while it holds): the
     # restarted driver must get exactly the command that was held, the one with the sequence it acknowledges.
@@ -648,7 +648,7 @@ def restarts(stack: Stack, log=print) -> dict:
         f"{res['driver_restart_to_plan_applied_s']:.2f} s after the restart; {res['driver_restart_report'][:60]!r} "
         f"at {res['driver_restart_to_reached_s']}")
     # --- the model (the planner's closed loop runs its own model: it keeps working)
-    s1 = len(stack.status)
+    s1 = len(stack.execution)
     stack.procs["model"].proc.kill()
     stack.procs["model"].proc.wait(5)
     time.sleep(0.5)
@@ -656,7 +656,7 @@ def restarts(stack: Stack, log=print) -> dict:
     r = stack.reach(35, 270)
     res["model_dead_target_reached_s"] = r["reached_s"]
     res["model_dead_actuator_states"] = len(stack.actuator) - a1
-    res["model_dead_failed_reports"] = [m.data for m in stack.status.items[s1:] if m.data.startswith("failed")]
+    res["model_dead_failed_reports"] = [m.message for m in stack.execution.items[s1:] if m.phase == m.FAILED]
     t_start = time.monotonic()
     stack.procs["model"] = stack.start("jam_model", "model", *stack.model_args)
     stack.actuator.wait_count(len(stack.actuator) + 1, 30, "actuator_state from the restarted model")
@@ -672,7 +672,9 @@ def restarts(stack: Stack, log=print) -> dict:
     k, vented = stack.states.wait_match(lambda s: s.vented, st, 5, "the driver to vent after the planner died")
     # Arrival times at this client (a heartbeat is the command resent as it was, with its first stamp).
     res["planner_kill_silence_to_vent_s"] = stack.states.times[k] - stack.commands.times[-1]
-    res["planner_kill_vent_fault"] = [f for f in vented.faults if "vent" in f or "command" in f]
+    res["planner_kill_vent_codes"] = list(vented.fault_codes)
+    res["planner_kill_vent_fault"] = [text for text, code in zip(vented.faults, vented.fault_codes)
+                                      if code == vented.FAULT_VENTED_WATCHDOG]
     res["command_timeout_s"] = vented.command_timeout
     t_start = time.monotonic()
     stack.procs["planner"] = stack.start("jam_controller", "planner", *stack.planner_args)
@@ -705,9 +707,9 @@ def restarts(stack: Stack, log=print) -> dict:
 
 # ----------------------------------------------------------------- flood
 def _rss_kb(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
+    for entry in Path(f"/proc/{pid}/status").read_text().splitlines():     # the kernel's "Key: value" fields
+        if entry.startswith("VmRSS:"):
+            return int(entry.split()[1])
     return 0
 
 
@@ -804,6 +806,7 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
     """Driver in namespace A, model, planner and a probe in B, joined by a veth; a probe in A records what the
     driver receives and reports. Hold, then 10 % UDP loss, then an outage, then a new target."""
     from jam_controller.processes import resolve_executable
+    from jam_interfaces.msg import ExecutionState as E
 
     from . import netns
 
@@ -838,13 +841,12 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
             start(h.b, "B.probe", ["python", probe, "--out", str(rec_b), "--target", "45", "135", "--trigger",
                                    str(trigger), "--second", "35", "270"])
             t0 = time.monotonic()
-            reached = _wait_event(rec_b,
-                                  lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
+            reached = _wait_event(rec_b, lambda e: e["kind"] == "execution" and e["outcome"] != E.OUTCOME_NONE,
                                   90, "the first target reached across the veth")
             res["first_reached_s"] = reached["t"] - t0
-            res["first_report"] = reached["data"]
-            if not reached["data"].startswith("reached"):
-                raise AssertionError(f"first target: {reached['data']}")
+            res["first_report"], res["first_outcome"] = reached["message"], reached["outcome"]
+            if reached["outcome"] != E.OUTCOME_REACHED:
+                raise AssertionError(f"first target: {reached['message']}")
 
             def window(path, kind, a, b):
                 return [e for e in _events(path) if e["kind"] == kind and a <= e["t"] < b]
@@ -877,22 +879,22 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
             res["outage_vent_after_link_down_s"] = vent["t"] - t_down
             last_cmd = max(e["t"] for e in _events(rec_a) if e["kind"] == "command" and e["t"] < t_down)
             res["outage_vent_after_last_command_s"] = vent["t"] - last_cmd
-            res["outage_vent_faults"] = vent["faults"]
-            failed = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith("failed"), 30,
+            res["outage_vent_faults"], res["outage_vent_codes"] = vent["faults"], vent["codes"]
+            failed = _wait_event(rec_b, lambda e: e["kind"] == "execution" and e["phase"] == E.FAILED, 30,
                                  "the planner to report the vent after the outage", since=t_down)
             res["outage_failed_report_after_link_up_s"] = failed["t"] - t_up
-            res["outage_report"] = failed["data"]
+            res["outage_report"], res["outage_event"] = failed["message"], failed["event"]
             time.sleep(1.5)
             after = [e for e in _events(rec_a) if e["t"] > failed["t"] + 0.5]
             res["stayed_vented_until_new_target"] = all(e["vented"] for e in after if e["kind"] == "state")
             res["commands_after_failed"] = len([e for e in after if e["kind"] == "command"])
             t_new = time.monotonic()
             trigger.write_text("go")
-            again = _wait_event(rec_b, lambda e: e["kind"] == "status" and e["data"].startswith(("reached", "failed")),
-                                30, "the new target after the outage", since=t_new)
+            again = _wait_event(rec_b, lambda e: e["kind"] == "execution" and e["plan"] > reached["plan"] and
+                                e["outcome"] != E.OUTCOME_NONE, 30, "the new target after the outage", since=t_new)
             res["recovery_new_target_reached_s"] = again["t"] - t_new
-            res["recovery_report"] = again["data"]
-            res["recovered"] = again["data"].startswith("reached")
+            res["recovery_report"] = again["message"]
+            res["recovered"] = again["outcome"] == E.OUTCOME_REACHED
             time.sleep(1.0)
             tail = [e for e in _events(rec_a) if e["kind"] == "state" and e["t"] > again["t"]]
             res["held_after_recovery"] = bool(tail) and not any(e["vented"] for e in tail)
@@ -904,8 +906,8 @@ def two_hosts_run(log_dir: Path, domain_id: int, loss_seconds: float = 10.0, hol
             res["lossy_hold"]["first_vent_after_s"] = (vents[0] - a_loss) if vents else None
             cmd_t = [e["t"] for e in _events(rec_a) if e["kind"] == "command" and e["t"] >= a_loss]
             res["lossy_hold"]["longest_command_gap_s"] = max((y - x for x, y in zip(cmd_t, cmd_t[1:])), default=None)
-            res["lossy_hold"]["planner_reports"] = [e["data"] for e in _events(rec_b)
-                                                    if e["kind"] == "status" and e["t"] >= a_loss]
+            res["lossy_hold"]["planner_reports"] = [e["message"] for e in _events(rec_b)
+                                                    if e["kind"] == "execution" and e["message"] and e["t"] >= a_loss]
             cmds = [e["seq"] for e in _events(rec_a) if e["kind"] == "command"]
             res["all_commands_in_order"] = all(x <= y for x, y in zip(cmds, cmds[1:]))
             seqs = [e["seq"] for e in _events(rec_a) if e["kind"] == "state"]

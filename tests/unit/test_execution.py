@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase, heartbeat_problem
-from jam_controller.faults import Fault, FaultCode
+from jam_controller.faults import Fault, FaultCode, Level
 
 GAIN = 1e-6   # m/Pa of the toy model
 
@@ -620,22 +620,22 @@ def test_the_error_is_the_worst_of_several_planned_tips():
 
 
 def test_health_for_diagnostics_ok_blind_limited_failed():
-    assert ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=1.0)).health(9.0) == ("OK", "idle")
+    assert ExecutionTracker(ExecutionConfig(pressure_max=15e3, timeout=1.0)).health(9.0) == (Level.OK, "idle")
     settling = tracker_for(timeout=1.0)                  # no state yet: silent since the plan was sent
-    assert settling.health(1.0) == ("OK", "settling, command 1")
-    assert settling.health(1.5) == ("WARN", "blind: no valve_state for 1.5 s while command 1 is held")
+    assert settling.health(1.0) == (Level.OK, "settling, command 1")
+    assert settling.health(1.5) == (Level.WARN, "blind: no valve_state for 1.5 s while command 1 is held")
     tracker = tracker_for(timeout=1.0)
     board = ToyBoard(tracker)
     board.run(1.0)                                       # held; the last state at 1 s
     assert tracker.phase == Phase.HOLDING and tracker.sequence == 1
-    assert tracker.health(2.0) == ("OK", "holding, command 1")          # exactly the timeout: not yet blind
-    assert tracker.health(2.5) == ("WARN", "blind: no valve_state for 1.5 s while command 1 is held")
+    assert tracker.health(2.0) == (Level.OK, "holding, command 1")          # exactly the timeout: not yet blind
+    assert tracker.health(2.5) == (Level.WARN, "blind: no valve_state for 1.5 s while command 1 is held")
     limited = tracker_for(pressure=15e3, tolerance=1e-4, settle_time=0.1)
     ToyBoard(limited, offset=2000.0).run(2.0)
-    assert limited.health(2.0) == ("WARN", "held within the achievable: a setpoint is at pressure_max")
+    assert limited.health(2.0) == (Level.WARN, "held within the achievable: a setpoint is at pressure_max")
     failed = tracker_for()
     ToyBoard(failed, vented=True).run(0.5)
-    assert failed.health(0.5) == ("ERROR", "the plan failed (see execution_status); nothing is held")
+    assert failed.health(0.5) == (Level.ERROR, "the plan failed (see execution_status); nothing is held")
 
 
 # ------------------------------------------------------------------ exact reports, on noise-free states

@@ -389,3 +389,63 @@ def test_a_thousand_hostile_tips_leave_the_planners_filters_untouched(arm_planne
     assert sent >= 1000
     assert arm_planner.tip_rejections.total == sent
     assert arm_planner.tip_filters[0].newest is None
+
+
+def test_execution_state_carries_the_reports_in_typed_fields(planner, monkeypatch):
+    """A plan starts (EVENT_STARTED, its sequence), is reached (phase HOLDING, outcome REACHED, kept in the
+    next report of the same plan), goes blind (HOLDING_BLIND) and fails on a vent (the vent's fault code)."""
+    from jam_interfaces.msg import ExecutionState, ValveState
+
+    from jam_controller import planner_node
+    from jam_controller.execution import Event, Outcome, Phase, TrackerUpdate
+    from jam_controller.faults import Fault, FaultCode
+
+    states, lines = [], []
+    planner.state_pub = type("P", (), {"publish": lambda self, m: states.append(m)})()
+    planner.status_pub = type("P", (), {"publish": lambda self, m: lines.append(m.data)})()
+    planner.command_pub, planner.plan_pub = SINK, SINK
+    clock = [10.0]
+    monkeypatch.setattr(planner_node.time, "monotonic", lambda: clock[0])
+    planner.execute(planner.plan_direction("", vector(1, 0, 1)))
+    started = states[-1]
+    assert (started.event, started.phase, started.outcome) == (ExecutionState.EVENT_STARTED, ExecutionState.SETTLING,
+                                                               ExecutionState.OUTCOME_NONE)
+    assert started.plan_sequence == started.command_sequence == planner.sequence and started.message == ""
+    assert lines == []                                   # the start is not a line for people
+    planner.tracker.phase = Phase.HOLDING
+    planner.carry_out(TrackerUpdate(Phase.HOLDING, "reached: on the plan", outcome=Outcome.REACHED))
+    reached = states[-1]
+    assert (reached.event, reached.phase, reached.outcome) == (ExecutionState.EVENT_REACHED, ExecutionState.HOLDING,
+                                                               ExecutionState.OUTCOME_REACHED)
+    assert reached.message == lines[-1] == "reached: on the plan"
+    planner.carry_out(TrackerUpdate(Phase.HOLDING, "holding: trim 1", event=Event.TRIM))
+    assert (states[-1].event, states[-1].outcome) == (ExecutionState.EVENT_TRIM, ExecutionState.OUTCOME_REACHED)
+    clock[0] += 60.0                                     # no valve_state for a minute
+    planner.on_tick()
+    assert (states[-1].event, states[-1].phase) == (ExecutionState.EVENT_BLIND, ExecutionState.HOLDING_BLIND)
+    vent = Fault(FaultCode.VENTED_WATCHDOG, "vented: no valid command for more than 1 s")
+    planner.carry_out(TrackerUpdate(Phase.FAILED, "failed: the board is vented", outcome=Outcome.FAILED,
+                                    event=Event.FAILED_VENTED, faults=(vent,)))
+    failed = states[-1]
+    assert (failed.event, failed.outcome) == (ExecutionState.EVENT_FAILED_VENTED, ExecutionState.OUTCOME_FAILED)
+    assert list(failed.fault_codes) == [ValveState.FAULT_VENTED_WATCHDOG]
+
+
+def test_a_reached_approximate_plan_is_held_approximate_on_the_wire(planner):
+    from geometry_msgs.msg import Pose
+    from jam_interfaces.msg import ExecutionState
+
+    from jam_controller.execution import Outcome, Phase, TrackerUpdate
+    from jam_controller.plan_status import Status
+
+    states = []
+    planner.state_pub = type("P", (), {"publish": lambda self, m: states.append(m)})()
+    planner.command_pub, planner.plan_pub, planner.status_pub = SINK, SINK, SINK
+    far = Pose()
+    far.position.z = 0.01                                # APPROXIMATE at the shipped tolerance (see above)
+    plan = planner.plan_pose("", far)
+    assert plan.status == Status.APPROXIMATE
+    planner.execute(plan)
+    planner.tracker.phase = Phase.HOLDING
+    planner.carry_out(TrackerUpdate(Phase.HOLDING, "reached: predicted pose within", outcome=Outcome.REACHED))
+    assert states[-1].outcome == ExecutionState.OUTCOME_HELD_APPROXIMATE and states[-1].phase == ExecutionState.HOLDING

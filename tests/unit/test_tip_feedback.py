@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase
+from jam_controller.faults import Level
 from jam_controller.tip_feedback import (TipFeedback, TipFilter, TipObservation, TipStatus, fit_mismatch, jacobian,
                                          tip_step)
 from jam_model.kinematics import forward_kinematics
@@ -250,14 +251,14 @@ def test_tips_that_stop_mid_hold_are_reported_the_hold_stays_on_the_model_and_re
     assert len(stale) == 1 and stale[0].startswith("holding on the model: tip measurements stale"), stale
     first = next(i for i, u in enumerate(updates) if u.report)
     assert first * 0.01 <= 0.2 + 0.02                       # within tip_timeout of the last tip
-    assert loop.tracker.health(loop.t)[0] == "WARN" and "holding on the model" in loop.tracker.health(loop.t)[1]
+    assert loop.tracker.health(loop.t)[0] is Level.WARN and "holding on the model" in loop.tracker.health(loop.t)[1]
     assert loop.pressures == held                          # the model does not drag the pressures back to its plan
     assert all(u.phase == Phase.HOLDING and u.outcome is None for u in updates)
     loop.tips_on = True
     updates = loop.run(1.0)
     back = [u.report for u in updates if u.report]
     assert len(back) == 1 and back[0].startswith("holding: tip measurements back"), back
-    assert loop.tracker.health(loop.t)[0] == "OK"
+    assert loop.tracker.health(loop.t)[0] is Level.OK
 
 
 def test_an_error_the_trims_cannot_remove_asks_for_a_re_plan_then_is_reported_approximate():

@@ -29,11 +29,11 @@ import numpy as np
 
 from jam_model.errors import ModelError
 from jam_model.model_node import sample_topics
-from jam_model.node_tools import stamp_to_seconds
+from jam_model.frames import stamp_to_seconds
 from jam_model.qos import STATE_SUB
 from jam_model.scene import Scene, load_scene
 
-from .plan_status import status_name
+from .plan_status import Status, status_name
 from .processes import Client, NodeProcess, localhost_env, wait_for
 from .scene_files import SceneNotFound, resolve_scene
 
@@ -51,7 +51,7 @@ class Row:
     solve_time: float = float("nan")     # s
     settle_time: float = float("nan")    # s (nan: not executed or did not settle)
     settled: bool = False
-    outcome: str = ""                    # the planner's execution_status line (why a row did not settle)
+    outcome: str = ""                    # the planner's line on the plan's outcome (why a row did not settle)
     data: dict = field(default_factory=dict)
 
 
@@ -78,11 +78,10 @@ class Demo:
 
                 # the bag starts at a valve state, so each model output in it has its input (replay)
                 self.recorder = Recorder(self.client.node, record, scene_file=scene_path, start_at="valve_state")
-            from jam_interfaces.msg import Plan, ValveState
-            from std_msgs.msg import String
+            from jam_interfaces.msg import ExecutionState, Plan, ValveState
 
             self.plans = self.client.collect(Plan, "plan")
-            self.status = self.client.collect(String, "execution_status")
+            self.execution = self.client.collect(ExecutionState, "execution_state")
             self.valve_states = self.client.collect(ValveState, "valve_state", qos=STATE_SUB)
             if self.recorder is not None:    # no target before the recording has every stream
                 self.recorder.wait_until_recording(["valve_state", *sample_topics(self.scene)], 30)
@@ -114,7 +113,7 @@ class Demo:
             self._pubs[topic] = self.client.publisher(msg_type, topic)
             self.client.wait_for_subscribers(self._pubs[topic], timeout=30)
         self.plans.clear()
-        self.status.clear()
+        self.execution.clear()
         t0 = time.monotonic()
         self._pubs[topic].publish(msg)
         plan = wait_for(lambda: self.plans[:1], 10, f"a plan for the target on {topic}")[0]
@@ -154,22 +153,31 @@ def chain_listener(demo: Demo):
     return states, paths
 
 
-def reached(demo: Demo):
-    for m in list(demo.status):
-        if m.data.startswith(("reached", "failed")):
-            return m.data
+def outcome_of(demo: Demo, plan):
+    """The planner's execution_state that says how following ``plan`` (or a re-plan of it) went: reached,
+    held approximate, failed or canceled; None until it has said."""
+    for m in list(demo.execution):
+        if m.plan_sequence >= plan.command.sequence and m.outcome != m.OUTCOME_NONE:
+            return m
     return None
 
 
+def outcome_text(demo: Demo, plan) -> str:
+    """The planner's line on how following ``plan`` went, for people."""
+    outcome = outcome_of(demo, plan)
+    return outcome.message if outcome is not None else "no outcome reported in time"
+
+
 def settled_state(demo: Demo, states, plan):
-    """The planner reports the plan reached (or failed): it judges the pose from *filtered* measured
-    pressures, with the uncertainty of the sensor noise; the model's raw state is noisier (on the
-    arm, 20 Pa of sensor noise is ~0.8 mm of tip), so it is shown, not judged. Returns (outcome,
-    the model's state after the outcome) or (outcome, None) for a failure."""
-    outcome = reached(demo)
-    if outcome is None:
+    """The planner reports the plan reached, held approximate or failed: it judges the pose from *filtered*
+    measured pressures, with the uncertainty of the sensor noise; the model's raw state is noisier (on the
+    arm, 20 Pa of sensor noise is ~0.8 mm of tip), so it is shown, not judged. Returns (the planner's line,
+    the model's state after the outcome) or (the line, None) for a plan not held."""
+    state = outcome_of(demo, plan)
+    if state is None:
         return None
-    if outcome.startswith("failed"):
+    outcome = state.message
+    if state.outcome not in (state.OUTCOME_REACHED, state.OUTCOME_HELD_APPROXIMATE):
         return outcome, None
     count = len(plan.predicted_chain_tips)
     latest = states[-1:] or [None]
@@ -192,10 +200,10 @@ def run_omni(demo: Demo, quick: bool) -> list[Row]:
         plan, t0 = demo.publish(Vector3Stamped, "target_direction", msg)
         row = Row(f"{math.degrees(azimuth):6.1f} deg", status_name(plan.status), pattern_text(plan.command),
                   pressure_text(plan.command), solve_time=plan.solve_time, error_unit="deg")
-        if plan.status in (0, 1):
+        if plan.status in (Status.OK, Status.APPROXIMATE):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
-            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
+            row.outcome = result[0] if result else outcome_text(demo, plan)
             state = result[1] if row.settled else states[-1]
             seg = state.segments[0]
             tip = vector(state.tip.position)
@@ -370,10 +378,10 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
         row = Row(label, status_name(plan.status), pattern_text(plan.command), pressure_text(plan.command),
                   solve_time=plan.solve_time, error_unit="mm", error=plan.position_error * 1e3,
                   data={"kind": kind, "target": target.tolist(), "plan_error": plan.position_error})
-        if plan.status in (0, 1):
+        if plan.status in (Status.OK, Status.APPROXIMATE):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the plan to settle")
             row.settled = bool(result and result[1] is not None)
-            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
+            row.outcome = result[0] if result else outcome_text(demo, plan)
             latest = demo.valve_states[-1:]
             since = stamp_to_seconds(latest[0].header.stamp) if latest else None
             if row.settled:
@@ -385,7 +393,7 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
             row.data.update(tip=tip.tolist(), centreline=[vector(p.pose.position).tolist() for p in paths[-1].poses])
         else:
             row.achieved = f"not executed ({plan.message[:60]})"
-            row.settled = plan.status == 2 and kind == "unreachable"
+            row.settled = plan.status == Status.UNREACHABLE and kind == "unreachable"
         rows.append(row)
         progress(i + 1, len(targets), row)
     name = demo.scene.name
@@ -403,10 +411,10 @@ def run_gripper(demo: Demo, quick: bool) -> list[Row]:
         plan, t0 = demo.publish(String, "target_mode", String(data=mode))
         row = Row(mode, status_name(plan.status), pattern_text(plan.command), pressure_text(plan.command),
                   solve_time=plan.solve_time, error_unit="deg", error=math.degrees(plan.orientation_error))
-        if plan.status in (0, 1):
+        if plan.status in (Status.OK, Status.APPROXIMATE):
             result, row.settle_time = demo.settle(lambda: settled_state(demo, states, plan), t0, "the grasp to settle")
             row.settled = bool(result and result[1] is not None)
-            row.outcome = result[0] if result else (reached(demo) or "no outcome reported in time")
+            row.outcome = result[0] if result else outcome_text(demo, plan)
             tips = [vector(p.position) for p in (result[1] if row.settled else states[-1]).chain_tips]
             # Fingertip displacement from the finger base, split along the palm's radial and
             # tangential (counterclockwise) directions at that finger.

@@ -37,10 +37,10 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .faults import VENT_CODES, Fault, FaultCode
+from .faults import VENT_CODES, Fault, FaultCode, Level
 from .tip_feedback import TipFeedback, TipObservation, TipStatus, jacobian, tip_step
 
-__all__ = ["ExecutionConfig", "ExecutionTracker", "Outcome", "Phase", "TrackerUpdate", "heartbeat_problem"]
+__all__ = ["Event", "ExecutionConfig", "ExecutionTracker", "Outcome", "Phase", "TrackerUpdate", "heartbeat_problem"]
 
 _SENSITIVITY_STEP = 50.0   # Pa: finite-difference step of the pose's sensitivity to one chamber pressure
 _NOISE_ALPHA = 0.02        # 1: smoothing of the noise-variance estimate (about 50 samples)
@@ -58,6 +58,35 @@ class Phase(enum.Enum):
 
 
 ACTIVE = (Phase.SETTLING, Phase.HOLDING)   # phases in which the command is kept alive
+
+
+class Event(enum.IntEnum):
+    """What a report tells (the EVENT_* constants of jam_interfaces/ExecutionState, same values)."""
+
+    STARTED = 0
+    TRIM = 1
+    REACHED = 2
+    ACHIEVABLE = 3
+    OPEN_LOOP = 4
+    ON_MODEL = 5
+    FAILED = 6
+    FAILED_VENTED = 7
+    FAILED_FAULT = 8
+    STOPPED = 9
+    RELEASED = 10
+    BLIND = 11
+    STATES_BACK = 12
+    COMMAND_LOST = 13
+    FOREIGN_OWNER = 14
+    FIBERS_OFF_PLAN = 15
+    LIMITED = 16
+    TIP_NOTE = 17
+    TIPS_MISSING = 18
+    TIPS_BACK = 19
+    REPLANNING = 20
+    REPLANNED = 21
+    REPLAN_REFUSED = 22
+    CONFLICT = 23
 
 
 class Outcome(enum.Enum):
@@ -142,6 +171,17 @@ class TrackerUpdate:
     outcome: Outcome | None = None                  # set once, when following the plan ends or it is held
     measured_error: float | None = None             # m, filtered measured tip vs plan (None: no fresh tip)
     replan: bool = False                            # tip_feedback measured: trims cannot remove the error
+    event: Event | None = None                      # what ``report`` tells (set with every report)
+    faults: tuple[Fault, ...] = ()                  # the faults a failure is due to (FAILED_VENTED, FAILED_FAULT)
+
+    def __post_init__(self) -> None:
+        if self.event is None and self.outcome is not None:
+            self.event = _OUTCOME_EVENTS[self.outcome]
+
+
+_OUTCOME_EVENTS = {Outcome.REACHED: Event.REACHED, Outcome.ACHIEVABLE: Event.ACHIEVABLE,
+                   Outcome.OPEN_LOOP: Event.OPEN_LOOP, Outcome.ON_MODEL: Event.ON_MODEL, Outcome.FAILED: Event.FAILED,
+                   Outcome.STOPPED: Event.STOPPED, Outcome.RELEASED: Event.RELEASED}
 
 
 @dataclass
@@ -287,25 +327,30 @@ class ExecutionTracker:
         """The user lets go: the heartbeat ends and the driver's watchdog vents after its timeout."""
         was = self.phase
         if was not in ACTIVE:
-            return TrackerUpdate(was, f"released: nothing was held (phase {was.value})")
+            return TrackerUpdate(was, f"released: nothing was held (phase {was.value})", event=Event.RELEASED)
         self.phase = Phase.IDLE
         return TrackerUpdate(Phase.IDLE, f"released: command {self.sequence} no longer held; the driver "
                                          f"vents when its command_timeout runs out", outcome=Outcome.RELEASED)
 
-    def health(self, now: float) -> tuple[str, str]:
+    @property
+    def blind(self) -> bool:
+        """Holding, and the hold was reported blind (no valve_state for ``timeout``) with no state since."""
+        return self.phase == Phase.HOLDING and self._blind_reported
+
+    def health(self, now: float) -> tuple[Level, str]:
         """(level, why) for diagnostics: ERROR when the plan failed, WARN while holding blind (no
         valve_state for execution_timeout) or limited by the pressure, else OK."""
         silent = now - (self._last_state if self._last_state is not None else self.started)
         if self.phase == Phase.FAILED:
-            return "ERROR", "the plan failed (see execution_status); nothing is held"
+            return Level.ERROR, "the plan failed (see execution_status); nothing is held"
         if self.phase in ACTIVE and silent > self.config.timeout:
-            return "WARN", f"blind: no valve_state for {silent:.1f} s while command {self.sequence} is held"
+            return Level.WARN, f"blind: no valve_state for {silent:.1f} s while command {self.sequence} is held"
         if self.phase == Phase.HOLDING and self.config.tip_feedback is TipFeedback.MEASURED and \
                 self.tip_status is not TipStatus.FRESH:
-            return "WARN", f"holding on the model: no fresh tip measurement ({self.tip_status.value})"
+            return Level.WARN, f"holding on the model: no fresh tip measurement ({self.tip_status.value})"
         if self.phase == Phase.HOLDING and self.limited:
-            return "WARN", "held within the achievable: a setpoint is at pressure_max"
-        return "OK", f"{self.phase.value}" + (f", command {self.sequence}" if self.phase in ACTIVE else "")
+            return Level.WARN, "held within the achievable: a setpoint is at pressure_max"
+        return Level.OK, f"{self.phase.value}" + (f", command {self.sequence}" if self.phase in ACTIVE else "")
 
     # ------------------------------------------------------------------ events
     def tick(self, now: float) -> TrackerUpdate:
@@ -333,7 +378,8 @@ class ExecutionTracker:
             self._blind_reported = blind = True
             report = (f"holding blind: no valve_state for {silent:.1f} s; still sending command "
                       f"{self.sequence} for a driver that returns")
-        return TrackerUpdate(self.phase, report, heartbeat=heartbeat, blind=blind)
+        return TrackerUpdate(self.phase, report, heartbeat=heartbeat, blind=blind,
+                             event=Event.BLIND if blind else None)
 
     def update(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
                measured: Mapping[str, float], predict: Predict, fibers_off_plan: Sequence[str] = (),
@@ -351,6 +397,7 @@ class ExecutionTracker:
                                    foreign_owner=foreign_owner)
         if was_blind and result.report is None and result.phase == Phase.HOLDING and last_sequence == self.sequence:
             result.report = f"holding: valve_state back after {silent:.1f} s; command {self.sequence} acknowledged"
+            result.event = Event.STATES_BACK
         return result
 
     def _judge_state(self, *, now: float, last_sequence: int, vented: bool, faults: Sequence[Fault],
@@ -375,7 +422,7 @@ class ExecutionTracker:
                 self.started = self._changed = now
                 self.trims = 0
                 return TrackerUpdate(self.phase, f"settling: the board reports command {last_sequence}, not the "
-                                                 f"held {self.sequence}; re-sending it")
+                                                 f"held {self.sequence}; re-sending it", event=Event.COMMAND_LOST)
             held_by = f": the board is commanded by {foreign_owner!r}" if foreign_owner else ""
             if now - self.started > self.config.timeout:
                 return self._fail(f"the board did not apply command {self.sequence} within "
@@ -385,15 +432,18 @@ class ExecutionTracker:
                 # heartbeat ends (a restarted planner's predecessor) or it releases.
                 self._owner_reported = foreign_owner
                 return TrackerUpdate(self.phase, f"settling: the board is commanded by {foreign_owner!r}; command "
-                                                 f"{self.sequence} is refused until it stops or releases")
+                                                 f"{self.sequence} is refused until it stops or releases",
+                                     event=Event.FOREIGN_OWNER)
             return TrackerUpdate(self.phase)
         if vented:
-            return self._fail("the board is vented (fail-safe): "
-                              + ("; ".join(f for f in faults if f.code in VENT_CODES) or "vented"))
+            why = tuple(f for f in faults if f.code in VENT_CODES)
+            return self._fail("the board is vented (fail-safe): " + ("; ".join(why) or "vented"),
+                              event=Event.FAILED_VENTED, faults=why)
         # A leak can be trimmed against; a stuck valve cannot, nor can a pressure read by a sensor out of range.
         hard = [f for f in faults if f.code in (FaultCode.STUCK, FaultCode.SENSOR)]
         if hard:
-            return self._fail(f"{'valve' if hard[0].code == FaultCode.STUCK else 'sensor'} fault: {hard[0]}")
+            return self._fail(f"{'valve' if hard[0].code == FaultCode.STUCK else 'sensor'} fault: {hard[0]}",
+                              event=Event.FAILED_FAULT, faults=(hard[0],))
         if fibers_off_plan:
             # A sleeve still evacuating (or venting) changes the pattern: a pressure trim cannot make
             # up for it, and a pose judged now would be judged on the wrong pattern.
@@ -404,7 +454,7 @@ class ExecutionTracker:
             if self.phase == Phase.HOLDING and not self._fibers_reported:
                 self._fibers_reported = True
                 return TrackerUpdate(self.phase, f"holding: measured fibers differ from the plan: {names} "
-                                                 f"(a sleeve leak or a stuck valve?)")
+                                                 f"(a sleeve leak or a stuck valve?)", event=Event.FIBERS_OFF_PLAN)
             return TrackerUpdate(self.phase)
         self._fibers_reported = False
         if self.planned_points is None:
@@ -432,6 +482,7 @@ class ExecutionTracker:
             self._measured_reported = True
             result.report = (f"measured tip {self.last_measured_error * 1e3:.3f} mm off the {self.tip_goal} while "
                              f"the model's pose is held (tip_feedback model; predicted {error * 1e3:.3f} mm)")
+            result.event = Event.TIP_NOTE
         result.measured_error = self.last_measured_error
         return result
 
@@ -460,7 +511,7 @@ class ExecutionTracker:
         self.trims += 1
         return TrackerUpdate(self.phase, f"trim {self.trims}: predicted pose {error * 1e3:.3f} mm off the plan"
                              + self._measured_text(), new_setpoints=trimmed, pose_error=error,
-                             measured_error=self.last_measured_error)
+                             measured_error=self.last_measured_error, event=Event.TRIM)
 
     def _judge_holding(self, now, error, predict, filtered, alpha, targets=None) -> TrackerUpdate:
         """``targets``: the pressures (Pa) a trim restores (default: the plan's)."""
@@ -481,14 +532,16 @@ class ExecutionTracker:
                 return TrackerUpdate(self.phase, pose_error=error)
             self.limited = True
             return TrackerUpdate(self.phase, "holding within the achievable: predicted pose " + self._error_text(
-                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", pose_error=error)
+                error, predict, filtered, alpha) + f" from the plan, {self._limit_text()}", pose_error=error,
+                event=Event.LIMITED)
         self.hold_trims += 1
         held = max(now - (self.held_since or now), 1e-9)
         offsets = ", ".join(f"{n} {trimmed[n] - p:+.0f} Pa" for n, p in (targets or self.planned_pressures).items())
         return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold "
                                          f"({60.0 * self.hold_trims / held:.1f}/min), predicted pose "
                                          f"{error * 1e3:.3f} mm off the plan; setpoint offsets {offsets} "
-                                         f"(a leak or a drifting regulator)", new_setpoints=trimmed, pose_error=error)
+                                         f"(a leak or a drifting regulator)", new_setpoints=trimmed, pose_error=error,
+                             event=Event.TRIM)
 
     # ------------------------------------------------------------------ helpers
     def _smooth(self, now: float, measured: Mapping[str, float]) -> float:
@@ -594,6 +647,7 @@ class ExecutionTracker:
             result = self._hold_on_tip(now, predicted, measured, tip, predict, filtered)
         if back is not None:
             result.report = back if result.report is None else f"{back}; {result.report}"
+            result.event = Event.TIPS_BACK          # what the line tells first (an outcome stays in ``outcome``)
         return result
 
     def _step(self, predict, filtered, tip: TipObservation):
@@ -623,7 +677,7 @@ class ExecutionTracker:
                    f"{self.trims} trims made" if self.trims >= cfg.max_trims else "the setpoints are at their bounds")
             if self.replans_left > 0:
                 return TrackerUpdate(self.phase, f"re-planning: measured tip {text} off the {goal} and {why}",
-                                     pose_error=predicted, measured_error=measured, replan=True)
+                                     pose_error=predicted, measured_error=measured, replan=True, event=Event.REPLANNING)
             self.limited = True
             return self._hold(now, f"reached within the achievable: measured tip {text} from the {goal}; {why}, "
                                    f"after {self.replans} re-plan(s)", predicted, predict, filtered, alpha,
@@ -633,7 +687,8 @@ class ExecutionTracker:
         self.setpoints = step.setpoints
         return TrackerUpdate(self.phase, f"trim {self.trims}: measured tip {text} off the {goal}; setpoints moved "
                                          f"by up to {step.change:.0f} Pa (model Jacobian)",
-                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
+                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured,
+                             event=Event.TRIM)
 
     def _hold_on_tip(self, now, predicted, measured, tip, predict, filtered) -> TrackerUpdate:
         cfg = self.config
@@ -656,14 +711,15 @@ class ExecutionTracker:
             self.limited = True
             return TrackerUpdate(self.phase, f"holding within the achievable: measured tip {text} from the "
                                              f"{self.tip_goal}, setpoints cannot be trimmed further",
-                                 pose_error=predicted, measured_error=measured)
+                                 pose_error=predicted, measured_error=measured, event=Event.LIMITED)
         self.hold_trims += 1
         self.setpoints = step.setpoints
         held = max(now - (self.held_since or now), 1e-9)
         return TrackerUpdate(self.phase, f"holding: trim {self.hold_trims} in {held:.1f} s of hold, measured tip "
                                          f"{text} off the {self.tip_goal}; setpoints moved by up to "
                                          f"{step.change:.0f} Pa",
-                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured)
+                             new_setpoints=step.setpoints, pose_error=predicted, measured_error=measured,
+                             event=Event.TRIM)
 
     def _judge_on_model(self, now, predict, filtered, alpha) -> TrackerUpdate:
         """tip_feedback measured without a fresh tip: never chase a stale pose. Settling waits for one (and
@@ -690,14 +746,17 @@ class ExecutionTracker:
                                        f"{cfg.timeout:g} s (tip_feedback measured); predicted pose "
                                        + self._error_text(error, predict, filtered, alpha) + " from the plan",
                                   error, predict, filtered, alpha, outcome=Outcome.ON_MODEL)
-            return TrackerUpdate(self.phase, report, pose_error=error)
+            return TrackerUpdate(self.phase, report, pose_error=error, event=Event.TIPS_MISSING if report else None)
         result = self._judge_holding(now, error, predict, filtered, alpha,
                                      targets=self.reference_pressures if known else None)
         if report is not None:
             result.report = report if result.report is None else f"{report}; {result.report}"
+            result.event = Event.TIPS_MISSING       # what the line tells first (an outcome stays in ``outcome``)
         return result
 
-    def _fail(self, message: str, error: float | None = None) -> TrackerUpdate:
+    def _fail(self, message: str, error: float | None = None, *, event: Event = Event.FAILED,
+              faults: tuple[Fault, ...] = ()) -> TrackerUpdate:
         self.phase = Phase.FAILED
         return TrackerUpdate(Phase.FAILED, f"failed: {message}; no longer held (the driver vents when its "
-                                           f"command_timeout runs out)", pose_error=error, outcome=Outcome.FAILED)
+                                           f"command_timeout runs out)", pose_error=error, outcome=Outcome.FAILED,
+                             event=event, faults=faults)

@@ -45,6 +45,10 @@ class CheckFailed(Exception):
     """One check failed; the message says why, in one sentence."""
 
 
+class CheckSkipped(Exception):
+    """One check was not made; the message says why, in one sentence."""
+
+
 class Conformance:
     """The map's checks against one device through a pymodbus client (``connect``, ``read_*``, ``write_*``)."""
 
@@ -267,7 +271,7 @@ class Conformance:
 
     def check_watchdog(self) -> str:
         if self.watchdog <= 0:
-            return SKIP + ": no --watchdog given (the device's communication fail-safe was not checked)"
+            raise CheckSkipped("no --watchdog given (the device's communication fail-safe was not checked)")
         if self.command is None or not any(self.command[0].get(ch.output) for ch in self.map.fibers):
             self.command_on()
         wait = self.watchdog + max(0.5, self.watchdog)
@@ -310,8 +314,8 @@ class Conformance:
             detail = check()
         except CheckFailed as exc:
             return Check(name, FAIL, str(exc))
-        if detail.startswith(SKIP):
-            return Check(name, SKIP, detail[len(SKIP) + 2:])
+        except CheckSkipped as exc:
+            return Check(name, SKIP, str(exc))
         return Check(name, PASS, detail)
 
 

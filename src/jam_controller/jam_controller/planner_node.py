@@ -42,8 +42,9 @@ from jam_model.qos import COMMAND, LATCHED, SENSOR, STATE_SUB
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, pose_from_matrix, run_node
 
 from .clock_thread import ClockThread
-from .execution import (ACTIVE, ExecutionConfig, ExecutionTracker, Outcome, Phase, auto_heartbeat_period,
+from .execution import (ACTIVE, Event, ExecutionConfig, ExecutionTracker, Phase, auto_heartbeat_period,
                         heartbeat_problem)
+from .planning.outcomes import StateOutcome, goal_outcome, phase_text, refused_outcome, tip_code, wire_phase
 from .tip_feedback import TipFeedback, TipFilter, TipObservation, TipStatus
 
 _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5 periods apart)
@@ -54,7 +55,7 @@ class PlannerNode(Node):
     def __init__(self, argv, context=None):
         super().__init__("planner", namespace="/jam", context=context)
         from jam_interfaces.action import ReachTarget
-        from jam_interfaces.msg import Plan, ValveCommand, ValveState
+        from jam_interfaces.msg import ExecutionState, Plan, ValveCommand, ValveState
         from jam_interfaces.srv import Solve
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
@@ -63,6 +64,7 @@ class PlannerNode(Node):
         from .plan_status import Status
 
         self.Plan, self.ValveCommand, self.String, self.ReachTarget = Plan, ValveCommand, String, ReachTarget
+        self.ExecutionState = ExecutionState
         self.ScenePlan, self.Status = ScenePlan, Status
         self.scene = scene = declare_scene(self, argv)
         self.driver_timeout: float | None = None    # s, the watchdog the driver reports in valve_state
@@ -170,6 +172,8 @@ class PlannerNode(Node):
         self.current = None
         self.last_command = None
         self.last_plan_msg = None
+        self.plan_sequence = 0                   # the current plan's first command (ExecutionState.plan_sequence)
+        self.plan_outcome = StateOutcome.NONE         # how following it went so far (ExecutionState.outcome)
 
         # QoS: a late subscriber gets the last plan and status (transient local, depth 1); commands are
         # reliable and volatile (a stale command replayed into a restarted driver would move hardware);
@@ -178,6 +182,7 @@ class PlannerNode(Node):
         self.plan_pub = self.create_publisher(Plan, "plan", LATCHED)
         self.command_pub = self.create_publisher(ValveCommand, "valve_command", COMMAND)
         self.status_pub = self.create_publisher(String, "execution_status", LATCHED)
+        self.state_pub = self.create_publisher(ExecutionState, "execution_state", LATCHED)
         # Every target topic is read, whatever the scene has: a target of a kind the scene lacks gets an
         # INVALID plan with the reason (never silence); the log line names the kinds the scene takes.
         from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -251,7 +256,7 @@ class PlannerNode(Node):
     def on_tip(self, msg, index: int) -> None:
         """A measured tip: into the chain's filter, or ignored (counted, throttled warning) when it cannot be used."""
         from jam_model.model_error import check_tip
-        from jam_model.node_tools import stamp_to_seconds
+        from jam_model.frames import stamp_to_seconds
 
         try:
             stamp = stamp_to_seconds(msg.header.stamp)
@@ -576,16 +581,15 @@ class PlannerNode(Node):
         plan = self.plan_request(request, request.header.frame_id)
         if self.rivals and plan.status not in (self.Status.INVALID, self.Status.UNREACHABLE) and not self.dry_run:
             plan = self._invalid(f"not executed: {self.rivals}")
-        if plan.status in (self.Status.INVALID, self.Status.UNREACHABLE) or self.dry_run:
+        outcome = refused_outcome(plan.status, self.dry_run)
+        if outcome is not None:
             self.execute(plan)          # publishes the plan; sends nothing; preempts nothing
-            outcome = {self.Status.INVALID: R.INVALID, self.Status.UNREACHABLE: R.UNREACHABLE}.get(plan.status,
-                                                                                              R.DRY_RUN)
             message = plan.message if outcome != R.DRY_RUN else f"dry_run: planned, not executed ({plan.message})"
             if outcome == R.DRY_RUN:
                 goal_handle.succeed()       # what was asked (a plan) was done
             else:
                 goal_handle.abort()
-            return R(plan=self.to_message(plan, self.command_for(plan, 0)), outcome=outcome, message=message)
+            return R(plan=self.to_message(plan, self.command_for(plan, 0)), outcome=int(outcome), message=message)
         with self._lock:
             self.execute(plan)             # ends a running goal as PREEMPTED
             run = GoalRun(handle=goal_handle, future=Future(), plan=plan, plan_msg=self.last_plan_msg)
@@ -620,14 +624,8 @@ class PlannerNode(Node):
             self.end_goal(self.ReachTarget.Result.CANCELED, f"canceled ({self.cancel_action}): {update.report}")
         return CancelResponse.ACCEPT
 
-    def goal_outcome(self, outcome: Outcome) -> int:
-        R = self.ReachTarget.Result
-        if outcome == Outcome.REACHED:
-            approximate = self.current is not None and self.current.status == self.Status.APPROXIMATE
-            return R.HELD_APPROXIMATE if approximate else R.REACHED
-        return {Outcome.ACHIEVABLE: R.HELD_APPROXIMATE, Outcome.OPEN_LOOP: R.HELD_APPROXIMATE,
-                Outcome.ON_MODEL: R.HELD_APPROXIMATE,
-                Outcome.FAILED: R.FAILED, Outcome.STOPPED: R.CANCELED, Outcome.RELEASED: R.CANCELED}[outcome]
+    def goal_outcome(self, outcome) -> int:
+        return int(goal_outcome(outcome, self.current.status if self.current is not None else self.Status.OK))
 
     def publish_feedback(self, msg, force: bool = False) -> None:
         """Phase, trims, the judged error and the target chain's tip from the measured state."""
@@ -637,16 +635,14 @@ class PlannerNode(Node):
             return
         run.feedback_sent = now
         feedback = self.ReachTarget.Feedback()
-        feedback.phase = self.tracker.phase.value
+        feedback.phase = phase_text(wire_phase(self.tracker.phase, self.tracker.blind))
         feedback.trims = self.tracker.trims + self.tracker.hold_trims
         error, std = self.tracker.last_error, self.tracker.last_error_std
         feedback.predicted_error = float(error) if error is not None else math.nan
         feedback.predicted_error_std = float(std) if std is not None else math.nan
         measured = self.tracker.last_measured_error
         feedback.measured_error = float(measured) if measured is not None else math.nan
-        F = self.ReachTarget.Feedback
-        feedback.tip_status = {TipStatus.NONE: F.TIP_NONE, TipStatus.FRESH: F.TIP_FRESH,
-                               TipStatus.STALE: F.TIP_STALE}[self.tracker.tip_status]
+        feedback.tip_status = int(tip_code(self.tracker.tip_status))
         feedback.measured_tip.orientation.w = 1.0
         if self.current.chain_indices:
             try:
@@ -730,6 +726,8 @@ class PlannerNode(Node):
                                replans_left=self.max_replans if plan.pose_target is not None else 0,
                                target_points=self._target_points(plan))
             self._reset_tip_filters()
+            self.plan_sequence, self.plan_outcome = self.sequence, StateOutcome.NONE
+            self.report(None, Event.STARTED)
 
     # ------------------------------------------------------------------ holding, stop, release
     def start_heartbeat(self) -> None:
@@ -758,7 +756,7 @@ class PlannerNode(Node):
         with self._lock:
             update = self.tracker.tick(time.monotonic())
             if update.blind and self.goal is not None:
-                feedback = self.ReachTarget.Feedback(phase="holding blind",
+                feedback = self.ReachTarget.Feedback(phase=phase_text(wire_phase(self.tracker.phase, True)),
                                                      trims=self.tracker.trims + self.tracker.hold_trims,
                                                      predicted_error=math.nan, predicted_error_std=math.nan,
                                                      measured_error=math.nan)
@@ -791,8 +789,7 @@ class PlannerNode(Node):
                       ("tip_status", t.tip_status.value), ("tip_age_s", self._tip_age_text()),
                       ("tips_ignored", self.tip_rejections.total))
         status = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: execution", hardware_id="planner",
-                                  level={"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-                                         "ERROR": DiagnosticStatus.ERROR}[level], message=why)
+                                  level=bytes([int(level)]), message=why)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -843,7 +840,7 @@ class PlannerNode(Node):
             self.rivals = rivals
             if rivals:
                 self.get_logger().error(rivals)
-                self.status_pub.publish(self.String(data=f"conflict: {rivals}"))
+                self.report(f"conflict: {rivals}", Event.CONFLICT)
 
     def on_state(self, msg) -> bool:
         """The closed loop on one valve_state; True when the state was usable (known channels)."""
@@ -861,7 +858,7 @@ class PlannerNode(Node):
                                          self.scene.jam_threshold)
                 off_plan = [name for name, jammed in self.current.fibers.items()
                             if name in fibers and fibers[name][0] != bool(jammed)]
-                from jam_model.node_tools import stamp_to_seconds
+                from jam_model.frames import stamp_to_seconds
 
                 tip, tip_status = self.tip_observation(stamp_to_seconds(msg.header.stamp))
                 update = self.tracker.update(
@@ -912,11 +909,34 @@ class PlannerNode(Node):
                 self.get_logger().warning(update.report)
             else:
                 self.get_logger().info(update.report)
-            self.status_pub.publish(self.String(data=update.report))
+            if update.outcome is not None:
+                self.plan_outcome = StateOutcome(self.goal_outcome(update.outcome))
+            self.report(update.report, update.event, update.faults)
         if update.replan:
             self.replan()
         if end_goal and update.outcome is not None and self.goal is not None:
             self.end_goal(self.goal_outcome(update.outcome), update.report)
+
+    def report(self, text: str | None, event: Event | None, faults=()) -> None:
+        """Publish what the execution does: ``text`` on execution_status (when given), and the typed
+        execution_state beside it."""
+        from .fault_wire import wire_codes
+
+        if text:
+            self.status_pub.publish(self.String(data=text))
+        if event is None:        # every report of the policy names its event (tests/unit/test_typed_decisions.py)
+            self.get_logger().error(f"a report without an event, not on execution_state: {text}")
+            return
+        t = self.tracker
+        msg = self.ExecutionState(phase=int(wire_phase(t.phase, t.blind)), event=int(event),
+                                  outcome=int(self.plan_outcome), plan_sequence=self.plan_sequence,
+                                  command_sequence=t.sequence, trims=t.trims + t.hold_trims,
+                                  fault_codes=wire_codes(faults), message=text or "")
+        msg.predicted_error = math.nan if t.last_error is None else float(t.last_error)
+        msg.measured_error = math.nan if t.last_measured_error is None else float(t.last_measured_error)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.scene.frame_id
+        self.state_pub.publish(msg)
 
     def predictor(self, msg, fibers=None):
         """predict(chamber pressures) -> the planned chains' tips (scene base frame) for the measured fiber
@@ -1003,7 +1023,7 @@ class PlannerNode(Node):
         position, orientation, weight = plan.pose_target
         new = self.safely(lambda: self._solve_pose(position, orientation, weight))
         if new.status in (self.Status.INVALID, self.Status.UNREACHABLE):
-            self.status_pub.publish(self.String(data=f"re-plan refused ({new.message}); {fit.text()}"))
+            self.report(f"re-plan refused ({new.message}); {fit.text()}", Event.REPLAN_REFUSED)
             tracker.replans_left = 0
             return
         done, left = tracker.replans + 1, tracker.replans_left - 1
@@ -1018,9 +1038,10 @@ class PlannerNode(Node):
         tracker.start(self.sequence, new.chambers, new.chain_tips, time.monotonic(), replans_done=done,
                       replans_left=left, target_points=self._target_points(new))
         self._reset_tip_filters()
+        self.plan_sequence, self.plan_outcome = self.sequence, StateOutcome.NONE
         report = f"re-planned ({done} of {done + left}): {fit.text()}; {new.message or new.status.name}"
         self.get_logger().info(report)
-        self.status_pub.publish(self.String(data=report))
+        self.report(report, Event.REPLANNED)
 
 
 @dataclass

@@ -37,6 +37,7 @@ RECORDED_TOPICS = {
     "valve_state": "jam_interfaces/msg/ValveState",
     "plan": "jam_interfaces/msg/Plan",
     "execution_status": "std_msgs/msg/String",
+    "execution_state": "jam_interfaces/msg/ExecutionState",
     "fiber_stiffness": "jam_interfaces/msg/FiberStiffnessArray",
     "actuator_state": "jam_interfaces/msg/ActuatorState",
     "actuator_poses": "geometry_msgs/msg/PoseArray",
@@ -46,7 +47,7 @@ RECORDED_TOPICS = {
     "membrane_surface": "sensor_msgs/msg/PointCloud2",
 }
 
-# Plan and execution_status are latched (transient local) where the planner publishes them so;
+# Plan, execution_status and execution_state are latched (transient local) where the planner publishes them so;
 # a recorder started before the run needs no history, and a volatile reliable reader matches a
 # transient-local or a volatile writer. State topics: reliable with a deep queue, like rosbag2 does
 # for reliable writers (every STATE publisher of the stack is reliable): a best-effort reader lost
@@ -55,7 +56,7 @@ _EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Rel
                      durability=DurabilityPolicy.VOLATILE)
 _SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-_RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS,
+_RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS, "execution_state": _EVENTS,
                "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
 
 

@@ -1,4 +1,4 @@
-"""Rotation matrix -> quaternion for message conversion.
+"""Transforms and stamps to and from message fields (duck-typed: no message import, no rclpy).
 
 Hand-written on purpose: scipy's ``Rotation.from_matrix`` first orthogonalizes its input (an
 SVD), about 0.2 ms a call, which was most of the planner's time per target (two poses per
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["quaternion_from_matrix"]
+__all__ = ["pose_from_matrix", "quaternion_from_matrix", "stamp_to_seconds"]
 
 
 def quaternion_from_matrix(R) -> tuple[float, float, float, float]:
@@ -34,3 +34,14 @@ def quaternion_from_matrix(R) -> tuple[float, float, float, float]:
     if w < 0.0:
         norm = -norm
     return x / norm, y / norm, z / norm, w / norm
+
+
+def pose_from_matrix(T, pose) -> None:
+    """Fill a geometry_msgs/Pose from a 4x4 transform (m)."""
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = quaternion_from_matrix(T)
+
+
+def stamp_to_seconds(stamp) -> float:
+    """s: a builtin_interfaces/Time."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)

@@ -14,6 +14,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 
 from .errors import ModelError
+from .frames import pose_from_matrix, stamp_to_seconds  # the nodes' message helpers, kept importable from here
 from .scene import Scene, default_scene, read_parameter_file, scene_from_parameters
 
 __all__ = ["ConfigurationError", "LiveParameters", "declare", "declare_scene", "params_files", "pose_from_matrix", "run_node",
@@ -110,18 +111,6 @@ def declare_scene(node: Node, argv: Sequence[str]) -> Scene:
         return scene_from_parameters(values, source="parameters")
     except ModelError as exc:
         raise ConfigurationError(str(exc)) from exc
-
-
-def pose_from_matrix(T, pose) -> None:
-    """Fill a geometry_msgs/Pose from a 4x4 transform."""
-    from .frames import quaternion_from_matrix
-
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = quaternion_from_matrix(T)
-
-
-def stamp_to_seconds(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 class LiveParameters:

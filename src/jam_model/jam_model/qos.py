@@ -9,8 +9,8 @@ Each profile, the topics that use it, and why:
   holds every later sample back until a lost one is repaired, which took 2-4 s on Fast DDS at 10 % packet loss
   (its writers announce every 3 s) and vented held plans through the 1 s watchdog. Best effort matches any
   writer; the depth absorbs a burst of another publisher's commands without dropping the heartbeats.
-- ``LATCHED`` (plan, execution_status): reliable, transient local, depth 1: a late subscriber (a tool, RViz, a
-  recorder) receives the last plan and the last outcome at once.
+- ``LATCHED`` (plan, execution_status, execution_state): reliable, transient local, depth 1: a late subscriber (a
+  tool, RViz, a recorder) receives the last plan and the last outcome at once.
 - ``STATE`` (valve_state, actuator_state, actuator_poses, fiber_stiffness, membrane_state; publishers): reliable,
   volatile, keep last 100: each measured sample carries the ack of the last command (``last_sequence``) and each
   model output is recorded and replayed sample for sample; at 100 Hz on one machine reliability costs little,
@@ -30,8 +30,8 @@ Each profile, the topics that use it, and why:
 A best-effort subscriber is compatible with a reliable publisher (it simply gets no
 retransmissions); a reliable subscriber is *not* compatible with a best-effort publisher.
 Transient local on the subscriber side needs a transient-local publisher, so ``LATCHED``
-subscribers only pair with ``LATCHED`` publishers (every publisher of plan and
-execution_status uses it).
+subscribers only pair with ``LATCHED`` publishers (every publisher of plan,
+execution_status and execution_state uses it).
 
 rclpy's ``QoSProfile`` is long-standing API (Humble, Jazzy, Kilted).
 """
@@ -71,6 +71,7 @@ TOPIC_PROFILES = {
     "target_shape": (COMMAND, COMMAND),
     "plan": (LATCHED, LATCHED),
     "execution_status": (LATCHED, LATCHED),
+    "execution_state": (LATCHED, LATCHED),
     "valve_state": (STATE, STATE_SUB),
     "actuator_state": (STATE, STATE_SUB),
     "actuator_poses": (STATE, STATE_SUB),

@@ -1,0 +1,10 @@
+"""The planner's pure side (no rclpy): what the planner node plans, sends and reports.
+
+- :mod:`.scene_planner`: a target in, a plan out (the scene's solvers, the fiber limits, the model
+  corrected by measured tips);
+- :mod:`.tip_model`: the planned chains' tips from a measured state, with the scene's segment model;
+- :mod:`.plan_messages`: plans to messages (Plan, ValveCommand, ExecutionState, the action's feedback);
+- :mod:`.outcomes`: the execution policy's phases and outcomes as the wire's codes.
+
+The execution policy itself is :mod:`jam_controller.execution`.
+"""
