@@ -410,7 +410,7 @@ def test_execution_state_carries_the_reports_in_typed_fields(planner, monkeypatc
     started = states[-1]
     assert (started.event, started.phase, started.outcome) == (ExecutionState.EVENT_STARTED, ExecutionState.SETTLING,
                                                                ExecutionState.OUTCOME_NONE)
-    assert started.plan_sequence == started.command_sequence == planner.sequence and started.message == ""
+    assert started.plan_sequence == started.command_sequence == planner.runner.sequence and started.message == ""
     assert lines == []                                   # the start is not a line for people
     planner.tracker.phase = Phase.HOLDING
     planner.carry_out(TrackerUpdate(Phase.HOLDING, "reached: on the plan", outcome=Outcome.REACHED))

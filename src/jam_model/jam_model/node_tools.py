@@ -18,7 +18,7 @@ from .frames import pose_from_matrix, stamp_to_seconds  # the nodes' message hel
 from .scene import Scene, default_scene, read_parameter_file, scene_from_parameters
 
 __all__ = ["ConfigurationError", "LiveParameters", "declare", "declare_scene", "params_files", "pose_from_matrix", "run_node",
-           "stamp_to_seconds"]
+           "stamp_to_seconds", "subscribe_newest"]
 
 
 class ConfigurationError(Exception):
@@ -111,6 +111,31 @@ def declare_scene(node: Node, argv: Sequence[str]) -> Scene:
         return scene_from_parameters(values, source="parameters")
     except ModelError as exc:
         raise ConfigurationError(str(exc)) from exc
+
+
+def subscribe_newest(node: Node, msg_type, topic: str, callback: Callable[[Any], None], qos,
+                     on_dropped: Callable[[], None]):
+    """A subscription on which the newest message wins: when messages come faster than ``callback``
+    handles them, the ones still queued behind the newest are taken and dropped (``on_dropped`` once
+    each). The executor hands over one message per wait; taking the rest in the callback (rclpy's own
+    take, as its executors call it) is what lets the newest win without a second thread."""
+    holder = {}
+
+    def newest(msg):
+        subscription = holder["subscription"]
+        while True:
+            try:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            except Exception:   # an API this rclpy does not have: handle the one we were given
+                return msg
+            if taken is None:
+                return msg
+            on_dropped()
+            msg = taken[0]
+
+    holder["subscription"] = node.create_subscription(msg_type, topic, lambda msg: callback(newest(msg)), qos)
+    return holder["subscription"]
 
 
 class LiveParameters:
