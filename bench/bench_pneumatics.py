@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from jam_model.channels import fiber_channel
 
 try:
     from jam_model.errors import ModelError
@@ -49,7 +50,7 @@ def _fibers(names, **kw):
 
 def _normal_schedule(duration):
     """(time, command kwargs) pairs: jam/unjam fibers and chamber setpoint steps."""
-    f = [f"seg0/f{j}" for j in range(8)]
+    f = [fiber_channel("seg0", j) for j in range(8)]
     steps = [
         (0.00, dict(fibers_jammed={n: True for n in f[:4]}, chamber_setpoints={"seg0": 10e3})),
         (0.50, dict(fibers_jammed={n: True for n in f[4:]}, chamber_setpoints={"seg0": 15e3})),
@@ -71,7 +72,7 @@ def make_cases(quick):
         duration=dur, schedule=_normal_schedule(dur))
     # stiff: bare 0.1 ml sleeves (no tubing: laminar time constant ~20 us, choked ~1 ms) beside a
     # chamber with 0.1 l of extra volume (time constant ~1 s)
-    names = [f"seg0/f{j}" for j in range(4)]
+    names = [fiber_channel("seg0", j) for j in range(4)]
     cases["stiff"] = dict(
         description="stiff: four bare 0.1 ml sleeves (no tubing) beside a 0.15 l chamber",
         config=PneumaticConfig(chambers=(ChamberSpec("seg0", tubing_volume=1e-4),),
@@ -83,7 +84,7 @@ def make_cases(quick):
                   (2.0, "vent")][: (2 if quick else 4)])
     # near equilibrium: everything starts within a few tens of Pa of where it settles
     offs = [60.0, -30.0, 120.0, 10.0, -5.0, 40.0, 200.0, -80.0]
-    fibers = tuple(FiberSpec(f"seg0/f{j}", initially_jammed=True, initial_pressure=-80e3 + o)
+    fibers = tuple(FiberSpec(fiber_channel("seg0", j), initially_jammed=True, initial_pressure=-80e3 + o)
                    for j, o in enumerate(offs))
     cases["near_equilibrium"] = dict(
         description="near-zero pressure differences: fibers jammed within 5-200 Pa of the reservoir, "

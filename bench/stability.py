@@ -32,6 +32,7 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+from jam_model.channels import fiber_channel
 
 REPO = Path(__file__).resolve().parents[1]
 try:
@@ -539,7 +540,7 @@ def c_long_run(quick):
     from jam_model.pneumatics import FiberSpec, PneumaticSim
 
     duration = 60.0 if quick else 600.0
-    cfg = _board(fibers=[FiberSpec(f"seg0/f{j}") for j in range(4)], noise_std=20.0)
+    cfg = _board(fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(4)], noise_std=20.0)
     sim = PneumaticSim(cfg)
     lo, hi = P_ATM - 80e3, P_ATM + 50e3
     worst, k, bad = -math.inf, 0, 0
@@ -572,7 +573,7 @@ def c_mass(quick):
     from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticSim
 
     duration = 1.0 if quick else 10.0
-    fibers = [FiberSpec(f"seg0/f{j}", sleeve_volume=(1 + j) * 1e-7) for j in range(4)]
+    fibers = [FiberSpec(fiber_channel("seg0", j), sleeve_volume=(1 + j) * 1e-7) for j in range(4)]
     cfg = _board(chambers=(ChamberSpec("seg0", stuck="closed", initial_pressure=5e3),), fibers=fibers,
                  pump_on=False, vacuum_bleed_conductance=0.0)
     vols = [f.sleeve_volume + f.tubing_volume for f in fibers] + [cfg.reservoir_volume]

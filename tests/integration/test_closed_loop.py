@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from harness import SCENES, publish_until, wait_for
+from jam_model.channels import fiber_channel
 
 pytestmark = pytest.mark.integration
 
@@ -18,7 +19,7 @@ SETTLE_TIME = 2.0   # s, documented in README: chamber within 1% and sleeves wit
 def command(sequence, jammed=(), pressure=10e3, n=8, vacuum=-10e3):
     from jam_interfaces.msg import ValveCommand
 
-    return ValveCommand(sequence=sequence, fiber_names=[f"seg0/f{j}" for j in range(n)],
+    return ValveCommand(sequence=sequence, fiber_names=[fiber_channel("seg0", j) for j in range(n)],
                         fiber_jammed=[j in jammed for j in range(n)], vacuum_pressure=vacuum,
                         chamber_names=["seg0"], chamber_pressure=[pressure])
 
@@ -89,7 +90,7 @@ def test_jamming_fiber_k_bends_toward_it_and_matches_the_library(launch, client)
                          5, "the actuator_state computed from that valve_state")[0]
         fibers = measured_inputs(scene, list(state.fiber_names), list(state.fiber_pressure), scene.jam_threshold)
         chambers = chamber_inputs(scene, list(state.chamber_names), list(state.chamber_pressure))
-        pattern = np.array([fibers[f"seg0/f{j}"][0] for j in range(8)])
+        pattern = np.array([fibers[fiber_channel("seg0", j)][0] for j in range(8)])
         assert pattern.tolist() == [j == k for j in range(8)]
         expected = forward_kinematics(scene.segments, [pattern], np.array([chambers["seg0"]]), scene.ogden).tip
         assert np.abs(tip_of(match.tip) - expected[:3, 3]).max() < 1e-9
@@ -232,7 +233,7 @@ def test_model_ignores_invalid_and_stale_states(launch, client):
     def state(sec, fiber_pressure=None, names=None, chamber=5e3):
         msg = ValveState()
         msg.header.stamp.sec = sec
-        msg.fiber_names = names or [f"seg0/f{j}" for j in range(8)]
+        msg.fiber_names = names or [fiber_channel("seg0", j) for j in range(8)]
         msg.fiber_pressure = fiber_pressure or [-10e3] + [0.0] * (len(msg.fiber_names) - 1)
         msg.fiber_valve_open = [p < -5e3 for p in msg.fiber_pressure]
         msg.chamber_names = ["seg0"]
@@ -250,7 +251,7 @@ def test_model_ignores_invalid_and_stale_states(launch, client):
     stale = state(99)
     stale.header.stamp.nanosec = 500_000_000          # 0.5 s before the last valid state: stale, not a restart
     bad = [state(101, fiber_pressure=[float("nan")] + [0.0] * 7),
-           state(102, names=[f"seg0/f{j}" for j in range(7)] + ["seg5/f0"]),
+           state(102, names=[fiber_channel("seg0", j) for j in range(7)] + ["seg5/f0"]),
            state(103, chamber=float("inf")),
            stale]                                       # older than the last one used (by less than restart_threshold)
     for msg in bad:

@@ -9,6 +9,7 @@ import re
 import pytest
 
 from harness import SCENES, publish_until, resolve_executable, wait_for
+from jam_model.channels import fiber_channel
 
 pytestmark = pytest.mark.integration
 
@@ -82,7 +83,7 @@ def test_valve_driver_echoes_the_command_sequence(launch, client):
     states = client.collect(ValveState, "valve_state")
     first = wait_for(lambda: states[:1], 30, "a ValveState from start-up, before any command")[0]
     assert first.last_sequence == 0
-    assert list(first.fiber_names) == [f"seg0/f{j}" for j in range(8)]
+    assert list(first.fiber_names) == [fiber_channel("seg0", j) for j in range(8)]
     assert list(first.chamber_names) == ["seg0"]
     pub = client.publisher(ValveCommand, "valve_command")
     client.wait_for_subscribers(pub)

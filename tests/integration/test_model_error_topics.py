@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from harness import SCENES, stamp, wait_for
+from jam_model.channels import fiber_channel
 
 pytestmark = pytest.mark.integration
 
@@ -18,7 +19,7 @@ JAMMED = ("seg0/f0", "seg1/f1")
 def arm_command(sequence, pressures):
     from jam_interfaces.msg import ValveCommand
 
-    names = [f"seg{i}/f{j}" for i in range(2) for j in range(4)]
+    names = [fiber_channel(f"seg{i}", j) for i in range(2) for j in range(4)]
     return ValveCommand(sequence=sequence, fiber_names=names, fiber_jammed=[n in JAMMED for n in names],
                         vacuum_pressure=-10e3, chamber_names=["seg0", "seg1"], chamber_pressure=list(pressures))
 

@@ -12,6 +12,7 @@ import os
 
 import pytest
 
+from jam_controller.plan_status import Status
 from reliability.stack import Stack, fuzz_all
 
 pytestmark = pytest.mark.integration
@@ -34,7 +35,8 @@ def test_every_interface_survives_malformed_inputs_and_nothing_unsafe_is_sent_or
         assert r["outcomes"].get("ACCEPTED", 0) == 0, (name, r)      # no fuzzed parameter was taken
     # every fuzzed target and command was refused
     for name in ("target_pose", "solve"):
-        assert set(interfaces[name]["outcomes"]) <= {"INVALID", "UNREACHABLE", "OK"}, interfaces[name]
+        refused = {Status.INVALID.name, Status.UNREACHABLE.name, Status.OK.name}
+        assert set(interfaces[name]["outcomes"]) <= refused, interfaces[name]
     assert interfaces["valve_command"]["answered"] == COUNT       # each one rejected, counted by the driver
     if COUNT <= 100:     # a longer burst starves the heartbeat and vents (safe; docs/reliability.md, defects)
         assert not interfaces["valve_command"]["held_plan_vented_by_the_burst"], interfaces["valve_command"]

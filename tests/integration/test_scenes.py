@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from harness import REPO, SCENES, wait_for
+from jam_controller.plan_status import Status
 
 pytestmark = pytest.mark.integration
 
@@ -70,11 +71,11 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
         assert "reachable" in kinds and "unreachable" in kinds
         for r in rows:
             if r["data"]["kind"] == "reachable":
-                assert r["status"] == "OK" and r["error"] < 1.5    # mm, measured tip vs target
+                assert r["status"] == Status.OK.name and r["error"] < 1.5    # mm, measured tip vs target
             else:
-                assert r["status"] == "UNREACHABLE"
+                assert r["status"] == Status.UNREACHABLE.name
     elif scene == "fiber":
-        reachable = [r for r in rows if r["status"] == "OK"]
+        reachable = [r for r in rows if r["status"] == Status.OK.name]
         assert len(reachable) >= 2
         for r in reachable:
             assert r["error"] / float(r["target"].split()[0]) < 0.02    # relative, measured vacuum

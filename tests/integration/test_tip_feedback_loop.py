@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from harness import SCENES, stamp, wait_for
+from jam_model.channels import fiber_channel
 
 pytestmark = pytest.mark.integration
 
@@ -37,7 +38,7 @@ def static_tip(scene, jammed, pressures):
     """The tip (m) of ``scene``'s arm with the fibers ``jammed`` (names) at chamber ``pressures`` (Pa)."""
     from jam_model.kinematics import forward_kinematics
 
-    patterns = [np.array([f"{s.name}/f{j}" in jammed for j in range(4)]) for s in scene.segments]
+    patterns = [np.array([fiber_channel(s.name, j) in jammed for j in range(4)]) for s in scene.segments]
     return forward_kinematics(scene.segments, patterns, np.array(pressures), scene.ogden).tip[:3, 3]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import random
+from jam_model.channels import fiber_channel
 
 NAN, INF = math.nan, math.inf
 HOSTILE = [NAN, INF, -INF, 1e308, -1e308, 1e300, -1.0, -1e6, 5e-324, 1e20, -0.0]
@@ -305,7 +306,7 @@ def command(rng: random.Random, k: int, fibers: list, chambers: list, pressure_m
         m.fiber_names, m.chamber_names = [], []
         m.chamber_pressure = [1000.0]
     elif cat == "oversized-arrays":
-        m.fiber_names = [f"seg0/f{j}" for j in range(5000)]
+        m.fiber_names = [fiber_channel("seg0", j) for j in range(5000)]
         m.fiber_jammed = [True] * 5000
     elif cat == "mixed-valid-fibers-bad-chamber":
         m.chamber_pressure[c] = rng.choice([NAN, -5.0, pressure_max + 1.0])
@@ -353,7 +354,7 @@ def state(rng: random.Random, k: int, fibers: list, chambers: list):
         m.fiber_names = list(fibers) + [fibers[0]]
         m.fiber_pressure = list(m.fiber_pressure) + [0.0]
     elif cat == "oversized-arrays":
-        m.fiber_names = [f"seg0/f{j}" for j in range(3000)]
+        m.fiber_names = [fiber_channel("seg0", j) for j in range(3000)]
         m.fiber_pressure = [-1e308] * 3000
     elif cat == "future-stamp-nan":
         _stamp(m, rng, "future")

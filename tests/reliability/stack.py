@@ -16,6 +16,7 @@ from collections import Counter
 from pathlib import Path
 
 from jam_controller.plan_status import status_name
+from jam_controller.planning.outcomes import outcome_name
 from jam_controller.processes import Client, NodeProcess, localhost_env, wait_for
 
 from . import fuzz
@@ -341,15 +342,13 @@ def fuzz_all(stack: Stack, count: int, seed: int = 17, log=print) -> dict:
         handle = _send_goal(action, g, k, cat)
         if handle.accepted:
             result_futures.append(handle.get_result_async())
-    names = {getattr(ReachTarget.Result, n): n for n in ("REACHED", "HELD_APPROXIMATE", "UNREACHABLE", "INVALID",
-                                                           "FAILED", "CANCELED", "PREEMPTED")}
     deadline = time.monotonic() + 30
     for f in result_futures:
         while not f.done() and time.monotonic() < deadline:
             time.sleep(0.005)
         if f.done():
             r["answered"] += 1
-            r["outcomes"][names.get(f.result().result.outcome, "?")] += 1
+            r["outcomes"][outcome_name(f.result().result.outcome)] += 1
     if r["answered"] != len(result_futures):
         violations.append(f"reach_target: {len(result_futures) - r['answered']} goals never ended")
 

@@ -11,6 +11,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from jam_model.channels import fiber_channel
 from jam_model.kinematics import curvature_and_arc_length
 from jam_model.params import OgdenParams
 from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim
@@ -22,7 +23,7 @@ RT = R_AIR * T0
 TUBE = math.pi * 1e-6 * 1.0      # m^3, 1 m of 2 mm ID tube
 R, T, L, R_FIBER = 11.3e-3, 1.2e-3, 0.12, 12.5e-3   # m, Note S5
 ANGLES = tuple(j * math.pi / 4 for j in range(8))  # rad
-NAMES = tuple(f"seg0/f{j}" for j in range(8))
+NAMES = tuple(fiber_channel("seg0", j) for j in range(8))
 OG = OgdenParams()
 MU = [c * OG.unit for c in OG.coefficients]         # Pa
 ALPHAS = list(OG.alphas)

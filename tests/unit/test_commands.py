@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from jam_controller.commands import CommandRejected, validate_command
+from jam_model.channels import fiber_channel
 
-FIBERS = [f"seg0/f{j}" for j in range(8)]
+FIBERS = [fiber_channel("seg0", j) for j in range(8)]
 CHAMBERS = ["seg0"]
 E = 82e3
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 
-from jam_model.qos import TOPIC_PROFILES
+from jam_model.qos import TOPICS
 from rclpy.qos import ReliabilityPolicy
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -22,7 +22,7 @@ def test_the_rviz_config_shows_the_model_topics_in_jam_base_with_matching_qos():
     topics = {d["Topic"]["Value"]: d["Topic"] for d in manager["Displays"] if "Topic" in d}
     assert set(topics) == {"/jam/markers", "/jam/actuator_path", "/jam/actuator_poses", "/jam/membrane_surface"}
     for name, topic in topics.items():
-        publisher = TOPIC_PROFILES[name.rsplit("/", 1)[-1]][0]
+        publisher = TOPICS[name.rsplit("/", 1)[-1]].publisher
         if topic["Reliability Policy"] == "Reliable":     # a reliable reader needs a reliable writer
             assert publisher.reliability == ReliabilityPolicy.RELIABLE, name
         assert topic["Durability Policy"] == "Volatile"   # matches volatile and transient-local writers
@@ -32,7 +32,7 @@ def test_the_foxglove_layout_parses_and_names_only_published_topics():
     layout = json.loads((CONFIG / "foxglove_layout.json").read_text())
     text = json.dumps(layout)
     named = set(re.findall(r"/jam/([a-z_]+)", text))
-    assert named and named <= set(TOPIC_PROFILES)
+    assert named and named <= set(TOPICS)
     panels = set(layout["configById"])
     assert {"3D!jam", "Plot!pressures"} <= panels
     assert layout["configById"]["3D!jam"]["followTf"] == "jam_base"

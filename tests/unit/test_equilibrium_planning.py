@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from jam_model.channels import fiber_channel
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
 
@@ -57,7 +58,7 @@ def loads_of(scene, plan):
 
     chain = scene.chains[plan.chain_indices[0]]
     segs = scene.chain_segments(chain)
-    patterns = [np.array([plan.fibers[f"{s.name}/f{j}"] for j in range(len(s.fiber_angles))]) for s in segs]
+    patterns = [np.array([plan.fibers[fiber_channel(s.name, j)] for j in range(len(s.fiber_angles))]) for s in segs]
     pressures = np.array([plan.chambers[s.name] for s in segs])
     vacuums = [np.where(p, -scene.vacuum_pressure, 0.0) for p in patterns]
     model = chain_model(scene, segs, patterns, pressures, vacuums, base=chain.base, with_loads=True)

@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jam_model import FiberParams, ModelError, OgdenParams, SegmentParams
+from jam_model.channels import fiber_channel
 from jam_model.equilibrium import jammed_fiber_strain, segment_equilibrium, strain_limited_pressure, strain_reason
 from jam_model.fiber import fiber_stiffness
 from jam_model.scene import default_scene, load_scene
@@ -55,7 +56,7 @@ def test_an_opposite_pair_at_15_kpa_stretches_its_fibers_past_10_percent():
     assert st_.fiber_extension[0] == pytest.approx(strain * SEG.length, rel=1e-9)
     assert jammed_fiber_strain(st_) == pytest.approx(strain, rel=1e-9)
     assert 0.116 < strain < 0.1162                                # 13.9 mm of 120 mm
-    why = strain_reason(st_, 0.1, [f"seg0/f{j}" for j in range(8)])
+    why = strain_reason(st_, 0.1, [fiber_channel("seg0", j) for j in range(8)])
     assert why is not None and "seg0/f0" in why and "11.61 %" in why and "strain limit 10 %" in why
 
 
@@ -215,7 +216,7 @@ def test_the_planner_node_stops_a_direction_plan_at_the_strain_limit_and_says_wh
         scene = node.scene
         assert scene.strain_limit == 0.03
         assert plan.status == Status.APPROXIMATE and "stopped at the fiber strain limit" in plan.message
-        single = np.array([plan.fibers[f"seg0/f{j}"] for j in range(8)])
+        single = np.array([plan.fibers[fiber_channel("seg0", j)] for j in range(8)])
         want = strain_limited_pressure(scene.segments[0], scene.ogden, scene.fiber, single, -scene.vacuum_pressure,
                                        0.03, 15e3)
         assert plan.chambers["seg0"] == pytest.approx(want, rel=1e-9)

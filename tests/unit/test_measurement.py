@@ -6,11 +6,12 @@ import math
 
 import pytest
 
+from jam_model.channels import fiber_channel
 from jam_model.measurement import StateError, chamber_inputs, measured_inputs
 from jam_model.scene import default_scene
 
 SCENE = default_scene()
-FIBERS = [f"seg0/f{j}" for j in range(8)]
+FIBERS = [fiber_channel("seg0", j) for j in range(8)]
 
 
 def test_jammed_above_the_threshold_only():
@@ -55,8 +56,8 @@ def test_chain_inputs_keep_the_fiber_order_of_each_segment_and_the_segment_order
     segments = [SimpleNamespace(name="b", fiber_angles=(0.0, 1.0, 2.0)),
                 SimpleNamespace(name="a", fiber_angles=(0.0, 1.0, 2.0, 3.0, 4.0))]
     jam_b, jam_a = [True, False, False], [False, False, True, True, False]
-    fibers = {f"b/f{j}": (v, 9e3 if v else 0.0) for j, v in enumerate(jam_b)}
-    fibers.update({f"a/f{j}": (v, 9e3 if v else 0.0) for j, v in enumerate(jam_a)})
+    fibers = {fiber_channel("b", j): (v, 9e3 if v else 0.0) for j, v in enumerate(jam_b)}
+    fibers.update({fiber_channel("a", j): (v, 9e3 if v else 0.0) for j, v in enumerate(jam_a)})
     patterns, pressures = chain_inputs(segments, fibers, {"a": 3e3, "b": 7e3})
     assert [p.tolist() for p in patterns] == [jam_b, jam_a]
     assert all(p.dtype == bool for p in patterns)

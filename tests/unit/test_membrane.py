@@ -11,6 +11,7 @@ from hypothesis import given, settings, strategies as st
 
 import jam_model
 from jam_model import ModelError
+from jam_model.channels import fiber_channel
 
 
 def closed_forms(lam, h):
@@ -190,8 +191,8 @@ ALL_PATTERNS = [dict(zip(FACE_SETS, (bool(b >> k & 1) for k in range(4)))) for b
 
 
 def expected_convex_face(jammed, axis):
-    top_free = not jammed[f"top/f{axis}"]
-    bottom_free = not jammed[f"bottom/f{axis}"]
+    top_free = not jammed[fiber_channel("top", axis)]
+    bottom_free = not jammed[fiber_channel("bottom", axis)]
     return "top" if top_free and not bottom_free else "bottom" if bottom_free and not top_free else None
 
 
@@ -249,8 +250,8 @@ def test_pattern_curvatures_are_eq_33_of_the_per_direction_stretch_ratio(bits, l
     jammed = ALL_PATTERNS[bits]
     s = membrane_shape_for_pattern(jammed, lam, h, n=5)
     for axis, k in enumerate(s.principal_curvatures):
-        top = lam if not jammed[f"top/f{axis}"] else 1.0
-        bottom = lam if not jammed[f"bottom/f{axis}"] else 1.0
+        top = lam if not jammed[fiber_channel("top", axis)] else 1.0
+        bottom = lam if not jammed[fiber_channel("bottom", axis)] else 1.0
         ratio = top / bottom
         if s.case == "saddle":     # eq 36 magnitude, sign from which face grows along this axis
             expect = 3 * (lam ** 2 - 1) / (2 * h * (1 + lam ** 2)) * (1 if ratio < 1 else -1)
@@ -281,7 +282,7 @@ def test_mirror_patterns_give_mirror_shapes(bits, lam, h):
     np.testing.assert_allclose(b.points[:, 2], -a.points[:, 2], rtol=0, atol=1e-15)
     if a.case != "saddle":
         for axis, k in enumerate(a.principal_curvatures):
-            grows = (not jammed[f"top/f{axis}"]) != (not jammed[f"bottom/f{axis}"])
+            grows = (not jammed[fiber_channel("top", axis)]) != (not jammed[fiber_channel("bottom", axis)])
             expect = abs(closed_forms(max(lam, 1 / lam), h)[1]) if grows else 0.0
             assert abs(k) == pytest.approx(expect, rel=1e-12, abs=1e-12 / h)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from jam_model.channels import fiber_channel
 
 
 @pytest.fixture
@@ -349,7 +350,7 @@ def test_a_re_plan_fits_the_plant_to_the_measured_tips_and_follows_the_plants_pa
     assert plan.status == Status.APPROXIMATE
     assert set_param(arm_planner, "tip_feedback", "measured").successful
     arm_planner.execute(plan)
-    planned = [[plan.fibers[f"seg{i}/f{j}"] for j in range(4)] for i in range(2)]
+    planned = [[plan.fibers[fiber_channel(f"seg{i}", j)] for j in range(4)] for i in range(2)]
     fibers = measured_inputs(scene, list(plan.fibers), [-10e3 if v else 0.0 for v in plan.fibers.values()],
                              scene.jam_threshold)
     for scale in (0.9, 1.0, 1.1):       # the plan's pressures and two trims around them

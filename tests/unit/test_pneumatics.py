@@ -19,6 +19,7 @@ from jam_model.errors import ModelError
 from jam_model.pneumatics import (ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim, Reading,
                                   flow_function, iso6358_flow)
 from jam_model import pneumatics as pn
+from jam_model.channels import fiber_channel
 
 # Independent constants (ISO 8778 reference atmosphere, dry air)
 RHO0, T0, R_AIR, P_ATM = 1.185, 293.15, 287.05, 101325.0
@@ -199,7 +200,7 @@ def test_jacobian_matches_finite_differences():
 @pytest.mark.parametrize("method, kw", [("implicit", {}), ("implicit", dict(step=0.01)), ("LSODA", {})])
 def test_gas_mass_is_conserved_in_a_closed_system(method, kw):
     # fibers on the reservoir, pump off, no leaks, chamber regulator stuck closed: nothing enters
-    fibers = [FiberSpec(f"seg0/f{j}", sleeve_volume=(1 + j) * 1e-7) for j in range(4)]
+    fibers = [FiberSpec(fiber_channel("seg0", j), sleeve_volume=(1 + j) * 1e-7) for j in range(4)]
     cfg = board(chambers=(ChamberSpec("seg0", stuck="closed", initial_pressure=5e3),), fibers=fibers,
                 pump_on=False, vacuum_bleed_conductance=0.0)
     sim = PneumaticSim(cfg, method=method, **kw)
@@ -254,7 +255,7 @@ def test_fiber_reaches_the_reservoir_in_the_time_the_flow_law_predicts():
 
 
 def test_reservoir_pressure_rises_by_the_mass_balance_when_fibers_open():
-    fibers = [FiberSpec(f"seg0/f{j}") for j in range(8)]
+    fibers = [FiberSpec(fiber_channel("seg0", j)) for j in range(8)]
     cfg = board(fibers=fibers, pump_on=False)
     sim = PneumaticSim(cfg)
     sim.command(fibers_jammed=[True] * 8)
@@ -270,7 +271,7 @@ def test_reservoir_pressure_rises_by_the_mass_balance_when_fibers_open():
 
 
 def test_pump_pulls_the_reservoir_back_to_the_vacuum_level():
-    fibers = [FiberSpec(f"seg0/f{j}") for j in range(8)]
+    fibers = [FiberSpec(fiber_channel("seg0", j)) for j in range(8)]
     sim = PneumaticSim(board(fibers=fibers, pump_speed=1e-4))
     sim.command(fibers_jammed=[True] * 8)
     run_until(sim, 0.3)
@@ -309,7 +310,7 @@ def test_chamber_reaches_its_setpoint_in_the_predicted_time():
 # ============================================================================ valves and delay
 
 def test_nothing_changes_before_the_switching_delay():
-    sim = PneumaticSim(board(fibers=[FiberSpec(f"seg0/f{j}") for j in range(3)]))
+    sim = PneumaticSim(board(fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(3)]))
     sim.advance(0.0123)
     before = sim.state_vector()
     sim.command(fibers_jammed={"seg0/f1": True}, chamber_setpoints={"seg0": 10e3})
@@ -335,7 +336,7 @@ def test_switching_delay_is_a_parameter(delay):
 
 
 def test_vent_all_is_the_fail_safe():
-    sim = PneumaticSim(board(fibers=[FiberSpec(f"seg0/f{j}") for j in range(4)]))
+    sim = PneumaticSim(board(fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(4)]))
     sim.command(fibers_jammed=[True] * 4, chamber_setpoints=[20e3])
     run_until(sim, 0.5)
     s = sim.true_state()
@@ -407,7 +408,7 @@ def test_sensor_rate_and_sample_times():
 
 
 def test_advancing_in_one_call_or_in_publish_steps_gives_the_same_readings():
-    cfg = board(noise_std=20.0, fibers=[FiberSpec(f"seg0/f{j}") for j in range(3)])
+    cfg = board(noise_std=20.0, fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(3)])
     for method in ("implicit", "LSODA"):
         a, b = PneumaticSim(cfg, seed=1, method=method), PneumaticSim(cfg, seed=1, method=method)
         for s in (a, b):
@@ -565,7 +566,7 @@ def _normal_sequence(sim, duration=2.0):
 
 
 def test_error_against_a_tight_radau_reference_is_bounded_at_the_publish_step():
-    cfg = board(fibers=[FiberSpec(f"seg0/f{j}") for j in range(4)])
+    cfg = board(fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(4)])
     ref = _normal_sequence(PneumaticSim(cfg, method="Radau", rtol=1e-10, atol=1e-5))
     # the default (LSODA) and the in-house adaptive method at the default tolerances (rtol 1e-5,
     # atol 1 Pa): below the 20 Pa sensor noise
@@ -582,7 +583,7 @@ def test_error_against_a_tight_radau_reference_is_bounded_at_the_publish_step():
 
 
 def test_long_run_stays_finite_and_physical():
-    cfg = board(fibers=[FiberSpec(f"seg0/f{j}") for j in range(4)], noise_std=20.0)
+    cfg = board(fibers=[FiberSpec(fiber_channel("seg0", j)) for j in range(4)], noise_std=20.0)
     sim = PneumaticSim(cfg)
     lo, hi = P_ATM - 80e3, P_ATM + 50e3
     k = 0
@@ -737,7 +738,7 @@ def test_board_without_chambers_and_with_standalone_fibers():
 def test_default_config_is_one_segment_with_eight_fibers():
     cfg = PneumaticConfig()
     assert [c.name for c in cfg.chambers] == ["seg0"]
-    assert [f.name for f in cfg.fibers] == [f"seg0/f{j}" for j in range(8)]
+    assert [f.name for f in cfg.fibers] == [fiber_channel("seg0", j) for j in range(8)]
     assert cfg.chambers[0].rest_volume == pytest.approx(math.pi * 11.3e-3 ** 2 * 0.12)
     assert cfg.fibers[0].tubing_volume == pytest.approx(TUBE)
     assert (cfg.supply_pressure, cfg.reservoir_initial, cfg.valve_delay, cfg.noise_std) == (50e3, -80e3, 4e-3, 20.0)

@@ -12,6 +12,7 @@ from jam_controller.boards import protocol as p
 from jam_controller.boards.virtual import BoardCore
 
 from test_protocol import crc16_bitwise
+from jam_model.channels import fiber_channel
 
 N = 100_000
 
@@ -19,7 +20,7 @@ N = 100_000
 class RecordingBoard:
     """A ValveBoard stand-in that records what the board core applies."""
 
-    fiber_names = tuple(f"seg0/f{j}" for j in range(8))
+    fiber_names = tuple(fiber_channel("seg0", j) for j in range(8))
     chamber_names = ("seg0",)
 
     def __init__(self):

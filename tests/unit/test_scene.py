@@ -9,6 +9,7 @@ import pytest
 
 from jam_model import ModelError
 from jam_model.actuator import limit_point
+from jam_model.channels import fiber_channel
 from jam_model.scene import default_scene, load_scene, read_parameter_file, scene_from_parameters
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
@@ -28,7 +29,7 @@ def test_every_scene_file_loads_and_round_trips(path):
     for seg in scene.segments:
         assert seg.name in scene.chamber_names
         for j in range(len(seg.fiber_angles)):
-            assert f"{seg.name}/f{j}" in scene.fiber_names
+            assert fiber_channel(seg.name, j) in scene.fiber_names
 
 
 def test_omni_matches_the_documented_defaults():
@@ -37,7 +38,7 @@ def test_omni_matches_the_documented_defaults():
     assert seg.fiber_angles == pytest.approx([j * math.pi / 4 for j in range(8)], abs=1e-15)
     assert (seg.length, seg.inner_radius, seg.wall_thickness, seg.fiber_radius) == (0.12, 0.0113, 0.0012, 0.0125)
     assert scene.pressure_max == 15e3
-    assert scene.fiber_names == tuple(f"seg0/f{j}" for j in range(8))
+    assert scene.fiber_names == tuple(fiber_channel("seg0", j) for j in range(8))
     assert default_scene().segments == scene.segments
 
 

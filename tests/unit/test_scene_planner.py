@@ -17,6 +17,7 @@ from harness import SCENES
 from jam_controller.plan_status import Status
 from jam_controller.planning.scene_planner import PlannerSettings, ScenePlanner, TargetType
 from jam_controller.planning.tip_model import chain_tips, corrected_scene, fit_to_tips, predictor
+from jam_model.channels import fiber_channel
 from jam_model.kinematics import forward_kinematics
 from jam_model.measurement import chamber_inputs, measured_inputs
 from jam_model.scene import load_scene
@@ -150,7 +151,7 @@ def test_chain_tips_are_the_kinematics_of_the_measured_state_on_every_chain():
     tips = chain_tips(scene, fibers, chambers, range(len(scene.chains)))
     for k, chain in enumerate(scene.chains):
         segs = scene.chain_segments(chain)
-        patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))]) for s in segs]
+        patterns = [np.array([fibers[fiber_channel(s.name, j)][0] for j in range(len(s.fiber_angles))]) for s in segs]
         expected = forward_kinematics(segs, patterns, np.array([chambers[s.name] for s in segs]), scene.ogden,
                                       base=chain.base).tip
         np.testing.assert_allclose(tips[k], expected, atol=1e-12)

@@ -13,6 +13,7 @@ from jam_controller.plan_status import Status
 from jam_controller.scene_targets import grasp_directions, plan_grasp, plan_shape, plan_stiffness
 from jam_controller.solver import ChainSolver
 from jam_model import forward_kinematics
+from jam_model.channels import fiber_channel
 from jam_model.fiber import fiber_stiffness
 from jam_model.membrane import membrane_shape_for_pattern
 from jam_model.membrane_patterns import shape_class
@@ -73,7 +74,7 @@ def test_grasp_plans_move_every_fingertip_the_mode_s_way():
         assert plan.status == Status.OK, plan.message
         for chain, tip, d in zip(GRIPPER.chains, plan.chain_tips, grasp_directions(GRIPPER, mode)):
             seg = GRIPPER.chain_segments(chain)
-            pattern = [np.array([plan.fibers[f"{s.name}/f{j}"] for j in range(8)]) for s in seg]
+            pattern = [np.array([plan.fibers[fiber_channel(s.name, j)] for j in range(8)]) for s in seg]
             pressures = np.array([plan.chambers[s.name] for s in seg])
             fk = forward_kinematics(seg, pattern, pressures, GRIPPER.ogden, base=chain.base).tip
             np.testing.assert_allclose(fk, tip, atol=1e-9)

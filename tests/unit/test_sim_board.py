@@ -6,6 +6,7 @@ import pytest
 
 from jam_controller.boards.sim import SimulatedBoard
 from jam_model import ModelError
+from jam_model.channels import fiber_channel
 from jam_model.scene import default_scene, load_scene
 
 from pathlib import Path
@@ -47,7 +48,7 @@ def test_a_command_the_board_refuses_changes_nothing():
 
 def test_vent_opens_everything_to_atmosphere():
     board = SimulatedBoard(default_scene(), noise_std=0.0)
-    board.apply({f"seg0/f{j}": True for j in range(8)}, -10e3, {"seg0": 10e3})
+    board.apply({fiber_channel("seg0", j): True for j in range(8)}, -10e3, {"seg0": 10e3})
     settle(board, 0.5)
     board.vent()
     reading = settle(board, 2.0)

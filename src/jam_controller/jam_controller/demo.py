@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jam_model.channels import fiber_channel
 from jam_model.errors import ModelError
 from jam_model.model_node import sample_topics
 from jam_model.frames import stamp_to_seconds
@@ -243,11 +244,11 @@ def measure_fig_s8(demo: Demo, states, limit: int | None = None) -> dict:
     try:
         for k, pattern in enumerate(natural_patterns(len(seg.fiber_angles))[:limit]):
             cmd = ValveCommand(sequence=1_000_000 + k,
-                               fiber_names=[f"{seg.name}/f{j}" for j in range(len(pattern.jammed))],
+                               fiber_names=[fiber_channel(seg.name, j) for j in range(len(pattern.jammed))],
                                fiber_jammed=list(pattern.jammed), vacuum_pressure=scene.vacuum_pressure,
                                chamber_names=[seg.name], chamber_pressure=[scene.nominal_pressure])
             heartbeat.publish(cmd)
-            jammed = [f"{seg.name}/f{j}" for j, on in enumerate(pattern.jammed) if on]
+            jammed = [fiber_channel(seg.name, j) for j, on in enumerate(pattern.jammed) if on]
 
             def settled():
                 for v in demo.valve_states[-1:]:

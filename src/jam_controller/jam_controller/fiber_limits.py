@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from jam_model.channels import fiber_channel
 from jam_model.equilibrium import segment_equilibrium, strain_limited_pressure, strain_reason
 from jam_model.scene import Scene
 
@@ -39,8 +40,9 @@ def vacuum_reason(scene: Scene, segments: Sequence, patterns, vacuums=None) -> s
         v = _vacuum(scene, vacuums, i, mask)
         if v.size and float(v.max()) > scene.vacuum_fit_max:
             j = int(np.argmax(v))
-            return (f"{seg.name}/f{j} would be jammed at {v[j]:.6g} Pa of vacuum, beyond the fitted range of eq 6 "
-                    f"(vacuum_fit_max = {scene.vacuum_fit_max:.6g} Pa) by {v[j] - scene.vacuum_fit_max:.6g} Pa")
+            return (f"{fiber_channel(seg.name, j)} would be jammed at {v[j]:.6g} Pa of vacuum, beyond the fitted "
+                    f"range of eq 6 (vacuum_fit_max = {scene.vacuum_fit_max:.6g} Pa) by "
+                    f"{v[j] - scene.vacuum_fit_max:.6g} Pa")
     return None
 
 
@@ -55,7 +57,7 @@ def stop_at_strain_limit(scene: Scene, segments: Sequence, patterns, pressures, 
             continue
         dp = _vacuum(scene, vacuums, i, mask)
         st = segment_equilibrium(seg, scene.ogden, scene.fiber, mask, dp, float(P[i]))
-        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)],
+        why = strain_reason(st, scene.strain_limit, [fiber_channel(seg.name, j) for j in range(seg.n_fibers)],
                             np.asarray(patterns[i], bool))
         if why:
             P[i] = strain_limited_pressure(seg, scene.ogden, scene.fiber, mask, dp, scene.strain_limit, float(P[i]))

@@ -35,6 +35,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
+from jam_model.channels import fiber_channel
 from jam_model.equilibrium import equilibrium_chain, strain_limited_pressure, strain_reason
 from jam_model.errors import ModelError
 from jam_model.params import SegmentParams
@@ -91,7 +92,7 @@ def _strain_limit(scene: Scene, segs, patterns, pressures, vacuums, count: _Coun
     _, states = _chain(scene, segs, patterns, P, vacuums, count)
     reasons = []
     for i, (seg, st) in enumerate(zip(segs, states)):
-        why = strain_reason(st, scene.strain_limit, [f"{seg.name}/f{j}" for j in range(seg.n_fibers)],
+        why = strain_reason(st, scene.strain_limit, [fiber_channel(seg.name, j) for j in range(seg.n_fibers)],
                             np.asarray(patterns[i], bool))
         if why:
             P[i] = strain_limited_pressure(seg, scene.ogden, scene.fiber, np.asarray(patterns[i], bool),
@@ -146,7 +147,7 @@ def _make_safe(scene: Scene, segs, patterns, pressures, vacuums, cap: VacuumCapa
     pose, states = _chain(scene, segs, patterns, pressures, vac, count)
     for _ in range(3):
         loads = _loads(scene, patterns, vac, states)
-        names = [[f"{s.name}/f{j}" for j in range(s.n_fibers)] for s in segs]
+        names = [[fiber_channel(s.name, j) for j in range(s.n_fibers)] for s in segs]
         whys = [slip_reason(ld, margin, nm) for ld, nm in zip(loads, names)]
         if not any(whys):
             return pose, states, loads, vac, None
@@ -169,7 +170,7 @@ def _make_safe(scene: Scene, segs, patterns, pressures, vacuums, cap: VacuumCapa
             break
         pose, states = _chain(scene, segs, patterns, pressures, vac, count)
     loads = _loads(scene, patterns, vac, states)
-    names = [[f"{s.name}/f{j}" for j in range(s.n_fibers)] for s in segs]
+    names = [[fiber_channel(s.name, j) for j in range(s.n_fibers)] for s in segs]
     why = next((w for w in (slip_reason(ld, margin, nm) for ld, nm in zip(loads, names)) if w), None)
     return pose, states, loads, vac, why
 

@@ -39,7 +39,7 @@ from rclpy.node import Node
 
 from jam_model.frames import stamp_to_seconds
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, run_node, subscribe_newest
-from jam_model.qos import COMMAND, LATCHED, SENSOR, STATE_SUB
+from jam_model.qos import pub_qos, sub_qos
 
 from .clock_thread import ClockThread
 from .execution import ExecutionConfig, ExecutionTracker, auto_heartbeat_period, heartbeat_problem
@@ -103,12 +103,12 @@ class PlannerNode(Node):
         self.goal = None              # the reach_target goal being executed: GoalRun
         self.feedback_period = 0.05   # s, at most 20 Hz of action feedback
 
-        # QoS (jam_model.qos, README "QoS"): a late subscriber gets the last plan and status; commands are
-        # reliable and volatile; the measured state is read best effort (it matches either kind of publisher).
-        self.plan_pub = self.create_publisher(Plan, "plan", LATCHED)
-        self.command_pub = self.create_publisher(ValveCommand, "valve_command", COMMAND)
-        self.status_pub = self.create_publisher(String, "execution_status", LATCHED)
-        self.state_pub = self.create_publisher(ExecutionState, "execution_state", LATCHED)
+        # QoS (the topic table jam_model.qos.TOPICS, README "QoS"): a late subscriber gets the last plan and
+        # status; commands are reliable and volatile; the measured state is read best effort.
+        self.plan_pub = self.create_publisher(Plan, "plan", pub_qos("plan"))
+        self.command_pub = self.create_publisher(ValveCommand, "valve_command", pub_qos("valve_command"))
+        self.status_pub = self.create_publisher(String, "execution_status", pub_qos("execution_status"))
+        self.state_pub = self.create_publisher(ExecutionState, "execution_state", pub_qos("execution_state"))
         # Every target topic is read, whatever the scene has: a target of a kind the scene lacks gets an
         # INVALID plan with the reason (never silence); the log line names the kinds the scene takes.
         from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -125,17 +125,17 @@ class PlannerNode(Node):
             def on_target(m, plan=make_plan):      # the newest target wins (Plan.targets_dropped counts the rest)
                 self.execute(self.safely(lambda: plan(m)))
 
-            subscribe_newest(self, msg_type, topic, on_target, COMMAND, self._dropped)
+            subscribe_newest(self, msg_type, topic, on_target, sub_qos(topic), self._dropped)
         from .live_writers import LiveWriters
 
         self.state_writers = LiveWriters()       # valve drivers heard from lately: two means two stacks here
-        self.create_subscription(ValveState, "valve_state", self._on_state_from, STATE_SUB)
+        self.create_subscription(ValveState, "valve_state", self._on_state_from, sub_qos("valve_state"))
         from jam_model.motion_capture import tip_topic
 
         names = [c.name for c in scene.chains]
         for index in self.tips.filters:
-            self.create_subscription(PoseStamped, tip_topic(names, names[index]),
-                                     lambda msg, index=index: self.on_tip(msg, index), SENSOR)
+            tips = tip_topic(names, names[index])
+            self.create_subscription(PoseStamped, tips, lambda msg, index=index: self.on_tip(msg, index), sub_qos(tips))
         self.action_server = ActionServer(self, ReachTarget, "reach_target", self.execute_goal,
                                           goal_callback=lambda request: GoalResponse.ACCEPT,
                                           cancel_callback=self.on_cancel_goal)
@@ -146,7 +146,7 @@ class PlannerNode(Node):
         self.create_service(Solve, "solve", self.on_solve)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "release", self.on_release)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", pub_qos("/diagnostics"))
         self.create_timer(1.0, self.on_diagnostics)
         targets = ["target_direction", "target_pose"] + (["target_mode"] if len(names) > 1 else []) \
             if scene.has("actuator") else []

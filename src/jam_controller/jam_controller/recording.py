@@ -24,40 +24,18 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from jam_model.qos import COMMAND, DISPLAY
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from jam_model.qos import RECORD_SAMPLES, TOPICS
 
 from .processes import package_prefix, wait_for
 
 __all__ = ["RECORDED_TOPICS", "Recorder", "typestore"]
 
-#: topic (relative to the node's namespace) -> ROS type name; what ``make demo`` and ``target --record`` keep.
-RECORDED_TOPICS = {
-    "valve_command": "jam_interfaces/msg/ValveCommand",
-    "valve_state": "jam_interfaces/msg/ValveState",
-    "plan": "jam_interfaces/msg/Plan",
-    "execution_status": "std_msgs/msg/String",
-    "execution_state": "jam_interfaces/msg/ExecutionState",
-    "fiber_stiffness": "jam_interfaces/msg/FiberStiffnessArray",
-    "actuator_state": "jam_interfaces/msg/ActuatorState",
-    "actuator_poses": "geometry_msgs/msg/PoseArray",
-    "actuator_path": "nav_msgs/msg/Path",
-    "markers": "visualization_msgs/msg/MarkerArray",
-    "membrane_state": "jam_interfaces/msg/MembraneState",
-    "membrane_surface": "sensor_msgs/msg/PointCloud2",
-}
-
-# Plan, execution_status and execution_state are latched (transient local) where the planner publishes them so;
-# a recorder started before the run needs no history, and a volatile reliable reader matches a
-# transient-local or a volatile writer. State topics: reliable with a deep queue, like rosbag2 does
-# for reliable writers (every STATE publisher of the stack is reliable): a best-effort reader lost
-# samples on a loaded machine, and the replay can reproduce only the states that were recorded.
-_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
-_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-_RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS, "execution_state": _EVENTS,
-               "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
+#: topic (relative to the node's namespace) -> ROS type name; what ``make demo`` and ``target --record`` keep: the
+#: topics of jam_model.qos.TOPICS that have a recorder profile. Plan, execution_status and execution_state are
+#: latched where the planner publishes them; a recorder started before the run needs no history, and a volatile
+#: reliable reader matches a transient-local or a volatile writer (RECORD_EVENTS). State topics are read reliably
+#: with a deep queue (RECORD_SAMPLES): the replay can reproduce only the states that were recorded.
+RECORDED_TOPICS = {name: t.type for name, t in TOPICS.items() if t.record is not None}
 
 
 def typestore():
@@ -120,7 +98,7 @@ class Recorder:
         self._unchecked = {t for t, cls in self._classes.items()
                            if start_at is not None and t != start_at and hasattr(cls, "header")}
         for topic, type_name in topics.items():
-            qos = _RECORD_QOS.get(topic, _SAMPLES)
+            qos = TOPICS[topic].record if topic in TOPICS and TOPICS[topic].record else RECORD_SAMPLES
             subscription = node.create_subscription(
                 self._classes[topic], topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)

@@ -86,7 +86,7 @@ def replay(bag: Path, scene_file: Path | None = None, namespace: str = "/jam_rep
            out: Path | None = None, restart_threshold: float = 1.0, log_dir: Path | None = None) -> dict:
     """Run the replay; returns a report dict (matched, missing, max differences, ...)."""
     from jam_interfaces.msg import ActuatorState, FiberStiffnessArray, MembraneState, ValveState
-    from jam_model.qos import STATE
+    from jam_model.qos import STATE, pub_qos
     from jam_model.stream import StampGate, Verdict
 
     states, recorded, scene_text = read_bag(bag)
@@ -118,7 +118,7 @@ def replay(bag: Path, scene_file: Path | None = None, namespace: str = "/jam_rep
             from .recording import RECORDED_TOPICS, Recorder
 
             recorder = Recorder(client.node, out, {t: RECORDED_TOPICS[t] for t in wanted}, scene_file=scene_file)
-        publisher = client.node.create_publisher(ValveState, "valve_state", STATE)
+        publisher = client.node.create_publisher(ValveState, "valve_state", pub_qos("valve_state"))
         wait_for(lambda: publisher.get_subscription_count() >= 1 or model.proc.poll() is not None, 30,
                  "the model node's valve_state subscription")
         if model.proc.poll() is not None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from jam_model.channels import fiber_channel
 from jam_model.errors import ModelError
 from jam_model.scene import MEMBRANE_CHAMBER, Scene
 
@@ -141,7 +142,7 @@ def plan_grasp(scene: Scene, solvers, mode: str) -> ScenePlan:
             limited.append(f"finger {chain.name}: {stopped}")
         for seg, pattern, pressure in zip(segments, result.patterns, pressures):
             for j, jam in enumerate(pattern):
-                plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
+                plan.fibers[fiber_channel(seg.name, j)] = bool(jam)
             plan.chambers[seg.name] = float(pressure)
         plan.chain_tips.append(tip)
         plan.chain_indices.append(len(plan.chain_indices))

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from jam_model.channels import fiber_channel
 from jam_model.equilibrium import SegmentEquilibrium, segment_equilibrium
 from jam_model.errors import ModelError
 from jam_model.params import SegmentParams
@@ -58,7 +59,7 @@ def plan_slip_reason(scene: Scene, segments: Sequence[SegmentParams], patterns, 
     _, loads = plan_fiber_loads(scene, segments, patterns, pressures, vacuums)
     worst = max((float(ld.usage.max()) if ld.usage.size else 0.0) for ld in loads)
     for seg, ld in zip(segments, loads):
-        why = slip_reason(ld, m, names=[f"{seg.name}/f{j}" for j in range(seg.n_fibers)])
+        why = slip_reason(ld, m, names=[fiber_channel(seg.name, j) for j in range(seg.n_fibers)])
         if why:
             return why, worst
     return None, worst

@@ -21,20 +21,10 @@ import math
 import sys
 import time
 
-from .plan_status import status_name
+from .plan_status import Status, status_name
+from .planning.outcomes import outcome_name
 
-__all__ = ["OUTCOMES", "build_parser", "main"]
-
-
-def _outcome_names() -> dict[int, str]:
-    """ReachTarget.Result's outcome constants by value (the message owns the names)."""
-    from jam_interfaces.action import ReachTarget
-
-    R = ReachTarget.Result
-    return {getattr(R, n): n for n in dir(R) if n.isupper() and isinstance(getattr(R, n), int)}
-
-
-OUTCOMES = _outcome_names()
+__all__ = ["build_parser", "main"]
 TARGETS = ("direction", "pose", "mode", "stiffness", "shape")
 
 
@@ -249,7 +239,7 @@ def run_goal(session, kind: str, args, timeout: float) -> int:
         session.spin_until(handle.cancel_goal_async(), 5.0, f"{name} (cancel)")
         response = session.spin_until(result_future, 10.0, f"{name} (result after cancel)")
     result = response.result
-    outcome = OUTCOMES.get(result.outcome, str(result.outcome))
+    outcome = outcome_name(result.outcome)
     print(plan_text(result.plan))
     print(f"result: {outcome}" + (f": {result.message}" if result.message else ""))
     R = ReachTarget.Result
@@ -268,7 +258,7 @@ def run_solve(session, kind: str, args, timeout: float) -> int:
     request.frame_id = getattr(args, "frame", "")
     response = session.spin_until(client.call_async(request), timeout, "the solve service")
     print(plan_text(response.plan))
-    return 0 if response.plan.status in (0, 1) else 1
+    return 0 if response.plan.status in (Status.OK, Status.APPROXIMATE) else 1
 
 
 def run_trigger(session, name: str, timeout: float) -> int:
@@ -283,13 +273,12 @@ def run_trigger(session, name: str, timeout: float) -> int:
 
 def run_state(session, timeout: float) -> int:
     from jam_interfaces.msg import ActuatorState, FiberStiffnessArray, MembraneState, Plan, ValveState
-    from jam_model.qos import LATCHED, STATE_SUB
+    from jam_model.qos import sub_qos
 
     got: dict[str, object] = {}
-    for topic, kind, qos in (("valve_state", ValveState, STATE_SUB), ("actuator_state", ActuatorState, STATE_SUB),
-                             ("fiber_stiffness", FiberStiffnessArray, STATE_SUB),
-                             ("membrane_state", MembraneState, STATE_SUB), ("plan", Plan, LATCHED)):
-        session.node.create_subscription(kind, topic, lambda m, t=topic: got.setdefault(t, m), qos)
+    for topic, kind in (("valve_state", ValveState), ("actuator_state", ActuatorState),
+                        ("fiber_stiffness", FiberStiffnessArray), ("membrane_state", MembraneState), ("plan", Plan)):
+        session.node.create_subscription(kind, topic, lambda m, t=topic: got.setdefault(t, m), sub_qos(topic))
     end = time.monotonic() + timeout
     while "valve_state" not in got and time.monotonic() < end:
         session.executor.spin_once(timeout_sec=0.05)

@@ -92,11 +92,11 @@ class ValveDriver(LifecycleNode):
         self._vent_wall = 0.0         # s since the epoch: when the driver last vented (0: at start-up)
         self._board_timers = []
 
-        from jam_model.qos import COMMAND_SUB, STATE
+        from jam_model.qos import pub_qos, sub_qos
 
-        self.state_pub = self.create_publisher(ValveState, "valve_state", STATE)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(ValveCommand, "valve_command", self.on_command, COMMAND_SUB)
+        self.state_pub = self.create_publisher(ValveState, "valve_state", pub_qos("valve_state"))
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", pub_qos("/diagnostics"))
+        self.create_subscription(ValveCommand, "valve_command", self.on_command, sub_qos("valve_command"))
         self.create_service(Trigger, "vent", self.on_vent_service)
         self._start_tip_measurements()
         self._autostart = autostart
@@ -308,11 +308,11 @@ class ValveDriver(LifecycleNode):
     def _take_waiting_commands(self) -> int:
         """Take the valve_commands waiting in the reader (oldest first, at most the reader's depth: a
         flood cannot keep the tick here) and handle each as on_command would; returns how many."""
-        from jam_model.qos import COMMAND_SUB
+        from jam_model.qos import sub_qos
 
         subscription = next((s for s in self.subscriptions if s.msg_type is ValveCommand), None)
         taken = 0
-        while subscription is not None and taken < COMMAND_SUB.depth:
+        while subscription is not None and taken < sub_qos("valve_command").depth:
             try:
                 with subscription.handle:
                     message = subscription.handle.take_message(subscription.msg_type, subscription.raw)
@@ -399,12 +399,11 @@ class ValveDriver(LifecycleNode):
             return
         from geometry_msgs.msg import PoseStamped
         from jam_model.motion_capture import tip_topic
-        from jam_model.qos import TOPIC_PROFILES
+        from jam_model.qos import pub_qos
 
         chains = [c.name for c in self.scene.chains]
-        profile = TOPIC_PROFILES["tip_pose_measured"][0]
-        self._tip_publishers = {chain: self.create_publisher(PoseStamped, tip_topic(chains, chain), profile)
-                                for chain in chains}
+        self._tip_publishers = {chain: self.create_publisher(PoseStamped, tip_topic(chains, chain),
+                                                             pub_qos(tip_topic(chains, chain))) for chain in chains}
         self._tip_timer = self.create_timer(0.5 / capture.rate, self.on_tip_timer)
         differences = self.board.plant.constants.differences(self.scene)
         self.get_logger().info(

@@ -157,9 +157,10 @@ class VirtualBoard(Node):
                                 low=1.0, high=1000.0)
         from jam_interfaces.msg import ValveState
 
-        from jam_model.qos import STATE
+        from jam_model.qos import pub_qos
 
-        self.measured_pub = self.create_publisher(ValveState, "virtual_board/measured_state", STATE)
+        self.measured_pub = self.create_publisher(ValveState, "virtual_board/measured_state",
+                                                  pub_qos("virtual_board/measured_state"))
         self.create_timer(1.0 / measured_rate, self.publish_measured)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.run_board, name="virtual board", daemon=True)

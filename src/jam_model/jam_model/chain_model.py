@@ -14,6 +14,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .channels import fiber_channel
 from .equilibrium import equilibrium_chain, segment_equilibrium
 from .errors import ModelError
 from .kinematics import forward_kinematics
@@ -43,7 +44,7 @@ def chain_vacuums(segments: Sequence[SegmentParams], fibers: Mapping[str, tuple]
     """Per segment, every fiber's vacuum magnitude (Pa) where it is jammed, 0 where it is free."""
     out = []
     for s in segments:
-        row = [fibers[f"{s.name}/f{j}"] for j in range(len(s.fiber_angles))]
+        row = [fibers[fiber_channel(s.name, j)] for j in range(len(s.fiber_angles))]
         out.append(np.array([v if jammed else 0.0 for jammed, v in row], dtype=float))
     return out
 
@@ -73,7 +74,7 @@ def chain_model(scene: Scene, segments: Sequence[SegmentParams], patterns, press
             mask = np.asarray(patterns[i], dtype=bool)
             ld = fiber_loads(scene.fiber, mask, vacuums[i], st.fiber_tension)
             for j in range(len(s.fiber_angles)):
-                loads[f"{s.name}/f{j}"] = FiberLoad(bool(st.taut[j]), float(st.fiber_extension[j]),
-                                                    float(ld.tension[j]), float(ld.slip_tension[j]),
-                                                    float(ld.usage[j]))
+                loads[fiber_channel(s.name, j)] = FiberLoad(bool(st.taut[j]), float(st.fiber_extension[j]),
+                                                            float(ld.tension[j]), float(ld.slip_tension[j]),
+                                                            float(ld.usage[j]))
     return ChainModel(pose, loads)

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .channels import fiber_channel
 from .scene import Scene
 
 __all__ = ["StateError", "measured_inputs", "chamber_inputs", "chain_inputs"]
@@ -58,5 +59,5 @@ def chamber_inputs(scene: Scene, names, pressures) -> dict[str, float]:
 def chain_inputs(segments, fibers: dict, chambers: dict) -> tuple[list[np.ndarray], np.ndarray]:
     """forward_kinematics inputs of one chain: (a jammed pattern per segment, pressures in Pa),
     from the outputs of :func:`measured_inputs` and :func:`chamber_inputs`."""
-    patterns = [np.array([fibers[f"{s.name}/f{j}"][0] for j in range(len(s.fiber_angles))]) for s in segments]
+    patterns = [np.array([fibers[fiber_channel(s.name, j)][0] for j in range(len(s.fiber_angles))]) for s in segments]
     return patterns, np.array([chambers[s.name] for s in segments])

@@ -33,7 +33,7 @@ from .errors import ModelError
 from .model_error import PredictionHistory, TipLimits, TipRejection, TipRejections, check_tip
 from .measurement import StateError, chain_inputs, chamber_inputs, measured_inputs
 from .node_tools import LiveParameters, declare, declare_scene, pose_from_matrix, run_node, stamp_to_seconds
-from .qos import DISPLAY, SENSOR, STATE, STATE_SUB
+from .qos import pub_qos, sub_qos
 from .scene import MEMBRANE_CHAMBER, MEMBRANE_FIBERS
 from .stream import DisplayThrottle, StampGate, Verdict
 
@@ -81,7 +81,7 @@ class ModelNode(Node):
         self._predicted: dict[str, np.ndarray] = {}
         from jam_interfaces.msg import FiberStiffnessArray
 
-        self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", STATE)
+        self.fiber_pub = self.create_publisher(FiberStiffnessArray, "fiber_stiffness", pub_qos("fiber_stiffness"))
         topics = ["fiber_stiffness"]
         if scene.has("actuator"):
             from geometry_msgs.msg import PoseArray
@@ -89,10 +89,10 @@ class ModelNode(Node):
             from nav_msgs.msg import Path
             from visualization_msgs.msg import MarkerArray
 
-            self.state_pub = self.create_publisher(ActuatorState, "actuator_state", STATE)
-            self.poses_pub = self.create_publisher(PoseArray, "actuator_poses", STATE)
-            self.path_pub = self.create_publisher(Path, "actuator_path", DISPLAY)
-            self.marker_pub = self.create_publisher(MarkerArray, "markers", DISPLAY)
+            self.state_pub = self.create_publisher(ActuatorState, "actuator_state", pub_qos("actuator_state"))
+            self.poses_pub = self.create_publisher(PoseArray, "actuator_poses", pub_qos("actuator_poses"))
+            self.path_pub = self.create_publisher(Path, "actuator_path", pub_qos("actuator_path"))
+            self.marker_pub = self.create_publisher(MarkerArray, "markers", pub_qos("markers"))
             topics += ["actuator_state", "actuator_poses", "actuator_path", "markers"]
             self.chains = [(c, scene.chain_segments(c), c.base) for c in scene.chains]
             topics += self._subscribe_tips()
@@ -102,12 +102,12 @@ class ModelNode(Node):
 
             from . import membrane  # noqa: F401  (loaded at start-up, only by scenes that have one)
 
-            self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", STATE)
-            self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", DISPLAY)
+            self.membrane_pub = self.create_publisher(MembraneState, "membrane_state", pub_qos("membrane_state"))
+            self.surface_pub = self.create_publisher(PointCloud2, "membrane_surface", pub_qos("membrane_surface"))
             topics += ["membrane_state", "membrane_surface"]
         from jam_interfaces.msg import ValveState
 
-        self.create_subscription(ValveState, "valve_state", self.on_state, STATE_SUB)
+        self.create_subscription(ValveState, "valve_state", self.on_state, sub_qos("valve_state"))
         self.get_logger().info(f"scene '{scene.name}' components {sorted(scene.components)}: "
                                f"publishing {', '.join(topics)} in frame '{scene.frame_id}'")
 
@@ -122,9 +122,9 @@ class ModelNode(Node):
         self.error_pubs = {}
         topics = []
         for chain in names:
-            self.error_pubs[chain] = self.create_publisher(Vector3Stamped, model_error_topic(names, chain), SENSOR)
-            self.create_subscription(PoseStamped, tip_topic(names, chain),
-                                     lambda msg, chain=chain: self.on_tip(msg, chain), SENSOR)
+            error_topic, tips = model_error_topic(names, chain), tip_topic(names, chain)
+            self.error_pubs[chain] = self.create_publisher(Vector3Stamped, error_topic, pub_qos(error_topic))
+            self.create_subscription(PoseStamped, tips, lambda msg, chain=chain: self.on_tip(msg, chain), sub_qos(tips))
             topics.append(model_error_topic(names, chain))
         return topics
 

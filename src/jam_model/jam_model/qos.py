@@ -26,6 +26,15 @@ Each profile, the topics that use it, and why:
   effort, volatile, keep last 10 (rclpy's sensor data profile, depth 10): a motion-capture pose is a stream at
   100 Hz or more where only new samples matter; a lab's mocap driver (vrpn_mocap, mocap4ros2) publishes best
   effort, and a reliable reader would not match it.
+- ``DIAGNOSTICS`` (/diagnostics): reliable, volatile, keep last 10, as every ROS diagnostic tool publishes it.
+- ``RECORD_EVENTS`` (the recorder's reader of plan, execution_status, execution_state): reliable, volatile, keep
+  last 100; ``RECORD_SAMPLES`` (its reader of the state topics): reliable, keep last 1000, like rosbag2 does for
+  reliable writers (every STATE publisher of the stack is reliable): a best-effort reader lost samples on a loaded
+  machine, and the replay can reproduce only the states that were recorded.
+
+``TOPICS`` is the one table of the stack's topics: name, type, publisher and subscriber profile, and how the
+recorder reads it (None: not recorded). The nodes take their profiles from it (:func:`pub_qos`, :func:`sub_qos`),
+the recorder its topics, README's QoS table lists it (tests/unit/test_topics.py checks all three).
 
 A best-effort subscriber is compatible with a reliable publisher (it simply gets no
 retransmissions); a reliable subscriber is *not* compatible with a best-effort publisher.
@@ -38,10 +47,12 @@ rclpy's ``QoSProfile`` is long-standing API (Humble, Jazzy, Kilted).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND", "COMMAND_SUB", "DISPLAY", "LATCHED", "PROFILES", "SENSOR", "STATE", "STATE_SUB",
-           "TOPIC_PROFILES"]
+__all__ = ["COMMAND", "COMMAND_SUB", "DIAGNOSTICS", "DISPLAY", "LATCHED", "PROFILES", "RECORD_EVENTS", "RECORD_SAMPLES",
+           "SENSOR", "STATE", "STATE_SUB", "TOPICS", "Topic", "profile_name", "pub_qos", "sub_qos", "topic"]
 
 COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
@@ -57,30 +68,73 @@ DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Relia
                      durability=DurabilityPolicy.VOLATILE)
 SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+RECORD_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+RECORD_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
 
 PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB,
-            "DISPLAY": DISPLAY, "SENSOR": SENSOR}
+            "DISPLAY": DISPLAY, "SENSOR": SENSOR, "DIAGNOSTICS": DIAGNOSTICS, "RECORD_EVENTS": RECORD_EVENTS,
+            "RECORD_SAMPLES": RECORD_SAMPLES}
 
-#: topic (relative to the namespace) -> (publisher profile, subscriber profile)
-TOPIC_PROFILES = {
-    "valve_command": (COMMAND, COMMAND_SUB),
-    "target_direction": (COMMAND, COMMAND),
-    "target_pose": (COMMAND, COMMAND),
-    "target_mode": (COMMAND, COMMAND),
-    "target_stiffness": (COMMAND, COMMAND),
-    "target_shape": (COMMAND, COMMAND),
-    "plan": (LATCHED, LATCHED),
-    "execution_status": (LATCHED, LATCHED),
-    "execution_state": (LATCHED, LATCHED),
-    "valve_state": (STATE, STATE_SUB),
-    "actuator_state": (STATE, STATE_SUB),
-    "actuator_poses": (STATE, STATE_SUB),
-    "fiber_stiffness": (STATE, STATE_SUB),
-    "membrane_state": (STATE, STATE_SUB),
-    "actuator_path": (DISPLAY, DISPLAY),
-    "markers": (DISPLAY, DISPLAY),
-    "membrane_surface": (DISPLAY, DISPLAY),
-    # Per chain in scenes with several: tip_pose_measured/<chain>, model_error/<chain>, same profiles.
-    "tip_pose_measured": (SENSOR, SENSOR),
-    "model_error": (SENSOR, SENSOR),
-}
+
+@dataclass(frozen=True)
+class Topic:
+    name: str                         # relative to the namespace (absolute when it starts with /)
+    type: str                         # ROS type name, package/msg/Name
+    publisher: QoSProfile
+    subscriber: QoSProfile
+    record: QoSProfile | None = None  # how the recorder reads it; None: not recorded
+    per_chain: bool = False           # in scenes with several chains: <name>/<chain>, one per chain
+
+
+TOPICS = {t.name: t for t in (
+    Topic("valve_command", "jam_interfaces/msg/ValveCommand", COMMAND, COMMAND_SUB, record=COMMAND),
+    Topic("target_direction", "geometry_msgs/msg/Vector3Stamped", COMMAND, COMMAND),
+    Topic("target_pose", "geometry_msgs/msg/PoseStamped", COMMAND, COMMAND),
+    Topic("target_mode", "std_msgs/msg/String", COMMAND, COMMAND),
+    Topic("target_stiffness", "std_msgs/msg/Float64", COMMAND, COMMAND),
+    Topic("target_shape", "jam_interfaces/msg/ShapeTarget", COMMAND, COMMAND),
+    Topic("plan", "jam_interfaces/msg/Plan", LATCHED, LATCHED, record=RECORD_EVENTS),
+    Topic("execution_status", "std_msgs/msg/String", LATCHED, LATCHED, record=RECORD_EVENTS),
+    Topic("execution_state", "jam_interfaces/msg/ExecutionState", LATCHED, LATCHED, record=RECORD_EVENTS),
+    Topic("valve_state", "jam_interfaces/msg/ValveState", STATE, STATE_SUB, record=RECORD_SAMPLES),
+    Topic("fiber_stiffness", "jam_interfaces/msg/FiberStiffnessArray", STATE, STATE_SUB, record=RECORD_SAMPLES),
+    Topic("actuator_state", "jam_interfaces/msg/ActuatorState", STATE, STATE_SUB, record=RECORD_SAMPLES),
+    Topic("actuator_poses", "geometry_msgs/msg/PoseArray", STATE, STATE_SUB, record=RECORD_SAMPLES),
+    Topic("membrane_state", "jam_interfaces/msg/MembraneState", STATE, STATE_SUB, record=RECORD_SAMPLES),
+    Topic("actuator_path", "nav_msgs/msg/Path", DISPLAY, DISPLAY, record=DISPLAY),
+    Topic("markers", "visualization_msgs/msg/MarkerArray", DISPLAY, DISPLAY, record=DISPLAY),
+    Topic("membrane_surface", "sensor_msgs/msg/PointCloud2", DISPLAY, DISPLAY, record=DISPLAY),
+    Topic("tip_pose_measured", "geometry_msgs/msg/PoseStamped", SENSOR, SENSOR, per_chain=True),
+    Topic("model_error", "geometry_msgs/msg/Vector3Stamped", SENSOR, SENSOR, per_chain=True),
+    Topic("virtual_board/measured_state", "jam_interfaces/msg/ValveState", STATE, STATE_SUB),
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS, DIAGNOSTICS),
+)}
+
+
+def topic(name: str) -> Topic:
+    """The table's entry of topic ``name`` (``<name>/<chain>`` for a per-chain topic); KeyError if none."""
+    if name in TOPICS:
+        return TOPICS[name]
+    base = name.rsplit("/", 1)[0]
+    if base in TOPICS and TOPICS[base].per_chain:
+        return TOPICS[base]
+    raise KeyError(f"topic {name!r} is not in jam_model.qos.TOPICS (the stack's topics: {sorted(TOPICS)})")
+
+
+def pub_qos(name: str) -> QoSProfile:
+    """The profile a publisher of topic ``name`` uses."""
+    return topic(name).publisher
+
+
+def sub_qos(name: str) -> QoSProfile:
+    """The profile a subscriber of topic ``name`` uses."""
+    return topic(name).subscriber
+
+
+def profile_name(profile: QoSProfile) -> str:
+    """The name of one of the stack's profiles (PROFILES), for tables and messages."""
+    return next(n for n, p in PROFILES.items() if p is profile)

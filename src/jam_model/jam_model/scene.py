@@ -20,6 +20,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from .channels import fiber_channel
 from .errors import ModelError
 from .params import FiberParams, OgdenParams, SegmentParams
 
@@ -193,7 +194,7 @@ class Scene:
     @property
     def fiber_names(self) -> tuple[str, ...]:
         """Every vacuum channel, in a fixed order: segment fibers, standalone, membrane."""
-        names = [f"{seg.name}/f{j}" for seg in self.segments for j in range(len(seg.fiber_angles))]
+        names = [fiber_channel(seg.name, j) for seg in self.segments for j in range(len(seg.fiber_angles))]
         names.extend(self.fibers)
         if self.membrane is not None:
             names.extend(MEMBRANE_FIBERS)
@@ -468,7 +469,7 @@ def _check_slip(scene: Scene, source: str) -> None:
                 need = f"about {minimum_safe_vacuum(scene.fiber, tension, scene.slip_margin):.6g} Pa of vacuum"
             except ModelError as exc:
                 need = f"no vacuum below E is enough ({exc})"
-            fibers = ", ".join(f"{seg.name}/f{j}" for j in pattern)
+            fibers = ", ".join(fiber_channel(seg.name, j) for j in pattern)
             raise ModelError(
                 f"{source}: vacuum_pressure = {scene.vacuum_pressure:.6g} Pa is too weak for pressure_max = "
                 f"{scene.pressure_max:.6g} Pa: with {fibers} jammed a fiber of segment {seg.name!r} carries "

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
+from jam_model.channels import fiber_channels
 from jam_model.motion_capture import SimulatedMotionCapture
 from jam_model.plant import Plant, PlantConstants
 from jam_model.pneumatics import ChamberSpec, FiberSpec, PneumaticConfig, PneumaticSim
@@ -119,7 +120,7 @@ def segment_volume_law(scene: Scene, seg):
     from jam_model.pneumatics.volumes import EquilibriumSegmentVolume
 
     return EquilibriumSegmentVolume(seg, scene.ogden, scene.fiber, abs(scene.vacuum_pressure), scene.pressure_max,
-                                    tuple(f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))))
+                                    fiber_channels(seg.name, len(seg.fiber_angles)))
 
 
 class SimulatedBoard(ValveBoard):
@@ -138,7 +139,7 @@ class SimulatedBoard(ValveBoard):
         from jam_model.errors import ModelError
 
         chambers = [ChamberSpec(name=seg.name, inner_radius=seg.inner_radius, length=seg.length,
-                                fibers=tuple(f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))),
+                                fibers=fiber_channels(seg.name, len(seg.fiber_angles)),
                                 fiber_angles=tuple(seg.fiber_angles), ogden=scene.ogden,
                                 wall_thickness=seg.wall_thickness,
                                 volume_law=segment_volume_law(scene, seg))

@@ -13,8 +13,8 @@ from ..execution import Outcome, Phase
 from ..plan_status import Status
 from ..tip_feedback import TipStatus
 
-__all__ = ["GoalOutcome", "StateOutcome", "TipCode", "WirePhase", "goal_outcome", "phase_text", "refused_outcome",
-           "tip_code", "wire_phase"]
+__all__ = ["GoalOutcome", "StateOutcome", "TipCode", "WirePhase", "goal_outcome", "outcome_name", "phase_text",
+           "refused_outcome", "tip_code", "wire_phase"]
 
 
 class WirePhase(enum.IntEnum):
@@ -92,6 +92,14 @@ def refused_outcome(plan_status: Status, dry_run: bool) -> GoalOutcome | None:
     if plan_status == Status.UNREACHABLE:
         return GoalOutcome.UNREACHABLE
     return GoalOutcome.DRY_RUN if dry_run else None
+
+
+def outcome_name(value: int) -> str:
+    """The name of a reach_target result's outcome (its number, for a value this version does not know)."""
+    try:
+        return GoalOutcome(value).name
+    except ValueError:
+        return str(value)
 
 
 def tip_code(status: TipStatus) -> TipCode:

@@ -27,6 +27,7 @@ import numpy as np
 from ..plan_status import Status
 from ..scene_targets import ScenePlan, invalid
 from .tip_model import chain_tips, corrected_scene
+from jam_model.channels import fiber_channel
 
 __all__ = ["DIRECTION_MODES", "PlannerSettings", "ScenePlanner", "TargetType"]
 
@@ -294,9 +295,9 @@ class ScenePlanner:
                             f"{stopped}")
         for i, (seg, pattern, pressure) in enumerate(zip(self.scene.chain_segments(chain), patterns, pressures)):
             for j, jam in enumerate(pattern):
-                plan.fibers[f"{seg.name}/f{j}"] = bool(jam)
+                plan.fibers[fiber_channel(seg.name, j)] = bool(jam)
                 if vacuums is not None:
-                    plan.fiber_vacuum[f"{seg.name}/f{j}"] = -float(vacuums[i][j]) if jam else 0.0
+                    plan.fiber_vacuum[fiber_channel(seg.name, j)] = -float(vacuums[i][j]) if jam else 0.0
             plan.chambers[seg.name] = float(pressure)
         plan.vacuum_pressure = self.scene.vacuum_pressure if any(plan.fibers.values()) else 0.0
         plan.chain_tips = [np.asarray(tip, dtype=float)]

@@ -14,6 +14,7 @@ from ._checks import (ATMOSPHERE, DEFAULT_INNER_RADIUS, DEFAULT_LENGTH, DEFAULT_
                       _CHAMBER_NAME, _FIBER_NAME, _check_bool, _check_choice, _check_real)
 
 from .volumes import LinearStretch, OgdenStretch, SegmentVolume
+from ..channels import fiber_channel, fiber_channels
 
 __all__ = ["ChamberSpec", "FiberSpec", "PneumaticConfig"]
 
@@ -133,11 +134,11 @@ class FiberSpec:
 
 
 def _default_chambers():
-    return (ChamberSpec("seg0", fibers=tuple(f"seg0/f{j}" for j in range(8))),)
+    return (ChamberSpec("seg0", fibers=fiber_channels("seg0", 8)),)
 
 
 def _default_fibers():
-    return tuple(FiberSpec(f"seg0/f{j}") for j in range(8))
+    return tuple(FiberSpec(fiber_channel("seg0", j)) for j in range(8))
 
 
 @dataclass(frozen=True)
@@ -231,9 +232,9 @@ class PneumaticConfig:
         for s, n in zip(segments, counts):
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= 64:
                 raise ModelError(f"fibers_per_segment for {s!r} = {n!r} must be an integer in [0, 64]")
-        chambers = tuple(ChamberSpec(name=s, **{"fibers": tuple(f"{s}/f{j}" for j in range(n)), **dict(chamber or {})})
+        chambers = tuple(ChamberSpec(name=s, **{"fibers": fiber_channels(s, n), **dict(chamber or {})})
                          for s, n in zip(segments, counts))
-        fibers = tuple(FiberSpec(name=f"{s}/f{j}", **dict(fiber or {}))
+        fibers = tuple(FiberSpec(name=fiber_channel(s, j), **dict(fiber or {}))
                        for s, n in zip(segments, counts) for j in range(n))
         return cls(chambers=chambers, fibers=fibers, **kwargs)
 
