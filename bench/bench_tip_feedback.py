@@ -151,8 +151,10 @@ class Stack:
         wait_for(lambda: len(self.tips) >= n + TIP_SAMPLES, 5, "tip measurements after the result")
         tips = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
                          for m in self.tips[n:n + TIP_SAMPLES]])
-        names = {v: k for k, v in vars(ReachTarget.Result).items() if k.isupper() and isinstance(v, int)}
-        return {"outcome": names.get(r.outcome, str(r.outcome)), "time_to_result_s": elapsed,
+        from jam_controller.planning.outcomes import GoalOutcome
+
+        outcome = GoalOutcome(r.outcome).name if r.outcome in {int(o) for o in GoalOutcome} else str(r.outcome)
+        return {"outcome": outcome, "time_to_result_s": elapsed,
                 "measured_error_mm": 1e3 * float(np.linalg.norm(tips.mean(axis=0) - np.asarray(target)))}
 
     def close(self) -> None:
@@ -163,6 +165,7 @@ class Stack:
 
 
 def measure(mismatches, count: int, logs: Path, log=print) -> list:
+    from jam_controller.planning.outcomes import GoalOutcome
     from jam_model.scene import load_scene
 
     scene = load_scene(SCENES / "arm.yaml")
@@ -185,7 +188,7 @@ def measure(mismatches, count: int, logs: Path, log=print) -> list:
                 row = {"mismatch": label, "ogden_factor": factor, "fiber_radius_m": radius, "tip_feedback": feedback,
                        "goals": goals, "error_mm_max": max(errors), "error_mm_median": float(np.median(errors)),
                        "time_s_median": float(np.median(times)),
-                       "reached": sum(g["outcome"] == "REACHED" for g in goals)}
+                       "reached": sum(g["outcome"] == GoalOutcome.REACHED.name for g in goals)}
                 rows.append(row)
                 log(f"{label:20s} {feedback:8s}: measured tip error median {row['error_mm_median']:.2f} mm, "
                     f"max {row['error_mm_max']:.2f} mm; to the result {row['time_s_median']:.2f} s; "

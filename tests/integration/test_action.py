@@ -130,7 +130,7 @@ def test_cancel_vents_when_told_to(launch, client):
 
 def test_a_late_subscriber_gets_the_last_plan_and_status(launch, client):
     from jam_interfaces.action import ReachTarget
-    from jam_interfaces.msg import Plan
+    from jam_interfaces.msg import ExecutionState, Plan
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
@@ -142,12 +142,17 @@ def test_a_late_subscriber_gets_the_last_plan_and_status(launch, client):
     assert result.outcome == ReachTarget.Result.REACHED
     wait_for(lambda: published, 10, "a status line")
     before = len(published)
-    plans, status = [], []
+    plans, status, execution = [], [], []
     client.node.create_subscription(Plan, "plan", plans.append, latched)
     client.node.create_subscription(String, "execution_status", status.append, latched)
+    client.node.create_subscription(ExecutionState, "execution_state", execution.append, latched)
     plan = wait_for(lambda: plans[:1], 10, "the last plan, published before this subscription")[0]
     assert plan.command.sequence == result.plan.command.sequence
     # The late subscriber's first line is the latest one published before it subscribed (or one
     # published while it was matching: the hold may add lines, e.g. the measured tip's report).
     first = wait_for(lambda: status[:1], 10, "the last status")[0].data
     assert first in [m.data for m in published[before - 1:]]
+    # The typed state beside it: the held plan, reached (later lines of the hold keep its outcome).
+    state = wait_for(lambda: execution[:1], 10, "the last execution_state")[0]
+    assert state.plan_sequence == plan.command.sequence and state.outcome == state.OUTCOME_REACHED, state
+    assert state.phase == state.HOLDING, state

@@ -19,6 +19,7 @@ from jam_model.equilibrium import segment_equilibrium
 from jam_model.lock_tracker import LockState, follow_state
 from jam_model.measurement import chamber_inputs, measured_inputs
 from jam_model.scene import default_scene
+from jam_model.channels import fiber_channel
 
 
 def scene_omni():
@@ -39,7 +40,7 @@ def lam_of(p):
 
 def inputs(scene, jammed=(), pressure=0.0):
     names = list(scene.fiber_names)
-    fp = [scene.vacuum_pressure if n in {f"seg0/f{j}" for j in jammed} else 0.0 for n in names]
+    fp = [scene.vacuum_pressure if n in {fiber_channel("seg0", j) for j in jammed} else 0.0 for n in names]
     fibers = measured_inputs(scene, names, fp, scene.jam_threshold)
     chambers = chamber_inputs(scene, list(scene.chamber_names), [pressure] * len(scene.chamber_names))
     return fibers, chambers
@@ -117,7 +118,7 @@ def valve_state(scene, t, jammed=(), pressure=0.0, bad=False):
     msg = ValveState()
     msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t - int(t)) * 1e9))
     msg.fiber_names = list(scene.fiber_names)
-    msg.fiber_pressure = [scene.vacuum_pressure if n in {f"seg0/f{j}" for j in jammed} else 0.0
+    msg.fiber_pressure = [scene.vacuum_pressure if n in {fiber_channel("seg0", j) for j in jammed} else 0.0
                           for n in msg.fiber_names]
     msg.chamber_names = list(scene.chamber_names)
     msg.chamber_pressure = [math.nan if bad else pressure] * len(msg.chamber_names)
@@ -139,7 +140,7 @@ def test_the_node_reports_each_fibers_lock_and_bends_with_it(node):
     last = out[-1]
     assert last.lock_lengths == last.LOCKS_TRACKED and not last.locks_assumed
     names = list(last.fiber_names)
-    assert names == [f"seg0/f{j}" for j in range(8)]
+    assert names == [fiber_channel("seg0", j) for j in range(8)]
     lam = lam_of(9e3)
     lock1 = 0.5 * (lam + 1) - 0.5 * (lam - 1) * math.cos(math.pi / 4)
     assert last.fiber_lock_stretch[0] == 1.0 and last.fiber_lock_stretch[1] == pytest.approx(lock1, rel=1e-13)

@@ -20,6 +20,7 @@ from jam_model import ModelError, forward_kinematics, stretch_from_pressure
 from jam_model.lock_tracker import FiberLock, LockState, lock_arrays
 from jam_model.plant import Plant, PlantConstants, plant_problem
 from jam_model.scene import load_scene
+from jam_model.channels import fiber_channel
 
 SCENES = Path(__file__).resolve().parents[2] / "config" / "scenes"
 OMNI = load_scene(SCENES / "omni.yaml")
@@ -33,7 +34,8 @@ def lam_of(p):
 
 
 def state(jammed=(), pressure=0.0, vacuum=None):
-    fibers = {f"seg0/f{j}": (VAC if vacuum is None else vacuum.get(j, VAC)) if j in jammed else 0.0 for j in range(8)}
+    fibers = {fiber_channel("seg0", j): (VAC if vacuum is None else vacuum.get(j, VAC)) if j in jammed else 0.0
+              for j in range(8)}
     return fibers, {"seg0": pressure}
 
 

@@ -13,6 +13,7 @@ from jam_controller.boards import protocol as p
 from jam_controller.boards.virtual import BoardCore
 
 from test_protocol import crc16_bitwise
+from jam_model.channels import fiber_channel
 
 # corrupted strings: 100 000 under `make soak` (JAM_SOAK=1), 25 000 in `make test` (every corruption kind
 # thousands of times, every drop reason seen; the suite's time budget is shared by 1500 tests)
@@ -22,7 +23,7 @@ N = 100_000 if os.environ.get("JAM_SOAK") == "1" else 25_000
 class RecordingBoard:
     """A ValveBoard stand-in that records what the board core applies."""
 
-    fiber_names = tuple(f"seg0/f{j}" for j in range(8))
+    fiber_names = tuple(fiber_channel("seg0", j) for j in range(8))
     chamber_names = ("seg0",)
 
     def __init__(self):

@@ -34,7 +34,7 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
                      M(f"{k}.time_s_median", r.get("time_s_median"), "s"),
                      f"{r.get('reached')}/{len(r.get('goals', []))}"])
     rep.table(["plant mismatch", "tip_feedback", "measured tip error median mm", "max mm", "time to result s median",
-               "REACHED"], rows)
+               "goals reached"], rows)
     rep.add("With `tip_feedback model` the planner judges the model's pose from the measured pressures, so it "
             "reports REACHED while the true tip is as far off as the mismatch moves it; with `measured` the trims "
             "and re-plans act on the measured tip.", "")

@@ -24,62 +24,44 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from jam_model.qos import COMMAND, DISPLAY
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from jam_model.qos import RECORD_MEASUREMENTS, RECORD_SAMPLES, TOPICS, topic as topic_entry
 
 from .processes import package_prefix, wait_for
 
 __all__ = ["RECORDED_TOPICS", "Recorder", "typestore"]
 
-#: topic (relative to the node's namespace) -> ROS type name; what ``make demo`` and ``target --record`` keep.
-RECORDED_TOPICS = {
-    "valve_command": "jam_interfaces/msg/ValveCommand",
-    "valve_state": "jam_interfaces/msg/ValveState",
-    "plan": "jam_interfaces/msg/Plan",
-    "execution_status": "std_msgs/msg/String",
-    "fiber_stiffness": "jam_interfaces/msg/FiberStiffnessArray",
-    "actuator_state": "jam_interfaces/msg/ActuatorState",
-    "actuator_poses": "geometry_msgs/msg/PoseArray",
-    "actuator_path": "nav_msgs/msg/Path",
-    "markers": "visualization_msgs/msg/MarkerArray",
-    "membrane_state": "jam_interfaces/msg/MembraneState",
-    "membrane_surface": "sensor_msgs/msg/PointCloud2",
-}
-
-# Plan and execution_status are latched (transient local) where the planner publishes them so;
-# a recorder started before the run needs no history, and a volatile reliable reader matches a
-# transient-local or a volatile writer. State topics: reliable with a deep queue, like rosbag2 does
-# for reliable writers (every STATE publisher of the stack is reliable): a best-effort reader lost
-# samples on a loaded machine, and the replay can reproduce only the states that were recorded.
-_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
-_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-_RECORD_QOS = {"valve_command": COMMAND, "plan": _EVENTS, "execution_status": _EVENTS,
-               "actuator_path": DISPLAY, "markers": DISPLAY, "membrane_surface": DISPLAY}
-# Measured tips (tip_pose_measured[/<chain>]) are sensor data, best effort where the stack publishes them; a
-# reliable reader would not match that writer. A best-effort reader matches a lab's reliable mocap too.
-_MEASUREMENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
-                           durability=DurabilityPolicy.VOLATILE)
+#: topic (relative to the node's namespace) -> ROS type name; what ``make demo`` and ``target --record`` keep: the
+#: topics of jam_model.qos.TOPICS that have a recorder profile. Plan, execution_status and execution_state are
+#: latched where the planner publishes them; a recorder started before the run needs no history, and a volatile
+#: reliable reader matches a transient-local or a volatile writer (RECORD_EVENTS). State topics are read reliably
+#: with a deep queue (RECORD_SAMPLES): the replay can reproduce only the states that were recorded.
+RECORDED_TOPICS = {name: t.type for name, t in TOPICS.items() if t.record is not None}
 
 
-def _record_qos(topic: str) -> QoSProfile:
-    if topic.split("/", 1)[0] == "tip_pose_measured":
-        return _MEASUREMENTS
-    return _RECORD_QOS.get(topic, _SAMPLES)
+
+def record_qos(name: str) -> QoSProfile:
+    """How the recorder reads topic ``name``: the table's record profile; a best-effort deep reader for a
+    best-effort topic the table does not record by default (measured tips); else RECORD_SAMPLES."""
+    try:
+        entry = topic_entry(name)
+    except KeyError:
+        return RECORD_SAMPLES
+    if entry.record is not None:
+        return entry.record
+    return RECORD_MEASUREMENTS if entry.publisher.reliability == ReliabilityPolicy.BEST_EFFORT else RECORD_SAMPLES
 
 
-def offered_qos(topic: str):
-    """The QoS the stack's writer of ``topic`` offers (jam_model.qos), as rosbag2 metadata keeps it, so
+def offered_qos(name: str):
+    """The QoS the stack's writer of topic ``name`` offers (jam_model.qos), as rosbag2 metadata keeps it, so
     that ``ros2 bag play`` offers the same (a latched plan and status stay latched); () if unknown."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
-    from jam_model.qos import TOPIC_PROFILES
-
-    profiles = TOPIC_PROFILES.get(topic.split("/", 1)[0])
-    if profiles is None:
+    try:
+        qos = topic_entry(name).publisher
+    except KeyError:
         return ()
-    qos = profiles[0]
 
     def duration(d) -> QosTime:
         ns = int(d.nanoseconds)
@@ -150,7 +132,7 @@ class Recorder:
         self._unchecked = {t for t, cls in self._classes.items()
                            if start_at is not None and t != start_at and hasattr(cls, "header")}
         for topic, type_name in topics.items():
-            qos = _record_qos(topic)
+            qos = record_qos(topic)
             subscription = node.create_subscription(
                 self._classes[topic], topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)

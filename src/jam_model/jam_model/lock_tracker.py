@@ -20,6 +20,7 @@ from types import MappingProxyType
 from typing import Mapping, Sequence
 
 import numpy as np
+from .channels import fiber_channel
 
 __all__ = ["LOCK_LENGTHS", "FiberLock", "LockState", "follow_state", "lock_arrays"]
 
@@ -111,7 +112,7 @@ def _positive(name: str, value) -> float:
 def lock_arrays(segments: Sequence, state: LockState) -> list[np.ndarray]:
     """Per segment (each with ``name`` and ``fiber_angles``), its fibers' lock stretches (q,):
     the lock of ``<segment>/f<j>``, 1 where it has none (the segment models ignore free fibers)."""
-    return [np.array([state.stretch(f"{s.name}/f{j}") for j in range(len(s.fiber_angles))]) for s in segments]
+    return [np.array([state.stretch(fiber_channel(s.name, j)) for j in range(len(s.fiber_angles))]) for s in segments]
 
 
 def follow_state(locks: LockState, scene, fibers: Mapping[str, tuple], chambers: Mapping[str, float],
@@ -129,7 +130,7 @@ def follow_state(locks: LockState, scene, fibers: Mapping[str, tuple], chambers:
         from .chain_model import segment_fiber_stretch
 
         for seg in scene.segments:
-            names = [f"{seg.name}/f{j}" for j in range(len(seg.fiber_angles))]
+            names = [fiber_channel(seg.name, j) for j in range(len(seg.fiber_angles))]
             mine = [n for n in names if n in new]
             if not mine:
                 continue

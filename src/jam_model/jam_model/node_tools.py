@@ -14,10 +14,11 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 
 from .errors import ModelError
+from .frames import pose_from_matrix, stamp_to_seconds  # the nodes' message helpers, kept importable from here
 from .scene import Scene, default_scene, read_parameter_file, scene_from_parameters
 
 __all__ = ["ConfigurationError", "LiveParameters", "declare", "declare_scene", "params_files", "pose_from_matrix", "run_node",
-           "stamp_to_seconds"]
+           "stamp_to_seconds", "subscribe_newest"]
 
 
 class ConfigurationError(Exception):
@@ -121,16 +122,29 @@ def declare_scene(node: Node, argv: Sequence[str]) -> Scene:
         raise ConfigurationError(str(exc)) from exc
 
 
-def pose_from_matrix(T, pose) -> None:
-    """Fill a geometry_msgs/Pose from a 4x4 transform."""
-    from .frames import quaternion_from_matrix
+def subscribe_newest(node: Node, msg_type, topic: str, callback: Callable[[Any], None], qos,
+                     on_dropped: Callable[[], None]):
+    """A subscription on which the newest message wins: when messages come faster than ``callback``
+    handles them, the ones still queued behind the newest are taken and dropped (``on_dropped`` once
+    each). The executor hands over one message per wait; taking the rest in the callback (rclpy's own
+    take, as its executors call it) is what lets the newest win without a second thread."""
+    holder = {}
 
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = quaternion_from_matrix(T)
+    def newest(msg):
+        subscription = holder["subscription"]
+        while True:
+            try:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            except Exception:   # an API this rclpy does not have: handle the one we were given
+                return msg
+            if taken is None:
+                return msg
+            on_dropped()
+            msg = taken[0]
 
-
-def stamp_to_seconds(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    holder["subscription"] = node.create_subscription(msg_type, topic, lambda msg: callback(newest(msg)), qos)
+    return holder["subscription"]
 
 
 class LiveParameters:

@@ -34,6 +34,7 @@ import numpy as np
 from .errors import ModelError
 from .lock_tracker import LOCK_LENGTHS, LockState, lock_arrays
 from .scene import SEGMENT_MODELS, Scene
+from .channels import fiber_channel
 
 __all__ = ["Plant", "PlantConstants", "plant_problem"]
 
@@ -139,7 +140,7 @@ class Plant:
         #: The fibers' locks after the true states observed so far (lock_lengths tracked).
         self.locks = LockState()
         self._last: tuple | None = None     # the last observed state: (time, vacuums, chambers, jammed)
-        self._fiber_segment = {f"{seg.name}/f{j}": (seg, j) for seg in self.scene.segments
+        self._fiber_segment = {fiber_channel(seg.name, j): (seg, j) for seg in self.scene.segments
                                for j in range(len(seg.fiber_angles))}
 
     @property
@@ -191,7 +192,7 @@ class Plant:
                 out[name] = 1.0
                 continue
             seg, j = self._fiber_segment[name]
-            fibers = [f"{seg.name}/f{i}" for i in range(len(seg.fiber_angles))]
+            fibers = [fiber_channel(seg.name, i) for i in range(len(seg.fiber_angles))]
             pattern = np.array([held[n] for n in fibers])
             vac = np.array([(vac0[n] + f * (vacuums[n] - vac0[n])) if held[n] else 0.0 for n in fibers])
             pressure = ch0[seg.name] + f * (chambers[seg.name] - ch0[seg.name])

@@ -1,27 +1,23 @@
 """The model node's tf: the scene's frames (jam_model.tf_tree) on ``/tf_static`` once and the segment
 tips on ``/tf`` with every displayed state (``display_rate``), stamped with that state's stamp.
 
-QoS as tf2's broadcasters: ``/tf`` reliable, volatile, depth 100; ``/tf_static`` reliable, transient
-local, depth 1 (a late listener gets the whole static tree). Parameters (read-only): ``parent_frame``
-(the frame the scene's base is mounted in; empty: none), ``mount_xyz`` (m) and ``mount_rpy`` (rad),
-``frame_prefix`` (prepended to the chain and segment frames, for several stacks in one tf tree).
+QoS as tf2's broadcasters (jam_model.qos TF, TF_STATIC): ``/tf`` reliable, volatile, depth 100;
+``/tf_static`` reliable, transient local, depth 1 (a late listener gets the whole static tree).
+Parameters (read-only): ``parent_frame`` (the frame the scene's base is mounted in; empty: none),
+``mount_xyz`` (m) and ``mount_rpy`` (rad), ``frame_prefix`` (prepended to the chain and segment
+frames, for several stacks in one tf tree).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .frames import quaternion_from_matrix
 from .node_tools import ConfigurationError, declare
+from .qos import pub_qos
 from .tf_tree import moving_transforms, rpy_matrix, static_transforms
 
-__all__ = ["TF", "TF_STATIC", "TfPublisher"]
-
-TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.VOLATILE)
-TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+__all__ = ["TfPublisher"]
 
 
 def _transform_stamped(t, header_stamp):
@@ -56,8 +52,8 @@ class TfPublisher:
             fixed = static_transforms(scene, parent.strip(), mount, self.prefix)
         except Exception as exc:
             raise ConfigurationError(f"parameters parent_frame / mount_xyz / mount_rpy: {exc}") from None
-        self.pub = node.create_publisher(TFMessage, "/tf", TF)
-        self.static_pub = node.create_publisher(TFMessage, "/tf_static", TF_STATIC)
+        self.pub = node.create_publisher(TFMessage, "/tf", pub_qos("/tf"))
+        self.static_pub = node.create_publisher(TFMessage, "/tf_static", pub_qos("/tf_static"))
         self.static_pub.publish(TFMessage(transforms=[_transform_stamped(t, node.get_clock().now().to_msg())
                                                       for t in fixed]))
 

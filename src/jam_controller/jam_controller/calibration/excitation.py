@@ -28,6 +28,7 @@ import numpy as np
 
 from jam_model.kinematics import Mode, pattern_geometry
 from jam_model.scene import Scene
+from jam_model.channels import fiber_channel
 
 __all__ = ["Excitation", "design"]
 
@@ -88,12 +89,12 @@ def design(scene: Scene, count: int, seed: int = 0, low: float = 0.3, high: floa
             for seg in scene.segments:
                 if rng.random() < 0.85:
                     choice = options[seg.name][int(rng.integers(len(options[seg.name])))]
-                    jammed.update(f"{seg.name}/f{j}" for j in choice)
+                    jammed.update(fiber_channel(seg.name, j) for j in choice)
                 pressures[seg.name] = float(rng.uniform(low, high) * scene.pressure_max)
             kind = "bend"
         for chain in scene.chains:
             segments = scene.chain_segments(chain)
-            patterns = [np.array([f"{s.name}/f{j}" in jammed for j in range(s.n_fibers)]) for s in segments]
+            patterns = [np.array([fiber_channel(s.name, j) in jammed for j in range(s.n_fibers)]) for s in segments]
             limited, _ = fiber_limits.stop_at_strain_limit(scene, segments, patterns,
                                                            [pressures[s.name] for s in segments])
             for s, p in zip(segments, limited):

@@ -52,6 +52,7 @@ from jam_model.scene import Scene
 
 from .registration import RigidTransform, kabsch
 from .samples import Sample
+from jam_model.channels import fiber_channel
 
 __all__ = ["FitError", "FitResult", "FittedConstant", "MODEL_FORM_RATIO", "RANK_RTOL", "ResidualVerdict",
            "Unidentifiable", "fit", "predict_tips"]
@@ -207,7 +208,7 @@ def data_summary(scene: Scene, samples: Sequence[Sample]) -> str:
     counts = {s.name: {m: 0 for m in Mode} for s in scene.segments}
     for sample in samples:
         for seg in scene.segments:
-            jammed = [-sample.fiber_pressure.get(f"{seg.name}/f{j}", 0.0) > scene.jam_threshold
+            jammed = [-sample.fiber_pressure.get(fiber_channel(seg.name, j), 0.0) > scene.jam_threshold
                       for j in range(seg.n_fibers)]
             counts[seg.name][pattern_geometry(seg.fiber_angles, np.array(jammed)).mode] += 1
     parts = [f"{name} {c[Mode.EXTEND]} free, {c[Mode.BEND]} bent, {c[Mode.LOCKED]} locked"
