@@ -421,7 +421,92 @@ def run_arm(demo: Demo, quick: bool) -> list[Row]:
         progress(i + 1, len(targets), row)
     name = demo.scene.name
     plot_chains(demo.out / f"{name}_poses.png", rows, f"{name}: tip pose targets", targets=[t for _, t in targets])
+    if name == "arm":
+        demo.extra["plant_differs"] = run_plant_differs(demo, quick)
     return rows
+
+
+# The arm demo's actuator that is not the model: the Ogden unit 15 % above the scene's, 13.5 mm fibers
+# (the scene's are 12.5 mm): within what the constants the paper leaves open allow (docs/plant.md).
+PLANT_OGDEN_FACTOR, PLANT_FIBER_RADIUS = 1.15, 13.5e-3
+# static patterns and pressures (Pa) whose tips on that plant are the targets (the plant reaches them)
+PLANT_PATTERNS = [(("seg0/f0", "seg1/f1"), (8e3, 6e3)), (("seg0/f1", "seg1/f2"), (10e3, 7e3)),
+                  (("seg0/f2", "seg0/f3", "seg1/f0"), (6e3, 11e3))]
+
+
+def set_parameters(demo: Demo, node: str, values: dict) -> None:
+    """Set parameters of one of the stack's nodes at run time (SetParameters); raises on a refusal."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    service = demo.client.service_client(SetParameters, f"/jam/{node}/set_parameters", f"/jam/{node}")
+    request = SetParameters.Request()
+    for name, value in values.items():
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value) if isinstance(value, str) \
+            else ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+        request.parameters.append(Parameter(name=name, value=v))
+    future = service.call_async(request)
+    wait_for(future.done, 10, f"{node} set_parameters")
+    refused = [r.reason for r in future.result().results if not r.successful]
+    if refused:
+        raise RuntimeError(f"{node} refused {values}: {refused}")
+
+
+def run_plant_differs(demo: Demo, quick: bool) -> list[dict]:
+    """The arm's plant set off the model (live sim.plant.*), the same plant targets with tip_feedback model
+    and measured: the planner's predicted error beside the measured tip's (what a lab would see)."""
+    from geometry_msgs.msg import PoseStamped
+
+    from jam_model.plant import Plant, PlantConstants
+    from jam_model.qos import SENSOR
+
+    from .planning.outcomes import StateOutcome
+
+    scene = demo.scene
+    plant = Plant(scene, PlantConstants("kinematic", PLANT_OGDEN_FACTOR * scene.ogden.unit,
+                                        fiber_radius=PLANT_FIBER_RADIUS))
+    targets = []
+    for jammed, pressures in PLANT_PATTERNS[:1 if quick else len(PLANT_PATTERNS)]:
+        fibers = {name: scene.vacuum_pressure if name in jammed else 0.0 for name in scene.fiber_names}
+        targets.append(np.asarray(plant.tips(fibers, dict(zip(scene.chamber_names, pressures)))[plant.chain_names[0]])
+                       [:3, 3])
+    tips = []
+    demo.client.node.create_subscription(PoseStamped, "tip_pose_measured", tips.append, SENSOR)
+    set_parameters(demo, "valve_driver", {"sim.plant.ogden_unit": plant.constants.ogden_unit,
+                                          "sim.plant.fiber_radius": PLANT_FIBER_RADIUS})
+    print(f"\nthe arm on a plant that is not the model: Ogden unit x{PLANT_OGDEN_FACTOR:g} "
+          f"({plant.constants.ogden_unit:.0f} Pa), fiber radius {PLANT_FIBER_RADIUS * 1e3:g} mm (the scene: "
+          f"{scene.ogden.unit:.0f} Pa, {scene.segments[0].fiber_radius * 1e3:g} mm); targets the plant reaches")
+    print(f"{'target mm':>26s}  {'tip_feedback':12s} {'outcome':16s} {'predicted mm':>12s} {'measured mm':>11s}")
+    out = []
+    try:
+        for feedback in ("model", "measured"):
+            set_parameters(demo, "planner", {"tip_feedback": feedback})
+            for target in targets:
+                msg = PoseStamped()
+                msg.header.frame_id = scene.frame_id
+                msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in target)
+                msg.pose.orientation.w = 1.0
+                plan, t0 = demo.publish(PoseStamped, "target_pose", msg)
+                state = None
+                if plan.status in (Status.OK, Status.APPROXIMATE):
+                    state, _ = demo.settle(lambda: outcome_of(demo, plan), t0, "the plan's outcome")
+                n = len(tips)
+                wait_for(lambda: len(tips) >= n + 20, 5, "measured tips after the outcome")
+                measured = np.mean([vector(m.pose.position) for m in tips[n:n + 20]], axis=0)
+                row = {"tip_feedback": feedback, "target": target.tolist(),
+                       "outcome": StateOutcome(state.outcome).name if state is not None else "none",
+                       "predicted_error_mm": (state.predicted_error if state is not None else math.nan) * 1e3,
+                       "measured_error_mm": float(np.linalg.norm(measured - target) * 1e3)}
+                out.append(row)
+                label = f"({target[0] * 1e3:.1f}, {target[1] * 1e3:.1f}, {target[2] * 1e3:.1f})"
+                print(f"{label:>26s}  {feedback:12s} {row['outcome'][:16]:16s} {row['predicted_error_mm']:12.3f} "
+                      f"{row['measured_error_mm']:11.3f}", flush=True)
+    finally:       # the plant back to the model's constants, the loop back on the model
+        set_parameters(demo, "valve_driver", {"sim.plant.ogden_unit": scene.ogden.unit,
+                                              "sim.plant.fiber_radius": scene.segments[0].fiber_radius})
+        set_parameters(demo, "planner", {"tip_feedback": "model"})
+    return out
 
 
 def run_gripper(demo: Demo, quick: bool) -> list[Row]:
