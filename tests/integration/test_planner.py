@@ -275,3 +275,45 @@ def test_the_newest_target_wins_a_flood_and_the_dropped_ones_are_counted(launch,
     assert last is list(loop.plans)[-1]
     assert last.targets_dropped > 0
     assert len(loop.plans) + last.targets_dropped <= 300
+
+
+def test_a_pose_in_a_frame_the_model_mounts_the_base_in_is_planned_and_an_unknown_frame_is_invalid(launch, client):
+    """The model mounts jam_base in 'world' (/tf_static: parent_frame, mount_xyz, mount_rpy); a target
+    pose given in world is planned OK as the same pose in the base frame, one in 'map' is INVALID."""
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.msg import Plan
+
+    from jam_model import forward_kinematics
+    from jam_model.scene import load_scene
+    from jam_model.tf_tree import rpy_matrix
+
+    scene = load_scene(SCENES / "arm.yaml")
+    args = scene_args("arm")
+    launch("jam_controller", "valve_driver", *args)
+    launch("jam_model", "model", *args, "-p", "parent_frame:=world", "-p", "mount_xyz:=[0.3, -0.2, 0.5]",
+           "-p", "mount_rpy:=[0.0, 0.0, 1.5707963267948966]")
+    launch("jam_controller", "planner", *args)
+    plans = client.collect(Plan, "plan")
+    pub = client.publisher(PoseStamped, "target_pose")
+    client.wait_for_subscribers(pub)
+    patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
+    in_base = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
+    mount = rpy_matrix((0.3, -0.2, 0.5), (0.0, 0.0, math.pi / 2))
+    in_world = mount[:3, :3] @ in_base + mount[:3, 3]
+
+    def plan_in(frame):
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in in_world)
+        msg.pose.orientation.w = 1.0
+        plans.clear()
+        pub.publish(msg)
+        return wait_for(lambda: plans[:1], 10, f"the plan of a pose in {frame}")[0]
+
+    # the planner hears /tf_static from the model (latched); until then a world target is INVALID
+    plan = wait_for(lambda: (lambda p: p if p.status != Plan.INVALID else None)(plan_in("world")), 20,
+                    "a world-frame target planned once /tf_static is heard")
+    assert plan.status == Plan.OK, plan.message
+    assert np.linalg.norm(position(plan.predicted_tip) - in_base) <= 1e-3      # the base frame's pose
+    unknown = plan_in("map")
+    assert unknown.status == Plan.INVALID and "'map'" in unknown.message and "world" in unknown.message

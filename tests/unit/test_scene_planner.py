@@ -202,3 +202,31 @@ def test_the_parameter_table_fits_the_planner_the_tracker_and_its_own_ranges():
     assert slip.problem("ignore") == "use one of ['refuse', 'report', 'off']"
     feedback = next(p for p in PARAMETERS if p.name == "tip_feedback")
     assert feedback.problem("both") == "use model or measured" and feedback.check()("model") is None
+
+
+def test_a_target_in_a_frame_the_static_transforms_connect_is_planned_in_the_base_frame():
+    """A world frame with the base mounted at (0.3, -0.2, 0.5) m, turned 90 deg about z: a pose and a
+    direction given in world are planned as the same target in the base frame; an unconnected frame is
+    INVALID, naming the frames heard."""
+    from jam_model.tf_tree import FrameTransform, rpy_matrix
+
+    scene = load_scene(SCENES / "arm.yaml")
+    planner = ScenePlanner(scene, PlannerSettings(target_chain=scene.chains[0].name))
+    mount = rpy_matrix((0.3, -0.2, 0.5), (0.0, 0.0, math.pi / 2))
+    planner.frames.add(FrameTransform("world", scene.frame_id, mount))
+    patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
+    in_base = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
+    in_world = mount[:3, :3] @ in_base + mount[:3, 3]
+    plan = planner.pose("world", pose(*in_world))
+    direct = planner.pose("", pose(*in_base))
+    assert plan.status == Status.OK and np.allclose(plan.pose_target[0], in_base, atol=1e-12)
+    assert plan.chambers == pytest.approx(direct.chambers, abs=1e-6) and plan.fibers == direct.fibers
+    omni_scene = load_scene(SCENES / "omni.yaml")
+    omni_planner = ScenePlanner(omni_scene, PlannerSettings())
+    omni_planner.frames.add(FrameTransform("world", omni_scene.frame_id, mount))
+    world_direction = mount[:3, :3] @ np.array([0.5, 0.0, 0.8])
+    turned = omni_planner.direction("world", vec(*world_direction))
+    assert turned.status == omni_planner.direction("", vec(0.5, 0.0, 0.8)).status
+    assert turned.fibers == omni_planner.direction("", vec(0.5, 0.0, 0.8)).fibers
+    lost = planner.pose("map", pose(*in_world))
+    assert lost.status == Status.INVALID and "'map'" in lost.message and "world" in lost.message

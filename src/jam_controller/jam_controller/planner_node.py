@@ -126,6 +126,9 @@ class PlannerNode(Node):
                 self.execute(self.safely(lambda: plan(m)))
 
             subscribe_newest(self, msg_type, topic, on_target, sub_qos(topic), self._dropped)
+        from tf2_msgs.msg import TFMessage
+
+        self.create_subscription(TFMessage, "/tf_static", self.on_tf_static, sub_qos("/tf_static"))
         from .live_writers import LiveWriters
 
         self.state_writers = LiveWriters()       # valve drivers heard from lately: two means two stacks here
@@ -168,6 +171,20 @@ class PlannerNode(Node):
     def predict_tips(self, fibers, chambers):
         """The current plan's chains' tips for a measured state, as the model node computes them."""
         return self.planner.tips(fibers, chambers, self.runner.current.chain_indices)
+
+    def on_tf_static(self, msg) -> None:
+        """Static transforms: the frames a target may be given in (each checked; a bad one is ignored)."""
+        from jam_model.errors import ModelError
+        from jam_model.tf_tree import FrameTransform
+
+        from .planning.plan_messages import transform_matrix
+
+        with self.runner.lock:
+            for t in msg.transforms:
+                try:
+                    self.planner.frames.add(FrameTransform(t.header.frame_id, t.child_frame_id, transform_matrix(t)))
+                except (ModelError, ValueError) as exc:
+                    self.get_logger().warning(f"ignoring a /tf_static transform: {exc}", throttle_duration_sec=5.0)
 
     def plan_direction(self, frame_id: str, vector):
         return self.planner.direction(frame_id, vector)

@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 from jam_model.frames import pose_from_matrix
 
 from ..plan_status import Status
@@ -142,3 +144,20 @@ def diagnostic_values(tracker, targets_dropped: int, driver_timeout: float | Non
               ("driver_command_timeout_s", driver_timeout), ("tip_feedback", t.config.tip_feedback.value),
               ("tip_status", t.tip_status.value), ("tip_age_s", tip_age), ("tips_ignored", tips_ignored))
     return [(k, str(v)) for k, v in values]
+
+
+def transform_matrix(t) -> np.ndarray:
+    """4x4 of a geometry_msgs/TransformStamped (its child frame's pose in its parent frame); ValueError for a
+    non-finite or non-unit rotation."""
+    r, v = t.transform.rotation, t.transform.translation
+    q = np.array([r.x, r.y, r.z, r.w], dtype=float)
+    n = float(np.linalg.norm(q))
+    if not np.all(np.isfinite(q)) or abs(n - 1.0) > 1e-3:
+        raise ValueError(f"transform {t.header.frame_id[:60]!r} -> {t.child_frame_id[:60]!r}: rotation {q.tolist()} "
+                         f"is not a unit quaternion")
+    from scipy.spatial.transform import Rotation
+
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_quat(q / n).as_matrix()
+    m[:3, 3] = [v.x, v.y, v.z]
+    return m

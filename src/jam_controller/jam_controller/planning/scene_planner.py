@@ -68,6 +68,11 @@ class ScenePlanner:
         self.corrected_solvers = None        # ChainSolvers on model_scene, once it differs from the scene
         self.solvers = []
         self.chain_index = 0
+        # /tf_static as the planner heard it: a target in a frame it connects to the base frame is planned
+        # in the base frame (jam_model.tf_tree.StaticTree; static transforms only)
+        from jam_model.tf_tree import StaticTree
+
+        self.frames = StaticTree()
         if scene.has("actuator"):
             names = [c.name for c in scene.chains]
             target = settings.target_chain or names[0]
@@ -143,20 +148,30 @@ class ScenePlanner:
                            f"2 mode, 3 stiffness, 4 shape")
         return self.safely(handler)
 
-    def _frame_error(self, frame_id: str) -> str | None:
-        if frame_id and frame_id != self.scene.frame_id:
-            return f"target frame '{frame_id}' is not the base frame '{self.scene.frame_id}' (no tf lookup here)"
-        return None
+    def _in_base(self, frame_id: str) -> tuple[np.ndarray | None, str | None]:
+        """(the pose of ``frame_id`` in the base frame, None) or (None, why it cannot be planned): the base
+        frame (or an empty frame id) itself, or a frame /tf_static connects to it."""
+        if not frame_id or frame_id == self.scene.frame_id:
+            return np.eye(4), None
+        pose = self.frames.pose_in(self.scene.frame_id, frame_id)
+        if pose is None:
+            known = sorted(self.frames.frames)
+            return None, (f"target frame '{frame_id[:100]}' is not the base frame '{self.scene.frame_id}' and no "
+                          f"/tf_static transform connects them (static frames heard: "
+                          f"{', '.join(known[:12]) if known else 'none'})")
+        return pose, None
 
     def direction(self, frame_id: str, vector) -> ScenePlan:
         if not self.solvers:
             return invalid(f"scene '{self.scene.name}' has no actuator: direction targets do not apply")
-        reason = self._frame_error(frame_id)
+        frame, reason = self._in_base(frame_id)
         if reason:
             return invalid(reason)
         s, scene = self.settings, self.scene
         azimuth = s.direction_mode == "azimuth"
         target = [vector.x, vector.y, vector.z]
+        if frame_id and frame_id != scene.frame_id:      # (the base frame's targets as given, bit for bit)
+            target = (frame[:3, :3] @ np.array(target, dtype=float)).tolist()
         result = self.solvers[self.chain_index].solve_direction(target, use_nominal_pressure=azimuth)
         refine = None
         if self._equilibrium():
@@ -180,7 +195,7 @@ class ScenePlanner:
     def pose(self, frame_id: str, pose, orientation_weight: float = 0.0) -> ScenePlan:
         if not self.solvers:
             return invalid(f"scene '{self.scene.name}' has no actuator: pose targets do not apply")
-        reason = self._frame_error(frame_id)
+        frame, reason = self._in_base(frame_id)
         if reason:
             return invalid(reason)
         if not math.isfinite(orientation_weight) or orientation_weight < 0:
@@ -193,7 +208,14 @@ class ScenePlanner:
                 return invalid(f"orientation quaternion (x, y, z, w) = {tuple(orientation)} has norm {norm:.6g}: "
                                f"give a unit quaternion with orientation_weight {orientation_weight:g} m/rad "
                                f"(or orientation_weight 0 to ignore it)")
-        return self.solve_pose((float(p.x), float(p.y), float(p.z)), orientation, orientation_weight)
+        position = (float(p.x), float(p.y), float(p.z))
+        if frame_id and frame_id != self.scene.frame_id:  # (the base frame's targets as given, bit for bit)
+            position = tuple(float(v) for v in frame[:3, :3] @ np.array(position) + frame[:3, 3])
+            if orientation is not None:
+                from scipy.spatial.transform import Rotation
+
+                orientation = (Rotation.from_matrix(frame[:3, :3]) * Rotation.from_quat(orientation)).as_quat().tolist()
+        return self.solve_pose(position, orientation, orientation_weight)
 
     def solve_pose(self, position, orientation, orientation_weight: float) -> ScenePlan:
         """A pose plan for the target chain with the model that plans now: the scene's, or with a
