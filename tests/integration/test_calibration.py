@@ -91,12 +91,12 @@ class Stack:
 
     def reach_all(self, targets) -> list[tuple[str, float]]:
         """(outcome, measured tip's distance to the target, m) of each target."""
-        from jam_controller.target_cli import OUTCOMES
+        from jam_controller.planning.outcomes import GoalOutcome
 
         out = []
         for target in targets:
             result = self.reach(target)
-            out.append((OUTCOMES[result.outcome], float(np.linalg.norm(self.measured_tip() - target))))
+            out.append((GoalOutcome(result.outcome).name, float(np.linalg.norm(self.measured_tip() - target))))
         return out
 
     def stop(self):

@@ -14,18 +14,26 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-__all__ = ["running_stack", "seen_by", "server_of"]
+__all__ = ["running_stack", "seen_by", "server_of", "servers_of"]
 
 
-def server_of(node, service: str) -> str | None:
-    """The fully qualified name of the node that offers ``service`` (a fully qualified service name;
-    for an action, its ``<name>/_action/send_goal``) in ``node``'s graph, or None: the server need
-    not be called what the stack calls it (a remapped planner, a stand-in)."""
+def servers_of(node, service: str) -> list[str]:
+    """The fully qualified names of the nodes that offer ``service`` (a fully qualified service name;
+    for an action, its ``<name>/_action/send_goal``) in ``node``'s graph: the server need not be called
+    what the stack calls it (a remapped planner, a stand-in), and a killed server's node stays in the
+    graph until its lease runs out, beside the one that replaced it."""
+    out = []
     for name, namespace in node.get_node_names_and_namespaces():
         offered = node.get_service_names_and_types_by_node(name, namespace)
         if any(s == service for s, _ in offered):
-            return f"{namespace.rstrip('/')}/{name}"
-    return None
+            out.append(f"{namespace.rstrip('/')}/{name}")
+    return out
+
+
+def server_of(node, service: str) -> str | None:
+    """The first of :func:`servers_of`, or None."""
+    found = servers_of(node, service)
+    return found[0] if found else None
 
 
 def seen_by(node, server: str, timeout: float, wait_done: Callable[[object, float], None],

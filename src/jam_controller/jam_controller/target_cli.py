@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -152,7 +153,9 @@ class _Session:
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("target_cli", namespace=namespace, context=self.context)
+        # one name per process (as ros2cli's nodes): a tool that was killed stays in the graph until its
+        # lease runs out, and two nodes of one name there confuse every graph query by name
+        self.node = rclpy.create_node(f"target_cli_{os.getpid()}", namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.recorder = None
@@ -195,32 +198,36 @@ def _wait_service(session, client, name: str, timeout: float) -> None:
     _wait_seen_by_server(session, session.node.resolve_service_name(client.srv_name), timeout)
 
 
-def _wait_seen_by_server(session, service: str, timeout: float) -> None:
-    """The server's process has discovered this tool's clients, so its first reply is not lost."""
-    from .discovery import seen_by, server_of
+def _wait_seen_by_server(session, service: str, timeout: float) -> str:
+    """The node serving ``service`` whose process has discovered this tool's clients (so its first reply
+    is not lost); returns its name. A node that does not answer (a killed server's, still in the graph
+    until its lease runs out) is passed over for the next one offering the service."""
+    from .discovery import seen_by, servers_of
 
     deadline = time.monotonic() + timeout
-    server = server_of(session.node, service)
-    while server is None and time.monotonic() < deadline:     # the node graph lags the service's matching
+    servers = servers_of(session.node, service)
+    while not servers and time.monotonic() < deadline:     # the node graph lags the service's matching
         session.spin_for(0.05)
-        server = server_of(session.node, service)
-    if server is None:
+        servers = servers_of(session.node, service)
+    if not servers:
         raise Unreachable(f"{service} is available, but no node in the graph offers it after {timeout:g} s")
-    if not seen_by(session.node, server, timeout, session.spin_briefly):
-        raise Unreachable(f"{server} offers {service} but did not answer within {timeout:g} s")
+    while time.monotonic() < deadline:
+        for server in servers:
+            if seen_by(session.node, server, min(2.0, max(0.0, deadline - time.monotonic())), session.spin_briefly):
+                return server
+        servers = servers_of(session.node, service) or servers
+    raise Unreachable(f"{', '.join(servers)} offer{'s' if len(servers) == 1 else ''} {service} but did not "
+                      f"answer within {timeout:g} s")
 
 
-def _record_the_scene(session, action: str, timeout: float) -> None:
-    """The planner's scene (the ``scene`` parameter of the node serving ``action``, an installed scene's
+def _record_the_scene(session, server: str, timeout: float) -> None:
+    """The planner's scene (the ``scene`` parameter of ``server``, the node serving the goal; an installed scene's
     name) into the bag, so that ``replay`` needs no --scene; said and skipped when that node does not
     answer or the scene is not installed under that name."""
     from rcl_interfaces.srv import GetParameters
 
-    from .discovery import server_of
     from .scene_files import SceneNotFound, resolve_scene
 
-    server = server_of(session.node, f"{action}/_action/send_goal") or \
-        f"{session.node.get_namespace().rstrip('/')}/planner"
     client = session.node.create_client(GetParameters, f"{server}/get_parameters")
     try:
         if not client.wait_for_service(timeout_sec=min(timeout, 5.0)):
@@ -243,9 +250,9 @@ def run_goal(session, kind: str, args, timeout: float) -> int:
     name = f"{session.node.get_namespace().rstrip('/')}/reach_target"
     if not client.wait_for_server(timeout_sec=timeout):
         raise Unreachable(f"action server {name} is not available after {timeout:g} s")
-    _wait_seen_by_server(session, f"{name}/_action/send_goal", timeout)
+    server = _wait_seen_by_server(session, f"{name}/_action/send_goal", timeout)
     if session.recorder is not None:
-        _record_the_scene(session, name, timeout)
+        _record_the_scene(session, server, timeout)
         session.spin_for(0.5)          # let the recorder's subscriptions match before the goal
     goal = ReachTarget.Goal()
     _fill_target(goal, kind, args)

@@ -170,9 +170,11 @@ class Collector:
         result = self.session.spin_until(handle.get_result_async(), self.timeout, "reach_target (result)").result
         R = ReachTarget.Result
         if result.outcome not in (R.REACHED, R.HELD_APPROXIMATE):
-            from ..target_cli import OUTCOMES
+            from ..planning.outcomes import GoalOutcome
 
-            return Outcome(False, f"{OUTCOMES.get(result.outcome, result.outcome)}: {result.message}")
+            name = GoalOutcome(result.outcome).name if result.outcome in {int(o) for o in GoalOutcome} else \
+                str(result.outcome)
+            return Outcome(False, f"{name}: {result.message}")
         self.spin_for(self.dwell)
         return Outcome(True)
 
