@@ -155,7 +155,7 @@ def render(d: dict) -> str:
               "/diagnostics (WARN, `blind: no valve_state for X s while command N is held`) and, while a "
               "`reach_target` goal runs, the goal's feedback (phase `holding blind`). When states come back and "
               "acknowledge the held command, `holding: valve_state back after X s` (EVENT_STATES_BACK, phase "
-              "HOLDING) replaces the latched status (tests/unit/test_reliability_defects.py).", ""]
+              "HOLDING) replaces the latched status (tests/unit/test_execution_holding.py).", ""]
     else:
         L += [f"Not run or failed: {rs}", ""]
     fl = d.get("flood", {})
