@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGETS = [
     ("jam_controller/commands.py", "jam_controller.commands.*", ["tests/unit/test_commands.py"]),
     ("jam_controller/execution.py", "jam_controller.execution.*",
-     [f"tests/unit/test_execution_{phase}.py" for phase in ("settling", "holding", "failures", "heartbeat", "filters")]),
+     [f"tests/unit/test_execution_{phase}.py" for phase in ("settling", "holding", "failures", "heartbeat",
+                                                            "filters")]),
     ("jam_controller/command_gate.py", "jam_controller.command_gate.*",
      ["tests/unit/test_command_gate.py"]),  # (the node test: rclpy does not survive mutmut's fork)
     ("jam_model/scene.py", "jam_model.scene.x__check_limits*", ["tests/unit/test_scene.py"]),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from execution_toys import DT, GAIN, Drive, ToyBoard, exact_tracker, predict_x, tip_at, tracker_for
-from jam_controller.execution import ExecutionConfig, ExecutionTracker, Outcome, Phase
+from jam_controller.execution import Event, ExecutionConfig, ExecutionTracker, Outcome, Phase
 from jam_controller.faults import Fault, FaultCode
 
 
@@ -152,14 +152,18 @@ def test_the_vented_failure_quotes_the_boards_vent_faults():
     board = Fault(FaultCode.BOARD_WATCHDOG, "board watchdog: the board vented on its own (host silent)")
     # Chosen by code, not by words: a text that says "vent" under another code is not a reason.
     worded = Fault(FaultCode.UNKNOWN, "ventilation fan slow")
-    for faults, why in (([leak, stop, watchdog], f"{stop}; {watchdog}"), ([board, worded], str(board)),
-                        ([leak, worded], "vented"), ([], "vented")):
+    for faults, why, typed in (([leak, stop, watchdog], f"{stop}; {watchdog}", (stop, watchdog)),
+                               ([board, worded], str(board), (board,)), ([leak, worded], "vented", ()),
+                               ([], "vented", ())):
         tracker = exact_tracker()
         update = tracker.update(now=0.1, last_sequence=1, vented=True, faults=faults, measured={"seg0": 0.0},
                                 predict=predict_x)
         assert update.phase == Phase.FAILED and update.outcome == Outcome.FAILED
         assert update.report == (f"failed: the board is vented (fail-safe): {why}; no longer held (the driver "
                                  f"vents when its command_timeout runs out)")
+        # the same reasons, typed (ExecutionState.fault_codes)
+        assert update.event is Event.FAILED_VENTED and update.faults == typed
+        assert [f.code for f in update.faults] == [f.code for f in typed]
 
 
 def test_fibers_off_plan_are_named_and_time_out_from_the_plan_not_the_clock():

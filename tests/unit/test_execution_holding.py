@@ -265,3 +265,20 @@ def test_the_end_of_blindness_is_reported_when_the_returning_driver_acknowledges
                           predict=predict)
     assert back.event is Event.STATES_BACK and back.report.startswith("holding: valve_state back after")
     assert not tracker.blind and back.phase == Phase.HOLDING
+
+
+def test_the_measured_tip_is_told_once_a_hold_while_the_model_judges():
+    """tip_feedback model: the model's pose is held, and a fresh measured tip 2 mm off the plan is not hidden:
+    told once (EVENT_TIP_NOTE, with its error), and carried by every judged update of the hold."""
+    from jam_controller.tip_feedback import TipObservation, TipStatus
+
+    tracker = exact_tracker()
+    assert tracker.update(now=0.25, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                          predict=predict_x).outcome == Outcome.REACHED
+    tip = TipObservation(np.array([[GAIN * 10e3 + 2e-3, 0.0, 0.0]]), std=0.0, samples=10)
+    updates = [tracker.update(now=0.25 + k * DT, last_sequence=1, vented=False, faults=[], measured={"seg0": 10e3},
+                              predict=predict_x, tip=tip, tip_status=TipStatus.FRESH) for k in range(1, 4)]
+    assert updates[0].event is Event.TIP_NOTE and updates[0].report == (
+        "measured tip 2.000 mm off the plan while the model's pose is held (tip_feedback model; predicted 0.000 mm)")
+    assert [u.report for u in updates[1:]] == [None, None] and tracker.phase == Phase.HOLDING
+    assert all(u.measured_error == pytest.approx(2e-3, abs=1e-12) for u in updates)
