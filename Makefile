@@ -28,8 +28,10 @@ $(VENV_STAMP): requirements.txt
 
 $(BUILD_STAMP): $(VENV_STAMP) $(SRC)
 	@tools/system-deps.sh
+	@# src/vendor/* (tf2_msgs) is built only where no ROS 2 install provides it: tools/provided-packages.sh
+	skip="$$(tools/provided-packages.sh | tr '\n' ' ')"; \
 	$(ENV) colcon --log-base log build --base-paths src --build-base build --install-base install \
-	  --event-handlers console_direct- console_stderr- \
+	  $${skip:+--packages-skip $$skip} --event-handlers console_direct- console_stderr- \
 	  --cmake-args -DPython3_EXECUTABLE=$(abspath $(VENV))/bin/python -DBUILD_TESTING=OFF
 	@touch $@
 
@@ -65,7 +67,8 @@ mutate: $(BUILD_STAMP)
 soak: $(BUILD_STAMP)
 	$(ENV) JAM_SOAK=1 JAM_FUZZ_COUNT=1000 JAM_FLOOD_SECONDS=10 JAM_LOSS_SECONDS=30 nice -n 10 python -m pytest \
 	  tests/integration/test_reliability_fuzz.py tests/integration/test_reliability_restarts.py \
-	  tests/integration/test_reliability_two_hosts.py tests/integration/test_hold_under_load.py -rxs $(PYTEST_ARGS)
+	  tests/integration/test_reliability_two_hosts.py tests/integration/test_hold_under_load.py \
+	  tests/integration/test_shutdown.py tests/integration/test_hold.py tests/unit/test_protocol_fuzz.py -rxs $(PYTEST_ARGS)
 
 reliability: $(BUILD_STAMP)
 	$(ENV) nice -n 10 python tools/reliability.py

@@ -133,4 +133,4 @@ def test_the_readme_qos_table_is_the_topic_table():
                     profile_name(t.record) if t.record is not None else "no", t.per_chain) for n, t in TOPICS.items()}
     assert rows == expected
     assert set(PROFILES) <= set(re.findall(r"^- `([A-Z_]+)`", text[text.index("Why each profile"):], re.M)) | \
-        {"RECORD_SAMPLES", "STATE_SUB"}          # (named in the bullets of RECORD_EVENTS and STATE)
+        {"RECORD_SAMPLES", "STATE_SUB", "RECORD_MEASUREMENTS", "TF_STATIC"}  # (named in other bullets)

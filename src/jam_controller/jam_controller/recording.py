@@ -24,7 +24,9 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from jam_model.qos import RECORD_SAMPLES, TOPICS
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from jam_model.qos import RECORD_MEASUREMENTS, RECORD_SAMPLES, TOPICS, topic as topic_entry
 
 from .processes import package_prefix, wait_for
 
@@ -36,6 +38,39 @@ __all__ = ["RECORDED_TOPICS", "Recorder", "typestore"]
 #: reliable reader matches a transient-local or a volatile writer (RECORD_EVENTS). State topics are read reliably
 #: with a deep queue (RECORD_SAMPLES): the replay can reproduce only the states that were recorded.
 RECORDED_TOPICS = {name: t.type for name, t in TOPICS.items() if t.record is not None}
+
+
+
+def record_qos(name: str) -> QoSProfile:
+    """How the recorder reads topic ``name``: the table's record profile; a best-effort deep reader for a
+    best-effort topic the table does not record by default (measured tips); else RECORD_SAMPLES."""
+    try:
+        entry = topic_entry(name)
+    except KeyError:
+        return RECORD_SAMPLES
+    if entry.record is not None:
+        return entry.record
+    return RECORD_MEASUREMENTS if entry.publisher.reliability == ReliabilityPolicy.BEST_EFFORT else RECORD_SAMPLES
+
+
+def offered_qos(name: str):
+    """The QoS the stack's writer of topic ``name`` offers (jam_model.qos), as rosbag2 metadata keeps it, so
+    that ``ros2 bag play`` offers the same (a latched plan and status stay latched); () if unknown."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    try:
+        qos = topic_entry(name).publisher
+    except KeyError:
+        return ()
+
+    def duration(d) -> QosTime:
+        ns = int(d.nanoseconds)
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return (Qos(QosHistory[qos.history.name], int(qos.depth), QosReliability[qos.reliability.name],
+                QosDurability[qos.durability.name], duration(qos.deadline), duration(qos.lifespan),
+                QosLiveliness[qos.liveliness.name], duration(qos.liveliness_lease_duration),
+                bool(qos.avoid_ros_namespace_conventions)),)
 
 
 def typestore():
@@ -82,8 +117,7 @@ class Recorder:
         self._store = typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         if scene_file is not None:
-            self._writer.set_custom_data("scene_file", str(scene_file))
-            self._writer.set_custom_data("scene", Path(scene_file).read_text(encoding="utf-8"))
+            self.set_scene(scene_file)
         self._writer.open()
         self._lock = threading.Lock()
         self._connections: dict[str, object] = {}
@@ -98,12 +132,17 @@ class Recorder:
         self._unchecked = {t for t, cls in self._classes.items()
                            if start_at is not None and t != start_at and hasattr(cls, "header")}
         for topic, type_name in topics.items():
-            qos = TOPICS[topic].record if topic in TOPICS and TOPICS[topic].record else RECORD_SAMPLES
+            qos = record_qos(topic)
             subscription = node.create_subscription(
                 self._classes[topic], topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
                 qos, raw=True)
             self._names[topic] = subscription.topic_name
             self._subscriptions.append(subscription)
+
+    def set_scene(self, scene_file: str | Path) -> None:
+        """Keep the scene file (its path and text) in the bag's custom_data, for the replay."""
+        self._writer.set_custom_data("scene_file", str(scene_file))
+        self._writer.set_custom_data("scene", Path(scene_file).read_text(encoding="utf-8"))
 
     def _started(self, topic: str, data: bytes) -> bool:
         """Whether this message belongs in the bag (called under the lock)."""
@@ -131,7 +170,7 @@ class Recorder:
             connection = self._connections.get(topic)
             if connection is None:
                 connection = self._connections[topic] = self._writer.add_connection(
-                    self._names[topic], type_name, typestore=self._store)
+                    self._names[topic], type_name, typestore=self._store, offered_qos_profiles=offered_qos(topic))
             self._writer.write(connection, stamp, bytes(data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
 

@@ -199,6 +199,9 @@ class ValveDriver(LifecycleNode):
             self.reject(msg.sequence, why, code=FaultCode.FOREIGN_SOURCE if verdict == Verdict.FOREIGN
                         else FaultCode.REJECTED)
             return
+        if msg.release and not msg.vent:
+            self.on_release(msg, now)
+            return
         if msg.vent:
             self.owner.vent_command(msg.source, msg.sequence)    # its later commands come after this vent
             self.vent(VentReason.COMMAND, f"vent command {msg.sequence}" + (f" from {msg.source!r}" if msg.source
@@ -245,6 +248,17 @@ class ValveDriver(LifecycleNode):
         self.rejection = None
         if was_vented:
             self.get_logger().info(f"command {command.sequence} accepted: leaving the vented state")
+
+    def on_release(self, msg: ValveCommand, now: float) -> None:
+        """The owner hands the board back: the board keeps the last command until command_timeout, then
+        the watchdog vents it as asked (OK, not a fault); another source may claim the board at once."""
+        if self.gate.vented or self.owner.owner is None:
+            return                          # nothing held: nothing to release
+        self.gate.on_release(now)
+        self.owner.vent_command(msg.source, msg.sequence)
+        self.owner.release()
+        self.get_logger().info(f"command {self.gate.last_sequence} released by {msg.source!r}: held until "
+                               f"command_timeout ({self.command_timeout:g} s), then vented")
 
     def on_vent_service(self, request, response):
         if not self.configured:
@@ -298,9 +312,13 @@ class ValveDriver(LifecycleNode):
             self.owner.release()            # the owner's heartbeat ended: the board is free
             self._vent_wall = time.time()
             self.board.vent(self.gate.last_sequence)
-            self.get_logger().warning(
-                f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
-                f"{self.command_timeout:g} s): every channel vented")
+            if self.gate.vent_reason == VentReason.RELEASE:
+                self.get_logger().info(f"released command_timeout ({self.command_timeout:g} s) ago: every "
+                                       f"channel vented")
+            else:
+                self.get_logger().warning(
+                    f"no valid command for {self.gate.silence(now):.2f} s (> command_timeout "
+                    f"{self.command_timeout:g} s): every channel vented")
         if dt > 0.0:
             self.board.advance(dt)
         self.publish_state(now)
@@ -406,9 +424,14 @@ class ValveDriver(LifecycleNode):
                                                              pub_qos(tip_topic(chains, chain))) for chain in chains}
         self._tip_timer = self.create_timer(0.5 / capture.rate, self.on_tip_timer)
         differences = self.board.plant.constants.differences(self.scene)
+        import numpy as np
+
+        shifted = "" if np.array_equal(capture.frame, np.eye(4)) else \
+            f", in frame {capture.frame_id or self.scene.frame_id!r} shifted and turned from the base"
         self.get_logger().info(
             f"simulated actuator: {'; '.join(differences) if differences else 'the scene model (no override)'}; tip "
-            f"measured at {capture.rate:g} Hz, noise {capture.noise_std * 1e3:g} mm, latency {capture.latency:g} s")
+            f"measured at {capture.rate:g} Hz, noise {capture.noise_std * 1e3:g} mm, latency {capture.latency:g} s"
+            f"{shifted}")
 
     def on_tip_timer(self) -> None:
         if not self.configured:
@@ -430,7 +453,7 @@ class ValveDriver(LifecycleNode):
 
         msg = PoseStamped()
         msg.header.stamp = Time(nanoseconds=round(measurement.stamp * 1e9)).to_msg()
-        msg.header.frame_id = self.scene.frame_id
+        msg.header.frame_id = self.board.motion_capture.frame_id or self.scene.frame_id
         p, q = msg.pose.position, msg.pose.orientation
         p.x, p.y, p.z = measurement.position
         q.x, q.y, q.z, q.w = measurement.orientation

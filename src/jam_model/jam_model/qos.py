@@ -70,6 +70,14 @@ SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Relia
                     durability=DurabilityPolicy.VOLATILE)
 DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+# tf2's broadcasters: /tf reliable, volatile, depth 100; /tf_static reliable, transient local, depth 1
+TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE)
+TF_STATIC = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# how the recorder reads a best-effort topic it is asked for (measured tips): best effort, deep
+RECORD_MEASUREMENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                 durability=DurabilityPolicy.VOLATILE)
 RECORD_EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 RECORD_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -77,7 +85,8 @@ RECORD_SAMPLES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliabi
 
 PROFILES = {"COMMAND": COMMAND, "COMMAND_SUB": COMMAND_SUB, "LATCHED": LATCHED, "STATE": STATE, "STATE_SUB": STATE_SUB,
             "DISPLAY": DISPLAY, "SENSOR": SENSOR, "DIAGNOSTICS": DIAGNOSTICS, "RECORD_EVENTS": RECORD_EVENTS,
-            "RECORD_SAMPLES": RECORD_SAMPLES}
+            "RECORD_SAMPLES": RECORD_SAMPLES, "RECORD_MEASUREMENTS": RECORD_MEASUREMENTS, "TF": TF,
+            "TF_STATIC": TF_STATIC}
 
 
 @dataclass(frozen=True)
@@ -112,6 +121,8 @@ TOPICS = {t.name: t for t in (
     Topic("model_error", "geometry_msgs/msg/Vector3Stamped", SENSOR, SENSOR, per_chain=True),
     Topic("virtual_board/measured_state", "jam_interfaces/msg/ValveState", STATE, STATE_SUB),
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS, DIAGNOSTICS),
+    Topic("/tf", "tf2_msgs/msg/TFMessage", TF, TF),
+    Topic("/tf_static", "tf2_msgs/msg/TFMessage", TF_STATIC, TF_STATIC),
 )}
 
 

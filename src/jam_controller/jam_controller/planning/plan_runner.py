@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..execution import ACTIVE, Event, Phase
+from ..execution import ACTIVE, Event, Outcome, Phase
 from ..plan_status import Status
 from ..scene_targets import invalid
 from . import plan_messages as messages
@@ -135,6 +135,8 @@ class PlanRunner:
             # The same command (sequence and content), stamped when it is sent again.
             self.last_command.header.stamp = self.out.stamp()
             self.out.send(self.last_command)
+        if update.outcome is Outcome.RELEASED:     # after the heartbeat stopped: the driver's vent is asked for
+            self.out.send(messages.release_message(self.sequence, self.source, self.scene.frame_id, self.out.stamp()))
         if update.report:
             # One call site per severity: rclpy refuses a call site whose severity changes between calls.
             if update.phase == Phase.FAILED:
