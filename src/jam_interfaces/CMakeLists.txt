@@ -45,6 +45,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SegmentState.msg"
   "msg/ActuatorState.msg"
   "msg/MembraneState.msg"
+  "msg/PlanStep.msg"
   "msg/Plan.msg"
   "msg/ShapeTarget.msg"
   "msg/ExecutionState.msg"

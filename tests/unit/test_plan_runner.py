@@ -206,3 +206,90 @@ def test_messages_carry_the_plan_and_the_trackers_numbers():
     values = dict(messages.diagnostic_values(tracker, 2, None, "none", 0))
     assert values["phase"] == "holding" and values["targets_dropped"] == "2" and values["driver_command_timeout_s"] \
         == "None"
+
+
+# ------------------------------------------------------------------ jam-timing plans
+def timed_runner(runner):
+    runner.planner.configure(jam_timing=True, jam_timeout=0.5)
+    return runner
+
+
+def timed_plan(runner, azimuth_deg=33.0, bend_deg=50.0):
+    from jam_controller.solver.jam_timing import target_vector
+
+    v = target_vector(math.radians(bend_deg), math.radians(azimuth_deg))
+    return runner.planner.direction("", SimpleNamespace(x=v[0], y=v[1], z=v[2]))
+
+
+def valve_state(sequence, fibers_jammed, chamber):
+    from jam_interfaces.msg import ValveState
+
+    names = [f"seg0/f{j}" for j in range(8)]
+    return ValveState(last_sequence=sequence, chamber_names=["seg0"], chamber_pressure=[chamber], fiber_names=names,
+                      fiber_pressure=[-10e3 if n in fibers_jammed else 0.0 for n in names])
+
+
+def test_a_jam_timing_plan_jams_inflates_jams_and_hands_the_relocked_last_step_to_the_closed_loop(runner,
+                                                                                                   monkeypatch):
+    from jam_controller.planning import plan_runner
+
+    clock = [10.0]
+    monkeypatch.setattr(plan_runner.time, "monotonic", lambda: clock[0])
+    plan = timed_plan(timed_runner(runner))
+    assert len(plan.steps) == 2 and plan.orientation_error < plan.static_error
+    f1, = plan.steps[0].jam
+    f2, = plan.steps[1].jam
+    p2 = plan.steps[0].chambers["seg0"]
+    runner.execute(plan)
+    sent = runner.recorded.of("send")
+    assert [n for n, j in zip(sent[0].fiber_names, sent[0].fiber_jammed) if j] == [f1]
+    assert list(sent[0].chamber_pressure) == [0.0]                          # step 1 jams at rest
+    published = runner.recorded.of("plan")[0]
+    assert len(published.steps) == 2 and list(published.steps[1].jam_fibers) == [f2]
+    clock[0] += 0.05
+    runner.on_state(valve_state(1, {f1}, 0.0))                              # jammed: inflate to p2
+    assert list(runner.recorded.of("send")[-1].chamber_pressure) == [p2] and runner.sequence == 2
+    clock[0] += 0.05
+    runner.tick()                                                            # the step's command is heartbeated
+    assert runner.recorded.of("send")[-1].sequence == 2
+    p_at = p2 - 200.0                                                        # the regulator settles a bit below
+    for _ in range(10):
+        clock[0] += 0.02
+        runner.on_state(valve_state(2, {f1}, p_at))
+    third = runner.recorded.of("send")[-1]
+    assert third.sequence == 3 and {n for n, j in zip(third.fiber_names, third.fiber_jammed) if j} == {f1, f2}
+    assert list(third.chamber_pressure) == [p2]                              # held at p2 while f2 jams
+    clock[0] += 0.02
+    runner.on_state(valve_state(3, {f1, f2}, p_at))
+    final = runner.recorded.of("send")[-1]
+    assert final.sequence == 4 and runner.steps is None and runner.locks is not None
+    assert runner.tracker.phase == Phase.SETTLING and runner.tracker.planned_points is not None
+    # f2 locked at p_at, not p2: the final pressure is re-solved for the target bend with that lock
+    from jam_model.kinematics import segment_state
+
+    seg = runner.scene.segments[0]
+    pattern = np.array([n in (f1, f2) for n in final.fiber_names])
+    st = segment_state(seg, runner.scene.ogden, pattern, final.chamber_pressure[0],
+                       lock_stretch=runner.locks[0][0])
+    assert st.bend_angle == pytest.approx(math.radians(50.0), abs=1e-6)
+    assert final.chamber_pressure[0] != pytest.approx(plan.chambers["seg0"], abs=1e-3)
+
+
+def test_a_jam_not_confirmed_in_time_fails_the_goal_and_vents(runner, monkeypatch):
+    from jam_controller.planning import plan_runner
+
+    clock = [10.0]
+    monkeypatch.setattr(plan_runner.time, "monotonic", lambda: clock[0])
+    runner.execute(timed_plan(timed_runner(runner)))
+    for _ in range(7):
+        clock[0] += 0.1
+        runner.on_state(valve_state(1, set(), 0.0))                          # the fiber never jams
+    vent = runner.recorded.of("send")[-1]
+    assert vent.vent and runner.tracker.phase == Phase.FAILED
+    code, text = runner.recorded.of("ended")[-1]
+    assert code == 4 and "jam not confirmed within 0.5 s" in text          # ReachTarget FAILED
+    assert runner.recorded.of("state")[-1].event == Event.FAILED
+    clock[0] += 0.2
+    n = len(runner.recorded.of("send"))
+    runner.tick()
+    assert len(runner.recorded.of("send")) == n                              # nothing held any more

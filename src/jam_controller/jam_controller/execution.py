@@ -294,6 +294,21 @@ class ExecutionTracker:
         """Pa gauge: the filtered measured pressures of the planned chambers."""
         return {n: f.value for n, f in self._filters.items()}
 
+    def observe(self, now: float, measured: Mapping[str, float]) -> dict[str, float]:
+        """A state while a jam-timing step runs (:mod:`jam_controller.sequence` decides): the pressures
+        are filtered and the state counts as heard; nothing is judged or trimmed. Returns the
+        filtered pressures (Pa gauge)."""
+        if self.phase in ACTIVE:
+            self._smooth(now, measured)
+            self._last_state = now
+        return self.filtered_pressures()
+
+    def fail_step(self, message: str) -> TrackerUpdate:
+        """A jam-timing step failed (its jam not confirmed in time): FAILED; the node vents every channel."""
+        self.phase = Phase.FAILED
+        return TrackerUpdate(Phase.FAILED, f"failed: {message}; every channel vented", outcome=Outcome.FAILED,
+                             event=Event.FAILED)
+
     def retarget(self, sequence: int, now: float) -> None:
         """A trimmed command with this sequence was sent."""
         self.sequence = sequence

@@ -42,6 +42,9 @@ class ScenePlan:
     fiber_vacuum: dict[str, float] = field(default_factory=dict)  # channel -> Pa gauge (per-fiber boards only)
     slip_usage: float = 0.0                                      # 1, largest tension / slip tension (0: not checked)
     pose_target: tuple | None = None        # pose plans: (position (3,) m, quaternion or None, weight m/rad)
+    steps: list = field(default_factory=list)   # jam-timing plans: sequence.SequenceStep in order (empty: static)
+    static_error: float = 0.0               # rad, the best static plan's direction error (jam-timing plans)
+    relock: object = None                   # jam-timing plans: lock pressures {channel: Pa} -> (chambers, locks, tip)
 
 
 def invalid(reason: str, started: float | None = None) -> ScenePlan:

@@ -18,3 +18,5 @@ string message                  # human-readable summary or the reason for INVAL
 string segment_model            # kinematic | equilibrium: the segment model the plan was made with
 float64 slip_usage              # 1, largest fiber tension / slip tension of the plan (equilibrium model; 0: not checked)
 uint32 targets_dropped          # targets (topics) replaced by a newer one before planning, since start-up
+PlanStep[] steps                # jam-timing plans: the steps in order, the last one is command (empty: a static plan)
+float64 static_error            # rad, the best static plan's direction error when steps are given (0 otherwise)

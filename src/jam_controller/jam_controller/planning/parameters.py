@@ -85,6 +85,11 @@ PARAMETERS = (
               "reported approximate (tip_feedback measured)", low=0, high=10, integer=True),
     Parameter("target_chain", lambda scene: scene.chains[0].name if scene.chains else "",
               "chain that direction and pose targets move (default: the first)", live=False),
+    Parameter("jam_timing", False, "plan direction targets of one-segment chains (direction_mode pointing) as "
+              "sequences that jam fibers mid-inflation when that is strictly better than the static pattern; each "
+              "step waits for its jam (vacuum past jam_threshold) for at most jam_timeout"),
+    Parameter("jam_timeout", 2.0, "s; a jam-timing step whose jam (or inflation) is not confirmed within this ends "
+              "the goal FAILED and the planner vents every channel", low=0.01, high=60.0),
     Parameter("cancel_action", "release", "what canceling a reach_target goal does to the plan: release (end the "
               "heartbeat; the driver vents after its command_timeout) or vent (stop: vent every channel at once) "
               "(read-only)", live=False, choices=CANCEL_ACTIONS),

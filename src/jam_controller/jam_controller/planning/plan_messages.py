@@ -23,7 +23,7 @@ from ..plan_status import Status
 from .outcomes import phase_text, tip_code, wire_phase
 
 __all__ = ["command_message", "diagnostic_values", "execution_state", "feedback_message", "plan_message",
-           "vent_message"]
+           "step_message", "vent_message"]
 
 
 def _nan(value: float | None) -> float:
@@ -95,6 +95,27 @@ def plan_message(plan, command, frame_id: str, stamp, targets_dropped: int, segm
     msg.targets_dropped = targets_dropped
     msg.segment_model = segment_model
     msg.slip_usage = float(plan.slip_usage)
+    msg.steps = [step_message(step, command) for step in plan.steps]
+    msg.static_error = float(plan.static_error)
+    return msg
+
+
+def step_message(step, command):
+    """The PlanStep of a sequence.SequenceStep, in ``command``'s fiber and chamber order."""
+    from jam_interfaces.msg import PlanStep
+
+    msg = PlanStep()
+    fibers = list(command.fiber_names) or list(step.fibers)
+    chambers = list(command.chamber_names) or list(step.chambers)
+    msg.fiber_jammed = [bool(step.fibers.get(n, False)) for n in fibers]
+    msg.jam_fibers = list(step.jam)
+    msg.jam_pressure = float(step.jam_pressure)
+    msg.chamber_setpoint = [float(step.chambers.get(n, 0.0)) for n in chambers]
+    msg.lock_stretch = [float(step.lock_stretch.get(n, 0.0)) for n in fibers]
+    msg.predicted_tip.orientation.w = 1.0
+    if step.tip is not None:
+        pose_from_matrix(step.tip, msg.predicted_tip)
+    msg.jam_timeout = float(step.jam_timeout)
     return msg
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -64,6 +64,9 @@ class PlanRunner:
         self.plan_sequence = 0                   # the current plan's first command (ExecutionState.plan_sequence)
         self.plan_outcome = StateOutcome.NONE    # how following it went so far (ExecutionState.outcome)
         self.tip_samples: list = []              # judged states: (fibers, filtered pressures, measured tips, chains)
+        self.steps = None                        # a jam-timing plan's sequence.SequenceTracker while its steps run
+        self.locks = None                        # {chain: [lock stretches per segment]} of the followed jam-timing plan
+        self.step_tolerance = 500.0              # Pa: a chamber this close to a step's setpoint has reached it
 
     # ------------------------------------------------------------------ messages
     def command_for(self, plan, sequence: int, chambers: dict | None = None):
@@ -94,7 +97,10 @@ class PlanRunner:
             return
         with self.lock:
             self.out.ended(int(GoalOutcome.PREEMPTED), "preempted by a newer target")
-            self.follow(plan, replans_left=self.max_replans if plan.pose_target is not None else 0)
+            if plan.steps:
+                self.follow_steps(plan)
+            else:
+                self.follow(plan, replans_left=self.max_replans if plan.pose_target is not None else 0)
             self.report(None, Event.STARTED)
 
     def follow(self, plan, **start) -> None:
@@ -113,6 +119,63 @@ class PlanRunner:
                            **start)
         self.reset_tips()
         self.plan_sequence, self.plan_outcome = self.sequence, StateOutcome.NONE
+        self.steps = self.locks = None
+
+    def follow_steps(self, plan) -> None:
+        """A jam-timing plan: publish it, then run its steps (:class:`~jam_controller.sequence.SequenceTracker`);
+        the closed loop takes the last step only, with the lock stretches of the measured jam pressures."""
+        from ..sequence import SequenceTracker
+
+        self.sequence += 1
+        self.last_plan_msg = self.to_message(plan, self.command_for(plan, self.sequence))
+        self.out.plan(self.last_plan_msg)
+        self.out.followed(self.last_plan_msg)
+        self.current = plan
+        now = time.monotonic()
+        self.steps = SequenceTracker(plan.steps, self.scene.jam_threshold, self.step_tolerance)
+        self.locks = None
+        self.plan_sequence, self.plan_outcome = self.sequence, StateOutcome.NONE
+        first = self.steps.start(now)
+        self.last_command = self.command_for(replace(plan, fibers=first.fibers, chambers=first.chambers),
+                                             self.sequence)
+        self.out.send(self.last_command)
+        self.tracker.start(self.sequence, first.chambers, None, now)
+        self.out.status(first.reason)
+
+    def _run_step(self, msg, fibers) -> None:
+        """One valve_state while a jam-timing plan's steps run (heartbeats go on: :meth:`tick`)."""
+        from ..sequence import Action
+
+        now = time.monotonic()
+        filtered = self.tracker.observe(now, dict(zip(msg.chamber_names, msg.chamber_pressure)))
+        u = self.steps.update(now, {name: v for name, (_, v) in fibers.items()}, filtered)
+        if u.action is Action.WAIT:
+            return
+        if u.action is Action.FAILED:
+            self.steps = None
+            self.send_vent()
+            self.carry_out(self.tracker.fail_step(u.reason))
+            return
+        elif u.action is Action.COMMAND:
+            self.sequence += 1
+            self.last_command = self.command_for(replace(self.current, fibers=u.fibers, chambers=u.chambers),
+                                                 self.sequence)
+            self.out.send(self.last_command)
+            self.tracker.retarget(self.sequence, now)
+            self.out.status(u.reason)
+            return
+        # FINAL: the last step re-solved for the measured jam pressures; the closed loop takes it from here
+        plan = self.current
+        chambers, locks, tip = plan.relock(self.steps.lock_pressures) if plan.relock is not None else \
+            (dict(plan.chambers), None, plan.chain_tips[0])
+        self.steps, self.locks = None, locks
+        self.current = replace(plan, chambers=chambers, chain_tips=[tip])
+        self.sequence += 1
+        self.last_command = self.command_for(self.current, self.sequence)
+        self.out.send(self.last_command)
+        self.tracker.start(self.sequence, chambers, self.current.chain_tips, now)
+        self.reset_tips()
+        self.out.status(u.reason)
 
     def reset_tips(self) -> None:
         """A command changed the pose: measured tips count from settle_time after now (their stamps)."""
@@ -220,6 +283,9 @@ class PlanRunner:
             plan = self.current
             try:
                 fibers = self._fibers(msg)
+                if self.steps is not None:
+                    self._run_step(msg, fibers)
+                    return True
                 off_plan = [name for name, jammed in plan.fibers.items()
                             if name in fibers and fibers[name][0] != bool(jammed)]
                 tip, tip_status = self.tips.observation(plan.chain_indices, stamp_to_seconds(msg.header.stamp))
@@ -247,7 +313,7 @@ class PlanRunner:
         from .tip_model import predictor
 
         return predictor(self.scene, self.planner.model_scene, self._fibers(msg) if fibers is None else fibers,
-                         msg.chamber_names, msg.chamber_pressure, self.current.chain_indices)
+                         msg.chamber_names, msg.chamber_pressure, self.current.chain_indices, self.locks)
 
     # ------------------------------------------------------------------ re-planning on measured tips
     def replan(self) -> None:

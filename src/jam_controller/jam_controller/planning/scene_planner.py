@@ -53,6 +53,8 @@ class PlannerSettings:
     slip_policy: str = "refuse"          # refuse | report | off (jam_model.slip.SLIP_POLICIES)
     per_fiber_vacuum: bool = False       # the board regulates one vacuum per fiber
     target_chain: str = ""               # chain that direction and pose targets move ('' : the first)
+    jam_timing: bool = False             # plan direction targets of one-segment chains with jam timing too
+    jam_timeout: float = 2.0             # s: a jam-timing step whose jam is not confirmed within this fails
 
 
 class ScenePlanner:
@@ -190,7 +192,15 @@ class ScenePlanner:
                 return None, abs((d + math.pi) % (2.0 * math.pi) - math.pi)
             return None, math.acos(max(-1.0, min(1.0, float(z @ t) / float(np.linalg.norm(t)))))
 
-        return self._from_chain(self.chain_index, result, refine, errors_of=errors_of)
+        plan = self._from_chain(self.chain_index, result, refine, errors_of=errors_of)
+        if s.jam_timing and not azimuth:
+            from .jam_plans import jam_timing_direction
+
+            timed = jam_timing_direction(scene, self.chain_index, target, self.planning_max, plan,
+                                         s.orientation_tolerance, s.jam_timeout)
+            if timed is not None:
+                return timed
+        return plan
 
     def pose(self, frame_id: str, pose, orientation_weight: float = 0.0) -> ScenePlan:
         if not self.solvers:

@@ -18,10 +18,11 @@ __all__ = ["chain_tips", "corrected_scene", "fit_to_tips", "predictor"]
 
 
 def chain_tips(scene, fibers: Mapping[str, tuple], chambers: Mapping[str, float],
-               chain_indices: Sequence[int]) -> np.ndarray:
+               chain_indices: Sequence[int], locks: Mapping[int, list] | None = None) -> np.ndarray:
     """(k, 4, 4): the tips of the given chains with ``scene``'s constants and segment model, in the scene
     base frame. ``fibers``: :func:`jam_model.measurement.measured_inputs` of a state; ``chambers``:
-    name -> Pa gauge (>= 0), e.g. :func:`jam_model.measurement.chamber_inputs`."""
+    name -> Pa gauge (>= 0), e.g. :func:`jam_model.measurement.chamber_inputs`; ``locks``: chain index ->
+    one (q_i,) array of lock stretches per segment (a jam-timing plan's; None: every fiber locked at rest)."""
     from jam_model.chain_model import chain_model, chain_vacuums
     from jam_model.measurement import chain_inputs
 
@@ -30,23 +31,26 @@ def chain_tips(scene, fibers: Mapping[str, tuple], chambers: Mapping[str, float]
         chain = scene.chains[index]
         segments = scene.chain_segments(chain)
         patterns, pressures = chain_inputs(segments, fibers, chambers)
-        model = chain_model(scene, segments, patterns, pressures, chain_vacuums(segments, fibers), base=chain.base)
+        model = chain_model(scene, segments, patterns, pressures, chain_vacuums(segments, fibers), base=chain.base,
+                            lock_stretch=None if not locks or index not in locks else locks[index])
         tips.append(model.pose.tips[-1])
     return np.array(tips)
 
 
 def predictor(scene, model_scene, fibers: Mapping[str, tuple], chamber_names: Sequence[str],
-              chamber_pressures: Sequence[float], chain_indices: Sequence[int]) -> Callable:
+              chamber_pressures: Sequence[float], chain_indices: Sequence[int],
+              locks: Mapping[int, list] | None = None) -> Callable:
     """predict(chamber pressures) -> the chains' tips (:func:`chain_tips` with ``model_scene``) for the
     measured fiber state ``fibers``; a chamber the argument does not name keeps its measured pressure
-    (``chamber_names``, ``chamber_pressures`` of the state, read as ``scene`` reads them)."""
+    (``chamber_names``, ``chamber_pressures`` of the state, read as ``scene`` reads them); ``locks``: as
+    :func:`chain_tips` takes them."""
     from jam_model.measurement import chamber_inputs
 
     names, measured = list(chamber_names), list(chamber_pressures)
 
     def predict(pressures: Mapping[str, float]) -> np.ndarray:
         values = [float(pressures.get(n, p)) for n, p in zip(names, measured)]
-        return chain_tips(model_scene, fibers, chamber_inputs(scene, names, values), chain_indices)
+        return chain_tips(model_scene, fibers, chamber_inputs(scene, names, values), chain_indices, locks)
     return predict
 
 

@@ -183,6 +183,28 @@ class JamTimingSolver:
         local = self.base[:3, :3].T @ (v / n)
         return self.solve(math.atan2(math.hypot(local[0], local[1]), local[2]), math.atan2(local[1], local[0]))
 
+    def relocked(self, plan: JamTimingPlan, jam_pressures, bend_angle: float):
+        """(final pressure Pa, lock stretches (q,), 1 for free fibers, tip (4, 4)) of ``plan`` when its fibers jammed at the
+        measured ``jam_pressures`` (fiber index -> Pa gauge; a fiber not given jams at its planned
+        pressure) instead of the planned ones. Each fiber locks at its stretch at that pressure in the
+        state before it jammed (the previous steps' pattern and locks; at or below 0 Pa: at rest, 1);
+        the last step's pressure is re-solved for ``bend_angle`` (rad, one brentq)."""
+        m = self._model
+        locks = np.ones(self.q)
+        pattern, before = np.zeros(self.q, dtype=bool), None
+        p = 0.0
+        for step in plan.steps:
+            p = max(float(jam_pressures.get(step.jam[0], step.jam_pressure)) if step.jam else step.jam_pressure, 0.0)
+            if not math.isfinite(p):
+                raise ModelError(f"jam pressures must be finite, got {jam_pressures!r}")
+            for f in step.jam:
+                pf = max(float(jam_pressures.get(f, step.jam_pressure)), 0.0)
+                locks[f] = 1.0 if pf <= 0.0 else m.stretch_of(pattern, pf, before, f)
+            pattern, before = np.array(step.pattern, dtype=bool), locks.copy()
+        P = self._pressure_for_bend(pattern, locks, float(bend_angle), min(p, self.pressure_max))
+        _, _, tip = m.tip(pattern, P, locks)
+        return P, locks, self.base @ tip
+
     # ------------------------------------------------------------------ the static plan
     def _static(self, target, theta, phi):
         """(error, [step]) of the best one-step plan: each bend class at the pressure whose bend
