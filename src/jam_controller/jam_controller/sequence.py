@@ -152,6 +152,6 @@ class SequenceTracker:
             self.stage = Stage.FAILED
             text = ", ".join(f"{c} {d:+.0f} Pa" for c, d in off.items())
             return SequenceUpdate(Action.FAILED, self.index, self.stage, reason=(
-                f"step {self.index + 1} of {len(self.steps)}: chamber not at its setpoint within {step.jam_timeout:g} s "
-                f"({text}, tolerance {self.pressure_tolerance:g} Pa)"))
+                f"step {self.index + 1} of {len(self.steps)}: chamber not at its setpoint within "
+                f"{step.jam_timeout:g} s ({text}, tolerance {self.pressure_tolerance:g} Pa)"))
         return SequenceUpdate(Action.WAIT, self.index, self.stage)

@@ -184,8 +184,8 @@ class JamTimingSolver:
         return self.solve(math.atan2(math.hypot(local[0], local[1]), local[2]), math.atan2(local[1], local[0]))
 
     def relocked(self, plan: JamTimingPlan, jam_pressures, bend_angle: float):
-        """(final pressure Pa, lock stretches (q,), 1 for free fibers, tip (4, 4)) of ``plan`` when its fibers jammed at the
-        measured ``jam_pressures`` (fiber index -> Pa gauge; a fiber not given jams at its planned
+        """(final pressure Pa, lock stretches (q,), 1 for free fibers, tip (4, 4)) of ``plan`` when its
+        fibers jammed at the measured ``jam_pressures`` (fiber index -> Pa gauge; a fiber not given jams at its planned
         pressure) instead of the planned ones. Each fiber locks at its stretch at that pressure in the
         state before it jammed (the previous steps' pattern and locks; at or below 0 Pa: at rest, 1);
         the last step's pressure is re-solved for ``bend_angle`` (rad, one brentq)."""
