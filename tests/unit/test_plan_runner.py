@@ -242,27 +242,35 @@ def test_a_jam_timing_plan_jams_inflates_jams_and_hands_the_relocked_last_step_t
     p2 = plan.steps[0].chambers["seg0"]
     runner.execute(plan)
     sent = runner.recorded.of("send")
-    assert [n for n, j in zip(sent[0].fiber_names, sent[0].fiber_jammed) if j] == [f1]
-    assert list(sent[0].chamber_pressure) == [0.0]                          # step 1 jams at rest
+    assert not any(sent[0].fiber_jammed) and list(sent[0].chamber_pressure) == [0.0]   # from rest
     published = runner.recorded.of("plan")[0]
     assert len(published.steps) == 2 and list(published.steps[1].jam_fibers) == [f2]
     clock[0] += 0.05
-    runner.on_state(valve_state(1, {f1}, 0.0))                              # jammed: inflate to p2
-    assert list(runner.recorded.of("send")[-1].chamber_pressure) == [p2] and runner.sequence == 2
+    runner.on_state(valve_state(1, {f2}, 3e3))                              # a lock of a held plan: wait
+    assert len(runner.recorded.of("send")) == 1
+    for _ in range(10):                                                      # (the chamber pressure is filtered)
+        clock[0] += 0.02
+        runner.on_state(valve_state(1, set(), 50.0))
+    sent = runner.recorded.of("send")[-1]
+    assert [n for n, j in zip(sent.fiber_names, sent.fiber_jammed) if j] == [f1]
+    assert list(sent.chamber_pressure) == [0.0] and sent.sequence == 2       # step 1 jams at rest
+    clock[0] += 0.05
+    runner.on_state(valve_state(2, {f1}, 0.0))                              # jammed: inflate to p2
+    assert list(runner.recorded.of("send")[-1].chamber_pressure) == [p2] and runner.sequence == 3
     clock[0] += 0.05
     runner.tick()                                                            # the step's command is heartbeated
-    assert runner.recorded.of("send")[-1].sequence == 2
+    assert runner.recorded.of("send")[-1].sequence == 3
     p_at = p2 - 200.0                                                        # the regulator settles a bit below
     for _ in range(10):
         clock[0] += 0.02
-        runner.on_state(valve_state(2, {f1}, p_at))
+        runner.on_state(valve_state(3, {f1}, p_at))
     third = runner.recorded.of("send")[-1]
-    assert third.sequence == 3 and {n for n, j in zip(third.fiber_names, third.fiber_jammed) if j} == {f1, f2}
+    assert third.sequence == 4 and {n for n, j in zip(third.fiber_names, third.fiber_jammed) if j} == {f1, f2}
     assert list(third.chamber_pressure) == [p2]                              # held at p2 while f2 jams
     clock[0] += 0.02
-    runner.on_state(valve_state(3, {f1, f2}, p_at))
+    runner.on_state(valve_state(4, {f1, f2}, p_at))
     final = runner.recorded.of("send")[-1]
-    assert final.sequence == 4 and runner.steps is None and runner.locks is not None
+    assert final.sequence == 5 and runner.steps is None and runner.locks is not None
     assert runner.tracker.phase == Phase.SETTLING and runner.tracker.planned_points is not None
     # f2 locked at p_at, not p2: the final pressure is re-solved for the target bend with that lock
     from jam_model.kinematics import segment_state
@@ -281,6 +289,7 @@ def test_a_jam_not_confirmed_in_time_fails_the_goal_and_vents(runner, monkeypatc
     clock = [10.0]
     monkeypatch.setattr(plan_runner.time, "monotonic", lambda: clock[0])
     runner.execute(timed_plan(timed_runner(runner)))
+    runner.on_state(valve_state(1, set(), 0.0))                              # at rest: step 1 jams
     for _ in range(7):
         clock[0] += 0.1
         runner.on_state(valve_state(1, set(), 0.0))                          # the fiber never jams

@@ -25,6 +25,11 @@ def test_a_two_step_plan_jams_at_rest_inflates_then_jams_its_neighbour_and_resol
 
     t = two_steps(resolve=resolve)
     u = t.start(0.0)
+    assert u.action is Action.COMMAND and u.stage is Stage.RELEASING                  # from rest, always
+    assert u.fibers == {F[0]: False, F[1]: False} and u.chambers == {"seg0": 0.0}
+    assert t.update(0.02, {F[1]: 9e3}, {"seg0": 0.0}).action is Action.WAIT         # a fiber still locked
+    assert t.update(0.04, {}, {"seg0": 800.0}).action is Action.WAIT                 # the chamber not vented
+    u = t.update(0.06, {F[1]: 1e3}, {"seg0": 100.0})
     assert u.action is Action.COMMAND and u.fibers == {F[0]: True, F[1]: False} and u.chambers == {"seg0": 0.0}
     # no vacuum yet: wait
     assert t.update(0.1, {F[0]: 1e3}, {"seg0": 0.0}).action is Action.WAIT
@@ -46,13 +51,26 @@ def test_a_two_step_plan_jams_at_rest_inflates_then_jams_its_neighbour_and_resol
 def test_without_resolve_the_last_step_keeps_its_planned_setpoints():
     t = SequenceTracker([SequenceStep({F[0]: True}, (F[0],), {"seg0": 9e3})], THRESHOLD)
     t.start(0.0)
+    t.update(0.05, {}, {"seg0": 0.0})
     u = t.update(0.1, {F[0]: 6e3}, {"seg0": 0.0})
     assert u.action is Action.FINAL and u.chambers == {"seg0": 9e3}
 
 
-def test_a_jam_not_confirmed_within_its_timeout_fails_with_the_reason():
+def at_rest(t, now=0.0):
+    t.start(now)
+    return t.update(now, {}, {"seg0": 0.0})
+
+
+def test_a_state_not_at_rest_in_time_fails_before_the_first_step():
     t = two_steps(timeout=0.5)
     t.start(0.0)
+    u = t.update(0.6, {F[0]: 9e3}, {"seg0": 0.0})
+    assert u.action is Action.FAILED and "not at rest within 0.5 s" in u.reason and F[0] in u.reason
+
+
+def test_a_jam_not_confirmed_within_its_timeout_fails_with_the_reason():
+    t = two_steps(timeout=0.5)
+    at_rest(t)
     assert t.update(0.5, {F[0]: 4.9e3}, {"seg0": 0.0}).action is Action.WAIT      # at the timeout: still waits
     u = t.update(0.51, {F[0]: 4.9e3}, {"seg0": 0.0})
     assert u.action is Action.FAILED and u.stage is Stage.FAILED
@@ -62,7 +80,7 @@ def test_a_jam_not_confirmed_within_its_timeout_fails_with_the_reason():
 
 def test_the_second_jam_times_out_from_its_own_start():
     t = two_steps(timeout=0.5)
-    t.start(0.0)
+    at_rest(t)
     t.update(0.4, {F[0]: 8e3}, {"seg0": 0.0})
     assert t.update(0.8, {F[0]: 8e3}, {"seg0": 6e3}).step == 1          # inflated at 0.8: jams f1 from now
     assert t.update(1.2, {F[0]: 8e3}, {"seg0": 6e3}).action is Action.WAIT
@@ -71,7 +89,7 @@ def test_the_second_jam_times_out_from_its_own_start():
 
 def test_a_chamber_that_does_not_reach_its_setpoint_fails():
     t = two_steps(timeout=0.5)
-    t.start(0.0)
+    at_rest(t)
     t.update(0.1, {F[0]: 8e3}, {"seg0": 0.0})
     u = t.update(0.7, {F[0]: 8e3}, {"seg0": 3e3})
     assert u.action is Action.FAILED and "chamber not at its setpoint" in u.reason

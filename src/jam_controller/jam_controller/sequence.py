@@ -5,6 +5,10 @@ its ``jam`` fibers while the chamber is held where step k-1 left it (at rest for
 then brings the chamber to its own setpoint. :class:`SequenceTracker` decides, from each measured
 state, what to command:
 
+0. **release**: every fiber free and every chamber at 0 Pa, until the measured state shows it (no
+   vacuum past ``jam_threshold``, chambers within ``pressure_tolerance`` of 0). A fiber still
+   locked from a held plan cannot lengthen, and the first step's fibers must lock at rest: every
+   sequence starts from rest (FAILED after the first step's ``jam_timeout``).
 1. **jam**: the previous setpoints with step k's pattern (the previous pattern plus the new fibers).
    The tracker waits until every new fiber's measured vacuum passes ``jam_threshold``. The
    filtered chamber pressure at that instant is the pressure the fiber locked at (its lock
@@ -42,6 +46,7 @@ class SequenceStep:
 
 
 class Stage(enum.Enum):
+    RELEASING = "releasing"   # every fiber free, chambers at 0 Pa: waiting for the rest state
     JAMMING = "jamming"       # holding the previous setpoints, waiting for the new fibers' vacuum
     INFLATING = "inflating"   # going to the step's setpoints (not the last step)
     FINAL = "final"           # the last step is commanded: the closed loop has it
@@ -108,9 +113,13 @@ class SequenceTracker:
                               f"step {self.index + 1} of {len(self.steps)}: jamming {', '.join(step.jam) or 'nothing'}")
 
     def start(self, now: float) -> SequenceUpdate:
-        """The first command: step 1's fibers jam at rest."""
+        """The first command: every fiber free, every chamber at 0 Pa (then step 1's fibers jam at rest)."""
         self.index, self.lock_pressures = 0, {}
-        return self._jam(now)
+        self.stage, self._since = Stage.RELEASING, now
+        step = self.steps[0]
+        return SequenceUpdate(Action.COMMAND, 0, self.stage, {f: False for f in step.fibers},
+                              {c: 0.0 for c in step.chambers},
+                              f"releasing every fiber and venting the chamber before step 1 of {len(self.steps)}")
 
     def update(self, now: float, vacuum: Mapping[str, float], chambers: Mapping[str, float]) -> SequenceUpdate:
         """One measured state: ``vacuum`` channel -> Pa magnitude (> 0: vacuum), ``chambers`` chamber ->
@@ -119,6 +128,18 @@ class SequenceTracker:
         if self.stage in (Stage.FINAL, Stage.FAILED):
             return SequenceUpdate(Action.WAIT, self.index, self.stage)
         elapsed = now - self._since
+        if self.stage == Stage.RELEASING:
+            jammed = [f for f in step.fibers if float(vacuum.get(f, 0.0)) > self.jam_threshold]
+            high = {c: float(chambers.get(c, math.nan)) for c in step.chambers}
+            if not jammed and all(math.isfinite(p) and p <= self.pressure_tolerance for p in high.values()):
+                return self._jam(now)
+            if elapsed > step.jam_timeout:
+                self.stage = Stage.FAILED
+                return SequenceUpdate(Action.FAILED, 0, self.stage, reason=(
+                    f"not at rest within {step.jam_timeout:g} s before step 1 (jammed: {', '.join(jammed) or 'none'}; "
+                    f"chambers {', '.join(f'{c} {p:.0f} Pa' for c, p in high.items())}, tolerance "
+                    f"{self.pressure_tolerance:g} Pa)"))
+            return SequenceUpdate(Action.WAIT, 0, self.stage)
         if self.stage == Stage.JAMMING:
             missing = [f for f in step.jam if not float(vacuum.get(f, 0.0)) > self.jam_threshold]
             if missing:
