@@ -211,6 +211,7 @@ def test_messages_carry_the_plan_and_the_trackers_numbers():
 # ------------------------------------------------------------------ jam-timing plans
 def timed_runner(runner):
     runner.planner.configure(jam_timing=True, jam_timeout=0.5)
+    runner.step_dwell = 0.0                   # (the dwell after a jam: tests/unit/test_sequence.py)
     return runner
 
 
@@ -260,7 +261,7 @@ def test_a_jam_timing_plan_jams_inflates_jams_and_hands_the_relocked_last_step_t
     clock[0] += 0.05
     runner.tick()                                                            # the step's command is heartbeated
     assert runner.recorded.of("send")[-1].sequence == 3
-    p_at = p2 - 200.0                                                        # the regulator settles a bit below
+    p_at = p2 - 60.0                                                         # the regulator settles a bit below
     for _ in range(10):
         clock[0] += 0.02
         runner.on_state(valve_state(3, {f1}, p_at))

@@ -105,3 +105,13 @@ def test_bad_sequences_are_refused_with_a_reason(bad):
     args = dict(jam_threshold=THRESHOLD) | bad
     with pytest.raises(ValueError):
         SequenceTracker(args.pop("steps"), **args)
+
+
+def test_the_chamber_dwells_at_the_jam_pressure_and_the_lock_is_the_confirmation_instant():
+    t = SequenceTracker([SequenceStep({F[0]: True}, (F[0],), {"seg0": 9e3})], THRESHOLD, dwell=0.1)
+    at_rest(t)
+    assert t.update(0.10, {F[0]: 6e3}, {"seg0": 40.0}).action is Action.WAIT        # confirmed: dwells
+    assert t.lock_pressures == {F[0]: 40.0}
+    assert t.update(0.19, {F[0]: 9e3}, {"seg0": 60.0}).action is Action.WAIT
+    u = t.update(0.21, {F[0]: 9e3}, {"seg0": 70.0})
+    assert u.action is Action.FINAL and t.lock_pressures == {F[0]: 40.0}

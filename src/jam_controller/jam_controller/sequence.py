@@ -12,7 +12,9 @@ state, what to command:
 1. **jam**: the previous setpoints with step k's pattern (the previous pattern plus the new fibers).
    The tracker waits until every new fiber's measured vacuum passes ``jam_threshold``. The
    filtered chamber pressure at that instant is the pressure the fiber locked at (its lock
-   length follows from it). A jam not confirmed within the step's ``jam_timeout`` ends the
+   length follows from it). The chamber stays there for ``dwell`` more (every reader of the
+   best-effort state stream, the model node too, then sees the fiber jammed at that pressure, even
+   one that lost a state). A jam not confirmed within the step's ``jam_timeout`` ends the
    sequence FAILED with the reason: the caller vents the board (every channel at atmosphere,
    every fiber free: the safe state).
 2. **inflate**: step k's setpoints with its pattern. For every step but the last the tracker waits
@@ -74,10 +76,11 @@ class SequenceTracker:
     """Steps through ``steps`` (see the module docstring). ``jam_threshold``: Pa, the vacuum magnitude
     above which a fiber counts as jammed; ``pressure_tolerance``: Pa, a chamber within it of its
     setpoint has reached it; ``resolve(lock_pressures) -> chambers``: the last step's setpoints for
-    the measured lock pressures (channel -> Pa; None keeps the planned ones)."""
+    the measured lock pressures (channel -> Pa; None keeps the planned ones); ``dwell``: s, how long
+    the chamber stays at the jam pressure after the jam is confirmed."""
 
     def __init__(self, steps: Sequence[SequenceStep], jam_threshold: float, pressure_tolerance: float = 300.0,
-                 resolve: Callable[[dict[str, float]], Mapping[str, float]] | None = None):
+                 resolve: Callable[[dict[str, float]], Mapping[str, float]] | None = None, dwell: float = 0.0):
         if not steps:
             raise ValueError("a sequence needs at least one step")
         for i, s in enumerate(steps):
@@ -90,6 +93,9 @@ class SequenceTracker:
             raise ValueError(f"jam_threshold must be a finite number > 0 Pa, got {jam_threshold!r}")
         if not (math.isfinite(pressure_tolerance) and pressure_tolerance > 0.0):
             raise ValueError(f"pressure_tolerance must be a finite number > 0 Pa, got {pressure_tolerance!r}")
+        if not (math.isfinite(dwell) and dwell >= 0.0):
+            raise ValueError(f"dwell must be a finite number >= 0 s, got {dwell!r}")
+        self.dwell, self._confirmed = dwell, None
         self.steps, self.jam_threshold, self.pressure_tolerance = list(steps), jam_threshold, pressure_tolerance
         self.resolve = resolve
         self.index, self.stage = 0, Stage.JAMMING
@@ -108,7 +114,7 @@ class SequenceTracker:
 
     def _jam(self, now: float) -> SequenceUpdate:
         step = self.steps[self.index]
-        self.stage, self._since = Stage.JAMMING, now
+        self.stage, self._since, self._confirmed = Stage.JAMMING, now, None
         return SequenceUpdate(Action.COMMAND, self.index, self.stage, dict(step.fibers), self._held(),
                               f"step {self.index + 1} of {len(self.steps)}: jamming {', '.join(step.jam) or 'nothing'}")
 
@@ -150,9 +156,14 @@ class SequenceTracker:
                         f"step {self.index + 1} of {len(self.steps)}: jam not confirmed within {step.jam_timeout:g} s "
                         f"(vacuum {worst}, jam_threshold {self.jam_threshold:g} Pa)"))
                 return SequenceUpdate(Action.WAIT, self.index, self.stage)
-            at = sum(float(chambers.get(c, 0.0)) for c in step.chambers) / max(len(step.chambers), 1)
-            for f in step.jam:
-                self.lock_pressures[f] = at
+            if self._confirmed is None:
+                self._confirmed = now
+                at = sum(float(chambers.get(c, 0.0)) for c in step.chambers) / max(len(step.chambers), 1)
+                for f in step.jam:
+                    self.lock_pressures[f] = at
+            if now - self._confirmed < self.dwell:
+                return SequenceUpdate(Action.WAIT, self.index, self.stage)
+            at = self.lock_pressures[step.jam[0]] if step.jam else 0.0
             target = dict(step.chambers)
             if self.last:
                 if self.resolve is not None:

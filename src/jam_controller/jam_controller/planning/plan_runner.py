@@ -66,7 +66,8 @@ class PlanRunner:
         self.tip_samples: list = []              # judged states: (fibers, filtered pressures, measured tips, chains)
         self.steps = None                        # a jam-timing plan's sequence.SequenceTracker while its steps run
         self.locks = None                        # {chain: [lock stretches per segment]} of the followed jam-timing plan
-        self.step_tolerance = 500.0              # Pa: a chamber this close to a step's setpoint has reached it
+        self.step_tolerance = 100.0              # Pa: a chamber this close to a step's setpoint has reached it
+        self.step_dwell = 0.1                    # s: the chamber stays at a jam's pressure this long after it
 
     # ------------------------------------------------------------------ messages
     def command_for(self, plan, sequence: int, chambers: dict | None = None):
@@ -132,7 +133,8 @@ class PlanRunner:
         self.out.followed(self.last_plan_msg)
         self.current = plan
         now = time.monotonic()
-        self.steps = SequenceTracker(plan.steps, self.scene.jam_threshold, self.step_tolerance)
+        self.steps = SequenceTracker(plan.steps, self.scene.jam_threshold, self.step_tolerance,
+                                     dwell=self.step_dwell)
         self.locks = None
         self.plan_sequence, self.plan_outcome = self.sequence, StateOutcome.NONE
         first = self.steps.start(now)
