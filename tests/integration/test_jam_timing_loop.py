@@ -65,7 +65,7 @@ def axis(pose) -> np.ndarray:
     return Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()[:, 2]
 
 
-@pytest.mark.parametrize("targets", [[(10, 60), (33, 45), (77, 70)]])
+@pytest.mark.parametrize("targets", [[(10, 60), (33, 45), (77, 70), (100, 35), (200, 55), (345, 80)]])
 def test_directions_between_the_static_patterns_are_reached_through_the_loop(launch, client, targets):
     from jam_interfaces.action import ReachTarget
 
