@@ -224,8 +224,9 @@ def timed_plan(runner, azimuth_deg=33.0, bend_deg=50.0):
 
 def valve_state(sequence, fibers_jammed, chamber):
     from jam_interfaces.msg import ValveState
+    from jam_model.channels import fiber_channel
 
-    names = [f"seg0/f{j}" for j in range(8)]
+    names = [fiber_channel("seg0", j) for j in range(8)]
     return ValveState(last_sequence=sequence, chamber_names=["seg0"], chamber_pressure=[chamber], fiber_names=names,
                       fiber_pressure=[-10e3 if n in fibers_jammed else 0.0 for n in names])
 
