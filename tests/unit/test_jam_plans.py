@@ -64,3 +64,20 @@ def test_a_direction_a_static_pattern_reaches_stays_static_and_off_is_unchanged(
 def test_azimuth_mode_plans_no_sequences():
     planner = ScenePlanner(OMNI, PlannerSettings(jam_timing=True, direction_mode="azimuth"))
     assert planner.direction("", vec(33.0, 50.0)).steps == []
+
+
+def test_relock_at_the_planned_jam_pressures_gives_the_planned_last_step(planners):
+    _, timed = planners
+    plan = timed.direction("", vec(77.0, 70.0))
+    planned = {f: s.jam_pressure for s in plan.steps for f in s.jam}
+    chambers, locks, tip = plan.relock(planned)
+    assert chambers["seg0"] == pytest.approx(plan.chambers["seg0"], abs=1e-6)
+    last = plan.steps[-1]
+    expect = [last.lock_stretch[n] if last.fibers[n] else 1.0 for n in last.fibers]
+    assert np.allclose(locks[0][0], expect, atol=1e-9) and np.allclose(tip, plan.chain_tips[0], atol=1e-9)
+    # a fiber that jams later locks longer: the final pressure changes, the bend angle stays the target's
+    f2 = plan.steps[1].jam[0]
+    later = dict(planned, **{f2: planned[f2] + 300.0})
+    _, locks_later, _ = plan.relock(later)
+    j = list(last.fibers).index(f2)
+    assert locks_later[0][0][j] > locks[0][0][j]
