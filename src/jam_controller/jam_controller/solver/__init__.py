@@ -21,6 +21,9 @@ See ``docs/planner.md``.  The algorithm, one module per step:
 * :mod:`.chain` -- :class:`ChainSolver`: construction, requests, the shared choice rule.
 * :mod:`.jam_timing` -- direction targets of one segment as sequences of steps that jam fibers
   mid-inflation (lock lengths), against the static plan; not used by the planner node yet.
+* :mod:`.path_plan` -- paths of tip positions: a pattern and pressures per waypoint, planned as
+  a whole (dynamic programme over (waypoint, pattern) with a switch cost) against each waypoint
+  alone; pneumatic ramp and switch times; not used by the planner node yet.
 * :mod:`.reference` -- :func:`exhaustive_pose_search` (brute force) and
   :func:`multistart_pose_search` (many random starts), to measure the solver against.
 
