@@ -105,3 +105,20 @@ def test_the_jam_timing_rows_show_both_errors_and_register_the_solve_times():
     assert rep.metrics["planner.jam_timing.10_55.solve_ms"] == {"value": 6.1, "unit": "ms"}
     assert "jam timing worst 7e-13 deg" in "\n".join(rep.lines)
     assert "×67.8 the static solve" in planner_jam_timing.headline_clause(data)
+
+
+def test_the_path_rows_show_both_switch_counts_and_register_the_planning_times():
+    from bench.report.markdown import Report
+    from bench.report.sections import planner_path
+
+    row = {"path": "two sweeps", "waypoints": 20, "plan_ms": 495.6, "greedy_ms": 148.6, "over_greedy": 3.34,
+           "plan": {"switches": 1, "unreachable": 0, "max_error_mm": 6.1e-9, "execution_s": 0.672},
+           "greedy": {"switches": 4, "unreachable": 0, "max_error_mm": 9.1e-8, "execution_s": 0.882}}
+    data = {"config": {"position_tolerance_m": 1e-3, "switch_penalty": 100.0, "candidates": 81,
+                       "timing": "best of 3"}, "rows": [row]}
+    rep = Report(None)
+    planner_path.render(rep, data, {})
+    line = next(x for x in rep.lines if x.startswith("| two sweeps"))
+    assert line.startswith("| two sweeps | 20 | 1 | 4 | 0 | 6.1e-09 | 0.672 | 0.882 | 496 | 149 | ×3.34 |")
+    assert rep.metrics["planner.path.two_sweeps.greedy_switches"] == {"value": 4, "unit": ""}
+    assert "with 1 switch planned as a whole against 4 waypoint by waypoint" in planner_path.headline_clause(data)
