@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(nav_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
 find_package(unique_identifier_msgs REQUIRED)
 
@@ -14,7 +15,7 @@ find_package(unique_identifier_msgs REQUIRED)
 # Drop the missing entries and add this interpreter's own. On a regular ROS 2 install every
 # path exists, so nothing below changes anything there.
 find_package(Python3 REQUIRED COMPONENTS Interpreter Development NumPy)
-foreach(_dep builtin_interfaces std_msgs geometry_msgs service_msgs action_msgs unique_identifier_msgs)
+foreach(_dep builtin_interfaces std_msgs geometry_msgs nav_msgs service_msgs action_msgs unique_identifier_msgs)
   set(_target "${_dep}::${_dep}__rosidl_generator_py")
   if(TARGET ${_target})
     get_target_property(_dirs ${_target} INTERFACE_INCLUDE_DIRECTORIES)
@@ -50,7 +51,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ExecutionState.msg"
   "srv/Solve.srv"
   "action/ReachTarget.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs unique_identifier_msgs
+  "action/FollowPath.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs action_msgs unique_identifier_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -204,3 +204,21 @@ def test_any_subpath_of_the_sweeps_never_switches_more_than_planning_alone(solve
     assert all(w.status == Status.OK for w in plan.waypoints)
     assert plan.switches == counted_switches(plan) <= alone.switches
     assert plan.switches <= 1
+
+
+def test_the_follow_path_action_carries_the_waypoint_statuses_of_the_path_plan():
+    from geometry_msgs.msg import PoseStamped
+    from jam_interfaces.action import FollowPath
+    from nav_msgs.msg import Path as PathMsg
+
+    R = FollowPath.Result
+    assert (R.WAYPOINT_REACHED, R.WAYPOINT_APPROXIMATE, R.WAYPOINT_UNREACHABLE) == \
+        (Status.OK, Status.APPROXIMATE, Status.UNREACHABLE)
+    assert R.INVALID == Status.INVALID
+    goal = FollowPath.Goal(path=PathMsg(poses=[PoseStamped()] * 3), position_tolerance=TOL, switch_penalty=100.0)
+    assert len(goal.path.poses) == 3
+    fb = FollowPath.Feedback(waypoint=2, measured_error=1e-4, switches=1, time_behind=0.05)
+    assert (fb.waypoint, fb.switches) == (2, 1)
+    result = R(waypoint_outcomes=[R.WAYPOINT_REACHED, R.WAYPOINT_UNREACHABLE], waypoint_errors=[1e-4, 0.7],
+               waypoint_behind=[0.0, 0.0], switches=1)
+    assert list(result.waypoint_outcomes) == [0, 2]
