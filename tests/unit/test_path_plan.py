@@ -222,3 +222,26 @@ def test_the_follow_path_action_carries_the_waypoint_statuses_of_the_path_plan()
     result = R(waypoint_outcomes=[R.WAYPOINT_REACHED, R.WAYPOINT_UNREACHABLE], waypoint_errors=[1e-4, 0.7],
                waypoint_behind=[0.0, 0.0], switches=1)
     assert list(result.waypoint_outcomes) == [0, 2]
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(picks=st.lists(st.integers(0, 19), min_size=2, max_size=4), penalty=st.floats(0.0, 5.0))
+def test_the_planned_cost_is_the_minimum_over_every_pattern_sequence(solver, sweeps, picks, penalty):
+    """Brute force over every sequence of feasible combinations (errors from the same per-pattern
+    optimum), against the dynamic programme's cost and switches."""
+    import itertools
+
+    from jam_controller.solver.path_plan import pose_combinations, waypoint_candidates
+
+    path = sweeps[np.array(picks)]
+    combos = pose_combinations(solver)
+    err, _, _ = waypoint_candidates(solver, path, combos)
+    options = [np.nonzero(e <= TOL)[0] for e in err]
+    best = math.inf
+    for seq in itertools.product(*options):
+        switches = sum(combos[a] != combos[b] for a, b in zip(seq, seq[1:]))
+        best = min(best, penalty * switches + sum(err[i, k] / TOL for i, k in enumerate(seq)))
+    plan = plan_path(solver, path, switch_penalty=penalty)
+    assert plan.cost == pytest.approx(best, abs=len(picks) * COST_RESOLUTION)
+    assert plan.cost == pytest.approx(penalty * plan.switches + sum(w.error for w in plan.waypoints) / TOL,
+                                      abs=1e-9)

@@ -308,7 +308,12 @@ def plan_path(solver: ChainSolver, waypoints, times=None, position_tolerance=Non
         for step in range(len(planned) - 1, -1, -1):
             chosen[planned[step]] = int(states[step][s])
             s = int(back[step][s])
-    plan = _assemble(solver, positions, sched, err, pres, tips, combos, chosen, tol, ttol)
+    choices = []
+    for i in range(len(positions)):
+        k = chosen.get(i, int(np.argmin(err[i])))
+        choices.append((Status.OK if i in chosen else Status.UNREACHABLE, combos[k], pres[i, k], tips[i, k],
+                        float(err[i, k]), float(err[i].min())))
+    plan = _assemble(solver, sched, choices, tol, ttol)
     plan.cost = J_best
     plan.solve_time = time.perf_counter() - t0
     plan.stats.update(candidates=len(combos), switch_penalty=penalty)
@@ -324,68 +329,49 @@ def greedy_path(solver: ChainSolver, waypoints, times=None, position_tolerance=N
     tol = solver.position_tolerance if position_tolerance is None else \
         _check_positive("position_tolerance (m)", position_tolerance, False)
     ttol = _check_positive("time_tolerance (s)", time_tolerance, True)
-    combos = []
-    N = len(positions)
-    err = np.empty((N, 1))
-    pres = np.empty((N, 1, solver.n_seg))
-    tips = np.empty((N, 1, 3))
-    for i in range(N):
-        r = solver.solve_pose(positions[i])
-        combos.append(tuple(solver._candidate_of(s, p)[0] for s, p in enumerate(r.patterns)))
-        err[i, 0], pres[i, 0], tips[i, 0] = r.position_error, r.pressures, r.tip[:3, 3]
-    # one column per waypoint: index the combination list per waypoint
-    chosen = {i: i for i in range(N) if err[i, 0] <= tol}
-    err_full = np.full((N, N), math.inf)
-    pres_full = np.zeros((N, N, solver.n_seg))
-    tips_full = np.zeros((N, N, 3))
-    for i in range(N):
-        err_full[i, i], pres_full[i, i], tips_full[i, i] = err[i, 0], pres[i, 0], tips[i, 0]
-    plan = _assemble(solver, positions, sched, err_full, pres_full, tips_full, combos, chosen, tol, ttol,
-                     best=err[:, 0])
+    choices = []
+    for p in positions:
+        r = solver.solve_pose(p)
+        combo = tuple(next(k for k, cand in enumerate(m.patterns) if np.array_equal(cand, r.patterns[i]))
+                      for i, m in enumerate(solver.tables))
+        status = Status.OK if r.position_error <= tol else Status.UNREACHABLE
+        choices.append((status, combo, r.pressures, r.tip[:3, 3], r.position_error, r.position_error))
+    plan = _assemble(solver, sched, choices, tol, ttol)
     plan.method = "greedy"
     plan.solve_time = time.perf_counter() - t0
     return plan
 
 
-def _assemble(solver, positions, sched, err, pres, tips, combos, chosen, tol, ttol, best=None) -> PathPlan:
-    """PathPlan from the chosen combination index per planned waypoint (times recomputed)."""
-    best = err.min(axis=1) if best is None else best
-    rest_c, rest_p = _rest(solver)
-    prev_c, prev_p = rest_c, rest_p
+def _assemble(solver, sched, choices, tol, ttol) -> PathPlan:
+    """PathPlan from one (status, combination, pressures, tip, error, best error) per waypoint:
+    switches and times along the OK ones, from rest."""
+    prev_c, prev_p = _rest(solver)
     clock = 0.0
-    first_arrival = None
-    first_sched = None
+    first_arrival = first_sched = None
     switches = 0
     started = False
     out = []
-    for i in range(len(positions)):
-        k = chosen.get(i)
-        if k is None:
-            kb = int(np.argmin(err[i]))
-            out.append(WaypointPlan(i, Status.UNREACHABLE, combos[kb], _patterns(solver, combos[kb]),
-                                    pres[i, kb].copy(), tips[i, kb].copy(), float(err[i, kb]), float(best[i])))
+    for i, (status, c, p, tip, error, best) in enumerate(choices):
+        w = WaypointPlan(i, status, tuple(c), _patterns(solver, c), np.array(p, dtype=float),
+                         np.array(tip, dtype=float), float(error), float(best))
+        out.append(w)
+        if status != Status.OK:
             continue
-        c = combos[k]
-        d = float(_pair_times(solver, [prev_c], prev_p[None, :], [c], pres[i, k][None, :])[0, 0])
-        sw = started and tuple(c) != tuple(prev_c)
-        switches += int(sw)
-        w = WaypointPlan(i, Status.OK, c, _patterns(solver, c), pres[i, k].copy(), tips[i, k].copy(),
-                         float(err[i, k]), float(best[i]), switch=bool(sw), transition_time=d)
-        ready = clock + d
+        w.transition_time = float(_pair_times(solver, [prev_c], prev_p[None, :], [c], w.pressures[None, :])[0, 0])
+        w.switch = bool(started and tuple(c) != tuple(prev_c))
+        switches += int(w.switch)
+        ready = clock + w.transition_time
         if sched is not None:
             if first_arrival is None:
                 first_arrival, first_sched = ready, sched[i]
-                w.scheduled = ready
-            else:
-                w.scheduled = first_arrival + float(sched[i] - first_sched)
+            w.scheduled = first_arrival + float(sched[i] - first_sched)
             w.ramp_fits = bool(ready <= w.scheduled + 1e-12)
             w.behind = max(0.0, ready - w.scheduled)
             clock = max(ready, w.scheduled)
         else:
             clock = ready
         w.arrival = clock
-        out.append(w)
-        prev_c, prev_p, started = c, pres[i, k], True
+        prev_c, prev_p, started = tuple(c), w.pressures, True
     behind = max((w.behind for w in out), default=0.0)
     stats = {"tolerance": tol, "max_behind": behind,
              "on_time": None if sched is None else bool(behind <= ttol)}
