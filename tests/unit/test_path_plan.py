@@ -245,3 +245,37 @@ def test_the_planned_cost_is_the_minimum_over_every_pattern_sequence(solver, swe
     assert plan.cost == pytest.approx(best, abs=len(picks) * COST_RESOLUTION)
     assert plan.cost == pytest.approx(penalty * plan.switches + sum(w.error for w in plan.waypoints) / TOL,
                                       abs=1e-9)
+
+
+def test_the_simulated_board_follows_ramps_at_the_planned_rates_within_its_regulator_band():
+    """Setpoints streamed every 10 ms along ramps at INFLATE_RATE (0 -> 12 kPa) and VENT_RATE
+    (12 -> 1 kPa): the chamber lags by less than the proportional band (the regulator then
+    still has opening to spare), and settles on the last setpoint."""
+    from jam_model.pneumatics import PneumaticConfig, PneumaticSim
+
+    cfg = PneumaticConfig.for_segments(["seg0"], fibers_per_segment=4, noise_std=0.0)
+    band = cfg.chambers[0].regulator_band
+    sim = PneumaticSim(cfg)
+    dt = 0.01
+
+    def ramp(p0, p1, rate):
+        n = int(round(abs(p1 - p0) / rate / dt))
+        lag = 0.0
+        for k in range(1, n + 1):
+            setpoint = p0 + (p1 - p0) * k / n
+            sim.command(chamber_setpoints={"seg0": setpoint})
+            sim.advance(dt)
+            lag = max(lag, abs(setpoint - sim.true_state().chamber_pressure["seg0"]))
+        sim.advance(0.3)
+        return lag, sim.true_state().chamber_pressure["seg0"]
+
+    up, end_up = ramp(0.0, 12e3, INFLATE_RATE)
+    down, end_down = ramp(12e3, 1e3, VENT_RATE)
+    print(f"lag: {up:.0f} Pa up at {INFLATE_RATE:.0f} Pa/s, {down:.0f} Pa down at {VENT_RATE:.0f} Pa/s")
+    assert up < band and down < band
+    assert end_up == pytest.approx(12e3, abs=100.0)
+    assert end_down == pytest.approx(1e3, abs=100.0)
+    # four times the rate up is beyond what the band follows: the test can tell a rate too fast
+    sim = PneumaticSim(cfg)
+    fast, _ = ramp(0.0, 12e3, 4 * INFLATE_RATE)
+    assert fast > band
