@@ -29,7 +29,8 @@ zero pressure first).  Rates from the simulated board's settle times (docs/pneum
 kPa/s on average) and falls 20 kPa -> 1 kPa in 0.21 s (90 kPa/s); a fiber line evacuates in
 64 ms and vents in 38 ms, after the 4 ms valve delay.  Ramps are planned at about half those
 averages (``INFLATE_RATE``, ``VENT_RATE``) so that the regulator's proportional band can follow
-them (on the simulated board: a lag of 0.7 kPa up, 1.4 kPa down, under the 2 kPa band).  Per segment, a transition takes its ramp time ``|dp| / rate`` when its pattern stays,
+them (on the simulated board: a lag of 0.7 kPa up, 1.4 kPa down, under the 2 kPa band).
+Per segment, a transition takes its ramp time ``|dp| / rate`` when its pattern stays,
 else ``p_from / VENT_RATE + valve delay + fiber time + p_to / INFLATE_RATE``; segments move at
 once, so the transition takes the slowest segment's time.
 
