@@ -22,7 +22,7 @@ def render(rep: Report, data: dict, ctx: dict) -> None:
             f"{fnum(c.get('switch_penalty'))}; {c.get('timing')}. Whole: `plan_path` (dynamic programme over "
             "(waypoint, pattern), fewest switches first); alone: `greedy_path` (`solve_pose` per waypoint, "
             "today's planner). Execution: predicted time of the ramps and switches at the documented rates "
-            "(docs/planner.md, path planning). How the paths were chosen: the script's docstring.", "")
+            "(docs/planner.md, section Paths). How the paths were chosen: the script's docstring.", "")
     rows = []
     for r in data.get("rows", []):
         k = f"planner.path.{_key(str(r.get('path')))}"
