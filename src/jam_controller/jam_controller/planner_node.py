@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 
-from jam_model.frames import stamp_to_seconds
 from jam_model.node_tools import ConfigurationError, LiveParameters, declare, declare_scene, run_node, subscribe_newest
 from jam_model.qos import pub_qos, sub_qos
 
@@ -56,9 +55,20 @@ _TICK_PERIOD = 0.02   # s: the heartbeat clock's resolution (heartbeats are >= 5
 class PlannerNode(Node):
     def __init__(self, argv, context=None):
         super().__init__("planner", namespace="/jam", context=context)
+        import uuid
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped, Vector3Stamped
         from jam_interfaces.action import ReachTarget
-        from jam_interfaces.msg import ExecutionState, Plan, ValveCommand, ValveState
-        from std_msgs.msg import String
+        from jam_interfaces.msg import ExecutionState, Plan, ShapeTarget, ValveCommand, ValveState
+        from jam_interfaces.srv import Solve
+        from jam_model.motion_capture import tip_topic
+        from std_msgs.msg import Float64, String
+        from std_srvs.srv import Trigger
+        from tf2_msgs.msg import TFMessage
+
+        from .live_writers import LiveWriters
+        from .planning.measured_tips import MeasuredTips
 
         self.ReachTarget = ReachTarget
         self.scene = scene = declare_scene(self, argv)
@@ -83,12 +93,8 @@ class PlannerNode(Node):
         config = {field: values[name] for name, field in TRACKER_FIELDS.items()}
         config.update(tip_feedback=TipFeedback(config["tip_feedback"]), heartbeat_period=self._heartbeat_period())
         self.tracker = ExecutionTracker(ExecutionConfig(pressure_max=scene.pressure_max, **config))
-        from .planning.measured_tips import MeasuredTips
-
         self.tips = MeasuredTips(scene.frame_id, len(scene.chains) if scene.has("actuator") else 0,
                                  values["tip_timeout"])
-        import uuid
-
         # The driver serves one source at a time (ValveCommand.source): this planner's, for its lifetime.
         source = f"{self.get_fully_qualified_name()}:{uuid.uuid4().hex[:12]}"
         log = self.get_logger()
@@ -111,10 +117,6 @@ class PlannerNode(Node):
         self.state_pub = self.create_publisher(ExecutionState, "execution_state", pub_qos("execution_state"))
         # Every target topic is read, whatever the scene has: a target of a kind the scene lacks gets an
         # INVALID plan with the reason (never silence); the log line names the kinds the scene takes.
-        from geometry_msgs.msg import PoseStamped, Vector3Stamped
-        from jam_interfaces.msg import ShapeTarget
-        from std_msgs.msg import Float64
-
         p = self.planner
         for msg_type, topic, make_plan in (
                 (Vector3Stamped, "target_direction", lambda m: p.direction(m.header.frame_id, m.vector)),
@@ -126,15 +128,9 @@ class PlannerNode(Node):
                 self.execute(self.safely(lambda: plan(m)))
 
             subscribe_newest(self, msg_type, topic, on_target, sub_qos(topic), self._dropped)
-        from tf2_msgs.msg import TFMessage
-
         self.create_subscription(TFMessage, "/tf_static", self.on_tf_static, sub_qos("/tf_static"))
-        from .live_writers import LiveWriters
-
         self.state_writers = LiveWriters()       # valve drivers heard from lately: two means two stacks here
         self.create_subscription(ValveState, "valve_state", self._on_state_from, sub_qos("valve_state"))
-        from jam_model.motion_capture import tip_topic
-
         names = [c.name for c in scene.chains]
         for index in self.tips.filters:
             tips = tip_topic(names, names[index])
@@ -142,10 +138,6 @@ class PlannerNode(Node):
         self.action_server = ActionServer(self, ReachTarget, "reach_target", self.execute_goal,
                                           goal_callback=lambda request: GoalResponse.ACCEPT,
                                           cancel_callback=self.on_cancel_goal)
-        from diagnostic_msgs.msg import DiagnosticArray
-        from jam_interfaces.srv import Solve
-        from std_srvs.srv import Trigger
-
         self.create_service(Solve, "solve", self.on_solve)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "release", self.on_release)
@@ -174,17 +166,9 @@ class PlannerNode(Node):
 
     def on_tf_static(self, msg) -> None:
         """Static transforms: the frames a target may be given in (each checked; a bad one is ignored)."""
-        from jam_model.errors import ModelError
-        from jam_model.tf_tree import FrameTransform
-
-        from .planning.plan_messages import transform_matrix
-
         with self.runner.lock:
-            for t in msg.transforms:
-                try:
-                    self.planner.frames.add(FrameTransform(t.header.frame_id, t.child_frame_id, transform_matrix(t)))
-                except (ModelError, ValueError) as exc:
-                    self.get_logger().warning(f"ignoring a /tf_static transform: {exc}", throttle_duration_sec=5.0)
+            for why in self.planner.add_static_transforms(msg.transforms):
+                self.get_logger().warning(f"ignoring a /tf_static transform: {why}", throttle_duration_sec=5.0)
 
     def plan_direction(self, frame_id: str, vector):
         return self.planner.direction(frame_id, vector)
@@ -247,9 +231,7 @@ class PlannerNode(Node):
     def on_tip(self, msg, index: int) -> None:
         """A measured tip: into the chain's filter, or ignored (counted, throttled warning) when it cannot be used."""
         try:
-            p, q = msg.pose.position, msg.pose.orientation
-            reason = self.tips.add(index, stamp_to_seconds(msg.header.stamp), msg.header.frame_id,
-                                   (float(p.x), float(p.y), float(p.z)), (q.x, q.y, q.z, q.w), time.time())
+            reason = self.tips.add_pose(index, msg, time.time())
         except Exception as exc:   # never die on a message
             self.get_logger().warning(f"ignoring a measured tip: {type(exc).__name__}: {exc}",
                                       throttle_duration_sec=2.0)

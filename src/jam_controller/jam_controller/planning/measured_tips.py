@@ -39,6 +39,14 @@ class MeasuredTips:
         self.filters[index].add(stamp, position)
         return None
 
+    def add_pose(self, index: int, msg, now: float):
+        """:meth:`add` for a geometry_msgs/PoseStamped (duck-typed); raises on a message without those fields."""
+        from jam_model.frames import stamp_to_seconds
+
+        p, q = msg.pose.position, msg.pose.orientation
+        return self.add(index, stamp_to_seconds(msg.header.stamp), msg.header.frame_id,
+                        (float(p.x), float(p.y), float(p.z)), (q.x, q.y, q.z, q.w), now)
+
     def reset(self, since: float) -> None:
         """A command changed the pose: samples count from ``since`` (s, their stamps)."""
         for f in self.filters.values():

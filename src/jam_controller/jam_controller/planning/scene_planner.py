@@ -148,6 +148,22 @@ class ScenePlanner:
                            f"2 mode, 3 stiffness, 4 shape")
         return self.safely(handler)
 
+    def add_static_transforms(self, transforms) -> list[str]:
+        """Static transforms heard (geometry_msgs/TransformStamped, duck-typed): the frames a target may be given
+        in. Returns why each one refused was (a non-unit rotation, a frame with two parents, ...)."""
+        from jam_model.errors import ModelError
+        from jam_model.tf_tree import FrameTransform
+
+        from .plan_messages import transform_matrix
+
+        refused = []
+        for t in transforms:
+            try:
+                self.frames.add(FrameTransform(t.header.frame_id, t.child_frame_id, transform_matrix(t)))
+            except (ModelError, ValueError) as exc:
+                refused.append(str(exc))
+        return refused
+
     def _in_base(self, frame_id: str) -> tuple[np.ndarray | None, str | None]:
         """(the pose of ``frame_id`` in the base frame, None) or (None, why it cannot be planned): the base
         frame (or an empty frame id) itself, or a frame /tf_static connects to it."""
