@@ -230,3 +230,33 @@ def test_a_target_in_a_frame_the_static_transforms_connect_is_planned_in_the_bas
     assert turned.fibers == omni_planner.direction("", vec(0.5, 0.0, 0.8)).fibers
     lost = planner.pose("map", pose(*in_world))
     assert lost.status == Status.INVALID and "'map'" in lost.message and "world" in lost.message
+
+
+def test_static_transforms_heard_are_added_and_a_bad_one_is_refused_with_the_reason():
+    """As /tf_static gives them (TransformStamped, duck-typed): a unit rotation joins the frames, a
+    non-unit one is refused and named; a target in the joined frame is then planned in the base frame."""
+    scene = load_scene(SCENES / "arm.yaml")
+    planner = ScenePlanner(scene, PlannerSettings())
+
+    def stamped(parent, child, q, xyz=(0.0, 0.0, 0.0)):
+        return SimpleNamespace(header=SimpleNamespace(frame_id=parent), child_frame_id=child, transform=SimpleNamespace(
+            rotation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]), translation=vec(*xyz)))
+
+    refused = planner.add_static_transforms([stamped("world", scene.frame_id, (0, 0, 0, 1), (0.0, 0.0, 0.5)),
+                                             stamped("world", "camera", (0, 0, 0, 2))])
+    assert len(refused) == 1 and "'camera'" in refused[0] and "not a unit quaternion" in refused[0]
+    assert "camera" not in planner.frames.frames and "world" in planner.frames.frames
+    base = planner.pose("", pose(0.02, 0.0, 0.15))
+    world = planner.pose("world", pose(0.02, 0.0, 0.65))                 # the same point, 0.5 m up in world
+    assert world.status == base.status and world.chambers == pytest.approx(base.chambers)
+
+
+def test_a_measured_tip_message_is_read_into_its_chains_filter():
+    from jam_controller.planning.measured_tips import MeasuredTips
+
+    tips = MeasuredTips("jam_base", 1, timeout=0.2)
+    msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=10, nanosec=0), frame_id="jam_base"),
+                          pose=pose(0.01, 0.0, 0.2))
+    assert tips.add_pose(0, msg, 10.0) is None and tips.filters[0].newest == 10.0
+    with pytest.raises(AttributeError):
+        tips.add_pose(0, SimpleNamespace(), 10.0)                       # the node catches and logs it
