@@ -78,7 +78,7 @@ def test_demo_runs_in_short_form(scene, ros_env, tmp_path):
                 assert r["status"] == Status.UNREACHABLE.name
         if scene == "arm":    # the plant set 15 % / 1 mm off the model: the loop on the model misses, on the tip not
             by = {r["tip_feedback"]: r for r in results["plant_differs"]}
-            assert by["model"]["measured_error_mm"] > 5.0, by
+            assert by["model"]["measured_error_mm"] > 5.0 and by["model"]["model_error_mm"] > 5.0, by
             assert by["measured"]["outcome"] == "REACHED" and by["measured"]["measured_error_mm"] < 1.5, by
     elif scene == "fiber":
         reachable = [r for r in rows if r["status"] == Status.OK.name]

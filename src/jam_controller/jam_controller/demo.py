@@ -470,14 +470,18 @@ def run_plant_differs(demo: Demo, quick: bool) -> list[dict]:
         fibers = {name: scene.vacuum_pressure if name in jammed else 0.0 for name in scene.fiber_names}
         targets.append(np.asarray(plant.tips(fibers, dict(zip(scene.chamber_names, pressures)))[plant.chain_names[0]])
                        [:3, 3])
-    tips = []
+    from geometry_msgs.msg import Vector3Stamped
+
+    tips, model_errors = [], []
     demo.client.node.create_subscription(PoseStamped, "tip_pose_measured", tips.append, SENSOR)
+    demo.client.node.create_subscription(Vector3Stamped, "model_error", model_errors.append, SENSOR)
     set_parameters(demo, "valve_driver", {"sim.plant.ogden_unit": plant.constants.ogden_unit,
                                           "sim.plant.fiber_radius": PLANT_FIBER_RADIUS})
     print(f"\nthe arm on a plant that is not the model: Ogden unit x{PLANT_OGDEN_FACTOR:g} "
           f"({plant.constants.ogden_unit:.0f} Pa), fiber radius {PLANT_FIBER_RADIUS * 1e3:g} mm (the scene: "
           f"{scene.ogden.unit:.0f} Pa, {scene.segments[0].fiber_radius * 1e3:g} mm); targets the plant reaches")
-    print(f"{'target mm':>26s}  {'tip_feedback':12s} {'outcome':16s} {'predicted mm':>12s} {'measured mm':>11s}")
+    print(f"{'target mm':>26s}  {'tip_feedback':12s} {'outcome':16s} {'predicted mm':>12s} {'measured mm':>11s} "
+          f"{'model_error mm':>14s}")
     out = []
     try:
         for feedback in ("model", "measured"):
@@ -491,17 +495,21 @@ def run_plant_differs(demo: Demo, quick: bool) -> list[dict]:
                 state = None
                 if plan.status in (Status.OK, Status.APPROXIMATE):
                     state, _ = demo.settle(lambda: outcome_of(demo, plan), t0, "the plan's outcome")
-                n = len(tips)
-                wait_for(lambda: len(tips) >= n + 20, 5, "measured tips after the outcome")
+                n, e = len(tips), len(model_errors)
+                wait_for(lambda: len(tips) >= n + 20 and len(model_errors) >= e + 20, 5,
+                         "measured tips and model_error after the outcome")
                 measured = np.mean([vector(m.pose.position) for m in tips[n:n + 20]], axis=0)
+                # the model node's model_error: the measured tip minus the model's, from the state at its stamp
+                model_error = np.mean([vector(m.vector) for m in model_errors[e:e + 20]], axis=0)
                 row = {"tip_feedback": feedback, "target": target.tolist(),
                        "outcome": StateOutcome(state.outcome).name if state is not None else "none",
                        "predicted_error_mm": (state.predicted_error if state is not None else math.nan) * 1e3,
-                       "measured_error_mm": float(np.linalg.norm(measured - target) * 1e3)}
+                       "measured_error_mm": float(np.linalg.norm(measured - target) * 1e3),
+                       "model_error_mm": float(np.linalg.norm(model_error) * 1e3)}
                 out.append(row)
                 label = f"({target[0] * 1e3:.1f}, {target[1] * 1e3:.1f}, {target[2] * 1e3:.1f})"
                 print(f"{label:>26s}  {feedback:12s} {row['outcome'][:16]:16s} {row['predicted_error_mm']:12.3f} "
-                      f"{row['measured_error_mm']:11.3f}", flush=True)
+                      f"{row['measured_error_mm']:11.3f} {row['model_error_mm']:14.3f}", flush=True)
     finally:       # the plant back to the model's constants, the loop back on the model
         set_parameters(demo, "valve_driver", {"sim.plant.ogden_unit": scene.ogden.unit,
                                               "sim.plant.fiber_radius": scene.segments[0].fiber_radius})
