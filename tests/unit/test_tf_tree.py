@@ -101,3 +101,21 @@ def test_unconnected_frames_cycles_and_bad_transforms():
                 FrameTransform("x", "y", np.full((4, 4), np.nan)), FrameTransform("x", "y", np.eye(3))):
         with pytest.raises(ModelError):
             tree.add(bad)
+
+
+def test_a_calibrated_scenes_registered_mocap_frame_mounts_the_base_unless_a_parent_is_given():
+    import dataclasses
+
+    from jam_model.scene import CalibrationSpec
+    from jam_model.tf_tree import mounting
+
+    scene = load_scene(SCENES / "arm.yaml")
+    assert mounting(scene) == ("", None)
+    registered = dataclasses.replace(scene, calibration=CalibrationSpec(
+        parameters=("ogden.unit",), covariance=(1.0,), mocap_frame="mocap", mocap_xyz=(0.3, -0.2, 0.05),
+        mocap_rpy=(0.0, 0.0, np.pi / 6)))
+    parent, pose = mounting(registered)
+    assert parent == "mocap" and np.abs(pose - rpy_matrix((0.3, -0.2, 0.05), (0, 0, np.pi / 6))).max() == 0.0
+    parent, pose = mounting(registered, "world", (1, 2, 3), (0, 0, 0))
+    assert parent == "world" and pose[:3, 3].tolist() == [1, 2, 3]
+    assert static_transforms(registered, *mounting(registered))[0].parent == "mocap"

@@ -15,7 +15,7 @@ import numpy as np
 from .frames import quaternion_from_matrix
 from .node_tools import ConfigurationError, declare
 from .qos import pub_qos
-from .tf_tree import moving_transforms, rpy_matrix, static_transforms
+from .tf_tree import mounting, moving_transforms, static_transforms
 
 __all__ = ["TfPublisher"]
 
@@ -41,15 +41,16 @@ class TfPublisher:
         self.TFMessage = TFMessage
         self.scene = scene
         parent = declare(node, "parent_frame", "", "frame the scene's base frame is mounted in, published on "
-                         "/tf_static with mount_xyz and mount_rpy (empty: no mounting transform)")
+                         "/tf_static with mount_xyz and mount_rpy (empty: a calibrated scene's registered "
+                         "motion-capture frame, else no mounting transform)")
         xyz = declare(node, "mount_xyz", [0.0, 0.0, 0.0], "m; the base frame's origin in parent_frame")
         rpy = declare(node, "mount_rpy", [0.0, 0.0, 0.0], "rad; the base frame's roll, pitch, yaw in parent_frame "
                       "(x-y-z fixed axes, as URDF)")
         self.prefix = declare(node, "frame_prefix", "", "prepended to the chain-base and segment-tip frames on /tf "
                               "(several stacks in one tf tree); the base frame keeps the scene's frame_id")
         try:
-            mount = rpy_matrix(xyz, rpy)
-            fixed = static_transforms(scene, parent.strip(), mount, self.prefix)
+            parent, mount = mounting(scene, parent.strip(), xyz, rpy)
+            fixed = static_transforms(scene, parent, mount, self.prefix)
         except Exception as exc:
             raise ConfigurationError(f"parameters parent_frame / mount_xyz / mount_rpy: {exc}") from None
         self.pub = node.create_publisher(TFMessage, "/tf", pub_qos("/tf"))

@@ -3,8 +3,8 @@
 Frames, for a scene with base frame B (``frame_id``, e.g. ``jam_base``) and a ``frame_prefix`` P:
 
 - static (``/tf_static``): ``parent_frame -> B`` (the mounting: ``mount_xyz``, ``mount_rpy``; only
-  when a parent frame is given), and ``B -> P<chain>_base`` for every chain (the scene's
-  ``base_xyz`` / ``base_rpy``);
+  when a parent frame is given; else a calibrated scene's registered motion-capture frame), and
+  ``B -> P<chain>_base`` for every chain (the scene's ``base_xyz`` / ``base_rpy``);
 - moving (``/tf``): ``P<chain>_base -> P<seg>_tip`` for a chain's first segment and
   ``P<prev>_tip -> P<seg>_tip`` for the next ones, from the model's state (segment tips in B).
 
@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["FrameTransform", "StaticTree", "chain_base_frame", "moving_transforms", "rpy_matrix",
+__all__ = ["FrameTransform", "StaticTree", "chain_base_frame", "mounting", "moving_transforms", "rpy_matrix",
            "segment_frame", "static_transforms"]
 
 
@@ -49,6 +49,18 @@ def rpy_matrix(xyz, rpy) -> np.ndarray:
                  [-sp, cp * sr, cp * cr]]
     T[:3, 3] = values[:3]
     return T
+
+
+def mounting(scene, parent_frame: str = "", xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> tuple[str, np.ndarray | None]:
+    """(parent frame, the base frame's pose in it) to publish: the given ``parent_frame`` with ``xyz`` (m)
+    and ``rpy`` (rad); with none given, a calibrated scene's registered motion-capture frame
+    (``calibration.mocap_frame``, ``mocap_xyz``, ``mocap_rpy``: the base's pose in it); else ("", None)."""
+    if parent_frame:
+        return parent_frame, rpy_matrix(xyz, rpy)
+    calibration = getattr(scene, "calibration", None)
+    if calibration is not None and calibration.mocap_xyz is not None and calibration.mocap_frame:
+        return calibration.mocap_frame, rpy_matrix(calibration.mocap_xyz, calibration.mocap_rpy)
+    return "", None
 
 
 def chain_base_frame(chain: str, prefix: str = "") -> str:
