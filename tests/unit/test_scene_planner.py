@@ -260,3 +260,32 @@ def test_a_measured_tip_message_is_read_into_its_chains_filter():
     assert tips.add_pose(0, msg, 10.0) is None and tips.filters[0].newest == 10.0
     with pytest.raises(AttributeError):
         tips.add_pose(0, SimpleNamespace(), 10.0)                       # the node catches and logs it
+
+
+def test_a_calibrated_scene_puts_its_parameter_uncertainty_on_the_plan():
+    """The Ogden unit known to 2 % (1 sigma): a pose plan carries the predicted tip's standard deviation,
+    as calibration.uncertainty gives it for the plan's pattern and pressures, and it is the tip's first
+    order spread (the tip moved by one sigma of the unit is that far); without a covariance it is 0."""
+    from jam_controller.calibration.uncertainty import tip_uncertainty
+    from jam_model.scene import CalibrationSpec
+
+    scene = load_scene(SCENES / "arm.yaml")
+    sigma = 0.02 * scene.ogden.unit
+    calibrated = dataclasses.replace(scene, calibration=CalibrationSpec(parameters=("ogden.unit",),
+                                                                        covariance=(sigma ** 2,)))
+    patterns = [np.array([True, False, False, False]), np.array([False, True, True, False])]
+    target = forward_kinematics(scene.segments, patterns, np.array([8e3, 11e3]), scene.ogden).tip[:3, 3]
+    plain = ScenePlanner(scene, PlannerSettings(target_chain="arm")).pose("", pose(*target))
+    plan = ScenePlanner(calibrated, PlannerSettings(target_chain="arm")).pose("", pose(*target))
+    assert plain.position_error_std == 0.0 and plan.fibers == plain.fibers and plan.status == Status.OK
+    u = tip_uncertainty(calibrated, "arm", [n for n, on in plan.fibers.items() if on], plan.chambers,
+                        plan.vacuum_pressure or None)
+    assert plan.position_error_std == pytest.approx(u.std, rel=1e-12) and plan.position_error_std > 1e-4
+    assert "calibration: tip +-" in plan.message
+    bumped = dataclasses.replace(scene, ogden=dataclasses.replace(scene.ogden, unit=scene.ogden.unit + sigma))
+    jammed = [np.array([plan.fibers[fiber_channel(s.name, j)] for j in range(len(s.fiber_angles))])
+              for s in scene.segments]
+    pressures = np.array([plan.chambers[s.name] for s in scene.segments])
+    moved = forward_kinematics(bumped.segments, jammed, pressures, bumped.ogden).tip[:3, 3] - \
+        forward_kinematics(scene.segments, jammed, pressures, scene.ogden).tip[:3, 3]
+    assert np.linalg.norm(moved) == pytest.approx(plan.position_error_std, rel=0.05)

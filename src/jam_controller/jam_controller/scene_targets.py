@@ -34,6 +34,7 @@ class ScenePlan:
     chain_tips: list = field(default_factory=list)               # (4, 4) per chain planned, scene base frame
     chain_indices: list = field(default_factory=list)            # which scene chains chain_tips belong to
     position_error: float = 0.0                                  # m
+    position_error_std: float = 0.0          # m, from a calibrated scene's parameter covariance (0: not known)
     orientation_error: float = 0.0                               # rad
     value_error: float = 0.0                                     # target's own unit (N/m, 1/m)
     solve_time: float = 0.0                                      # s

@@ -10,6 +10,8 @@ ValveCommand command            # the command that executes the plan (empty when
 geometry_msgs/Pose predicted_tip  # m, predicted tip pose in the base frame
 geometry_msgs/Pose[] predicted_chain_tips  # m, every chain's predicted tip (gripper fingers)
 float64 position_error          # m, distance from predicted tip to the target position (0 if none)
+float64 position_error_std      # m, the predicted tip's standard deviation (root of its covariance's trace) from
+                                # a calibrated scene's parameter covariance, first order (0: the scene has none)
 float64 orientation_error       # rad, angle between predicted and target tip orientation/direction
 float64 target_error            # in the target's own unit: N/m (stiffness), 1/m (curvature); 0 otherwise
 float64 solve_time              # s, wall time spent in the solver

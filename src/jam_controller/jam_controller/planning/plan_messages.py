@@ -87,6 +87,7 @@ def plan_message(plan, command, frame_id: str, stamp, targets_dropped: int, segm
         if i == 0:
             pose_from_matrix(tip, msg.predicted_tip)
     msg.position_error = float(plan.position_error)
+    msg.position_error_std = float(plan.position_error_std)
     msg.orientation_error = float(plan.orientation_error)
     msg.target_error = float(plan.value_error)
     msg.solve_time = float(plan.solve_time)

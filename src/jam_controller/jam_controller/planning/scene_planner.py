@@ -264,9 +264,29 @@ class ScenePlanner:
 
         plan = self._from_chain(self.chain_index, result, refine, scene, errors_of)
         plan.pose_target = (tuple(position), orientation, orientation_weight)
+        self._calibrated_std(plan)
         if corrected and plan.message:
             plan.message += f" (model corrected by measured tips: {self.unit_fit.text()})"
         return plan
+
+    def _calibrated_std(self, plan: ScenePlan) -> None:
+        """A calibrated scene's parameter covariance through the model's Jacobian (first order): the predicted
+        tip's standard deviation (the root of its covariance's trace), on the plan and in its message. (Along
+        the predicted error it would vanish at an optimum: the error is normal to the tips the pressures
+        reach, and the constants move the tip along those.)"""
+        if plan.status not in (Status.OK, Status.APPROXIMATE) or not plan.chain_tips or \
+                self.scene.calibration is None or self.scene.calibration.covariance_matrix is None:
+            return
+        from ..calibration.uncertainty import tip_uncertainty
+
+        chain = self.scene.chains[self.chain_index].name
+        jammed = [name for name, on in plan.fibers.items() if on]
+        vacuum = plan.vacuum_pressure if plan.vacuum_pressure else None
+        u = tip_uncertainty(self.scene, chain, jammed, plan.chambers, vacuum)
+        if u is None:
+            return
+        plan.position_error_std = u.std
+        plan.message += f"; calibration: tip +- {plan.position_error_std * 1e3:.3g} mm (1 sigma)"
 
     def mode(self, mode: str) -> ScenePlan:
         if len(self.solvers) < 2:
