@@ -38,7 +38,7 @@ FEEDBACKS = ("model", "measured")
 MISMATCHES = [("none", 1.00, 12.5e-3), ("Ogden unit +5 %", 1.05, 12.5e-3), ("Ogden unit +10 %", 1.10, 12.5e-3),
               ("Ogden unit +20 %", 1.20, 12.5e-3), ("fiber radius +1 mm", 1.00, 13.5e-3),
               ("fiber radius -1 mm", 1.00, 11.5e-3)]
-QUICK_MISMATCHES = [MISMATCHES[0], MISMATCHES[3]]
+QUICK_MISMATCHES = [MISMATCHES[3]]
 # static patterns and chamber pressures (Pa) whose plant tips are the targets
 PATTERNS = [(("seg0/f0", "seg1/f1"), (8e3, 6e3)), (("seg0/f1", "seg1/f2"), (10e3, 7e3)),
             (("seg0/f2", "seg0/f3", "seg1/f0"), (6e3, 11e3))]
@@ -230,7 +230,7 @@ def plot(rows: list, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="two mismatches (none, Ogden +20 %%), one target each")
+    ap.add_argument("--quick", action="store_true", help="one mismatch (Ogden +20 %%), one target (the report's form)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=None)
     args = ap.parse_args(argv)

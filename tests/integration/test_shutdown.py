@@ -13,9 +13,10 @@ import pytest
 
 pytestmark = pytest.mark.integration
 
-# Rounds of three nodes stopped at random moments (each signal kind about as often): `make soak` (JAM_SOAK=1)
-# runs 20; `make test` 9, whose 27 stops already see every node under every signal kind with this seed.
-ROUNDS = 20 if os.environ.get("JAM_SOAK") == "1" else 9
+# Rounds of three nodes stopped in a random order at random moments. The signal kinds go round (a Latin
+# square: in every three rounds each node gets each kind once), so `make test`'s 6 rounds stop every node
+# under every kind twice; `make soak` (JAM_SOAK=1) runs 21.
+ROUNDS = 21 if os.environ.get("JAM_SOAK") == "1" else 6
 NODES = [("jam_controller", "valve_driver"), ("jam_model", "model"), ("jam_controller", "planner")]
 SIGNALS = ["SIGINT", "SIGTERM", "SIGINT+SIGTERM"]
 
@@ -62,8 +63,9 @@ def test_every_node_stops_cleanly_at_random_moments_while_data_flows(launch, cli
             while time.monotonic() - t0 < moment:
                 pub.publish(msg)
                 time.sleep(0.02)
-            how = rng.choice(SIGNALS)
-            kinds.add((proc.name.split("/")[1], how))
+            name = proc.name.split("/")[1]
+            how = SIGNALS[(round_ + [n for _, n in NODES].index(name)) % len(SIGNALS)]
+            kinds.add((name, how))
             send(proc, how)
         for proc in procs:
             code = proc.proc.wait(30)
