@@ -377,7 +377,9 @@ class PlannerNode(Node):
         """The closed loop on one valve_state; True when the state was usable (known channels)."""
         with self.runner.lock:
             self._learn_driver_timeout(float(msg.command_timeout))
-            return self.runner.on_state(msg)
+            usable = self.runner.on_state(msg)
+        self.runner.run_pending_replan()        # outside the lock: the heartbeat goes on meanwhile
+        return usable
 
     def _on_state_from(self, msg) -> None:
         """A valve_state: a usable one counts its driver (ValveState.driver) as live; two live drivers are

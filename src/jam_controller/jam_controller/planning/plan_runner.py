@@ -56,6 +56,7 @@ class PlanRunner:
         self.scene, self.planner, self.tracker, self.tips = scene, planner, tracker, tips
         self.source, self.out, self.max_replans = source, outputs, max_replans
         self.lock = threading.RLock()
+        self.replan_pending = False              # carry_out asked for a re-plan (run_pending_replan runs it)
         self.dry_run = False
         self.rivals: str | None = None           # why targets are not executed (two stacks in the namespace)
         self.sequence = 0
@@ -212,7 +213,10 @@ class PlanRunner:
                 self.plan_outcome = StateOutcome(self.goal_outcome(update.outcome))
             self.report(update.report, update.event, update.faults)
         if update.replan:
-            self.replan()
+            # Re-planning builds solvers for the corrected model, which can take longer than the driver's
+            # command_timeout on a loaded machine: it runs outside the lock (run_pending_replan, on the
+            # executor thread), so the heartbeat of the held command goes on meanwhile.
+            self.replan_pending = True
         if end_goal and update.outcome is not None:
             self.out.ended(self.goal_outcome(update.outcome), update.report)
 
@@ -321,22 +325,55 @@ class PlanRunner:
     def replan(self) -> None:
         """The trims cannot remove the measured error: fit the model's Ogden unit and fiber radii to the
         measured tips so far, plan the same pose target with the corrected model, and follow that plan
-        (the goal goes on)."""
+        (the goal goes on). All at once, on the calling thread (run_pending_replan splits it around the lock)."""
+        with self.lock:
+            job = self._replan_job()
+            if job is not None:
+                self._replan_with(job, self._prepare_replan(job))
+
+    def run_pending_replan(self) -> None:
+        """A re-plan carry_out asked for: its inputs taken under the lock, the fit and the corrected model's
+        solvers built outside it (the held command's heartbeat goes on), the new plan followed under it
+        again, unless a new target replaced the plan meanwhile."""
+        with self.lock:
+            if not self.replan_pending:
+                return
+            self.replan_pending = False
+            job = self._replan_job()
+        if job is None:
+            return
+        prepared = self._prepare_replan(job)
+        with self.lock:
+            if self.current is job[0]:
+                self._replan_with(job, prepared)
+
+    def _replan_job(self):
+        """(the plan, its measured tips, the start of the fit), or None: nothing to re-plan with (the next
+        judgement reports the target approximate). Called with the lock held."""
+        plan, last = self.current, self.planner.unit_fit
+        if plan is None or plan.pose_target is None or not self.tip_samples:
+            self.tracker.replans_left = 0
+            return None
+        return plan, list(self.tip_samples), (last.unit, last.radius_scale) if last else (self.scene.ogden.unit, 1.0)
+
+    def _prepare_replan(self, job):
+        """(fit, scene, solvers) or the exception: the slow part, with no shared state changed."""
         from .tip_model import fit_to_tips
 
-        plan, tracker, planner = self.current, self.tracker, self.planner
-        if plan is None or plan.pose_target is None or not self.tip_samples:
-            tracker.replans_left = 0          # the next judgement reports the target approximate
-            return
         try:
-            last = planner.unit_fit
-            fit = fit_to_tips(self.scene, list(self.tip_samples),
-                              (last.unit, last.radius_scale) if last else (self.scene.ogden.unit, 1.0))
-            planner.correct(fit)
+            fit = fit_to_tips(self.scene, job[1], job[2])
+            return (fit, *self.planner.prepare_correction(fit))
         except Exception as exc:       # a fit or solver that fails: report the target approximate instead
-            self.out.warning(f"re-plan failed: {type(exc).__name__}: {exc}")
+            return exc
+
+    def _replan_with(self, job, prepared) -> None:
+        plan, tracker, planner = job[0], self.tracker, self.planner
+        if isinstance(prepared, Exception):
+            self.out.warning(f"re-plan failed: {type(prepared).__name__}: {prepared}")
             tracker.replans_left = 0
             return
+        fit, scene, solvers = prepared
+        planner.use_correction(fit, scene, solvers)
         new = planner.safely(lambda: planner.solve_pose(*plan.pose_target), self.out.error)
         if new.status in NOT_RUN:
             self.report(f"re-plan refused ({new.message}); {fit.text()}", Event.REPLAN_REFUSED)

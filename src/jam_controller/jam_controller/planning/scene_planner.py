@@ -113,8 +113,14 @@ class ScenePlanner:
         """Plan pose targets with the scene whose Ogden unit and fiber radii are ``fit``'s
         (tip_feedback.MismatchFit); may raise ValueError (a solver that cannot be made), and then
         changes nothing."""
+        self.use_correction(fit, *self.prepare_correction(fit))
+
+    def prepare_correction(self, fit) -> tuple:
+        """(scene, solvers) of ``fit``'s correction, changing nothing (the slow part: solvers are built)."""
         scene = corrected_scene(self.scene, fit.unit, fit.radius_scale)
-        solvers = self._solvers(scene)
+        return scene, self._solvers(scene)
+
+    def use_correction(self, fit, scene, solvers) -> None:
         self.model_scene, self.corrected_solvers, self.unit_fit = scene, solvers, fit
 
     def reset_model(self) -> None:
